@@ -1,0 +1,135 @@
+"""Time-optimal parameterisation of joint paths with TOPP-RA, sampled at the control rate.
+
+`time_parameterize(path, limits, dt)` fits a cubic spline through the (densified) waypoints, asks
+TOPP-RA for the fastest timing that respects the joint velocity and acceleration limits, starting and
+ending at rest, and samples the result every `dt` seconds. TOPP-RA enforces the limits at its grid
+points only; if the sampled trajectory exceeds a limit in between, the whole trajectory is slowed
+uniformly (time scaled by the worst ratio), so the returned samples always respect the limits.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from planners.interpolate import as_path, densify, remove_duplicates
+from planners.limits import JointLimits
+from planners.trajectory import Trajectory
+
+DEFAULT_DT = 1.0 / 240.0  # s, the cell's physics (and control) period
+_MAX_STRETCHES = 8
+_STRETCH_MARGIN = 1.002
+
+
+class TimeParameterizationError(RuntimeError):
+    """TOPP-RA found no timing for the path (e.g. an infeasible constraint or a degenerate spline)."""
+
+
+def _toppra():
+    import toppra
+    import toppra.algorithm
+    import toppra.constraint
+
+    # TOPP-RA logs (and formats arrays for) every call at INFO/DEBUG level.
+    logging.getLogger("toppra").setLevel(logging.WARNING)
+    return toppra
+
+
+def time_parameterize(
+    path: np.ndarray,
+    limits: JointLimits,
+    dt: float = DEFAULT_DT,
+    max_waypoint_step: float = 0.05,
+    gridpoints: int | None = None,
+    velocity_scale: float = 1.0,
+    acceleration_scale: float = 1.0,
+) -> Trajectory:
+    """Time-parameterise a joint path, rest to rest, and sample it every `dt` seconds.
+
+    Args:
+        path: (N, dof) waypoints, rad; consecutive waypoints are meant to be joined by straight
+            segments (an OMPL path). They are densified to `max_waypoint_step` before the spline is
+            fitted so that the spline stays within a small fraction of that step of the segments.
+        limits: joint velocity (rad/s) and acceleration (rad/s^2) limits to respect.
+        dt: sample period of the output (the control period), seconds.
+        max_waypoint_step: spacing of spline knots along the path, rad.
+        gridpoints: number of TOPP-RA grid points (default: 2 per knot, 20 to 400).
+        velocity_scale, acceleration_scale: fractions (0, 1] of the limits to use.
+
+    Returns:
+        A Trajectory with t = 0, dt, 2 dt, ...; it starts and ends at rest and its samples respect the
+        (scaled) limits. A path whose waypoints all coincide gives a one-sample trajectory.
+
+    Raises:
+        TimeParameterizationError: when TOPP-RA fails.
+    """
+    if dt <= 0:
+        raise ValueError(f"dt must be positive (the control period in seconds), got {dt}")
+    p = remove_duplicates(as_path(path, limits.dof))
+    if len(p) == 1:
+        return Trajectory.stationary(p[0], 0.0, dt)
+    lim = limits.scaled(velocity_scale, acceleration_scale)
+    p = densify(p, max_waypoint_step)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    ta = _toppra()
+    try:
+        spline = ta.SplineInterpolator(s, p)
+        vlim = np.stack([-lim.velocity_array, lim.velocity_array], axis=1)
+        alim = np.stack([-lim.acceleration_array, lim.acceleration_array], axis=1)
+        constraints = [ta.constraint.JointVelocityConstraint(vlim),
+                       ta.constraint.JointAccelerationConstraint(alim)]
+        n_grid = gridpoints or int(np.clip(2 * len(p), 20, 400))
+        grid = np.linspace(0.0, s[-1], n_grid)
+        instance = ta.algorithm.TOPPRA(constraints, spline, gridpoints=grid, solver_wrapper="seidel",
+                                       parametrizer="ParametrizeConstAccel")
+        timed = instance.compute_trajectory(0.0, 0.0)
+    except Exception as err:  # TOPP-RA raises assorted errors on degenerate input
+        raise TimeParameterizationError(f"TOPP-RA failed on a {len(p)}-knot path: {err}") from err
+    if timed is None or not np.isfinite(timed.duration) or timed.duration <= 0:
+        raise TimeParameterizationError(
+            f"TOPP-RA found no feasible timing for a {len(p)}-knot path of length {s[-1]:.3f} rad "
+            "(check that the limits are positive and the path is not degenerate)")
+
+    # TOPP-RA holds the limits at its grid points; between them the spline may exceed them a little.
+    # Then play the whole timing slower by `stretch` (velocities / stretch, accelerations /
+    # stretch^2) until the samples respect the limits.
+    stretch = 1.0
+    for _ in range(_MAX_STRETCHES):
+        duration = float(timed.duration) * stretch
+        k = int(np.ceil(duration / dt - 1e-9)) + 1
+        tau = np.minimum(np.arange(k) * dt, duration) / stretch
+        q, qd, qdd = timed(tau), timed(tau, 1) / stretch, timed(tau, 2) / stretch**2
+        excess = max(float(np.max(np.abs(qd) / lim.velocity_array)),
+                     float(np.sqrt(np.max(np.abs(qdd) / lim.acceleration_array))))
+        if excess <= 1.0:
+            break
+        stretch *= excess * _STRETCH_MARGIN
+    else:
+        raise TimeParameterizationError(f"the timed spline still exceeds the limits by {excess:.3f}x after "
+                                        f"slowing it {stretch:.3f}x (the path may have a kink)")
+    q[0], q[-1] = p[0], p[-1]
+    qd[0] = qd[-1] = 0.0
+    qdd[-1] = 0.0
+    return Trajectory(np.arange(k) * dt, q, qd, qdd)
+
+
+def retime_segments(paths: list[np.ndarray], limits: JointLimits, dt: float = DEFAULT_DT,
+                    scales: list[float] | None = None, **kwargs) -> Trajectory:
+    """Time-parameterise several paths rest to rest and play them one after another.
+
+    Args:
+        paths: joint paths (N_i, dof), rad, each starting where the previous one ends.
+        limits: joint limits.
+        dt: control period, seconds.
+        scales: per path, the fraction (0, 1] of the velocity and acceleration limits to use
+            (slow drags through barley, fast transits); default 1 for all.
+        **kwargs: passed to `time_parameterize`.
+    """
+    if scales is None:
+        scales = [1.0] * len(paths)
+    if len(scales) != len(paths):
+        raise ValueError(f"give one scale per path: {len(paths)} paths, {len(scales)} scales")
+    parts = [time_parameterize(p, limits, dt, velocity_scale=s, acceleration_scale=s, **kwargs)
+             for p, s in zip(paths, scales, strict=True)]
+    return Trajectory.concatenate(parts, dt=dt)
