@@ -208,7 +208,10 @@ def spoon_head_offset() -> tuple[tuple[float, float, float], tuple[float, float,
     return (0.0, 0.0, SPOON_HANDLE_LENGTH + SPOON_CUP_HALF_LENGTH), (0.0, -math.pi / 2, 0.0)
 
 
-def _spoon_cup_boxes() -> list[tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]]:
+Vec3 = tuple[float, float, float]
+
+
+def _spoon_cup_boxes() -> list[tuple[Vec3, Vec3, Vec3]]:
     """Convex pieces of the cup, in the head frame: (size, centre, rpy) boxes."""
     a, b, h, w = SPOON_CUP_HALF_LENGTH, SPOON_CUP_HALF_WIDTH, SPOON_CUP_DEPTH, SPOON_WALL
     boxes = [((2 * a, 2 * b, w), (0, 0, -w / 2), (0, 0, 0))]
@@ -284,9 +287,9 @@ def bowl_urdf(shape: BowlShape) -> str:
 
 
 def _tilted_rpy(yaw: float, tilt: float) -> tuple[float, float, float]:
-    """rpy of a frame rotated by `yaw` about z, then tilted outward by `tilt` about its own y."""
+    """rpy of a frame rotated by `yaw` about z, then tilted about its own y so its top leans outward."""
     m = trimesh.transformations.euler_matrix(0, 0, yaw, axes="sxyz") @ \
-        trimesh.transformations.euler_matrix(0, -tilt, 0, axes="sxyz")
+        trimesh.transformations.euler_matrix(0, tilt, 0, axes="sxyz")
     return tuple(trimesh.transformations.euler_from_matrix(m, axes="sxyz"))
 
 

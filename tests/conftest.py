@@ -1,0 +1,27 @@
+"""Shared fixtures. PyBullet runs headless (DIRECT); every cell gets its own client."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+# One torch thread: on 2 cores, two threads made small-model steps far slower.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+@pytest.fixture
+def cell_factory():
+    """Build cells that are closed after the test: `cell = cell_factory(bowl="green", ...)`."""
+    from workbench.cell import CellConfig, ScoopCell
+
+    cells = []
+
+    def make(settle: bool = True, **kwargs):
+        cell = ScoopCell(CellConfig(**kwargs), settle=settle)
+        cells.append(cell)
+        return cell
+
+    yield make
+    for cell in cells:
+        cell.close()
