@@ -18,7 +18,9 @@ from workbench.assets import asset_path
 GRAIN_COUNTS = {"high": 320, "low": 160}
 GRAIN_MASS = 0.00045  # kg
 GRAIN_FRICTION = 0.6
-GRAIN_ROLLING_FRICTION = 0.0005  # barley grains are not perfect spheres: they resist rolling a little
+# No rolling friction: it adds three constraint rows per contact (1.3x slower) and measured no better
+# at keeping grains in the spoon.
+GRAIN_ROLLING_FRICTION = 0.0
 GRAIN_RGBA = (0.86, 0.76, 0.52, 1.0)
 
 

@@ -42,14 +42,15 @@ class PhysicsConfig:
     time_step: float = TIME_STEP
     solver_iterations: int = 10
     contact_breaking_threshold: float = 0.001  # PyBullet's default 0.02 m makes grains 4-5x slower
+    cone_friction: bool = False  # the pyramid approximation: ~1.2x faster with 1,400 grain contacts
     grain_sleeping: bool = True
     grain_maximal_coordinates: bool = True
 
     @classmethod
     def pybullet_defaults(cls) -> PhysicsConfig:
         """PyBullet's own defaults: the baseline the benchmarks compare against."""
-        return cls(solver_iterations=50, contact_breaking_threshold=0.02, grain_sleeping=False,
-                   grain_maximal_coordinates=False)
+        return cls(solver_iterations=50, contact_breaking_threshold=0.02, cone_friction=True,
+                   grain_sleeping=False, grain_maximal_coordinates=False)
 
 
 @dataclass(frozen=True)
@@ -147,7 +148,8 @@ class ScoopCell:
         c.resetSimulation()
         c.setGravity(0, 0, -9.81)
         c.setPhysicsEngineParameter(fixedTimeStep=phys.time_step, numSolverIterations=phys.solver_iterations,
-                                    contactBreakingThreshold=phys.contact_breaking_threshold)
+                                    contactBreakingThreshold=phys.contact_breaking_threshold,
+                                    enableConeFriction=int(phys.cone_friction))
         if gui:
             c.configureDebugVisualizer(c.COV_ENABLE_GUI, 0)
             c.resetDebugVisualizerCamera(1.5, 50, -35, (0.35, -0.4, 0.1))
