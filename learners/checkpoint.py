@@ -1,0 +1,248 @@
+"""Self-describing checkpoints and the loaders that check them.
+
+A checkpoint is one ``torch.save``d dict of plain values and tensors (loaded with
+``weights_only=True``, so loading never runs code):
+
+    format, format_version   "scoop-workbench/learners", 1
+    kind                     "dcae" | "lstm"
+    created                  ISO-8601 time
+    config                   the model's config (DCAEConfig / LSTMConfig as a dict)
+    state_dict, fingerprint  the weights and their SHA-256
+    normalisation            DCAE: the ImageNormaliser; LSTM: the MinMaxNormaliser of its inputs
+    calibration              the confidence thresholds (learners.confidence.Calibration)
+    provenance               the files and episodes trained on, and held out
+    training                 hyper-parameters, seed, device, precision, loss history, wall time
+    versions                 python, torch, numpy, h5py, learners
+    dcae                     LSTM only: the DCAE it was trained on (path, fingerprint, config, normalisation)
+
+Loaders raise ``CheckpointError`` (a ValueError) naming what does not match and what to do.
+"""
+
+from __future__ import annotations
+
+import datetime
+import hashlib
+import os
+import platform
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+import torch
+
+import learners
+from learners.confidence import Calibration
+from learners.data import ImageNormaliser
+from learners.dcae import DCAE, DCAEConfig
+from learners.lstm import LSTMConfig, MinMaxNormaliser, SequenceLSTM
+
+FORMAT = "scoop-workbench/learners"
+FORMAT_VERSION = 1
+_REQUIRED = ("kind", "config", "state_dict", "fingerprint", "normalisation", "calibration", "provenance",
+             "training", "versions")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be used: corrupt, of the wrong kind, or not matching its partner."""
+
+
+def library_versions() -> dict[str, str]:
+    return {"python": platform.python_version(), "torch": str(torch.__version__), "numpy": str(np.__version__),
+            "h5py": str(h5py.__version__), "learners": str(learners.__version__)}
+
+
+def plain(obj):
+    """``obj`` as plain python values (dict/list/str/int/float/bool/None, tensors kept), so that
+    ``torch.load(weights_only=True)`` can read it back."""
+    if isinstance(obj, torch.Tensor) or obj is None or isinstance(obj, bool | int | float | str):
+        return obj
+    if isinstance(obj, dict):
+        return {str(k): plain(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return plain(obj.tolist())
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return str(obj)
+
+
+def state_fingerprint(state_dict: dict[str, torch.Tensor]) -> str:
+    """SHA-256 over the names, dtypes, shapes and bytes of the weights (independent of the file)."""
+    h = hashlib.sha256()
+    for name in sorted(state_dict):
+        t = state_dict[name].detach().cpu().contiguous()
+        h.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
+
+
+def _save(path: str | os.PathLike, payload: dict) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(payload, tmp)
+    os.replace(tmp, path)  # a killed writer never leaves a half checkpoint under the real name
+
+
+def _payload(kind: str, model: torch.nn.Module, config: dict, normalisation: dict, calibration: Calibration,
+             provenance: dict, training: dict) -> dict:
+    state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
+    return plain({"format": FORMAT, "format_version": FORMAT_VERSION, "kind": kind,
+                  "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+                  "config": config, "state_dict": state, "fingerprint": state_fingerprint(state),
+                  "normalisation": normalisation, "calibration": calibration.to_dict(), "provenance": provenance,
+                  "training": training, "versions": library_versions()})
+
+
+@dataclass
+class LoadedDCAE:
+    """A DCAE checkpoint, loaded and checked; ``model`` is in eval mode."""
+
+    path: str
+    model: DCAE
+    config: DCAEConfig
+    normaliser: ImageNormaliser
+    calibration: Calibration
+    fingerprint: str
+    meta: dict = field(default_factory=dict)
+
+
+@dataclass
+class LoadedLSTM:
+    """An LSTM checkpoint, loaded and checked; ``model`` is in eval mode."""
+
+    path: str
+    model: SequenceLSTM
+    config: LSTMConfig
+    normaliser: MinMaxNormaliser
+    calibration: Calibration
+    fingerprint: str
+    dcae: dict
+    meta: dict = field(default_factory=dict)
+
+
+def save_dcae(path: str | os.PathLike, model: DCAE, normaliser: ImageNormaliser, calibration: Calibration,
+              provenance: dict, training: dict) -> str:
+    """Write a DCAE checkpoint; returns its weights' fingerprint."""
+    payload = _payload("dcae", model, model.config.to_dict(), normaliser.to_dict(), calibration, provenance,
+                       training)
+    _save(path, payload)
+    return payload["fingerprint"]
+
+
+def save_lstm(path: str | os.PathLike, model: SequenceLSTM, normaliser: MinMaxNormaliser, calibration: Calibration,
+              provenance: dict, training: dict, dcae: LoadedDCAE) -> str:
+    """Write an LSTM checkpoint that records the DCAE whose features it was trained on."""
+    payload = _payload("lstm", model, model.config.to_dict(), normaliser.to_dict(), calibration, provenance,
+                       training)
+    payload["dcae"] = plain({"path": str(Path(dcae.path).resolve()), "fingerprint": dcae.fingerprint,
+                             "config": dcae.config.to_dict(), "normalisation": dcae.normaliser.to_dict()})
+    _save(path, payload)
+    return payload["fingerprint"]
+
+
+def read_checkpoint(path: str | os.PathLike, kind: str) -> dict:
+    """The raw checkpoint dict of ``kind`` (``"dcae"`` or ``"lstm"``), with its envelope checked."""
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"{kind.upper()} checkpoint {p} does not exist; train one with "
+                                f"`workbench train {kind} ... --out {p}`")
+    try:
+        raw = torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises many types for truncated / foreign files
+        raise CheckpointError(f"{p} is not a readable checkpoint (truncated or corrupt: {type(err).__name__}: "
+                              f"{str(err).splitlines()[0] if str(err) else ''}); retrain it or copy it again") from err
+    if not isinstance(raw, dict) or raw.get("format") != FORMAT:
+        raise CheckpointError(f"{p} is not a learners checkpoint (its 'format' is "
+                              f"{raw.get('format') if isinstance(raw, dict) else type(raw).__name__!r}, expected "
+                              f"{FORMAT!r}); pass a file written by `workbench train {kind}`")
+    version = raw.get("format_version")
+    if not isinstance(version, int) or version > FORMAT_VERSION:
+        raise CheckpointError(f"{p} has checkpoint format version {version}, this learners ({learners.__version__}) "
+                              f"reads up to {FORMAT_VERSION}; upgrade learners or retrain")
+    missing = [k for k in _REQUIRED if k not in raw]
+    if missing:
+        raise CheckpointError(f"{p} lacks {', '.join(missing)}; it is incomplete, retrain it")
+    if raw["kind"] != kind:
+        raise CheckpointError(f"{p} is a {str(raw['kind']).upper()} checkpoint, but a {kind.upper()} checkpoint is "
+                              f"needed here; pass the {kind.upper()} file (from `workbench train {kind}`)")
+    if state_fingerprint(raw["state_dict"]) != raw["fingerprint"]:
+        raise CheckpointError(f"{p}: the weights do not match the recorded fingerprint "
+                              f"{raw['fingerprint'][:12]}; the file was altered or damaged, retrain or copy it again")
+    return raw
+
+
+def _load_state(p: str, model: torch.nn.Module, state: dict) -> None:
+    own = model.state_dict()
+    missing = sorted(set(own) - set(state))
+    unexpected = sorted(set(state) - set(own))
+    shapes = [f"{k}: checkpoint {tuple(state[k].shape)} vs config {tuple(own[k].shape)}"
+              for k in sorted(set(own) & set(state)) if own[k].shape != state[k].shape]
+    if missing or unexpected or shapes:
+        detail = "; ".join(filter(None, [f"missing {missing[:4]}" if missing else "",
+                                         f"unexpected {unexpected[:4]}" if unexpected else "",
+                                         "shape mismatch " + ", ".join(shapes[:4]) if shapes else ""]))
+        raise CheckpointError(f"{p}: weights do not fit the recorded config ({detail}); retrain it")
+    model.load_state_dict(state)
+
+
+def _config(p: str, cls, d: dict):
+    try:
+        return cls.from_dict(d)
+    except (TypeError, ValueError) as err:
+        raise CheckpointError(f"{p}: its config is invalid for this learners version ({err})") from err
+
+
+def load_dcae(path: str | os.PathLike, device: str | torch.device = "cpu", modality: str | None = None) -> LoadedDCAE:
+    """Load and check a DCAE checkpoint.
+
+    Args:
+        modality: when given, the DCAE must be for this modality ("rgb" or "depth").
+
+    Raises:
+        FileNotFoundError, CheckpointError.
+    """
+    raw = read_checkpoint(path, "dcae")
+    p = str(path)
+    config = _config(p, DCAEConfig, raw["config"])
+    if modality is not None and config.modality != modality:
+        raise CheckpointError(f"{p} is a {config.modality} DCAE but {modality} crops were asked for; use "
+                              f"--modality {config.modality} or a {modality} DCAE")
+    model = DCAE(config)
+    _load_state(p, model, raw["state_dict"])
+    return LoadedDCAE(p, model.to(device).eval(), config, ImageNormaliser.from_dict(raw["normalisation"]),
+                      Calibration.from_dict(raw["calibration"]), raw["fingerprint"], _meta(raw))
+
+
+def load_lstm(path: str | os.PathLike, device: str | torch.device = "cpu") -> LoadedLSTM:
+    """Load and check an LSTM checkpoint (use ``check_pair`` with its DCAE before running both)."""
+    raw = read_checkpoint(path, "lstm")
+    p = str(path)
+    if "dcae" not in raw:
+        raise CheckpointError(f"{p} does not record the DCAE it was trained on; retrain it")
+    config = _config(p, LSTMConfig, raw["config"])
+    model = SequenceLSTM(config)
+    _load_state(p, model, raw["state_dict"])
+    normaliser = MinMaxNormaliser.from_dict(raw["normalisation"])
+    if normaliser.dim != config.input_dim:
+        raise CheckpointError(f"{p}: normalisation covers {normaliser.dim} inputs but the LSTM takes "
+                              f"{config.input_dim}; the file is inconsistent, retrain it")
+    return LoadedLSTM(p, model.to(device).eval(), config, normaliser, Calibration.from_dict(raw["calibration"]),
+                      raw["fingerprint"], dict(raw["dcae"]), _meta(raw))
+
+
+def check_pair(dcae: LoadedDCAE, lstm: LoadedLSTM) -> None:
+    """Raise ``CheckpointError`` unless ``lstm`` was trained on ``dcae``'s features."""
+    if lstm.config.feature_dim != dcae.config.feature_dim:
+        raise CheckpointError(f"LSTM {lstm.path} takes {lstm.config.feature_dim} features but DCAE {dcae.path} gives "
+                              f"{dcae.config.feature_dim}; pass the DCAE the LSTM was trained with")
+    if lstm.dcae.get("fingerprint") != dcae.fingerprint:
+        raise CheckpointError(f"LSTM {lstm.path} was trained on DCAE {lstm.dcae.get('fingerprint', '?')[:12]} "
+                              f"({lstm.dcae.get('path')}), but DCAE {dcae.path} is {dcae.fingerprint[:12]}; pass the "
+                              f"DCAE it was trained with or retrain the LSTM with --dcae {dcae.path}")
+
+
+def _meta(raw: dict) -> dict:
+    return {k: raw.get(k) for k in ("created", "format_version", "provenance", "training", "versions")}

@@ -1,0 +1,193 @@
+"""Confidence signals, their quantile calibration and a hysteresis hand-over gate.
+
+Signals (higher = less familiar):
+    ``novelty``     the DCAE's reconstruction error on the current crop (mean squared error over
+                    pixels in [0, 1]); the paper's experiment 2 fails on exactly a bowl the DCAE
+                    does not reconstruct.
+    ``surprise``    the LSTM's surprise: the mean squared difference, in the LSTM's normalised
+                    units, between the features it predicted for this step and the DCAE features
+                    of the crop that actually arrived.
+    ``mc_variance`` optional MC-dropout spread: the mean over features of the variance of the DCAE
+                    features across dropout draws of its fully connected head.
+
+Each is calibrated on held-out in-distribution data into a high threshold (quantile ``q``, 0.99 by
+default, as ThriftyDAgger) and a lower one (0.90) for switching back (hysteresis); both travel in
+the checkpoint as a ``Calibration``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from learners.dcae import DCAE
+
+SIGNALS = ("novelty", "surprise", "mc_variance")
+
+
+def reconstruction_error(model: DCAE, images: torch.Tensor) -> torch.Tensor:
+    """Per-image reconstruction MSE ``(B,)`` of float images ``(B, C, H, W)`` in [0, 1] (call in eval mode)."""
+    recon, _ = model(images)
+    return (recon.float() - images.float()).pow(2).flatten(1).mean(1)
+
+
+def mc_dropout_variance(model: DCAE, images: torch.Tensor, samples: int) -> torch.Tensor:
+    """Per-image MC-dropout variance ``(B,)``: mean over features of the variance across ``samples`` draws."""
+    if samples < 2:
+        raise ValueError(f"MC-dropout needs at least 2 samples, got {samples}")
+    return model.mc_features(images, samples).float().var(0).mean(1)
+
+
+def feature_surprise(predicted: torch.Tensor | np.ndarray, actual: torch.Tensor | np.ndarray) -> np.ndarray:
+    """Mean squared difference over the last axis between predicted and actual normalised features."""
+    p = predicted.detach().cpu().numpy() if isinstance(predicted, torch.Tensor) else np.asarray(predicted)
+    a = actual.detach().cpu().numpy() if isinstance(actual, torch.Tensor) else np.asarray(actual)
+    return np.mean((p.astype(np.float64) - a) ** 2, axis=-1)
+
+
+@dataclass(frozen=True)
+class Threshold:
+    """One signal's calibrated thresholds.
+
+    Attributes:
+        signal: one of ``SIGNALS``.
+        high: hand over above this value (the ``quantile`` of the calibration values).
+        low: resume below this value (the ``low_quantile``).
+        quantile, low_quantile: the quantiles used.
+        samples: how many values the quantiles were taken over.
+        source: ``"held-out"`` or ``"training"`` (no held-out data: thresholds are optimistic).
+        mean, std, maximum: statistics of the calibration values.
+        params: how the signal is computed (e.g. ``{"samples": 8}`` for ``mc_variance``).
+    """
+
+    signal: str
+    high: float
+    low: float
+    quantile: float
+    low_quantile: float
+    samples: int
+    source: str = "held-out"
+    mean: float = 0.0
+    std: float = 0.0
+    maximum: float = 0.0
+    params: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {k: (dict(v) if isinstance(v, dict) else v) for k, v in self.__dict__.items()}
+
+
+def calibrate(signal: str, values: np.ndarray, quantile: float = 0.99, low_quantile: float = 0.90,
+              source: str = "held-out", params: Mapping | None = None) -> Threshold:
+    """Thresholds for ``signal`` from in-distribution ``values`` (finite ones only).
+
+    Raises:
+        ValueError: unknown signal, bad quantiles, or no finite values.
+    """
+    if signal not in SIGNALS:
+        raise ValueError(f"unknown confidence signal {signal!r}; use one of {SIGNALS}")
+    if not 0.0 < low_quantile <= quantile < 1.0:
+        raise ValueError(f"need 0 < low_quantile <= quantile < 1, got {low_quantile}, {quantile}; e.g. 0.90 and 0.99")
+    v = np.asarray(values, dtype=np.float64).reshape(-1)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        raise ValueError(f"no finite {signal} values to calibrate on; hold out at least one episode")
+    return Threshold(signal, float(np.quantile(v, quantile)), float(np.quantile(v, low_quantile)), quantile,
+                     low_quantile, int(v.size), source, float(v.mean()), float(v.std()), float(v.max()),
+                     dict(params or {}))
+
+
+@dataclass(frozen=True)
+class Confidence:
+    """One step's signals against their high thresholds. Signals not available this step are absent
+    (``surprise`` on the first step after ``reset()``, ``mc_variance`` when MC-dropout is off)."""
+
+    signals: dict[str, float]
+    thresholds: dict[str, float]
+
+    @property
+    def ratios(self) -> dict[str, float]:
+        """``signal / high threshold`` for each calibrated signal; above 1 means unfamiliar."""
+        return {k: v / max(self.thresholds[k], 1e-12) for k, v in self.signals.items() if k in self.thresholds}
+
+    @property
+    def ratio(self) -> float:
+        """The largest ratio (0 when no calibrated signal is available)."""
+        return max(self.ratios.values(), default=0.0)
+
+    @property
+    def exceeded(self) -> tuple[str, ...]:
+        """Signals above their high threshold."""
+        return tuple(k for k, r in self.ratios.items() if r > 1.0)
+
+    @property
+    def is_confident(self) -> bool:
+        """True when no signal exceeds its high threshold."""
+        return not self.exceeded
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """The thresholds of a model (or, merged, of a DCAE + LSTM pair)."""
+
+    thresholds: tuple[Threshold, ...] = ()
+
+    def get(self, signal: str) -> Threshold | None:
+        return next((t for t in self.thresholds if t.signal == signal), None)
+
+    @property
+    def signals(self) -> tuple[str, ...]:
+        return tuple(t.signal for t in self.thresholds)
+
+    def merged(self, other: Calibration) -> Calibration:
+        """This calibration plus ``other``'s signals (``other`` wins where both have one)."""
+        mine = [t for t in self.thresholds if other.get(t.signal) is None]
+        return Calibration(tuple(mine) + other.thresholds)
+
+    def assess(self, signals: Mapping[str, float]) -> Confidence:
+        """Wrap one step's signal values with the high thresholds."""
+        return Confidence({k: float(v) for k, v in signals.items()},
+                          {t.signal: t.high for t in self.thresholds})
+
+    def to_dict(self) -> dict:
+        return {"thresholds": [t.to_dict() for t in self.thresholds]}
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> Calibration:
+        return cls(tuple(Threshold(**t) for t in d.get("thresholds", [])))
+
+
+class HandoverGate:
+    """Hysteresis over a ``Calibration`` (ThriftyDAgger style).
+
+    ``update(confidence)`` returns True while the learner may act. It hands over (returns False)
+    as soon as any signal exceeds its high threshold, and hands back only after every available
+    calibrated signal has stayed below its low threshold for ``patience`` consecutive steps.
+    """
+
+    def __init__(self, calibration: Calibration, patience: int = 3) -> None:
+        if patience < 1:
+            raise ValueError(f"patience must be >= 1 step, got {patience}")
+        self.calibration = calibration
+        self.patience = patience
+        self.reset()
+
+    def reset(self) -> None:
+        """Start in the learner's hands."""
+        self.learner_in_control = True
+        self._calm_steps = 0
+
+    def update(self, confidence: Confidence) -> bool:
+        if self.learner_in_control:
+            if confidence.exceeded:
+                self.learner_in_control = False
+                self._calm_steps = 0
+        else:
+            calm = all(v < t.low for k, v in confidence.signals.items()
+                       if (t := self.calibration.get(k)) is not None)
+            self._calm_steps = self._calm_steps + 1 if calm else 0
+            if self._calm_steps >= self.patience:
+                self.learner_in_control = True
+        return self.learner_in_control

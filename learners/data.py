@@ -1,0 +1,354 @@
+"""Episodes from HDF5 files in the documented layout (docs/episode_format.md), h5py + numpy only.
+
+    infos = list_episodes(["A.h5", "B.h5"])                      # attributes only, cheap
+    chosen = select_episodes(infos, [EpisodeFilter(positions=("s1", "s4"))])
+    train, held_out = split_episodes(chosen, holdout=0.1, seed=0)
+    images = load_images(train, "rgb")                           # uint8 (N, C, H, W), preloaded
+    sequences = load_sequences(train, "rgb", images.normaliser)  # per episode: joints + images
+
+Images are kept as uint8 (``C, H, W``) so that a whole paper-scale data set (~30,000 crops) sits in
+memory once and is converted to float per batch. RGB maps to [0, 1] by /255; depth (metres) maps
+to [0, 1] by a min-max range fitted on the training data (``ImageNormaliser``), which travels with
+the checkpoint. A depth of 0 ("no reading") stays 0.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+MODALITIES = ("rgb", "depth")
+
+
+def _text(value) -> str:
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, np.ndarray) and value.shape == ():
+        return _text(value.item())
+    return str(value)
+
+
+@dataclass(frozen=True)
+class EpisodeInfo:
+    """One episode's identity and attributes (no arrays)."""
+
+    file: str
+    name: str
+    num_samples: int
+    position: str
+    source: str
+    bowl: str
+    volume: str
+    seed: int = 0
+    success: bool = False
+    grains_scooped: int = 0
+    bowl_xy: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def key(self) -> str:
+        """``file:demo_N``, unique over files."""
+        return f"{self.file}:{self.name}"
+
+
+@dataclass(frozen=True)
+class EpisodeFilter:
+    """Episode attributes to keep; ``None`` means any. Several filters combine with OR."""
+
+    positions: tuple[str, ...] | None = None
+    sources: tuple[str, ...] | None = None
+    bowls: tuple[str, ...] | None = None
+    volumes: tuple[str, ...] | None = None
+    success: bool | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("positions", "sources", "bowls", "volumes"):
+            value = getattr(self, name)
+            if isinstance(value, str):
+                raise ValueError(f"EpisodeFilter.{name} must be a tuple of strings, not the string "
+                                 f"{value!r}; write ({value!r},)")
+            if value is not None and len(value) == 0:
+                raise ValueError(f"EpisodeFilter.{name} is empty; pass None to accept any {name[:-1]}")
+
+    def matches(self, info: EpisodeInfo) -> bool:
+        return ((self.positions is None or info.position in self.positions)
+                and (self.sources is None or info.source in self.sources)
+                and (self.bowls is None or info.bowl in self.bowls)
+                and (self.volumes is None or info.volume in self.volumes)
+                and (self.success is None or info.success == self.success))
+
+    def describe(self) -> str:
+        parts = [f"{k}={','.join(v) if isinstance(v, tuple) else v}"
+                 for k, v in vars(self).items() if v is not None]
+        return " ".join(parts) or "any episode"
+
+
+def _check_file(path: str | os.PathLike) -> Path:
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"episode file {p} does not exist; record episodes first or fix the --data path")
+    return p
+
+
+def list_episodes(paths: Iterable[str | os.PathLike]) -> list[EpisodeInfo]:
+    """Read every episode's attributes from the given HDF5 files, in file and recording order.
+
+    Raises:
+        FileNotFoundError: a file does not exist.
+        ValueError: a file is not HDF5 or has no ``/data`` group of ``demo_N`` episodes.
+    """
+    infos: list[EpisodeInfo] = []
+    for path in paths:
+        p = _check_file(path)
+        try:
+            handle = h5py.File(p, "r")
+        except OSError as err:
+            raise ValueError(f"{p} is not a readable HDF5 file ({err}); was it written by "
+                             f"workbench.recording?") from err
+        with handle as f:
+            if "data" not in f:
+                raise ValueError(f"{p} has no /data group; it is not in the episode format of "
+                                 f"docs/episode_format.md")
+            names = sorted((n for n in f["data"] if n.startswith("demo_")), key=lambda n: int(n[5:]))
+            for name in names:
+                a = f["data"][name].attrs
+                missing = [k for k in ("position", "source", "bowl", "volume") if k not in a]
+                if missing:
+                    raise ValueError(f"{p}:/data/{name} lacks the attribute(s) {', '.join(missing)} "
+                                     f"required by docs/episode_format.md")
+                xy = np.asarray(a.get("bowl_xy", (0.0, 0.0)), dtype=float).reshape(-1)
+                infos.append(EpisodeInfo(
+                    file=str(p), name=name,
+                    num_samples=int(a.get("num_samples", f["data"][name]["obs/joint_pos"].shape[0])),
+                    position=_text(a["position"]), source=_text(a["source"]),
+                    bowl=_text(a["bowl"]), volume=_text(a["volume"]),
+                    seed=int(a.get("seed", 0)), success=bool(a.get("success", False)),
+                    grains_scooped=int(a.get("grains_scooped", 0)),
+                    bowl_xy=(float(xy[0]), float(xy[1])) if xy.size >= 2 else (0.0, 0.0),
+                ))
+    return infos
+
+
+def select_episodes(infos: Sequence[EpisodeInfo], filters: Sequence[EpisodeFilter]) -> list[EpisodeInfo]:
+    """The episodes matching any of ``filters`` (all episodes when ``filters`` is empty).
+
+    Raises:
+        ValueError: nothing matches; the message lists the attribute values that are present.
+    """
+    chosen = [i for i in infos if not filters or any(f.matches(i) for f in filters)]
+    if not chosen:
+        files = sorted({i.file for i in infos})
+        present = {k: sorted({getattr(i, k) for i in infos}) for k in ("position", "source", "bowl", "volume")}
+        wanted = " OR ".join(f.describe() for f in filters)
+        raise ValueError(
+            f"no episodes in {', '.join(files) or 'the given files'} match {wanted}; present are "
+            + "; ".join(f"{k}s {', '.join(map(str, v)) or '-'}" for k, v in present.items())
+            + ". Change --positions/--sources/--experiment or add --data files"
+        )
+    return chosen
+
+
+def _masks(path: str) -> dict[str, set[str]]:
+    with h5py.File(path, "r") as f:
+        if "mask" not in f:
+            return {}
+        return {k: {_text(n) for n in f["mask"][k][()]} for k in f["mask"]}
+
+
+def split_episodes(infos: Sequence[EpisodeInfo], holdout: float = 0.1, seed: int = 0,
+                   use_masks: bool = True) -> tuple[list[EpisodeInfo], list[EpisodeInfo]]:
+    """Split episodes into (train, held out), whole episodes at a time.
+
+    Uses the files' ``/mask/valid`` lists when they hold some but not all of ``infos``; otherwise
+    holds out ``round(holdout * n)`` episodes (at least one when there are two or more and
+    ``holdout > 0``), drawn with ``seed``.
+    """
+    if not 0.0 <= holdout < 1.0:
+        raise ValueError(f"holdout must be in [0, 1), got {holdout}; 0.1 holds out a tenth of the episodes")
+    if use_masks:
+        valid: set[str] = set()
+        for path in sorted({i.file for i in infos}):
+            valid |= {f"{path}:{n}" for n in _masks(path).get("valid", set())}
+        held = [i for i in infos if i.key in valid]
+        if held and len(held) < len(infos):
+            return [i for i in infos if i.key not in valid], held
+    n_hold = 0
+    if holdout > 0 and len(infos) >= 2:
+        n_hold = min(len(infos) - 1, max(1, round(holdout * len(infos))))
+    order = np.random.default_rng(seed).permutation(len(infos))
+    held_idx = set(order[:n_hold].tolist())
+    return ([i for k, i in enumerate(infos) if k not in held_idx],
+            [i for k, i in enumerate(infos) if k in held_idx])
+
+
+@dataclass(frozen=True)
+class ImageNormaliser:
+    """Maps raw crops to uint8 ``(N, C, H, W)``; the model divides by 255 to get [0, 1].
+
+    RGB: the bytes as they are. Depth: ``(d - near) / (far - near)`` clipped to [0, 1], 0 for no reading.
+    """
+
+    modality: str
+    depth_near_m: float = 0.0
+    depth_far_m: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.modality not in MODALITIES:
+            raise ValueError(f"modality {self.modality!r} is not one of {', '.join(MODALITIES)}; "
+                             f"use --modality rgb|depth")
+        if not self.depth_far_m > self.depth_near_m:
+            raise ValueError(f"depth range [{self.depth_near_m}, {self.depth_far_m}] m is empty; far must exceed near")
+
+    @property
+    def channels(self) -> int:
+        return 3 if self.modality == "rgb" else 1
+
+    @classmethod
+    def fit(cls, modality: str, raw_frames: Sequence[np.ndarray], margin: float = 0.05) -> ImageNormaliser:
+        """The normaliser for ``modality``; for depth, the valid range of ``raw_frames`` widened by ``margin``."""
+        if modality != "depth":
+            return cls(modality)
+        lo, hi = np.inf, -np.inf
+        for frames in raw_frames:
+            valid = frames[frames > 0]
+            if valid.size:
+                lo, hi = min(lo, float(valid.min())), max(hi, float(valid.max()))
+        if not np.isfinite(lo):
+            raise ValueError("the depth crops hold no valid reading (all 0); check the camera or use --modality rgb")
+        pad = max(margin * (hi - lo), 1e-3)
+        return cls("depth", max(0.0, lo - pad), hi + pad)
+
+    def to_uint8(self, raw: np.ndarray) -> np.ndarray:
+        """Raw crops -> uint8 ``(N, C, H, W)``.
+
+        Args:
+            raw: RGB uint8 ``(N, H, W, 3)`` or ``(H, W, 3)``; depth float metres ``(N, H, W)`` or ``(H, W)``.
+        """
+        if self.modality == "rgb":
+            if raw.ndim == 3:
+                raw = raw[None]
+            if raw.ndim != 4 or raw.shape[-1] != 3:
+                raise ValueError(f"RGB crops must be (N, H, W, 3) uint8, got shape {raw.shape}")
+            return np.ascontiguousarray(raw.transpose(0, 3, 1, 2), dtype=np.uint8)
+        if raw.ndim == 2:
+            raw = raw[None]
+        if raw.ndim != 3:
+            raise ValueError(f"depth crops must be (N, H, W) float metres, got shape {raw.shape}")
+        scaled = (raw.astype(np.float32) - self.depth_near_m) / (self.depth_far_m - self.depth_near_m)
+        scaled = np.where(raw > 0, np.clip(scaled, 0.0, 1.0), 0.0)
+        return np.rint(scaled * 255.0).astype(np.uint8)[:, None]
+
+    def to_dict(self) -> dict:
+        return {"modality": self.modality, "depth_near_m": self.depth_near_m, "depth_far_m": self.depth_far_m}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> ImageNormaliser:
+        return cls(str(d["modality"]), float(d["depth_near_m"]), float(d["depth_far_m"]))
+
+
+def _read(info: EpisodeInfo, key: str) -> np.ndarray:
+    with h5py.File(info.file, "r") as f:
+        group = f["data"][info.name]["obs"]
+        if key not in group:
+            hint = " (record with the depth camera on, or use --modality rgb)" if key == "depth" else ""
+            raise ValueError(f"{info.file}:/data/{info.name}/obs has no {key!r}; present: "
+                             f"{', '.join(sorted(group))}{hint}")
+        return group[key][()]
+
+
+def read_raw_images(info: EpisodeInfo, modality: str) -> np.ndarray:
+    """One episode's raw crops: RGB uint8 ``(T, H, W, 3)`` or depth float32 metres ``(T, H, W)``."""
+    if modality not in MODALITIES:
+        raise ValueError(f"modality {modality!r} is not one of {', '.join(MODALITIES)}; use --modality rgb|depth")
+    return _read(info, modality)
+
+
+def read_joints(info: EpisodeInfo) -> np.ndarray:
+    """One episode's slave joint angles, float32 radians ``(T, 6)``."""
+    return _read(info, "joint_pos").astype(np.float32)
+
+
+@dataclass
+class ImageSet:
+    """Preloaded crops of some episodes.
+
+    Attributes:
+        images: uint8 ``(N, C, H, W)``.
+        episode: ``(N,)`` index into ``episodes`` of each image.
+        episodes: the episodes the images come from.
+        normaliser: how raw crops became ``images``.
+    """
+
+    images: np.ndarray
+    episode: np.ndarray
+    episodes: list[EpisodeInfo]
+    normaliser: ImageNormaliser
+
+    def __len__(self) -> int:
+        return int(self.images.shape[0])
+
+
+def load_images(infos: Sequence[EpisodeInfo], modality: str,
+                normaliser: ImageNormaliser | None = None) -> ImageSet:
+    """Read all crops of ``infos``; fit a normaliser on them unless one is given (pass the training
+    set's normaliser for held-out data)."""
+    raws = [read_raw_images(i, modality) for i in infos]
+    normaliser = normaliser or ImageNormaliser.fit(modality, raws)
+    if normaliser.modality != modality:
+        raise ValueError(f"the normaliser is for {normaliser.modality!r} crops, not {modality!r}")
+    parts = [normaliser.to_uint8(r) for r in raws]
+    shapes = {p.shape[1:] for p in parts}
+    if len(shapes) > 1:
+        raise ValueError(f"the episodes hold crops of different shapes {sorted(shapes)}; select one camera setup")
+    images = np.concatenate(parts) if parts else np.zeros((0, normaliser.channels, 130, 130), np.uint8)
+    episode = np.concatenate([np.full(len(p), k) for k, p in enumerate(parts)]) if parts else np.zeros(0, int)
+    return ImageSet(images=images, episode=episode, episodes=list(infos), normaliser=normaliser)
+
+
+@dataclass
+class EpisodeSequence:
+    """One episode as a sequence: joints float32 ``(T, 6)`` rad and uint8 images ``(T, C, H, W)``."""
+
+    info: EpisodeInfo
+    joints: np.ndarray
+    images: np.ndarray
+    features: np.ndarray | None = field(default=None)
+
+    def __len__(self) -> int:
+        return int(self.joints.shape[0])
+
+
+def load_sequences(infos: Sequence[EpisodeInfo], modality: str, normaliser: ImageNormaliser) -> list[EpisodeSequence]:
+    """Joints and crops of each episode (the DCAE's normaliser maps the crops)."""
+    out = []
+    for info in infos:
+        joints = read_joints(info)
+        images = normaliser.to_uint8(read_raw_images(info, modality))
+        if len(images) != len(joints):
+            raise ValueError(f"{info.key}: {len(images)} crops but {len(joints)} joint samples; "
+                             f"the file is inconsistent, re-record the episode")
+        out.append(EpisodeSequence(info, joints, images))
+    return out
+
+
+def provenance(train: Sequence[EpisodeInfo], held_out: Sequence[EpisodeInfo] = (),
+               selection: str = "") -> dict:
+    """What a model was trained on: files (size, mtime), episode keys and counts — stored in checkpoints."""
+    files = {}
+    for path in sorted({i.file for i in [*train, *held_out]}):
+        st = Path(path).stat()
+        files[str(Path(path).resolve())] = {"bytes": st.st_size, "mtime": st.st_mtime}
+    return {
+        "selection": selection,
+        "files": files,
+        "train_episodes": [i.key for i in train],
+        "held_out_episodes": [i.key for i in held_out],
+        "train_frames": int(sum(i.num_samples for i in train)),
+        "held_out_frames": int(sum(i.num_samples for i in held_out)),
+        "positions": sorted({i.position for i in train}),
+        "sources": sorted({i.source for i in train}),
+    }

@@ -1,0 +1,225 @@
+"""End-to-end training jobs: episodes in, a calibrated checkpoint and its figures out.
+
+``train_dcae_job`` and ``train_lstm_job`` are what ``workbench train dcae|lstm`` run. Each selects
+episodes by attributes, holds out whole episodes (``/mask/valid`` when the files have one), trains,
+calibrates the confidence thresholds on the held-out episodes, and writes next to ``out``:
+
+    DCAE.pt                  the checkpoint (learners.checkpoint)
+    DCAE_loss.png            training / held-out loss per epoch
+    DCAE_reconstruction.png  Fig. 7 style: originals over reconstructions, training and held-out crops
+    LSTM.pt, LSTM_loss.png, LSTM_prediction.png (held-out joints against one-step predictions)
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from learners.checkpoint import load_dcae, save_dcae, save_lstm
+from learners.confidence import Calibration, calibrate, feature_surprise
+from learners.data import (
+    EpisodeFilter,
+    list_episodes,
+    load_images,
+    load_sequences,
+    provenance,
+    select_episodes,
+    split_episodes,
+)
+from learners.dcae import DCAE, DCAEConfig
+from learners.figures import plot_joint_predictions, plot_loss_curves, plot_reconstructions
+from learners.lstm import LSTMConfig, MinMaxNormaliser, SequenceLSTM, queue_predictions
+from learners.train import (
+    DCAETrainConfig,
+    LSTMTrainConfig,
+    evaluate_dcae,
+    fit_dcae,
+    fit_lstm,
+    seed_everything,
+    thread_limit,
+)
+
+
+@dataclass(frozen=True)
+class CalibrationConfig:
+    """How data is held out and thresholds are set.
+
+    Attributes:
+        holdout: fraction of the selected episodes held out (at least one when two or more).
+        quantile: the high threshold's quantile of held-out values (hand over above it).
+        low_quantile: the low threshold's quantile (hand back below it).
+        mc_samples: MC-dropout draws for the ``mc_variance`` signal (0 = not calibrated).
+        figure_images: crops per row in the reconstruction figure.
+    """
+
+    holdout: float = 0.1
+    quantile: float = 0.99
+    low_quantile: float = 0.90
+    mc_samples: int = 8
+    figure_images: int = 8
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.holdout < 1.0:
+            raise ValueError(f"CalibrationConfig.holdout={self.holdout}: must be in [0, 1), e.g. 0.1")
+        if not 0.0 < self.low_quantile <= self.quantile < 1.0:
+            raise ValueError(f"CalibrationConfig: need 0 < low_quantile <= quantile < 1, got "
+                             f"{self.low_quantile}, {self.quantile}")
+        if self.mc_samples == 1 or self.mc_samples < 0:
+            raise ValueError(f"CalibrationConfig.mc_samples={self.mc_samples}: use 0 (off) or >= 2")
+
+
+@dataclass
+class JobResult:
+    """What a training job wrote: the checkpoint, its figures and a summary of the run."""
+
+    checkpoint: Path
+    figures: list[Path] = field(default_factory=list)
+    summary: dict = field(default_factory=dict)
+
+
+def sibling(out: str | os.PathLike, suffix: str) -> Path:
+    """``runs/DCAE.pt`` + ``"loss"`` -> ``runs/DCAE_loss.png``."""
+    out = Path(out)
+    return out.with_name(f"{out.stem}_{suffix}.png")
+
+
+def _pick(n: int, k: int) -> np.ndarray:
+    return np.unique(np.linspace(0, n - 1, num=min(k, n)).round().astype(int)) if n else np.zeros(0, int)
+
+
+def train_dcae_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeFilter], modality: str,
+                   out: str | os.PathLike, model_config: DCAEConfig | None = None,
+                   train_config: DCAETrainConfig | None = None, calibration: CalibrationConfig | None = None,
+                   selection: str = "") -> JobResult:
+    """Train, calibrate and save a DCAE on the crops of the selected episodes.
+
+    Raises:
+        FileNotFoundError: a data file is missing.
+        ValueError: no episode matches, the modality is missing, or the crops do not fit the config.
+    """
+    tcfg, ccfg = train_config or DCAETrainConfig(), calibration or CalibrationConfig()
+    start = time.perf_counter()
+    chosen = select_episodes(list_episodes(data), filters)
+    train_eps, held_eps = split_episodes(chosen, ccfg.holdout, tcfg.seed)
+    train_set = load_images(train_eps, modality)
+    held_set = load_images(held_eps, modality, train_set.normaliser) if held_eps else None
+    side = train_set.images.shape[-1]
+    if model_config is None:
+        model_config = DCAEConfig(modality=modality, image_size=side)
+    if model_config.modality != modality:
+        raise ValueError(f"the DCAE config is for {model_config.modality} but --modality is {modality}")
+    if (model_config.image_size, model_config.image_size) != train_set.images.shape[-2:]:
+        raise ValueError(f"the crops are {train_set.images.shape[-2]}x{train_set.images.shape[-1]} but the DCAE "
+                         f"expects {model_config.image_size}x{model_config.image_size}; set image_size accordingly")
+    seed_everything(tcfg.seed)
+    model = DCAE(model_config)
+    history = fit_dcae(model, train_set.images, held_set.images if held_set else None, tcfg)
+
+    calib_images, source = (held_set.images, "held-out") if held_set else (train_set.images, "training")
+    with thread_limit(tcfg.threads):
+        torch.manual_seed(tcfg.seed)  # MC-dropout draws
+        signals = evaluate_dcae(model, calib_images, tcfg.eval_batch_size, ccfg.mc_samples)
+        thresholds = [calibrate("novelty", signals["novelty"], ccfg.quantile, ccfg.low_quantile, source)]
+        if "mc_variance" in signals:
+            thresholds.append(calibrate("mc_variance", signals["mc_variance"], ccfg.quantile, ccfg.low_quantile,
+                                        source, {"samples": ccfg.mc_samples}))
+        train_novelty = evaluate_dcae(model, train_set.images[_pick(len(train_set), 512)], tcfg.eval_batch_size)
+    prov = provenance(train_eps, held_eps, selection)
+    training = {"config": asdict(tcfg), "calibration": asdict(ccfg), "history": history,
+                "train_novelty_mean": float(train_novelty["novelty"].mean()), "job_wall_s": 0.0}
+    training["job_wall_s"] = time.perf_counter() - start
+    save_dcae(out, model, train_set.normaliser, Calibration(tuple(thresholds)), prov, training)
+
+    figures = [plot_loss_curves(sibling(out, "loss"), {
+        "training (dropout on)": (list(range(1, len(history["train_loss"]) + 1)), history["train_loss"]),
+        "held-out": (list(range(1, len(history["held_out_loss"]) + 1)), history["held_out_loss"]),
+    }, f"DCAE ({modality}) reconstruction loss", "epoch")]
+    panels = {}
+    model.eval()
+    with torch.inference_mode():
+        for name, images in (("training", train_set.images), ("held-out", held_set.images if held_set else None)):
+            if images is None:
+                continue
+            x = torch.from_numpy(images[_pick(len(images), ccfg.figure_images)]).float() / 255.0
+            panels[name] = (x.numpy(), model(x)[0].numpy())
+    figures.append(plot_reconstructions(sibling(out, "reconstruction"), panels,
+                                        f"DCAE ({modality}): originals (upper) and reconstructions (lower)"))
+    summary = {"train_images": len(train_set), "held_out_images": len(held_set) if held_set else 0,
+               "final_train_loss": history["train_loss"][-1],
+               "final_held_out_loss": history["held_out_loss"][-1] if history["held_out_loss"] else None,
+               "images_per_s": history["images_per_s"], "wall_s": training["job_wall_s"],
+               "device": history["device"], "precision": history["precision"],
+               "thresholds": {t.signal: t.high for t in thresholds}, "calibrated_on": source}
+    return JobResult(Path(out), figures, summary)
+
+
+def _episode_inputs(dcae, sequences, batch_size: int) -> list[np.ndarray]:
+    """Raw LSTM inputs ``(T, F + J)`` per episode: DCAE features then joint angles."""
+    out = []
+    for seq in sequences:
+        feats = evaluate_dcae(dcae.model, seq.images, batch_size)["features"]
+        out.append(np.concatenate([feats, seq.joints.astype(np.float64)], axis=1))
+    return out
+
+
+def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeFilter], dcae_path: str | os.PathLike,
+                   out: str | os.PathLike, model_config: LSTMConfig | None = None,
+                   train_config: LSTMTrainConfig | None = None, calibration: CalibrationConfig | None = None,
+                   selection: str = "") -> JobResult:
+    """Train, calibrate (surprise) and save an LSTM-RNN on the DCAE features + joints of the selected episodes."""
+    tcfg, ccfg = train_config or LSTMTrainConfig(), calibration or CalibrationConfig()
+    start = time.perf_counter()
+    dcae = load_dcae(dcae_path)
+    chosen = select_episodes(list_episodes(data), filters)
+    train_eps, held_eps = split_episodes(chosen, ccfg.holdout, tcfg.seed)
+    modality = dcae.config.modality
+    with thread_limit(tcfg.threads):
+        train_raw = _episode_inputs(dcae, load_sequences(train_eps, modality, dcae.normaliser), 256)
+        held_raw = _episode_inputs(dcae, load_sequences(held_eps, modality, dcae.normaliser), 256)
+    joint_dim = train_raw[0].shape[1] - dcae.config.feature_dim
+    if model_config is None:
+        model_config = LSTMConfig(feature_dim=dcae.config.feature_dim, joint_dim=joint_dim)
+    if (model_config.feature_dim, model_config.joint_dim) != (dcae.config.feature_dim, joint_dim):
+        raise ValueError(f"the LSTM config takes {model_config.feature_dim} features + {model_config.joint_dim} "
+                         f"joints, but the DCAE gives {dcae.config.feature_dim} and the episodes hold {joint_dim}")
+    lo, hi = model_config.norm_range
+    normaliser = MinMaxNormaliser.fit(train_raw, lo, hi)
+    train_seqs = [normaliser.normalise(r) for r in train_raw]
+    held_seqs = [normaliser.normalise(r) for r in held_raw]
+    seed_everything(tcfg.seed)
+    model = SequenceLSTM(model_config)
+    history = fit_lstm(model, train_seqs, held_seqs, tcfg)
+
+    calib_seqs, source = (held_seqs, "held-out") if held_seqs else (train_seqs, "training")
+    f = model_config.feature_dim
+    with thread_limit(tcfg.threads):
+        preds = [queue_predictions(model, s, model_config.window) for s in calib_seqs]
+    surprise = np.concatenate([feature_surprise(p[:-1, :f], s[1:, :f]) for p, s in zip(preds, calib_seqs, strict=True)])
+    threshold = calibrate("surprise", surprise, ccfg.quantile, ccfg.low_quantile, source)
+    joint_err = np.concatenate([np.abs(normaliser.denormalise(p[:-1])[:, f:] - normaliser.denormalise(s[1:])[:, f:])
+                                for p, s in zip(preds, calib_seqs, strict=True)])
+    prov = provenance(train_eps, held_eps, selection)
+    training = {"config": asdict(tcfg), "calibration": asdict(ccfg), "history": history,
+                "one_step_joint_mae_rad": float(joint_err.mean()), "job_wall_s": time.perf_counter() - start}
+    save_lstm(out, model, normaliser, Calibration((threshold,)), prov, training, dcae)
+
+    figures = [plot_loss_curves(sibling(out, "loss"), {
+        "training (noisy inputs)": (history["iteration"], history["train_loss"]),
+        "held-out": (history["iteration"][: len(history["held_out_loss"])], history["held_out_loss"]),
+    }, "LSTM-RNN next-step loss (normalised units)", "iteration")]
+    seq0, pred0 = calib_seqs[0], preds[0]
+    figures.append(plot_joint_predictions(sibling(out, "prediction"), normaliser.denormalise(seq0[1:])[:, f:],
+                                          normaliser.denormalise(pred0[:-1])[:, f:],
+                                          f"LSTM one-step joint predictions ({source} episode)"))
+    summary = {"train_episodes": len(train_eps), "held_out_episodes": len(held_eps),
+               "final_train_loss": history["train_loss"][-1],
+               "final_held_out_loss": history["held_out_loss"][-1] if history["held_out_loss"] else None,
+               "one_step_joint_mae_rad": training["one_step_joint_mae_rad"], "wall_s": training["job_wall_s"],
+               "device": history["device"], "thresholds": {"surprise": threshold.high}, "calibrated_on": source}
+    return JobResult(Path(out), figures, summary)

@@ -1,0 +1,205 @@
+"""The LSTM-RNN (sections III-B, IV-B): DCAE features + 6 joint angles at t -> both at t+1.
+
+The input vector is ``x_t = [z_t (F features), q_t (6 joint angles, rad)]``, min-max normalised per
+dimension into ``norm_range`` with statistics fitted on the training sequences (EIPL's convention)
+and stored in the checkpoint; the output is the normalised ``x_{t+1}``, "a mixture of the next
+motion and surrounding situation". Training adds Gaussian noise to the inputs only (EIPL), and
+trains on windows of ``window`` steps that start from a zero state, exactly as the online predictor
+runs its fixed-length queue.
+
+Shapes: ``(B, T, D)`` with ``D = F + 6``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+import torch
+from torch import nn
+
+
+@dataclass(frozen=True)
+class LSTMConfig:
+    """LSTM-RNN architecture and its input handling; the paper leaves all of these open.
+
+    Attributes:
+        feature_dim: DCAE features per step (10 in the paper); must match the DCAE.
+        joint_dim: joint angles per step (6).
+        hidden_size: LSTM units per layer.
+        num_layers: stacked LSTM layers ("the model may contain multiple LSTM layers").
+        dropout: dropout between stacked LSTM layers (0 with one layer).
+        window: the input queue's length, online and in training (steps of the 10 Hz recording).
+        input_noise_std: std of the Gaussian noise added to normalised inputs in training (0 = off).
+        norm_range: the interval min-max normalisation maps each input dimension into.
+    """
+
+    feature_dim: int = 10
+    joint_dim: int = 6
+    hidden_size: int = 100
+    num_layers: int = 2
+    dropout: float = 0.0
+    window: int = 30
+    input_noise_std: float = 0.02
+    norm_range: tuple[float, float] = (-0.9, 0.9)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "norm_range", tuple(float(v) for v in self.norm_range))
+        for name in ("feature_dim", "hidden_size", "num_layers", "window"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"LSTMConfig.{name}={getattr(self, name)}: must be at least 1")
+        if self.joint_dim < 0:
+            raise ValueError(f"LSTMConfig.joint_dim={self.joint_dim}: must be >= 0 (6 for the UR5)")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"LSTMConfig.dropout={self.dropout}: must be in [0, 1)")
+        if self.input_noise_std < 0:
+            raise ValueError(f"LSTMConfig.input_noise_std={self.input_noise_std}: must be >= 0 (0 turns noise off)")
+        lo, hi = self.norm_range
+        if not (len(self.norm_range) == 2 and hi > lo):
+            raise ValueError(f"LSTMConfig.norm_range={self.norm_range}: give (low, high) with high > low, "
+                             f"e.g. (-0.9, 0.9)")
+
+    @property
+    def input_dim(self) -> int:
+        return self.feature_dim + self.joint_dim
+
+    def to_dict(self) -> dict:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> LSTMConfig:
+        unknown = sorted(set(d) - {f.name for f in fields(cls)})
+        if unknown:
+            raise ValueError(f"LSTM config has unknown fields {unknown}; it was written by a newer version of learners")
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class MinMaxNormaliser:
+    """Per-dimension min-max normalisation into ``[low, high]``; constant dimensions map to the middle."""
+
+    minimum: tuple[float, ...]
+    maximum: tuple[float, ...]
+    low: float = -0.9
+    high: float = 0.9
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "minimum", tuple(float(v) for v in self.minimum))
+        object.__setattr__(self, "maximum", tuple(float(v) for v in self.maximum))
+        if len(self.minimum) != len(self.maximum):
+            raise ValueError("MinMaxNormaliser: minimum and maximum differ in length")
+
+    @classmethod
+    def fit(cls, arrays: Sequence[np.ndarray], low: float = -0.9, high: float = 0.9) -> MinMaxNormaliser:
+        """Fit on sequences ``(T_i, D)``."""
+        stacked = np.concatenate([np.asarray(a, dtype=np.float64) for a in arrays])
+        return cls(tuple(stacked.min(0)), tuple(stacked.max(0)), low, high)
+
+    @property
+    def dim(self) -> int:
+        return len(self.minimum)
+
+    def _scale(self) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = np.asarray(self.minimum), np.asarray(self.maximum)
+        span = np.where(hi - lo > 1e-8, hi - lo, 1.0)
+        centre = np.where(hi - lo > 1e-8, lo, lo - 0.5 * span)
+        return centre, span
+
+    def normalise(self, x: np.ndarray) -> np.ndarray:
+        """Raw ``(..., D)`` -> normalised float32."""
+        centre, span = self._scale()
+        return ((np.asarray(x) - centre) / span * (self.high - self.low) + self.low).astype(np.float32)
+
+    def denormalise(self, y: np.ndarray) -> np.ndarray:
+        """Normalised ``(..., D)`` -> raw float64."""
+        centre, span = self._scale()
+        return (np.asarray(y, dtype=np.float64) - self.low) / (self.high - self.low) * span + centre
+
+    def tensors(self, device: torch.device | str = "cpu") -> tuple[torch.Tensor, torch.Tensor]:
+        """``(scale, offset)`` float32 tensors with ``normalised = raw * scale + offset``."""
+        centre, span = self._scale()
+        scale = (self.high - self.low) / span
+        return (torch.tensor(scale, dtype=torch.float32, device=device),
+                torch.tensor(self.low - centre * scale, dtype=torch.float32, device=device))
+
+    def to_dict(self) -> dict:
+        return {"minimum": list(self.minimum), "maximum": list(self.maximum), "low": self.low, "high": self.high}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> MinMaxNormaliser:
+        return cls(tuple(d["minimum"]), tuple(d["maximum"]), float(d["low"]), float(d["high"]))
+
+
+class SequenceLSTM(nn.Module):
+    """Stacked LSTM plus a linear read-out.
+
+    ``forward(x (B, T, D), state=None) -> (y (B, T, D), (h, c))``; ``y_t`` predicts ``x_{t+1}``.
+    """
+
+    def __init__(self, config: LSTMConfig | None = None) -> None:
+        super().__init__()
+        self.config = cfg = config or LSTMConfig()
+        self.lstm = nn.LSTM(cfg.input_dim, cfg.hidden_size, cfg.num_layers, batch_first=True,
+                            dropout=cfg.dropout if cfg.num_layers > 1 else 0.0)
+        self.head = nn.Linear(cfg.hidden_size, cfg.input_dim)
+
+    def forward(self, x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor] | None = None
+                ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        out, state = self.lstm(x, state)
+        return self.head(out), state
+
+
+def make_windows(sequences: Sequence[np.ndarray], window: int) -> list[tuple[int, int, int]]:
+    """Training windows ``(sequence index, start, length)``: every start of a full window of ``window``
+    inputs (each with its next-step target), or the whole sequence when it is shorter."""
+    out = []
+    for k, seq in enumerate(sequences):
+        steps = len(seq) - 1  # inputs that have a next-step target
+        if steps < 1:
+            continue
+        length = min(window, steps)
+        out += [(k, s, length) for s in range(steps - length + 1)]
+    if not out:
+        raise ValueError("no sequence has two or more steps; the LSTM needs episodes of at least 2 frames")
+    return out
+
+
+def window_batch(sequences: Sequence[np.ndarray], windows: Sequence[tuple[int, int, int]]
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(inputs (B, L, D), targets (B, L, D), mask (B, L))`` for the given windows, zero padded to the longest."""
+    length = max(w[2] for w in windows)
+    dim = sequences[windows[0][0]].shape[1]
+    x = np.zeros((len(windows), length, dim), np.float32)
+    y = np.zeros_like(x)
+    mask = np.zeros((len(windows), length), np.float32)
+    for b, (k, s, n) in enumerate(windows):
+        x[b, :n] = sequences[k][s:s + n]
+        y[b, :n] = sequences[k][s + 1:s + 1 + n]
+        mask[b, :n] = 1.0
+    return x, y, mask
+
+
+def queue_predictions(model: SequenceLSTM, sequence: np.ndarray, window: int) -> np.ndarray:
+    """Offline, batched equivalent of the online queue: the prediction made after each input.
+
+    Args:
+        sequence: normalised ``(T, D)``.
+
+    Returns:
+        ``(T, D)``; row t is what the predictor outputs after pushing ``sequence[t]`` with a queue of
+        ``window`` (from a zero state over ``sequence[max(0, t - window + 1): t + 1]``).
+    """
+    x = torch.as_tensor(np.asarray(sequence, dtype=np.float32))
+    n = len(x)
+    was = model.training
+    model.eval()
+    with torch.inference_mode():
+        head, _ = model(x[None, : min(window, n)])
+        parts = [head[0]]
+        if n > window:
+            tails = x.unfold(0, window, 1)[1:].transpose(1, 2)  # windows starting at 1 .. n - window
+            y, _ = model(tails)
+            parts.append(y[:, -1])
+    model.train(was)
+    return torch.cat(parts).numpy()

@@ -1,0 +1,204 @@
+"""The online predictor (section IV-B): sense, predict, act, with a fixed-length queue of past inputs.
+
+    predictor = load_predictor("LSTM.pt")          # finds and checks the DCAE it was trained on
+    predictor.reset()                              # at the start of every scoop
+    next_joints, next_features, confidence = predictor.step({"rgb": crop, "joint_pos": q})
+
+Each ``step`` encodes the crop with the DCAE (features and reconstruction error), measures the
+LSTM's surprise (the features it predicted for this step against the ones that arrived), appends
+the normalised ``[features, joints]`` to the queue (``window`` long: the paper keeps "each input
+sequence in a queue with fixed length" for computational efficiency) and runs the LSTM over the
+queue from a zero state, exactly as it was trained. EIPL's closed-loop mixing is available:
+``input_ratio`` r feeds ``r * sensed + (1 - r) * previous prediction``.
+
+Runs on one torch thread by default: on a 2-core machine two threads make a step far slower.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+from learners.checkpoint import LoadedDCAE, LoadedLSTM, check_pair, load_dcae, load_lstm
+from learners.confidence import Confidence
+from learners.lstm import MinMaxNormaliser, SequenceLSTM
+
+
+class Prediction(NamedTuple):
+    """What ``OnlinePredictor.step`` returns.
+
+    Attributes:
+        next_joints: float64 ``(6,)``, the slave joint targets for t+1, radians.
+        next_features: float64 ``(F,)``, the DCAE features predicted for t+1 (DCAE units).
+        confidence: this step's signals against the calibrated thresholds.
+    """
+
+    next_joints: np.ndarray
+    next_features: np.ndarray
+    confidence: Confidence
+
+
+class QueuedLSTM:
+    """The LSTM over a fixed-length queue of normalised inputs; ``push(x) -> prediction for t+1``.
+
+    Each push runs the LSTM from a zero state over the last ``window`` inputs (fewer right after
+    ``reset()``), matching the training windows; cost is bounded by ``window`` steps.
+    """
+
+    def __init__(self, model: SequenceLSTM, window: int) -> None:
+        if window < 1:
+            raise ValueError(f"window must be at least 1 step, got {window}")
+        self.model = model.eval()
+        self.window = window
+        self._queue = torch.zeros(1, window, model.config.input_dim)
+        self._count = 0
+
+    def reset(self) -> None:
+        self._count = 0
+
+    def __len__(self) -> int:
+        return self._count
+
+    def push(self, x: np.ndarray | torch.Tensor) -> np.ndarray:
+        """Append normalised input ``(D,)``; return the normalised prediction ``(D,)`` for the next step."""
+        x = torch.as_tensor(x, dtype=torch.float32)
+        with torch.inference_mode():
+            if self._count < self.window:
+                self._queue[0, self._count] = x
+                self._count += 1
+            else:
+                self._queue[0, :-1] = self._queue[0, 1:].clone()
+                self._queue[0, -1] = x
+            y, _ = self.model(self._queue[:, : self._count])
+            return y[0, -1].numpy().copy()
+
+    def rollout(self, prefix: np.ndarray, steps: int) -> np.ndarray:
+        """Closed loop: push the ``(P, D)`` normalised ``prefix``, then feed each prediction back ``steps`` times.
+
+        Returns:
+            ``(steps, D)`` normalised predictions after the prefix (the first one follows the prefix's last input).
+        """
+        self.reset()
+        y = None
+        for x in prefix:
+            y = self.push(x)
+        out = []
+        for _ in range(steps):
+            out.append(y)
+            y = self.push(y)
+        return np.asarray(out)
+
+
+class OnlinePredictor:
+    """DCAE + LSTM online, with confidence. See the module docstring for the step contract."""
+
+    def __init__(self, dcae: LoadedDCAE, lstm: LoadedLSTM, window: int | None = None, input_ratio: float = 1.0,
+                 mc_samples: int | None = None, threads: int | None = 1) -> None:
+        """
+        Args:
+            dcae, lstm: loaded checkpoints; ``check_pair`` must pass.
+            window: queue length; defaults to the LSTM's training window.
+            input_ratio: r in ``r * sensed + (1 - r) * predicted`` (1 = sensed only).
+            mc_samples: MC-dropout draws per step (>= 2) for ``mc_variance``; defaults to the DCAE
+                calibration's when it has that signal, else off. 0 turns it off.
+            threads: ``torch.set_num_threads`` value (process-wide); None leaves it alone.
+        """
+        check_pair(dcae, lstm)
+        if not 0.0 <= input_ratio <= 1.0:
+            raise ValueError(f"input_ratio must be in [0, 1] (EIPL uses 0.8-1.0), got {input_ratio}")
+        if threads is not None:
+            torch.set_num_threads(threads)
+        self.dcae, self.lstm = dcae, lstm
+        self.modality = dcae.config.modality
+        self.input_ratio = float(input_ratio)
+        self.calibration = dcae.calibration.merged(lstm.calibration)
+        mc = self.calibration.get("mc_variance")
+        if mc_samples is None:
+            mc_samples = int(mc.params.get("samples", 0)) if mc is not None else 0
+        if mc_samples == 1 or mc_samples < 0:
+            raise ValueError(f"mc_samples must be 0 (off) or >= 2, got {mc_samples}")
+        self.mc_samples = mc_samples
+        self.feature_dim = lstm.config.feature_dim
+        self._norm: MinMaxNormaliser = lstm.normaliser
+        self._scale, self._offset = (t.numpy() for t in self._norm.tensors())
+        self.queue = QueuedLSTM(lstm.model.cpu(), window or lstm.config.window)
+        self.dcae.model.cpu().eval()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the past: empty the queue and the pending prediction (call at every scoop's start)."""
+        self.queue.reset()
+        self._predicted: np.ndarray | None = None
+
+    def encode(self, crop: np.ndarray) -> tuple[np.ndarray, float, float | None]:
+        """One raw crop -> (features ``(F,)``, reconstruction error, MC variance or None)."""
+        u8 = self.dcae.normaliser.to_uint8(np.asarray(crop))
+        model = self.dcae.model
+        with torch.inference_mode():
+            x = torch.from_numpy(u8).float().mul_(1.0 / 255.0)
+            trunk = model.encoder_conv(x)
+            z = model.encoder_fc(trunk)
+            recon = model.decode(z)
+            novelty = float((recon - x).pow(2).mean())
+            mc = None
+            if self.mc_samples:
+                mc = float(model.mc_features_from_trunk(trunk, self.mc_samples).var(0).mean())
+        return z[0].numpy().astype(np.float64), novelty, mc
+
+    def step(self, obs: Mapping[str, np.ndarray]) -> Prediction:
+        """Advance one control period.
+
+        Args:
+            obs: one frame, keyed as the HDF5 ``obs`` group: ``"joint_pos"`` float ``(6,)`` radians and
+                the DCAE's modality, ``"rgb"`` uint8 ``(130, 130, 3)`` or ``"depth"`` float32 ``(130, 130)`` metres.
+
+        Returns:
+            ``Prediction(next_joints (6,) rad, next_features (F,), confidence)``. ``confidence.signals``
+            holds ``novelty`` always, ``surprise`` from the second step after ``reset()``, and
+            ``mc_variance`` when MC-dropout is on.
+        """
+        if self.modality not in obs:
+            raise ValueError(f"obs has no {self.modality!r} crop (keys: {', '.join(sorted(obs))}); this DCAE "
+                             f"is for {self.modality} images")
+        if "joint_pos" not in obs:
+            raise ValueError(f"obs has no 'joint_pos' (keys: {', '.join(sorted(obs))})")
+        joints = np.asarray(obs["joint_pos"], dtype=np.float64).reshape(-1)
+        if joints.shape[0] != self.lstm.config.joint_dim:
+            raise ValueError(f"joint_pos has {joints.shape[0]} angles, the LSTM expects {self.lstm.config.joint_dim}")
+        features, novelty, mc = self.encode(obs[self.modality])
+        sensed = (np.concatenate([features, joints]) * self._scale + self._offset).astype(np.float32)
+        signals = {"novelty": novelty}
+        if self._predicted is not None:
+            f = self.feature_dim
+            signals["surprise"] = float(np.mean((self._predicted[:f] - sensed[:f]) ** 2))
+            x = self.input_ratio * sensed + (1.0 - self.input_ratio) * self._predicted
+        else:
+            x = sensed
+        if mc is not None:
+            signals["mc_variance"] = mc
+        self._predicted = self.queue.push(x)
+        raw = (self._predicted.astype(np.float64) - self._offset) / self._scale
+        return Prediction(raw[self.feature_dim:], raw[: self.feature_dim], self.calibration.assess(signals))
+
+
+def load_predictor(lstm_path: str | os.PathLike, dcae_path: str | os.PathLike | None = None,
+                   **kwargs) -> OnlinePredictor:
+    """Load an LSTM checkpoint and its DCAE (the path it records unless ``dcae_path`` is given), check them, and
+    build an ``OnlinePredictor`` (``kwargs`` go to its constructor).
+
+    Raises:
+        FileNotFoundError: a checkpoint is missing.
+        CheckpointError: a checkpoint is corrupt or the two do not belong together.
+    """
+    lstm = load_lstm(lstm_path)
+    if dcae_path is None:
+        dcae_path = lstm.dcae.get("path", "")
+        if not Path(dcae_path).is_file():
+            raise FileNotFoundError(f"LSTM {lstm_path} was trained on DCAE {dcae_path}, which does not exist; "
+                                    f"pass the DCAE checkpoint explicitly (dcae_path=...)")
+    return OnlinePredictor(load_dcae(dcae_path), lstm, **kwargs)
