@@ -1,0 +1,144 @@
+"""`workbench train dcae|lstm`: train the paper's DCAE and LSTM-RNN on recorded episodes.
+
+    workbench train dcae --data A.h5 B.h5 --modality rgb --out runs/DCAE.pt [--positions s1,s4]
+    workbench train lstm --data A.h5 --dcae runs/DCAE.pt --out runs/LSTM.pt --positions s1,s4
+    workbench train dcae --data A.h5 P.h5 --experiment A1-A7r_s1s4 --out runs/DCAE.pt
+    workbench train lstm --data A.h5 --experiment A1-A7r_s1s4 --dcae runs/DCAE.pt --out runs/LSTM.pt
+
+Each writes the checkpoint plus loss-curve (and, for the DCAE, reconstruction) PNGs next to --out.
+torch is imported inside the command functions only, so `workbench --help` stays instant.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def _csv(text: str) -> tuple[str, ...]:
+    items = tuple(t.strip() for t in text.split(",") if t.strip())
+    if not items:
+        raise argparse.ArgumentTypeError("give a comma-separated list, e.g. s1,s4")
+    return items
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    sel = p.add_argument_group("data selection (episode attributes; several values comma-separated)")
+    sel.add_argument("--data", nargs="+", required=True, metavar="FILE.h5", help="episode files (HDF5 layout)")
+    sel.add_argument("--experiment", metavar="NAME",
+                     help="a paper experiment name, e.g. A1-A7r_s1s4 (instead of --positions)")
+    sel.add_argument("--positions", type=_csv, metavar="s1,s4", help="bowl positions to keep")
+    sel.add_argument("--sources", type=_csv, metavar="teleop,scripted,planner", help="episode sources to keep")
+    sel.add_argument("--bowls", type=_csv, metavar="yellow,green", help="bowls to keep")
+    sel.add_argument("--volumes", type=_csv, metavar="high,low", help="barley volumes to keep")
+    sel.add_argument("--holdout", type=float, default=0.1,
+                     help="fraction of episodes held out for validation and calibration (default 0.1)")
+    run = p.add_argument_group("run")
+    run.add_argument("--out", required=True, metavar="MODEL.pt", help="checkpoint to write (figures go next to it)")
+    run.add_argument("--batch-size", type=int, default=32, help="default 32 (the paper's)")
+    run.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
+    run.add_argument("--device", default="auto", help="auto (cuda when available), cpu, cuda or cuda:N")
+    run.add_argument("--seed", type=int, default=0, help="seed for initialisation, batches and the split")
+    run.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    run.add_argument("--quantile", type=float, default=0.99, help="confidence threshold quantile (default 0.99)")
+    run.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "train", help="train the DCAE or the LSTM-RNN on recorded episodes",
+        description="Train the paper's DCAE (images -> 10 features) or LSTM-RNN (features + joints at t -> t+1). "
+                    "Writes a self-describing checkpoint with calibrated confidence thresholds, and figures.")
+    models = parser.add_subparsers(dest="model", metavar="MODEL", required=True)
+
+    dcae = models.add_parser("dcae", help="train the DCAE on image crops",
+                             description="Train the DCAE on the crops of the selected episodes "
+                                         "(default: every episode; with --experiment: the DCAE part).")
+    _common(dcae)
+    dcae.add_argument("--modality", choices=("rgb", "depth"), default="rgb", help="which crops (default rgb)")
+    dcae.add_argument("--epochs", type=int, default=50, help="default 50 (the paper's)")
+    dcae.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto",
+                      help="auto: bf16 autocast on CUDA and on CPUs with native bf16, else fp32")
+    dcae.set_defaults(func=run_dcae)
+
+    lstm = models.add_parser("lstm", help="train the LSTM-RNN on DCAE features + joint angles",
+                             description="Train the LSTM-RNN on the selected demonstrations (default sources: "
+                                         "teleop, scripted; with --experiment: the LSTM part).")
+    _common(lstm)
+    lstm.add_argument("--dcae", required=True, metavar="DCAE.pt", help="the trained DCAE checkpoint")
+    lstm.add_argument("--iterations", type=int, default=3000, help="default 3000 (the paper's)")
+    lstm.add_argument("--window", type=int, default=30, help="input queue length in steps (default 30)")
+    lstm.add_argument("--hidden-size", type=int, default=100, help="LSTM units per layer (default 100)")
+    lstm.add_argument("--layers", type=int, default=2, help="stacked LSTM layers (default 2)")
+    lstm.add_argument("--noise", type=float, default=0.02, help="input noise std, normalised units (default 0.02)")
+    lstm.set_defaults(func=run_lstm)
+
+
+def _filters(args: argparse.Namespace, part: str):
+    from learners.data import EpisodeFilter
+    from learners.experiments import DEMONSTRATION_SOURCES, parse_experiment
+
+    if args.experiment:
+        if args.positions:
+            raise ValueError("--experiment already chooses the positions; drop --positions or --experiment")
+        spec = parse_experiment(args.experiment)
+        sources = args.sources or DEMONSTRATION_SOURCES
+        filters = spec.dcae_filters(sources) if part == "dcae" else spec.lstm_filters(sources)
+        return filters, f"experiment {spec.name} ({part} part)"
+    sources = args.sources or (DEMONSTRATION_SOURCES if part == "lstm" else None)
+    f = EpisodeFilter(positions=args.positions, sources=sources, bowls=args.bowls, volumes=args.volumes)
+    return (f,), f.describe()
+
+
+def _report(kind: str, result) -> None:
+    s = result.summary
+    held = s["final_held_out_loss"]
+    thresholds = ", ".join(f"{k} {v:.4g}" for k, v in s["thresholds"].items())
+    print(f"wrote {result.checkpoint} ({kind}, {s['device']}, {s['wall_s']:.1f} s; final loss "
+          f"{s['final_train_loss']:.4g}, held-out {'-' if held is None else format(held, '.4g')}; "
+          f"thresholds {thresholds} from {s['calibrated_on']} data)")
+    for fig in result.figures:
+        print(f"wrote {fig}")
+
+
+def run_dcae(args: argparse.Namespace) -> int:
+    from learners.jobs import CalibrationConfig, train_dcae_job
+    from learners.train import DCAETrainConfig
+
+    filters, selection = _filters(args, "dcae")
+    result = train_dcae_job(
+        args.data, filters, args.modality, args.out,
+        train_config=DCAETrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed,
+                                     device=args.device, precision=args.precision, threads=args.threads,
+                                     progress=not args.quiet),
+        calibration=CalibrationConfig(holdout=args.holdout, quantile=args.quantile,
+                                      low_quantile=min(0.9, args.quantile)),
+        selection=selection)
+    print(f"DCAE: {result.summary['train_images']} training and {result.summary['held_out_images']} held-out crops, "
+          f"{result.summary['images_per_s']:.0f} images/s ({result.summary['precision']})")
+    _report("DCAE", result)
+    return 0
+
+
+def run_lstm(args: argparse.Namespace) -> int:
+    from learners.jobs import CalibrationConfig, train_lstm_job
+    from learners.lstm import LSTMConfig
+    from learners.train import LSTMTrainConfig
+
+    filters, selection = _filters(args, "lstm")
+    from learners.checkpoint import load_dcae
+
+    dcae = load_dcae(args.dcae)
+    result = train_lstm_job(
+        args.data, filters, args.dcae, args.out,
+        model_config=LSTMConfig(feature_dim=dcae.config.feature_dim, hidden_size=args.hidden_size,
+                                num_layers=args.layers, window=args.window, input_noise_std=args.noise),
+        train_config=LSTMTrainConfig(iterations=args.iterations, batch_size=args.batch_size, lr=args.lr,
+                                     seed=args.seed, device=args.device, threads=args.threads,
+                                     progress=not args.quiet),
+        calibration=CalibrationConfig(holdout=args.holdout, quantile=args.quantile,
+                                      low_quantile=min(0.9, args.quantile)),
+        selection=selection)
+    print(f"LSTM: {result.summary['train_episodes']} training and {result.summary['held_out_episodes']} held-out "
+          f"episodes; one-step joint error {result.summary['one_step_joint_mae_rad']:.4f} rad")
+    _report("LSTM", result)
+    return 0
