@@ -14,6 +14,7 @@ import sys
 # Order is the table of contents printed by `workbench --help`.
 COMMAND_MODULES = [
     "scene",
+    "dataset",
     "train",
 ]
 
