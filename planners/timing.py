@@ -44,6 +44,7 @@ def time_parameterize(
     gridpoints: int | None = None,
     velocity_scale: float = 1.0,
     acceleration_scale: float = 1.0,
+    min_duration: float = 0.0,
 ) -> Trajectory:
     """Time-parameterise a joint path, rest to rest, and sample it every `dt` seconds.
 
@@ -56,6 +57,8 @@ def time_parameterize(
         max_waypoint_step: spacing of spline knots along the path, rad.
         gridpoints: number of TOPP-RA grid points (default: 2 per knot, 20 to 400).
         velocity_scale, acceleration_scale: fractions (0, 1] of the limits to use.
+        min_duration: play the path no faster than this, seconds (e.g. a Cartesian length over a
+            Cartesian speed cap); a slower timing is the time-optimal one stretched uniformly.
 
     Returns:
         A Trajectory with t = 0, dt, 2 dt, ...; it starts and ends at rest and its samples respect the
@@ -83,7 +86,11 @@ def time_parameterize(
         grid = np.linspace(0.0, s[-1], n_grid)
         instance = ta.algorithm.TOPPRA(constraints, spline, gridpoints=grid, solver_wrapper="seidel",
                                        parametrizer="ParametrizeConstAccel")
-        timed = instance.compute_trajectory(0.0, 0.0)
+        instance.compute_parameterization(0.0, 0.0)
+        data = instance.problem_data
+        timed = None
+        if data.return_code == ta.algorithm.ParameterizationReturnCode.Ok:
+            timed = _ConstAccelTiming(spline, np.asarray(data.gridpoints), np.asarray(data.sd_vec))
     except Exception as err:  # TOPP-RA raises assorted errors on degenerate input
         raise TimeParameterizationError(f"TOPP-RA failed on a {len(p)}-knot path: {err}") from err
     if timed is None or not np.isfinite(timed.duration) or timed.duration <= 0:
@@ -94,7 +101,7 @@ def time_parameterize(
     # TOPP-RA holds the limits at its grid points; between them the spline may exceed them a little.
     # Then play the whole timing slower by `stretch` (velocities / stretch, accelerations /
     # stretch^2) until the samples respect the limits.
-    stretch = 1.0
+    stretch = max(1.0, float(min_duration) / float(timed.duration))
     for _ in range(_MAX_STRETCHES):
         duration = float(timed.duration) * stretch
         k = int(np.ceil(duration / dt - 1e-9)) + 1
@@ -112,6 +119,38 @@ def time_parameterize(
     qd[0] = qd[-1] = 0.0
     qdd[-1] = 0.0
     return Trajectory(np.arange(k) * dt, q, qd, qdd)
+
+
+class _ConstAccelTiming:
+    """TOPP-RA's constant-acceleration timing (ParametrizeConstAccel), evaluated vectorised.
+
+    Between grid points s_i the path speed sd changes at the constant rate
+    u_i = (sd_{i+1}^2 - sd_i^2) / (2 (s_{i+1} - s_i)); TOPP-RA's own evaluator loops in Python
+    over every sample, which dominated the cost of timing a scoop.
+    """
+
+    def __init__(self, path, gridpoints: np.ndarray, sd: np.ndarray):
+        self._path = path
+        self._s = gridpoints
+        self._sd = np.maximum(sd, 0.0)
+        ds = np.diff(gridpoints)
+        self._u = (self._sd[1:] ** 2 - self._sd[:-1] ** 2) / (2.0 * ds)
+        with np.errstate(divide="ignore"):
+            self._t = np.concatenate([[0.0], np.cumsum(2.0 * ds / (self._sd[:-1] + self._sd[1:]))])
+        self.duration = float(self._t[-1])
+
+    def __call__(self, ts: np.ndarray, order: int = 0) -> np.ndarray:
+        ts = np.asarray(ts, dtype=float)
+        i = np.clip(np.searchsorted(self._t, ts, side="right") - 1, 0, len(self._u) - 1)
+        tau = ts - self._t[i]
+        u = self._u[i]
+        sd = self._sd[i] + u * tau
+        s = np.minimum(self._s[i] + self._sd[i] * tau + 0.5 * u * tau**2, self._s[-1])
+        if order == 0:
+            return self._path(s)
+        if order == 1:
+            return self._path(s, 1) * sd[:, None]
+        return self._path(s, 2) * sd[:, None] ** 2 + self._path(s, 1) * u[:, None]
 
 
 def retime_segments(paths: list[np.ndarray], limits: JointLimits, dt: float = DEFAULT_DT,

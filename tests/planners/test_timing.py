@@ -60,7 +60,10 @@ def test_bad_input():
 def test_toppra_failure_is_reported(monkeypatch):
     import toppra.algorithm
 
-    monkeypatch.setattr(toppra.algorithm.TOPPRA, "compute_trajectory", lambda self, *a, **k: None)
+    def fail(self, *args, **kwargs):
+        self.problem_data.return_code = toppra.algorithm.ParameterizationReturnCode.ErrUnknown
+
+    monkeypatch.setattr(toppra.algorithm.TOPPRA, "compute_parameterization", fail)
     with pytest.raises(TimeParameterizationError, match="no feasible timing"):
         time_parameterize(PATH, LIMITS)
 
