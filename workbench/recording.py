@@ -26,6 +26,7 @@ Two pieces:
 from __future__ import annotations
 
 import contextlib
+import glob
 import json
 import os
 import re
@@ -60,7 +61,8 @@ from workbench.episode_format import (
 GZIP_LEVEL = 4
 _SHUFFLE = {"rgb": True, "depth": False}
 _SHARD_SUFFIX = ".h5"
-_TMP_RE = re.compile(r"\.(?P<pid>\d+)\.[0-9a-f]+\.tmp$")
+_TMP_RE = re.compile(r"\.(?P<pid>\d+)\.[0-9a-f]+\.tmp$")  # .<shard name>.<pid>.<token>.tmp
+_CONSOLIDATE_TMP_RE = re.compile(r"\.(?P<pid>\d+)\.tmp$")  # <path name>.<pid>.tmp
 _MAX_KEY_FILENAME = 200
 
 
@@ -421,16 +423,18 @@ class EpisodeStore:
         return True
 
     def remove_stale_temporaries(self) -> list[Path]:
-        """Delete temporary shard files left by writers that died (their process no longer exists).
-        Returns the deleted paths. Temporaries of live writers are left alone."""
+        """Delete temporary files left by writers that died (their process no longer exists): shard
+        temporaries in the parts folder and consolidation temporaries `<path>.<pid>.tmp`. Returns the
+        deleted paths. Temporaries of live writers are left alone."""
+        candidates = [p for p in self.parts_dir.iterdir() if p.name.startswith(".")] if self.parts_dir.is_dir() else []
+        candidates += list(self.path.parent.glob(f"{glob.escape(self.path.name)}.*.tmp"))
         removed = []
-        if self.parts_dir.is_dir():
-            for p in self.parts_dir.iterdir():
-                m = _TMP_RE.search(p.name)
-                if p.name.startswith(".") and m and not _pid_alive(int(m["pid"])):
-                    with contextlib.suppress(OSError):
-                        p.unlink()
-                        removed.append(p)
+        for p in candidates:
+            m = _TMP_RE.search(p.name) or _CONSOLIDATE_TMP_RE.search(p.name)
+            if m and not _pid_alive(int(m["pid"])):
+                with contextlib.suppress(OSError):
+                    p.unlink()
+                    removed.append(p)
         return removed
 
     def consolidate(self, remove_parts: bool = False) -> int:
