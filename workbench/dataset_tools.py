@@ -29,6 +29,7 @@ from workbench.episode_format import (
     attr_problems,
     env_args_problems,
     read_episode,
+    show,
     trajectory_problems,
 )
 
@@ -36,12 +37,20 @@ _DEMO_RE = re.compile(r"^demo_(\d+)$")
 
 
 class DatasetError(ValueError):
-    """The file cannot be read as an episode file at all; the message is one line saying why."""
+    """The file cannot be read as an episode file at all. `str()` is one line: "PATH: reason"."""
+
+    def __init__(self, path: str | os.PathLike, reason: str):
+        super().__init__(f"{path}: {reason}")
+        self.path = str(path)
+        self.reason = reason
 
 
 def _first_line(err: BaseException) -> str:
+    """The gist of an h5py/HDF5 error: its first line without h5py's "Unable to ... (...)" wrapper."""
     text = str(err).strip()
-    return text.splitlines()[0] if text else type(err).__name__
+    text = text.splitlines()[0] if text else type(err).__name__
+    m = re.match(r"^Unable to [^(]*\((.*)\)$", text)
+    return m[1] if m else text
 
 
 def open_dataset(path: str | os.PathLike) -> h5py.File:
@@ -56,21 +65,22 @@ def open_dataset(path: str | os.PathLike) -> h5py.File:
         parts = path.with_name(path.name + ".parts")
         shards = len(list(parts.glob("*.h5"))) if parts.is_dir() else 0
         if shards:
-            raise DatasetError(f"{path} does not exist yet, but {parts}/ holds {shards} recorded episodes: build "
-                               f"it with `workbench dataset consolidate {path}`")
-        raise DatasetError(f"{path} does not exist")
+            raise DatasetError(path, f"does not exist yet, but {parts}/ holds {shards} recorded episodes: build "
+                                     f"it with `workbench dataset consolidate {path}`")
+        raise DatasetError(path, "no such file")
     if path.is_dir():
-        raise DatasetError(f"{path} is a folder, not an episode file")
+        raise DatasetError(path, "is a folder, not an episode file")
     if not h5py.is_hdf5(path):
-        raise DatasetError(f"{path} is not an HDF5 file ({path.stat().st_size} bytes without an HDF5 signature)")
+        raise DatasetError(path, f"not an HDF5 file (no HDF5 signature in its {path.stat().st_size} bytes)")
     try:
         f = h5py.File(path, "r")
     except OSError as err:
-        raise DatasetError(f"{path} is a truncated or corrupt HDF5 file ({_first_line(err)}); rebuild it from "
-                           f"its .parts/ shards with `workbench dataset consolidate`, or record it again") from None
+        raise DatasetError(path, f"truncated or corrupt HDF5 file ({_first_line(err)}); rebuild it with "
+                                 f"`workbench dataset consolidate` if its .parts/ folder is there, else record "
+                                 f"it again") from None
     if "data" not in f or not isinstance(f["data"], h5py.Group):
         f.close()
-        raise DatasetError(f"{path} is HDF5 but not an episode file: it has no /data group")
+        raise DatasetError(path, "HDF5 but not an episode file: it has no /data group")
     return f
 
 
@@ -142,8 +152,8 @@ def summarize(path: str | os.PathLike) -> DatasetSummary:
                                                              "grains_scooped")}
                 lengths.append(int(group["actions"].shape[0]))
             except (KeyError, OSError) as err:
-                raise DatasetError(f"{path}: {name} cannot be summarised ({_first_line(err)}); run "
-                                   f"`workbench dataset validate {path}` for details") from None
+                raise DatasetError(path, f"{name} cannot be summarised ({_first_line(err)}); run "
+                                         f"`workbench dataset validate {path}` for details") from None
             rows.append(attrs)
         env = _env_args(data)
     sources = Counter(r["source"] for r in rows)
@@ -287,7 +297,7 @@ def _check_episode(data: h5py.Group, name: str, report: ValidationReport) -> int
     if attrs is not None and "num_samples" in attrs:
         ns = attrs["num_samples"]
         if not isinstance(ns, (int, np.integer)) or isinstance(ns, (bool, np.bool_)):
-            problems.append(f"attribute 'num_samples' is {ns!r}: expected an integer")
+            problems.append(f"attribute 'num_samples' is {show(ns)}: expected an integer")
         elif T and int(ns) != T:
             problems.append(f"attribute 'num_samples' is {int(ns)} but the arrays have T = {T}")
     elif attrs is not None:
@@ -317,8 +327,7 @@ def validate(path: str | os.PathLike) -> ValidationReport:
     try:
         f = open_dataset(path)
     except DatasetError as err:
-        message = str(err)
-        report.problems.append(message[len(str(path)) + 1:].strip() if message.startswith(str(path)) else message)
+        report.problems.append(err.reason)
         return report
     with f:
         data = f["data"]
@@ -354,7 +363,8 @@ def validate(path: str | os.PathLike) -> ValidationReport:
         else:
             stored = data.attrs["total"]
             if not isinstance(stored, (int, np.integer)) or int(stored) != total:
-                report.problems.append(f"data: attribute 'total' is {stored!r} but the episodes hold {total} frames")
+                report.problems.append(f"data: attribute 'total' is {show(stored)} but the episodes hold {total} "
+                                       f"frames")
         if "mask" in f:
             for mask_name in f["mask"]:
                 listed = [_text(n) for n in f["mask"][mask_name][()]]
@@ -388,10 +398,7 @@ def preview(path: str | os.PathLike, episode: int, out: str | os.PathLike, n_fra
     Raises:
         FileNotFoundError: the output folder does not exist. ValueError: n_frames < 1.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
     from matplotlib.gridspec import GridSpec
 
     from workbench.render import colorize_depth
@@ -413,7 +420,7 @@ def preview(path: str | os.PathLike, episode: int, out: str | os.PathLike, n_fra
     unit = "s" if has_rate else "frame"
 
     n = len(idx)
-    fig = plt.figure(figsize=(max(1.6 * n, 8.0), 6.4), dpi=100)
+    fig = Figure(figsize=(max(1.6 * n, 8.0), 6.4), dpi=100)  # no pyplot: no global backend or figure state
     grid = GridSpec(3, n, figure=fig, height_ratios=[1, 1, 1.4], hspace=0.3, wspace=0.05)
     for col, t in enumerate(idx):
         for row, image in enumerate((ep.obs["rgb"][t], colorize_depth(depth[t], lo, hi))):
@@ -440,7 +447,6 @@ def preview(path: str | os.PathLike, episode: int, out: str | os.PathLike, n_fra
                  f"seed {a.seed}: {'success' if a.success else 'failure'}, {a.grains_scooped} grains, {T} frames",
                  fontsize=10)
     fig.savefig(out, bbox_inches="tight")
-    plt.close(fig)
     return out
 
 

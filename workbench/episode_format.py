@@ -48,6 +48,15 @@ def _text(value: Any) -> Any:
     return value.decode("utf-8") if isinstance(value, bytes) else value
 
 
+def show(value: Any) -> str:
+    """repr() for messages, without numpy 2's "np.int64(7)" wrapping."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    elif isinstance(value, np.ndarray):
+        value = value.tolist()
+    return repr(value)
+
+
 def _is_int(value: Any) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
 
@@ -79,7 +88,7 @@ def attr_problems(attrs: Mapping[str, Any]) -> list[str]:
             except (TypeError, ValueError):
                 good = False
             if not good:
-                problems.append(f"attribute {name!r} is {value!r}: expected {expected}")
+                problems.append(f"attribute {name!r} is {show(value)}: expected {expected}")
     return problems
 
 
@@ -307,7 +316,8 @@ def read_episode(group) -> Episode:
 
 
 __all__ = [
-    "ACTIONS_SPEC", "ATTR_NAMES", "CROP_SIZE", "DEFAULT_RATE_HZ", "DOF", "ENV_NAME", "FORMAT_VERSION", "IMAGE_KEYS", "OBS_SPEC",
-    "SOURCES", "TRAJECTORY_SPEC", "Episode", "EpisodeAttrs", "array_problems", "attr_problems", "env_args_json",
-    "env_args_problems", "make_env_args", "normalize_env_args", "read_episode", "trajectory_problems",
+    "ACTIONS_SPEC", "ATTR_NAMES", "CROP_SIZE", "DEFAULT_RATE_HZ", "DOF", "ENV_NAME", "FORMAT_VERSION", "IMAGE_KEYS",
+    "OBS_SPEC", "SOURCES", "TRAJECTORY_SPEC", "Episode", "EpisodeAttrs", "array_problems", "attr_problems",
+    "env_args_json", "env_args_problems", "make_env_args", "normalize_env_args", "read_episode", "show",
+    "trajectory_problems",
 ]

@@ -51,6 +51,7 @@ from workbench.episode_format import (
     env_args_problems,
     normalize_env_args,
     read_episode,
+    show,
     trajectory_problems,
 )
 
@@ -399,7 +400,7 @@ class EpisodeStore:
         if stored is not None:
             if stored == attrs:
                 return False
-            diff = [f"{n}: stored {getattr(stored, n)!r}, new {getattr(attrs, n)!r}" for n in
+            diff = [f"{n}: stored {show(getattr(stored, n))}, new {show(getattr(attrs, n))}" for n in
                     ("bowl", "volume", "position", "bowl_xy", "seed", "source", "success", "grains_scooped", "extra")
                     if getattr(stored, n) != getattr(attrs, n)]
             raise ValueError(f"episode key {key!r} is already recorded with different attributes ({'; '.join(diff)}):"
