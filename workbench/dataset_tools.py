@@ -49,6 +49,8 @@ def _first_line(err: BaseException) -> str:
     """The gist of an h5py/HDF5 error: its first line without h5py's "Unable to ... (...)" wrapper."""
     text = str(err).strip()
     text = text.splitlines()[0] if text else type(err).__name__
+    if "filter returned failure" in text:
+        return "checksum or decompression failed"
     m = re.match(r"^Unable to [^(]*\((.*)\)$", text)
     return m[1] if m else text
 

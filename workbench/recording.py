@@ -168,7 +168,9 @@ def actions_from_joint_pos(joint_pos: np.ndarray) -> np.ndarray:
 def write_episode(group: h5py.Group, obs: Mapping[str, np.ndarray], actions: np.ndarray, attrs: EpisodeAttrs,
                   trajectory: Mapping[str, np.ndarray] | None = None) -> None:
     """Write one episode into an empty group (`data/demo_N`). Images are gzip-compressed in one chunk per
-    frame (see `GZIP_LEVEL`); the small arrays are stored plain. The caller has validated the arrays."""
+    frame (see `GZIP_LEVEL`); the small arrays are stored uncompressed. Every dataset carries HDF5's
+    fletcher32 checksum, so a flipped byte anywhere reads as an error (which `dataset validate` reports)
+    instead of as a wrong number. The caller has validated the arrays."""
     T = int(actions.shape[0])
     for name, value in attrs.to_hdf5().items():
         group.attrs[name] = value
@@ -178,14 +180,14 @@ def write_episode(group: h5py.Group, obs: Mapping[str, np.ndarray], actions: np.
         data = np.asarray(obs[name], dtype=dtype)
         if name in IMAGE_KEYS:
             obs_group.create_dataset(name, data=data, chunks=(1, *shape), compression="gzip",
-                                     compression_opts=GZIP_LEVEL, shuffle=_SHUFFLE[name])
+                                     compression_opts=GZIP_LEVEL, shuffle=_SHUFFLE[name], fletcher32=True)
         else:
-            obs_group.create_dataset(name, data=data)
-    group.create_dataset("actions", data=np.asarray(actions, dtype=np.float32))
+            obs_group.create_dataset(name, data=data, fletcher32=True)
+    group.create_dataset("actions", data=np.asarray(actions, dtype=np.float32), fletcher32=True)
     if trajectory is not None:
         traj = group.create_group("trajectory")
         for name in TRAJECTORY_SPEC:
-            traj.create_dataset(name, data=np.asarray(trajectory[name], dtype=np.float64))
+            traj.create_dataset(name, data=np.asarray(trajectory[name], dtype=np.float64), fletcher32=True)
 
 
 def _fsync_file(path: Path) -> None:

@@ -129,6 +129,17 @@ def test_validate_names_each_kind_of_fault(dataset, corrupt, expected):
     assert any(expected in p for p in report.problems), report.problems
 
 
+def test_validate_names_the_field_whose_bytes_were_corrupted(dataset):
+    with h5py.File(dataset, "r") as f:
+        offset = f["data/demo_1/obs/joint_pos"].id.get_chunk_info(0).byte_offset
+    data = bytearray(dataset.read_bytes())
+    data[offset + 7] ^= 0xFF  # one flipped byte in an uncompressed array: caught by the fletcher32 checksum
+    dataset.write_bytes(bytes(data))
+    report = validate(dataset)
+    assert report.problems == ["demo_1 [exp2/s1/yellow/high/01]: obs/joint_pos: unreadable data, the file is "
+                               "corrupt (checksum or decompression failed)"]
+
+
 def test_validate_warns_when_actions_are_not_the_next_pose(dataset):
     _edit(dataset, lambda f: f["data/demo_0/actions"].__setitem__((0, 0), 5.0))
     report = validate(dataset)
