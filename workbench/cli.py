@@ -16,6 +16,7 @@ COMMAND_MODULES = [
     "scene",
     "dataset",
     "train",
+    "plan_dataset",
 ]
 
 
