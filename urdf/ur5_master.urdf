@@ -18,5 +18,5 @@
 <link name="tool_link"><inertial><origin xyz="0 0 0.04" rpy="0 0 0"/><mass value="0.1"/><inertia ixx="6.33333e-05" ixy="0" ixz="0" iyy="6.33333e-05" iyz="0" izz="2e-05"/></inertial><visual><origin xyz="0 0 0.04" rpy="0 0 0"/><geometry><cylinder radius="0.02" length="0.08"/></geometry><material name="c0.1 0.1 0.1 1"><color rgba="0.1 0.1 0.1 1"/></material></visual><collision><origin xyz="0 0 0.04" rpy="0 0 0"/><geometry><cylinder radius="0.02" length="0.08"/></geometry></collision></link>
 <joint name="tool_joint" type="fixed"><parent link="ft_sensor_link"/><child link="tool_link"/><origin xyz="0 0 0.0375" rpy="0 0 0"/></joint>
 <link name="tcp_link"><inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.0001"/><inertia ixx="0.0001" ixy="0" ixz="0" iyy="0.0001" iyz="0" izz="0.0001"/></inertial></link>
-<joint name="tcp_joint" type="fixed"><parent link="tool_link"/><child link="tcp_link"/><origin xyz="0 0 0.08" rpy="0 0 0"/></joint>
+<joint name="tcp_joint" type="fixed"><parent link="tool_link"/><child link="tcp_link"/><origin xyz="0 0 0.192" rpy="0 -1.5708 0"/></joint>
 </robot>

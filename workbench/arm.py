@@ -65,7 +65,8 @@ class UR5Arm:
         flags = client.URDF_USE_INERTIA_FROM_FILE
         if self_collision:
             flags |= client.URDF_USE_SELF_COLLISION | client.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT
-        self.body = client.loadURDF(asset_path(f"ur5_{role}.urdf"), basePosition=(*base_xy, 0.0),
+        self.base_position = np.array([*base_xy, 0.0])  # the base link's frame (not its centre of mass)
+        self.body = client.loadURDF(asset_path(f"ur5_{role}.urdf"), basePosition=self.base_position.tolist(),
                                     useFixedBase=True, flags=flags)
         names = {client.getJointInfo(self.body, j)[1].decode(): j for j in range(client.getNumJoints(self.body))}
         self.joint_indices = [names[f"{n}_joint"] for n in

@@ -188,14 +188,17 @@ def arm_urdf(role: str) -> str:
 
 
 def _handle_links(tool_origin: str) -> list[str]:
+    """The master's handle. Its `tcp_link` sits where the slave's spoon head is (a virtual point), so
+    the same joint angles put both TCP frames in the same place relative to their bases."""
     geom = _geometry("cylinder", radius=0.02, length=0.08)
+    head_xyz, head_rpy = spoon_head_offset()
     return [
         _link("tool_link", [_visual(geom, _origin((0, 0, 0.04)), (0.1, 0.1, 0.1, 1)),
                             _collision(geom, _origin((0, 0, 0.04)))],
               _inertial(0.1, (0, 0, 0.04), _cylinder_inertia(0.1, 0.02, 0.08, "z"))),
         _fixed_joint("tool_joint", "ft_sensor_link", "tool_link", tool_origin),
         _link("tcp_link", [], _inertial(1e-4)),
-        _fixed_joint("tcp_joint", "tool_link", "tcp_link", _origin((0, 0, 0.08))),
+        _fixed_joint("tcp_joint", "tool_link", "tcp_link", _origin(head_xyz, head_rpy)),
     ]
 
 
