@@ -146,7 +146,7 @@ def compose_frame(overview: np.ndarray, rgb_crop: np.ndarray, depth_crop: np.nda
     the colour-mapped depth crop side by side (each enlarged `inset_scale` times, nearest-neighbour,
     labelled), the reflected-force bar with its value in newtons, and `caption` along the bottom. (Laid
     over a 640x480 overview, two 2x crops would hide the arm: 536 of its 640 columns.) With 130x130 crops
-    at 2x the strip is 316 px tall and 622 px wide, so a 640x480 overview gives a 640x796 frame; the
+    at 2x the strip is 316 px tall and 626 px wide, so a 640x480 overview gives a 640x796 frame; the
     strip widens the frame only when the overview is narrower than it.
 
     Args:
