@@ -17,4 +17,6 @@ imports the workbench, the planners or a simulator. Modules, one concept each:
 ``import learners`` is cheap: torch is imported by the modules that need it.
 """
 
-__version__ = "0.1.0"
+from learners.version import __version__
+
+__all__ = ["__version__"]

@@ -31,11 +31,11 @@ import h5py
 import numpy as np
 import torch
 
-import learners
 from learners.confidence import Calibration
 from learners.data import ImageNormaliser
 from learners.dcae import DCAE, DCAEConfig
 from learners.lstm import LSTMConfig, MinMaxNormaliser, SequenceLSTM
+from learners.version import __version__
 
 FORMAT = "scoop-workbench/learners"
 FORMAT_VERSION = 1
@@ -49,7 +49,7 @@ class CheckpointError(ValueError):
 
 def library_versions() -> dict[str, str]:
     return {"python": platform.python_version(), "torch": str(torch.__version__), "numpy": str(np.__version__),
-            "h5py": str(h5py.__version__), "learners": str(learners.__version__)}
+            "h5py": str(h5py.__version__), "learners": str(__version__)}
 
 
 def plain(obj):
@@ -160,7 +160,7 @@ def read_checkpoint(path: str | os.PathLike, kind: str) -> dict:
                               f"{FORMAT!r}); pass a file written by `workbench train {kind}`")
     version = raw.get("format_version")
     if not isinstance(version, int) or version > FORMAT_VERSION:
-        raise CheckpointError(f"{p} has checkpoint format version {version}, this learners ({learners.__version__}) "
+        raise CheckpointError(f"{p} has checkpoint format version {version}, this learners ({__version__}) "
                               f"reads up to {FORMAT_VERSION}; upgrade learners or retrain")
     missing = [k for k in _REQUIRED if k not in raw]
     if missing:

@@ -1,0 +1,133 @@
+"""Reading episodes in the documented layout; selection by attributes; splits; experiment names."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+from synthetic_h5 import STANDARD, write_episodes
+
+from learners.data import (
+    EpisodeFilter,
+    ImageNormaliser,
+    list_episodes,
+    load_images,
+    load_sequences,
+    provenance,
+    select_episodes,
+    split_episodes,
+)
+from learners.experiments import parse_experiment
+
+
+def test_list_episodes_reads_attributes_in_order(episode_file):
+    infos = list_episodes([episode_file])
+    assert [i.name for i in infos] == [f"demo_{n}" for n in range(10)]
+    first = infos[0]
+    assert (first.position, first.bowl, first.volume, first.source, first.num_samples) == ("s1", "yellow", "high",
+                                                                                           "teleop", 20)
+    assert first.bowl_xy == (0.5, 0.1) and first.success is True and first.grains_scooped == 12
+    assert {i.source for i in infos} == {"teleop", "planner"}
+
+
+def test_select_by_position_source_bowl_volume(episode_file):
+    infos = list_episodes([episode_file])
+    s4_green = select_episodes(infos, [EpisodeFilter(positions=("s4",), bowls=("green",))])
+    assert len(s4_green) == 2 and all(i.position == "s4" and i.bowl == "green" for i in s4_green)
+    either = select_episodes(infos, [EpisodeFilter(positions=("s1",)), EpisodeFilter(sources=("planner",))])
+    assert len(either) == 4 + 2
+    assert len(select_episodes(infos, [EpisodeFilter(volumes=("high",))])) == 10
+    assert len(select_episodes(infos, [])) == 10
+
+
+def test_no_match_names_what_is_present(episode_file):
+    with pytest.raises(ValueError, match=r"positions=s9.*positions grid_0_0, s1, s4.*--positions"):
+        select_episodes(list_episodes([episode_file]), [EpisodeFilter(positions=("s9",))])
+
+
+def test_filter_rejects_a_bare_string():
+    with pytest.raises(ValueError, match=r"write \('s1',\)"):
+        EpisodeFilter(positions="s1")
+
+
+def test_missing_and_foreign_files(tmp_path):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        list_episodes([tmp_path / "nope.h5"])
+    (tmp_path / "text.h5").write_text("not hdf5")
+    with pytest.raises(ValueError, match="not a readable HDF5"):
+        list_episodes([tmp_path / "text.h5"])
+    with h5py.File(tmp_path / "empty.h5", "w"):
+        pass
+    with pytest.raises(ValueError, match="no /data group"):
+        list_episodes([tmp_path / "empty.h5"])
+
+
+def test_split_is_by_episode_and_seeded(episode_file):
+    infos = list_episodes([episode_file])
+    train, held = split_episodes(infos, holdout=0.2, seed=3)
+    assert len(held) == 2 and len(train) == 8 and not {i.key for i in train} & {i.key for i in held}
+    assert split_episodes(infos, 0.2, seed=3) == (train, held)
+    assert split_episodes(infos[:1], 0.2) == (infos[:1], [])
+
+
+def test_split_uses_valid_mask(tmp_path):
+    path = write_episodes(tmp_path / "masked.h5", STANDARD[:4], valid=["demo_2"])
+    train, held = split_episodes(list_episodes([path]), holdout=0.5, seed=0)
+    assert [i.name for i in held] == ["demo_2"] and len(train) == 3
+
+
+def test_images_are_uint8_chw_and_depth_normalised(episode_file):
+    infos = select_episodes(list_episodes([episode_file]), [EpisodeFilter(positions=("s1",))])
+    rgb = load_images(infos, "rgb")
+    assert rgb.images.dtype == np.uint8 and rgb.images.shape == (80, 3, 130, 130)
+    assert np.array_equal(rgb.episode[:21], [0] * 20 + [1])
+    depth = load_images(infos, "depth")
+    assert depth.images.shape == (80, 1, 130, 130)
+    assert depth.normaliser.depth_near_m < 0.85 and depth.normaliser.depth_far_m > 1.0
+    assert depth.images[0, 0, 0, 0] == 0  # no reading stays 0
+    assert depth.images[0, 0, 129, 129] > depth.images[0, 0, 45, 45]  # the table is farther than the bowl
+    again = ImageNormaliser.from_dict(depth.normaliser.to_dict())
+    assert again == depth.normaliser
+
+
+def test_missing_modality_says_how_to_fix(tmp_path):
+    path = write_episodes(tmp_path / "nodepth.h5", STANDARD[:1], depth=False)
+    with pytest.raises(ValueError, match="has no 'depth'.*--modality rgb"):
+        load_images(list_episodes([path]), "depth")
+    with pytest.raises(ValueError, match="use --modality rgb\\|depth"):
+        load_images(list_episodes([path]), "infrared")
+
+
+def test_sequences_and_provenance(episode_file):
+    infos = list_episodes([episode_file])[:2]
+    seqs = load_sequences(infos, "rgb", ImageNormaliser("rgb"))
+    assert seqs[0].joints.shape == (20, 6) and seqs[0].images.shape == (20, 3, 130, 130)
+    prov = provenance(infos[:1], infos[1:], "test")
+    assert prov["train_frames"] == 20 and prov["held_out_episodes"] == [infos[1].key]
+    assert list(prov["files"].values())[0]["bytes"] > 0
+
+
+@pytest.mark.parametrize(("name", "dcae", "planner", "lstm"), [
+    ("A1-A7r_s1s4", tuple(f"s{k}" for k in range(1, 8)), True, ("s1", "s4")),
+    ("A1-A7r_s1", tuple(f"s{k}" for k in range(1, 8)), True, ("s1",)),
+    ("A1_s1", ("s1",), False, ("s1",)),
+    ("A1A4_s1s4", ("s1", "s4"), False, ("s1", "s4")),
+    ("A4_s4", ("s4",), False, ("s4",)),
+])
+def test_parse_experiment(name, dcae, planner, lstm):
+    spec = parse_experiment(name)
+    assert (spec.dcae_positions, spec.dcae_planner_images, spec.lstm_positions) == (dcae, planner, lstm)
+
+
+def test_experiment_maps_onto_selections(episode_file):
+    spec = parse_experiment("A1-A7r_s1s4")
+    infos = list_episodes([episode_file])
+    assert len(select_episodes(infos, spec.dcae_filters())) == 10  # demonstrations + planner images
+    assert len(select_episodes(infos, spec.lstm_filters())) == 8
+    assert len(select_episodes(infos, parse_experiment("A1_s1").dcae_filters())) == 4
+
+
+@pytest.mark.parametrize("bad", ["A1A7", "A1-A7r", "B1_s1", "A7-A1_s1", "A1_x4", "A1__s1"])
+def test_bad_experiment_names_show_the_form(bad):
+    with pytest.raises(ValueError, match="experiment name"):
+        parse_experiment(bad)

@@ -1,0 +1,76 @@
+"""The online predictor's contract: reset(), step(obs) -> (next joints, next features, confidence)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from synthetic_h5 import disk_frames, sinusoid_joints
+
+from learners.checkpoint import CheckpointError, load_dcae, load_lstm
+from learners.lstm import queue_predictions
+from learners.predictor import OnlinePredictor, Prediction, load_predictor
+from learners.train import evaluate_dcae
+
+
+@pytest.fixture(scope="module")
+def episode():
+    rgb, depth = disk_frames(12, "s1", "yellow", phase=0.0)
+    return rgb, sinusoid_joints(12, 0.0)
+
+
+def test_step_contract(trained, episode):
+    rgb, q = episode
+    predictor = load_predictor(trained["lstm"].checkpoint)  # finds the DCAE it was trained with
+    predictor.reset()
+    first = predictor.step({"rgb": rgb[0], "joint_pos": q[0]})
+    assert isinstance(first, Prediction)
+    next_joints, next_features, confidence = first
+    assert next_joints.shape == (6,) and next_features.shape == (10,)
+    assert np.all(np.isfinite(next_joints)) and np.all(np.isfinite(next_features))
+    assert set(confidence.signals) == {"novelty", "mc_variance"}  # no surprise before a prediction exists
+    assert set(confidence.thresholds) == {"novelty", "mc_variance", "surprise"}
+    second = predictor.step({"rgb": rgb[1], "joint_pos": q[1]})
+    assert set(second.confidence.signals) == {"novelty", "mc_variance", "surprise"}
+    assert isinstance(second.confidence.is_confident, bool) and second.confidence.ratio >= 0
+    predictor.reset()
+    again = predictor.step({"rgb": rgb[0], "joint_pos": q[0]})
+    np.testing.assert_allclose(again.next_joints, first.next_joints, atol=1e-9)  # reset forgets the past
+    assert "surprise" not in again.confidence.signals
+
+
+def test_online_steps_match_the_offline_computation(trained, episode):
+    rgb, q = episode
+    dcae, lstm = load_dcae(trained["dcae"].checkpoint), load_lstm(trained["lstm"].checkpoint)
+    predictor = OnlinePredictor(dcae, lstm, mc_samples=0)
+    steps = [predictor.step({"rgb": rgb[t], "joint_pos": q[t]}) for t in range(len(q))]
+    signals = evaluate_dcae(dcae.model, dcae.normaliser.to_uint8(rgb))
+    raw = np.concatenate([signals["features"], q.astype(np.float64)], axis=1)
+    offline = lstm.normaliser.denormalise(queue_predictions(lstm.model, lstm.normaliser.normalise(raw),
+                                                           lstm.config.window))
+    online = np.stack([np.concatenate([s.next_features, s.next_joints]) for s in steps])
+    np.testing.assert_allclose(online, offline, atol=1e-4)
+    np.testing.assert_allclose([s.confidence.signals["novelty"] for s in steps], signals["novelty"], rtol=1e-4)
+    assert all("mc_variance" not in s.confidence.signals for s in steps)
+
+
+def test_closed_loop_mixing_and_bad_inputs(trained, episode):
+    rgb, q = episode
+    predictor = load_predictor(trained["lstm"].checkpoint, trained["dcae"].checkpoint, input_ratio=0.8)
+    predictor.step({"rgb": rgb[0], "joint_pos": q[0]})
+    predictor.step({"rgb": rgb[1], "joint_pos": q[1]})
+    with pytest.raises(ValueError, match="no 'rgb' crop"):
+        predictor.step({"depth": np.zeros((130, 130), np.float32), "joint_pos": q[0]})
+    with pytest.raises(ValueError, match="expects 6"):
+        predictor.step({"rgb": rgb[0], "joint_pos": q[0][:5]})
+    with pytest.raises(ValueError, match="input_ratio"):
+        load_predictor(trained["lstm"].checkpoint, input_ratio=1.5)
+
+
+def test_load_predictor_rejects_a_dcae_that_does_not_belong(trained, tmp_path):
+    from learners.checkpoint import save_dcae
+    from learners.dcae import DCAE
+
+    dcae = load_dcae(trained["dcae"].checkpoint)
+    save_dcae(tmp_path / "other.pt", DCAE(), dcae.normaliser, dcae.calibration, {}, {})
+    with pytest.raises(CheckpointError, match="was trained on DCAE"):
+        load_predictor(trained["lstm"].checkpoint, tmp_path / "other.pt")
