@@ -48,10 +48,11 @@ class EpisodeInfo:
     success: bool = False
     grains_scooped: int = 0
     bowl_xy: tuple[float, float] = (0.0, 0.0)
+    plan_key: str = ""
 
     @property
-    def key(self) -> str:
-        """``file:demo_N``, unique over files."""
+    def uid(self) -> str:
+        """``file:demo_N``, unique over files (``plan_key`` is the episode's ``key`` attribute)."""
         return f"{self.file}:{self.name}"
 
 
@@ -129,6 +130,7 @@ def list_episodes(paths: Iterable[str | os.PathLike]) -> list[EpisodeInfo]:
                     seed=int(a.get("seed", 0)), success=bool(a.get("success", False)),
                     grains_scooped=int(a.get("grains_scooped", 0)),
                     bowl_xy=(float(xy[0]), float(xy[1])) if xy.size >= 2 else (0.0, 0.0),
+                    plan_key=_text(a.get("key", "")),
                 ))
     return infos
 
@@ -173,9 +175,9 @@ def split_episodes(infos: Sequence[EpisodeInfo], holdout: float = 0.1, seed: int
         valid: set[str] = set()
         for path in sorted({i.file for i in infos}):
             valid |= {f"{path}:{n}" for n in _masks(path).get("valid", set())}
-        held = [i for i in infos if i.key in valid]
+        held = [i for i in infos if i.uid in valid]
         if held and len(held) < len(infos):
-            return [i for i in infos if i.key not in valid], held
+            return [i for i in infos if i.uid not in valid], held
     n_hold = 0
     if holdout > 0 and len(infos) >= 2:
         n_hold = min(len(infos) - 1, max(1, round(holdout * len(infos))))
@@ -257,7 +259,11 @@ def _read(info: EpisodeInfo, key: str) -> np.ndarray:
             hint = " (record with the depth camera on, or use --modality rgb)" if key == "depth" else ""
             raise ValueError(f"{info.file}:/data/{info.name}/obs has no {key!r}; present: "
                              f"{', '.join(sorted(group))}{hint}")
-        return group[key][()]
+        try:
+            return group[key][()]
+        except OSError as err:  # e.g. a failed fletcher32 checksum
+            raise ValueError(f"{info.file}:/data/{info.name}/obs/{key} cannot be read ({err}); check the file "
+                             f"with `workbench dataset validate {info.file}`") from err
 
 
 def read_raw_images(info: EpisodeInfo, modality: str) -> np.ndarray:
@@ -329,7 +335,7 @@ def load_sequences(infos: Sequence[EpisodeInfo], modality: str, normaliser: Imag
         joints = read_joints(info)
         images = normaliser.to_uint8(read_raw_images(info, modality))
         if len(images) != len(joints):
-            raise ValueError(f"{info.key}: {len(images)} crops but {len(joints)} joint samples; "
+            raise ValueError(f"{info.uid}: {len(images)} crops but {len(joints)} joint samples; "
                              f"the file is inconsistent, re-record the episode")
         out.append(EpisodeSequence(info, joints, images))
     return out
@@ -345,8 +351,8 @@ def provenance(train: Sequence[EpisodeInfo], held_out: Sequence[EpisodeInfo] = (
     return {
         "selection": selection,
         "files": files,
-        "train_episodes": [i.key for i in train],
-        "held_out_episodes": [i.key for i in held_out],
+        "train_episodes": [i.uid for i in train],
+        "held_out_episodes": [i.uid for i in held_out],
         "train_frames": int(sum(i.num_samples for i in train)),
         "held_out_frames": int(sum(i.num_samples for i in held_out)),
         "positions": sorted({i.position for i in train}),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import h5py
 import numpy as np
 import pytest
-from synthetic_h5 import STANDARD, write_episodes
+from synthetic_h5 import STANDARD, disk_frames, write_episodes
 
 from learners.data import (
     EpisodeFilter,
@@ -65,7 +65,7 @@ def test_missing_and_foreign_files(tmp_path):
 def test_split_is_by_episode_and_seeded(episode_file):
     infos = list_episodes([episode_file])
     train, held = split_episodes(infos, holdout=0.2, seed=3)
-    assert len(held) == 2 and len(train) == 8 and not {i.key for i in train} & {i.key for i in held}
+    assert len(held) == 2 and len(train) == 8 and not {i.uid for i in train} & {i.uid for i in held}
     assert split_episodes(infos, 0.2, seed=3) == (train, held)
     assert split_episodes(infos[:1], 0.2) == (infos[:1], [])
 
@@ -103,7 +103,7 @@ def test_sequences_and_provenance(episode_file):
     seqs = load_sequences(infos, "rgb", ImageNormaliser("rgb"))
     assert seqs[0].joints.shape == (20, 6) and seqs[0].images.shape == (20, 3, 130, 130)
     prov = provenance(infos[:1], infos[1:], "test")
-    assert prov["train_frames"] == 20 and prov["held_out_episodes"] == [infos[1].key]
+    assert prov["train_frames"] == 20 and prov["held_out_episodes"] == [infos[1].uid]
     assert list(prov["files"].values())[0]["bytes"] > 0
 
 
@@ -131,3 +131,23 @@ def test_experiment_maps_onto_selections(episode_file):
 def test_bad_experiment_names_show_the_form(bad):
     with pytest.raises(ValueError, match="experiment name"):
         parse_experiment(bad)
+
+
+def test_reads_files_written_by_the_workbench_recorder(tmp_path):
+    """The real writer's output (gzip chunks, checksums, shards consolidated) reads the same way."""
+    recording = pytest.importorskip("workbench.recording")
+    from workbench.episode_format import make_env_args
+
+    store = recording.EpisodeStore(tmp_path / "demos.h5", make_env_args())
+    rgb, depth = disk_frames(6, "s4", "green")
+    q = np.zeros((6, 6), np.float32)
+    obs = {"rgb": rgb, "depth": depth, "joint_pos": q, "master_joint_pos": q, "ft": np.zeros((6, 6), np.float32)}
+    attrs = {"bowl": "green", "volume": "low", "position": "s4", "bowl_xy": (0.5, 0.1), "seed": 3,
+             "source": "scripted", "success": False, "grains_scooped": 0}
+    store.put("exp2/s4/green/low/00", obs, recording.actions_from_joint_pos(q), attrs)
+    store.consolidate()
+    (info,) = list_episodes([tmp_path / "demos.h5"])
+    assert (info.position, info.bowl, info.volume, info.source, info.plan_key) == ("s4", "green", "low", "scripted",
+                                                                                   "exp2/s4/green/low/00")
+    assert np.array_equal(load_images([info], "rgb").images, rgb.transpose(0, 3, 1, 2))
+    assert load_sequences([info], "depth", load_images([info], "depth").normaliser)[0].images.shape == (6, 1, 130, 130)
