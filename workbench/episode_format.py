@@ -57,6 +57,15 @@ def show(value: Any) -> str:
     return repr(value)
 
 
+def _plain(value: Any) -> Any:
+    """numpy scalars -> Python scalars, 1-D arrays -> tuples (comparable, hashable)."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return tuple(value.tolist())
+    return value
+
+
 def _is_int(value: Any) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
 
@@ -127,11 +136,13 @@ class EpisodeAttrs:
         object.__setattr__(self, "seed", int(self.seed))
         object.__setattr__(self, "success", bool(self.success))
         object.__setattr__(self, "grains_scooped", int(self.grains_scooped))
+        object.__setattr__(self, "extra", {str(k): _plain(v) for k, v in self.extra.items()})
         for name, value in self.extra.items():
             if name in _RESERVED:
                 raise ValueError(f"extra attribute {name!r} is reserved by the episode format")
-            if not isinstance(value, (str, int, float, bool, np.number, np.bool_)):
-                raise ValueError(f"extra attribute {name!r} is {type(value).__name__}: use str, int, float or bool")
+            if not isinstance(value, (str, int, float, bool, tuple)):
+                raise ValueError(f"extra attribute {name!r} is {type(value).__name__}: use str, int, float, bool "
+                                 f"or a tuple of them")
 
     @classmethod
     def from_mapping(cls, attrs: Mapping[str, Any]) -> EpisodeAttrs:
@@ -142,7 +153,7 @@ class EpisodeAttrs:
         if problems:
             raise ValueError(f"episode {values.get('key', '?')!r}: " + "; ".join(problems))
         names = set(ATTR_NAMES)
-        extra = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in values.items() if k not in names}
+        extra = {k: _plain(v) for k, v in values.items() if k not in names}
         return cls(**{k: values[k] for k in names}, extra=extra)
 
     def to_hdf5(self) -> dict[str, Any]:

@@ -266,8 +266,20 @@ class EpisodeStore:
         self.parts_dir = self.path.with_name(self.path.name + ".parts")
         self._env_json = env_args_json(env_args) if env_args is not None else None
         self._consolidated: dict[str, tuple[str, EpisodeAttrs]] = {}  # key -> (demo name, attrs)
-        if self.path.exists():
+        self._stamp: tuple[int, int, int] | None = None  # (inode, mtime ns, size) the index was read from
+        self._refresh()
+
+    def _refresh(self) -> None:
+        """Re-read the consolidated file's index when it was replaced (e.g. another process consolidated)."""
+        try:
+            st = self.path.stat()
+        except FileNotFoundError:
+            self._consolidated, self._stamp = {}, None
+            return
+        stamp = (st.st_ino, st.st_mtime_ns, st.st_size)
+        if stamp != self._stamp:
             self._load_consolidated_index()
+            self._stamp = stamp
 
     # --- reading -----------------------------------------------------------------------------------
     def _load_consolidated_index(self) -> None:
@@ -329,6 +341,7 @@ class EpisodeStore:
     def keys(self) -> list[str]:
         """Every recorded episode key (shards and the consolidated file), sorted as `consolidate` orders
         them. Re-reads the parts folder, so it sees other workers' puts."""
+        self._refresh()
         return sorted(set(self._shard_keys()) | set(self._consolidated), key=_natural_key)
 
     def __len__(self) -> int:
@@ -339,7 +352,10 @@ class EpisodeStore:
 
     def has(self, key: str) -> bool:
         """True when episode `key` is recorded (as a shard or in the consolidated file)."""
-        return key in self._consolidated or self.shard_path(key).exists()
+        if self.shard_path(key).exists():
+            return True
+        self._refresh()
+        return key in self._consolidated
 
     def get(self, key: str) -> Episode:
         """Read episode `key` back (from its shard, else from the consolidated file). KeyError if absent."""
@@ -347,6 +363,7 @@ class EpisodeStore:
         if shard.exists():
             with h5py.File(shard, "r") as f:
                 return read_episode(f["data/demo_0"])
+        self._refresh()
         if key in self._consolidated:
             with h5py.File(self.path, "r") as f:
                 return read_episode(f["data"][self._consolidated[key][0]])
@@ -361,6 +378,7 @@ class EpisodeStore:
             except (OSError, KeyError) as err:
                 raise ValueError(f"shard {shard} of episode {key!r} cannot be read ({str(err).splitlines()[0]}): "
                                  f"delete it to record that episode again") from None
+        self._refresh()
         if key in self._consolidated:
             return self._consolidated[key][1]
         return None
@@ -460,6 +478,7 @@ class EpisodeStore:
         if self.env_args is None:
             raise ValueError(f"nothing to consolidate: {self.path} and {self.parts_dir} hold no episodes")
         self.remove_stale_temporaries()
+        self._refresh()
         shard_keys = self._shard_keys()
         keys = sorted(set(shard_keys) | set(self._consolidated), key=_natural_key)
         if not keys:
@@ -498,7 +517,7 @@ class EpisodeStore:
             if old is not None:
                 old.close()
         _fsync_dir(self.path.parent)
-        self._load_consolidated_index()
+        self._refresh()
         if remove_parts:
             for key in shard_keys:
                 with contextlib.suppress(FileNotFoundError):

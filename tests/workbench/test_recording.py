@@ -238,6 +238,26 @@ def test_resume_from_the_consolidated_file_when_the_parts_are_gone(tmp_path):
         assert_same_episode(final.get(f"e/{i}"), f"e/{i}", i)
 
 
+def test_a_store_sees_another_process_consolidating_and_removing_the_parts(tmp_path):
+    path = tmp_path / "demos.h5"
+    worker, other = EpisodeStore(path, ENV), EpisodeStore(path, ENV)
+    put_episode(worker, "a", 0)
+    other.consolidate(remove_parts=True)  # "a" moves from its shard into the file
+    assert worker.has("a") and worker.keys() == ["a"]
+    assert not put_episode(worker, "a", 0)
+    assert_same_episode(worker.get("a"), "a", 0)
+
+
+def test_extra_attributes_round_trip(tmp_path):
+    store = EpisodeStore(tmp_path / "demos.h5", ENV)
+    obs, actions = synthetic_episode()
+    store.put("k", obs, actions, attrs_for("k", operator="bob", speed_scale=np.float32(0.5), gains=(1, 2)))
+    store.consolidate(remove_parts=True)
+    attrs = EpisodeStore(tmp_path / "demos.h5").get("k").attrs
+    assert attrs.extra == {"operator": "bob", "speed_scale": 0.5, "gains": (1, 2)}
+    assert not store.put("k", obs, actions, attrs_for("k", operator="bob", speed_scale=0.5, gains=(1, 2)))
+
+
 def test_masks_survive_reconsolidation_with_the_new_demo_names(tmp_path):
     path = tmp_path / "demos.h5"
     store = EpisodeStore(path, ENV)
