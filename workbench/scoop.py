@@ -64,7 +64,8 @@ class ScoopParams:
         lift_height: head above the rim where the scoop ends, m.
         tilt_rise: head rise during the tilt, m.
         floor_clearance: lowest cup point above the bowl's floor, m.
-        insert_speed, drag_speed, lift_speed: spoon-head speed caps, m/s.
+        insert_speed, drag_speed, tilt_speed, lift_speed: spoon-head speed caps, m/s (the tilt counts
+            TILT_TRAVEL m per radian turned on top of the head's travel).
         transit_scale: fraction (0, 1] of the joint velocity/acceleration limits for the transit.
         scoop_scale: the same fraction for the Cartesian phases.
         waypoint_spacing: spoon-head distance between IK waypoints, m.
@@ -84,9 +85,10 @@ class ScoopParams:
     floor_clearance: float = 0.004
     insert_speed: float = 0.1
     drag_speed: float = 0.05
+    tilt_speed: float = 0.08
     lift_speed: float = 0.1
     transit_scale: float = 0.8
-    scoop_scale: float = 0.5
+    scoop_scale: float = 0.8
     waypoint_spacing: float = 0.01
     waypoint_turn: float = math.radians(6)
 
@@ -101,7 +103,7 @@ class ScoopParams:
                 raise ValueError(f"ScoopParams.{name}={v} is outside [{lo}, {hi}]: choose a value inside")
         if not 0.0 <= self.tilt <= self.pitch + 0.5:
             raise ValueError(f"ScoopParams.tilt={self.tilt:.3f} rad must be in [0, pitch + 0.5]")
-        for name in ("insert_speed", "drag_speed", "lift_speed"):
+        for name in ("insert_speed", "drag_speed", "tilt_speed", "lift_speed"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"ScoopParams.{name} must be a positive speed in m/s")
 
@@ -323,7 +325,7 @@ class ScoopPlanner:
 
         t = time.perf_counter()
         paths = {"transit": transit.path, **segments}
-        speeds = {"insert": params.insert_speed, "drag": params.drag_speed, "tilt": params.drag_speed,
+        speeds = {"insert": params.insert_speed, "drag": params.drag_speed, "tilt": params.tilt_speed,
                   "lift": params.lift_speed}
         lengths = {"insert": poses["start"].position - poses["above"].position,
                    "drag": poses["end"].position - poses["start"].position,
