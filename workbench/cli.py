@@ -14,6 +14,8 @@ import sys
 # Order is the table of contents printed by `workbench --help`.
 COMMAND_MODULES = [
     "scene",
+    "teleop",
+    "collect",
     "dataset",
     "train",
     "plan_dataset",

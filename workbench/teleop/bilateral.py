@@ -36,6 +36,9 @@ class BilateralConfig:
     # Contact damping: D grows with the reflected force, D (1 + |F_e| / contact_force_scale). A hand
     # stiffens on contact; without it a stiff bowl and a light admittance bounce.
     contact_force_scale: float = 1.0  # N
+    # ... and relaxes over this time constant when the contact ends, so a push that built up against
+    # the contact does not fling the arm away the moment it comes free.
+    contact_release_s: float = 0.3
     ft_cutoff_hz: float = 5.0  # low-pass on the slave F/T: at 15 Hz the stiff spoon-bowl contact chattered
     dls_lambda: float = 0.02  # damped least squares regulariser
     max_joint_velocity: float = np.pi  # 180 deg/s
@@ -67,6 +70,7 @@ class BilateralController:
         self.estopped = False
         self.last_qd_cmd = np.zeros(6)
         self._prev_master_qd = np.zeros(6)
+        self._stiffen = 1.0
         self.slave.reset_q(self.q_cmd)
 
     # --- sensing -------------------------------------------------------------------------------------
@@ -127,6 +131,9 @@ class BilateralController:
         fh = self._wrench_at_tcp(self.master)
         total = fh + self.reflected_wrench
         stiffen = 1.0 + np.linalg.norm(self.reflected_wrench[:3]) / cfg.contact_force_scale
+        if stiffen < self._stiffen:
+            stiffen = self._stiffen + (stiffen - self._stiffen) * min(1.0, self.dt / cfg.contact_release_s)
+        self._stiffen = stiffen
         # Admittance: semi-implicit Euler on M a + D v = F (translation and rotation separately).
         for sl, mass, damping in ((slice(0, 3), cfg.mass, cfg.damping * stiffen),
                                   (slice(3, 6), cfg.inertia, cfg.angular_damping * stiffen)):

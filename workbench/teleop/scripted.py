@@ -96,7 +96,7 @@ class ScriptedOperator(Device):
     name = "scripted"
 
     # The operator's arm: a compliant push toward the target (N/m, N s/m, N m/rad, N m s/rad), bounded.
-    STIFFNESS, DAMPING, MAX_FORCE = 700.0, 15.0, 30.0
+    STIFFNESS, DAMPING, MAX_FORCE = 700.0, 15.0, 20.0
     ROT_STIFFNESS, ROT_DAMPING, MAX_TORQUE = 5.0, 0.15, 1.5
 
     def __init__(self, seed: int, floor_z: float, rim_z: float):
@@ -141,7 +141,7 @@ class ScriptedOperator(Device):
         if phase == "drag":
             return np.array([x0 + s.drag, y0, contact + 0.006 + self._backoff]), s.drag_tilt, s.drag_s
         if phase == "tilt":  # level the cup while rising just enough for the handle to clear the rim
-            return np.array([x0 + s.drag + 0.01, y0, self.rim_z + 0.004]), s.lift_tilt, s.tilt_s
+            return np.array([x0 + s.drag + 0.01, y0, self.rim_z + 0.015]), s.lift_tilt, s.tilt_s
         if phase == "lift":
             return np.array([x0 + s.drag + 0.01, y0, self.floor_z + 0.16]), s.lift_tilt, s.lift_s
         return np.array([x0 + s.drag + 0.01, y0, self.floor_z + 0.16]), s.lift_tilt, s.hold_s

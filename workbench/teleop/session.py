@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,7 +53,7 @@ def operator_view(cell, controller: BilateralController, t: float) -> OperatorVi
 
 def record_demonstration(cell, device: Device, record_hz: float = 10.0, max_seconds: float = 30.0,
                          controller_config: BilateralConfig | None = None,
-                         on_step: Callable[[object, BilateralController, float], None] | None = None,
+                         hooks: Sequence[Callable[[object, BilateralController, float], None]] = (),
                          device_log: DeviceLog | None = None) -> Demonstration:
     """Run one demonstration until the device presses DONE (or `max_seconds`), then score it.
 
@@ -61,7 +61,7 @@ def record_demonstration(cell, device: Device, record_hz: float = 10.0, max_seco
         cell: a settled ScoopCell.
         device: the operator's device (keyboard, SpaceMouse, scripted, replay).
         record_hz: frames per second recorded (default 10: ~120 frames for a 12 s scoop, as the paper).
-        on_step: called after every physics step with (cell, controller, t): GUI overlays, video frames.
+        hooks: each is called after every physics step with (cell, controller, t): GUI overlays, video.
         device_log: if given, every command is appended to it (for replay).
     """
     if record_hz <= 0:
@@ -98,8 +98,8 @@ def record_demonstration(cell, device: Device, record_hz: float = 10.0, max_seco
             device.feedback(controller.reflected_wrench)
             estop_ticks += int(controller.estopped)
             cell.step()
-            if on_step is not None:
-                on_step(cell, controller, t)
+            for hook in hooks:
+                hook(cell, controller, t)
     finally:
         device.close()
     duration = (step + 1) * dt
