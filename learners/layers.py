@@ -37,15 +37,22 @@ def subpixel_conv_transpose2d(x: torch.Tensor, weight: torch.Tensor, bias: torch
     out_h = (h - 1) * s - 2 * p + k + output_padding
     out_w = (w - 1) * s - 2 * p + k + output_padding
     # Sub-kernels: kernel index kk = s*j + r -> phase r, tap j; a correlation needs the taps flipped.
-    padded = F.pad(weight, (0, s * taps - k, 0, s * taps - k))
-    sub = (padded.reshape(c_in, c_out, taps, s, taps, s)
-           .permute(1, 3, 5, 0, 2, 4).flip(-1, -2)
-           .reshape(c_out * s * s, c_in, taps, taps))
-    sub_bias = None if bias is None else bias.repeat_interleave(s * s)
+    # Output channels are phase-major (r_h, r_w, c), so that in channels-last memory the shuffle below
+    # moves whole pixels (C contiguous values) instead of single values.
+    padded = F.pad(weight, (0, s * taps - k, 0, s * taps - k)).reshape(c_in, c_out, taps, s, taps, s)
+    sub = padded.permute(3, 5, 1, 0, 2, 4).flip(-1, -2).reshape(s * s * c_out, c_in, taps, taps)
+    sub_bias = None if bias is None else bias.repeat(s * s)
     extra_h = -(-max(0, p + out_h - s * (h + taps - 1)) // s)
     extra_w = -(-max(0, p + out_w - s * (w + taps - 1)) // s)
-    z = F.conv2d(F.pad(x, (taps - 1, taps - 1 + extra_w, taps - 1, taps - 1 + extra_h)), sub, sub_bias)
-    y = F.pixel_shuffle(z, s)
+    if extra_h or extra_w:
+        x = F.pad(x, (0, extra_w, 0, extra_h))
+    z = F.conv2d(x, sub, sub_bias, padding=taps - 1)  # (B, s*s*C_out, H', W')
+    b_, _, hh, ww = z.shape
+    if z.is_contiguous(memory_format=torch.channels_last) and not z.is_contiguous():
+        y = (z.permute(0, 2, 3, 1).reshape(b_, hh, ww, s, s, c_out).permute(0, 1, 3, 2, 4, 5)
+             .reshape(b_, hh * s, ww * s, c_out).permute(0, 3, 1, 2))
+    else:
+        y = z.reshape(b_, s, s, c_out, hh, ww).permute(0, 3, 4, 1, 5, 2).reshape(b_, c_out, hh * s, ww * s)
     return y[..., p:p + out_h, p:p + out_w]
 
 

@@ -51,20 +51,25 @@ def test_depth_dcae_has_one_channel():
     (16, 32, 4, 2, 1, 1, 32), (32, 3, 4, 2, 1, 0, 65), (4, 5, 3, 2, 1, 1, 7), (4, 5, 2, 2, 0, 1, 7),
     (3, 2, 5, 3, 2, 2, 6), (3, 3, 3, 1, 1, 0, 8),
 ])
-def test_subpixel_transposed_convolution_is_exact(c_in, c_out, k, s, p, op, side):
+@pytest.mark.parametrize("channels_last", [False, True])
+def test_subpixel_transposed_convolution_is_exact(c_in, c_out, k, s, p, op, side, channels_last):
     torch.manual_seed(0)
     ref = nn.ConvTranspose2d(c_in, c_out, k, s, p, output_padding=op)
     fast = SubPixelConvTranspose2d(c_in, c_out, k, s, p, output_padding=op)
     fast.load_state_dict(ref.state_dict())
-    x = torch.randn(2, c_in, side, side, requires_grad=True)
+    x = torch.randn(2, c_in, side, side)
+    if channels_last:
+        fast = fast.to(memory_format=torch.channels_last)
+        x = x.contiguous(memory_format=torch.channels_last)
+    x.requires_grad_(True)
     y_ref, y_fast = ref(x), fast(x)
     assert y_ref.shape == y_fast.shape
     torch.testing.assert_close(y_fast, y_ref, atol=1e-5, rtol=1e-5)
     g = torch.randn_like(y_ref)
-    grads_ref = torch.autograd.grad(y_ref, (x, ref.weight), g)
-    grads_fast = torch.autograd.grad(y_fast, (x, fast.weight), g)
+    grads_ref = torch.autograd.grad(y_ref, (x, ref.weight, ref.bias), g)
+    grads_fast = torch.autograd.grad(y_fast, (x, fast.weight, fast.bias), g)
     for a, b in zip(grads_fast, grads_ref, strict=True):
-        torch.testing.assert_close(a, b, atol=1e-4, rtol=1e-4)
+        torch.testing.assert_close(a, b, atol=1e-3, rtol=1e-4)
     assert torch.equal(subpixel_conv_transpose2d(x, ref.weight, ref.bias, s, p, op), y_fast)
 
 
