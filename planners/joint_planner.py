@@ -72,11 +72,17 @@ class PlanResult:
         return self.path
 
 
+_QUIET = [False]
+
+
 def _ompl():
     from ompl import base as ob
     from ompl import geometric as og
     from ompl import util as ou
 
+    if not _QUIET[0]:  # OMPL logs every solve at INFO level
+        ou.setLogLevel(ou.LOG_WARN)
+        _QUIET[0] = True
     return ob, og, ou
 
 
@@ -113,7 +119,8 @@ def plan_joint_path(
     simplify: bool = True,
     max_step: float = 0.02,
     try_direct: bool = True,
-    simplify_timeout: float | None = None,
+    simplify_timeout: float = 0.1,
+    planner_range: float | None = 1.0,
 ) -> PlanResult:
     """Plan a collision-free joint-space path from `start` to `goal`.
 
@@ -128,7 +135,10 @@ def plan_joint_path(
         max_step: motion validation resolution, rad (Euclidean joint-space distance between checked
             states along every segment).
         try_direct: first check the straight segment start -> goal and return it when it is valid.
-        simplify_timeout: simplification budget, seconds (default: `timeout`).
+        simplify_timeout: simplification budget, seconds (it stops earlier once nothing improves).
+        planner_range: longest edge a tree planner adds, rad (None: OMPL's default, 20 % of the
+            space's extent, ~5.8 rad here; 1 rad measured 4x faster on scoop transits, see
+            docs/planning.md).
 
     Returns:
         A PlanResult; `path` is None and `reason` says why when no exact solution was found.
@@ -179,12 +189,15 @@ def plan_joint_path(
         s_start[j] = float(start[j])
         s_goal[j] = float(goal[j])
     ss.setStartAndGoalStates(s_start, s_goal)
-    ss.setPlanner(make_planner(planner, si))
+    ompl_planner = make_planner(planner, si)
+    if planner_range is not None and hasattr(ompl_planner, "setRange"):
+        ompl_planner.setRange(float(planner_range))
+    ss.setPlanner(ompl_planner)
     ss.solve(float(timeout))
     if not ss.haveExactSolutionPath():
         return fail(f"no exact solution in {timeout:g}s")
     if simplify:
-        ss.simplifySolution(float(simplify_timeout if simplify_timeout is not None else timeout))
+        ss.simplifySolution(float(simplify_timeout))
     states = ss.getSolutionPath().getStates()
     path = np.array([[s[j] for j in range(dof)] for s in states])
     path[0], path[-1] = start, goal  # exact endpoints (OMPL copies them, this guards rounding)

@@ -9,6 +9,7 @@ uniformly (time scaled by the worst ratio), so the returned samples always respe
 
 from __future__ import annotations
 
+import functools
 import logging
 
 import numpy as np
@@ -34,6 +35,17 @@ def _toppra():
     # TOPP-RA logs (and formats arrays for) every call at INFO/DEBUG level.
     logging.getLogger("toppra").setLevel(logging.WARNING)
     return toppra
+
+
+@functools.lru_cache(maxsize=64)
+def _constraints(velocity: tuple[float, ...], acceleration: tuple[float, ...]) -> list:
+    """TOPP-RA's joint velocity and acceleration constraints. They hold only the limits (the path is
+    passed when they are evaluated), so one pair serves every path; building them costs ~0.6 ms
+    (their constructors format the limit arrays for log messages)."""
+    ta = _toppra()
+    v, a = np.array(velocity), np.array(acceleration)
+    return [ta.constraint.JointVelocityConstraint(np.stack([-v, v], axis=1)),
+            ta.constraint.JointAccelerationConstraint(np.stack([-a, a], axis=1))]
 
 
 def time_parameterize(
@@ -78,10 +90,7 @@ def time_parameterize(
     ta = _toppra()
     try:
         spline = ta.SplineInterpolator(s, p)
-        vlim = np.stack([-lim.velocity_array, lim.velocity_array], axis=1)
-        alim = np.stack([-lim.acceleration_array, lim.acceleration_array], axis=1)
-        constraints = [ta.constraint.JointVelocityConstraint(vlim),
-                       ta.constraint.JointAccelerationConstraint(alim)]
+        constraints = _constraints(lim.velocity, lim.acceleration)
         n_grid = gridpoints or int(np.clip(2 * len(p), 20, 400))
         grid = np.linspace(0.0, s[-1], n_grid)
         instance = ta.algorithm.TOPPRA(constraints, spline, gridpoints=grid, solver_wrapper="seidel",

@@ -85,6 +85,9 @@ class CollisionWorld:
 
     Attributes:
         client: the world's `BulletClient`.
+        table, bowl, master: the obstacles' body ids.
+        excluded: the (slave link, other) pairs not checked, by name; `excluded_pairs` by index
+            (slave link, other body, other link).
         slave: the slave's body id; `joint_indices` its 6 arm joints; `tcp_link` the spoon head.
         scene: the current PlanningScene (bowl position and master pose change with `set_bowl`,
             `set_master_q`).
@@ -131,6 +134,7 @@ class CollisionWorld:
         self.set_q(READY_Q)
         c.performCollisionDetection()
         self.excluded: list[tuple[str, str]] = []
+        self.excluded_pairs: list[tuple[int, int, int]] = []  # (slave link, other body, its link)
         for pt in c.getContactPoints(bodyA=self.slave):
             if pt[8] >= self.scene.margin:
                 continue
@@ -141,7 +145,9 @@ class CollisionWorld:
             if other == self.slave:
                 c.setCollisionFilterPair(self.slave, other, lb, la, 0)
             self.excluded.append((self._link_names[la], self._describe(other, lb)))
+            self.excluded_pairs.append((la, other, lb))
         self.excluded = sorted(set(self.excluded))
+        self.excluded_pairs = sorted(set(self.excluded_pairs))
         self._place_bowl(far_bowl)
         self.set_master_q(master_q if master_q is not None else READY_Q)
 

@@ -43,6 +43,7 @@ from workbench.ik import IKConfig, SpoonIK
 CONTROL_DT = 1.0 / 240.0  # s: the cell's physics period; the executor sets one target per step
 
 FAILURE_STAGES = ("ik", "collision", "planner", "timing")
+TRANSIT_STEP = 0.01  # rad between checked states on transit segments (~8 mm at the spoon, fully stretched)
 TILT_TRAVEL = 0.025  # m of spoon-head travel counted per radian of tilt (the cup's half length)
 RIM_CLEARANCE = 0.005  # m, handle underside above the bowl's rim
 _HANDLE_HALF_THICKNESS = 0.006  # m, the handle box is 12 mm across the cup's opening direction
@@ -318,7 +319,7 @@ class ScoopPlanner:
         if not self.world.is_valid(q_start):
             raise ScoopPlanningError("collision", f"the start joints collide: {self.world.collisions(q_start)}")
         transit = plan_joint_path(q_start, q_above, self.world.is_valid, self.limits, planner=self.planner,
-                                  timeout=self.planner_timeout, seed=seed)
+                                  timeout=self.planner_timeout, seed=seed, max_step=TRANSIT_STEP)
         timings["planner"] = time.perf_counter() - t
         if not transit.success:
             raise ScoopPlanningError("planner", f"transit to the bowl: {transit.reason}")
