@@ -188,6 +188,8 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
     history: dict = {"train_loss": [], "held_out_loss": [], "device": str(device), "precision": precision}
     with thread_limit(cfg.threads):
         history["threads"] = torch.get_num_threads()
+        if device.type == "cuda":
+            torch.backends.cudnn.benchmark = True  # static shapes: let cuDNN pick its fastest kernels
         model.to(device=device, memory_format=memory_format)
         data = torch.from_numpy(train_images)
         if device.type == "cuda":
