@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
@@ -210,7 +210,7 @@ class ImageNormaliser:
         return 3 if self.modality == "rgb" else 1
 
     @classmethod
-    def fit(cls, modality: str, raw_frames: Sequence[np.ndarray], margin: float = 0.05) -> ImageNormaliser:
+    def fit(cls, modality: str, raw_frames: Iterable[np.ndarray], margin: float = 0.05) -> ImageNormaliser:
         """The normaliser for ``modality``; for depth, the valid range of ``raw_frames`` widened by ``margin``."""
         if modality != "depth":
             return cls(modality)
@@ -298,20 +298,37 @@ class ImageSet:
         return int(self.images.shape[0])
 
 
+def _stored_shape(info: EpisodeInfo, modality: str) -> tuple[int, ...]:
+    with h5py.File(info.file, "r") as f:
+        obs = f["data"][info.name]["obs"]
+        return tuple(obs[modality].shape) if modality in obs else ()
+
+
 def load_images(infos: Sequence[EpisodeInfo], modality: str,
                 normaliser: ImageNormaliser | None = None) -> ImageSet:
-    """Read all crops of ``infos``; fit a normaliser on them unless one is given (pass the training
-    set's normaliser for held-out data)."""
-    raws = [read_raw_images(i, modality) for i in infos]
-    normaliser = normaliser or ImageNormaliser.fit(modality, raws)
+    """Read all crops of ``infos`` into one preallocated uint8 array (one episode's raw crops at a time).
+
+    Fits a normaliser on the crops unless one is given (pass the training set's for held-out data);
+    for depth that is a first pass over the files.
+    """
+    if normaliser is None:
+        normaliser = ImageNormaliser.fit(modality, (read_raw_images(i, modality) for i in infos)
+                                         if modality == "depth" else ())
     if normaliser.modality != modality:
         raise ValueError(f"the normaliser is for {normaliser.modality!r} crops, not {modality!r}")
-    parts = [normaliser.to_uint8(r) for r in raws]
-    shapes = {p.shape[1:] for p in parts}
-    if len(shapes) > 1:
-        raise ValueError(f"the episodes hold crops of different shapes {sorted(shapes)}; select one camera setup")
-    images = np.concatenate(parts) if parts else np.zeros((0, normaliser.channels, 130, 130), np.uint8)
-    episode = np.concatenate([np.full(len(p), k) for k, p in enumerate(parts)]) if parts else np.zeros(0, int)
+    shapes = [_stored_shape(i, modality) for i in infos]
+    sides = {s[1:3] for s in shapes if s}
+    if len(sides) > 1:
+        raise ValueError(f"the episodes hold crops of different sizes {sorted(sides)}; select one camera setup")
+    side = next(iter(sides), (130, 130))
+    images = np.empty((sum(s[0] for s in shapes if s), normaliser.channels, *side), np.uint8)
+    episode = np.empty(len(images), np.int64)
+    start = 0
+    for k, info in enumerate(infos):
+        part = normaliser.to_uint8(read_raw_images(info, modality))  # raises naming a missing modality
+        images[start:start + len(part)] = part
+        episode[start:start + len(part)] = k
+        start += len(part)
     return ImageSet(images=images, episode=episode, episodes=list(infos), normaliser=normaliser)
 
 
@@ -322,7 +339,6 @@ class EpisodeSequence:
     info: EpisodeInfo
     joints: np.ndarray
     images: np.ndarray
-    features: np.ndarray | None = field(default=None)
 
     def __len__(self) -> int:
         return int(self.joints.shape[0])

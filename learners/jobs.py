@@ -41,6 +41,7 @@ from learners.train import (
     evaluate_dcae,
     fit_dcae,
     fit_lstm,
+    resolve_device,
     seed_everything,
     thread_limit,
 )
@@ -122,14 +123,18 @@ def train_dcae_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     history = fit_dcae(model, train_set.images, held_set.images if held_set else None, tcfg)
 
     calib_images, source = (held_set.images, "held-out") if held_set else (train_set.images, "training")
+    device = resolve_device(tcfg.device)
     with thread_limit(tcfg.threads):
         torch.manual_seed(tcfg.seed)  # MC-dropout draws
-        signals = evaluate_dcae(model, calib_images, tcfg.eval_batch_size, ccfg.mc_samples)
-        thresholds = [calibrate("novelty", signals["novelty"], ccfg.quantile, ccfg.low_quantile, source)]
-        if "mc_variance" in signals:
-            thresholds.append(calibrate("mc_variance", signals["mc_variance"], ccfg.quantile, ccfg.low_quantile,
-                                        source, {"samples": ccfg.mc_samples}))
-        train_novelty = evaluate_dcae(model, train_set.images[_pick(len(train_set), 512)], tcfg.eval_batch_size)
+        model.to(device)
+        signals = evaluate_dcae(model, calib_images, tcfg.eval_batch_size, ccfg.mc_samples, device)
+        train_novelty = evaluate_dcae(model, train_set.images[_pick(len(train_set), 512)], tcfg.eval_batch_size,
+                                      device=device)
+        model.cpu()
+    thresholds = [calibrate("novelty", signals["novelty"], ccfg.quantile, ccfg.low_quantile, source)]
+    if "mc_variance" in signals:
+        thresholds.append(calibrate("mc_variance", signals["mc_variance"], ccfg.quantile, ccfg.low_quantile,
+                                    source, {"samples": ccfg.mc_samples}))
     prov = provenance(train_eps, held_eps, selection)
     training = {"config": asdict(tcfg), "calibration": asdict(ccfg), "history": history,
                 "train_novelty_mean": float(train_novelty["novelty"].mean()), "job_wall_s": 0.0}
@@ -159,12 +164,14 @@ def train_dcae_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     return JobResult(Path(out), figures, summary)
 
 
-def _episode_inputs(dcae, sequences, batch_size: int) -> list[np.ndarray]:
+def _episode_inputs(dcae, sequences, batch_size: int, device: torch.device) -> list[np.ndarray]:
     """Raw LSTM inputs ``(T, F + J)`` per episode: DCAE features then joint angles."""
     out = []
+    dcae.model.to(device)
     for seq in sequences:
-        feats = evaluate_dcae(dcae.model, seq.images, batch_size)["features"]
+        feats = evaluate_dcae(dcae.model, seq.images, batch_size, device=device)["features"]
         out.append(np.concatenate([feats, seq.joints.astype(np.float64)], axis=1))
+    dcae.model.cpu()
     return out
 
 
@@ -179,9 +186,10 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     chosen = select_episodes(list_episodes(data), filters)
     train_eps, held_eps = split_episodes(chosen, ccfg.holdout, tcfg.seed)
     modality = dcae.config.modality
+    device = resolve_device(tcfg.device)
     with thread_limit(tcfg.threads):
-        train_raw = _episode_inputs(dcae, load_sequences(train_eps, modality, dcae.normaliser), 256)
-        held_raw = _episode_inputs(dcae, load_sequences(held_eps, modality, dcae.normaliser), 256)
+        train_raw = _episode_inputs(dcae, load_sequences(train_eps, modality, dcae.normaliser), 256, device)
+        held_raw = _episode_inputs(dcae, load_sequences(held_eps, modality, dcae.normaliser), 256, device)
     joint_dim = train_raw[0].shape[1] - dcae.config.feature_dim
     if model_config is None:
         model_config = LSTMConfig(feature_dim=dcae.config.feature_dim, joint_dim=joint_dim)

@@ -74,8 +74,8 @@ class QueuedLSTM:
             else:
                 self._queue[0, :-1] = self._queue[0, 1:].clone()
                 self._queue[0, -1] = x
-            y, _ = self.model(self._queue[:, : self._count])
-            return y[0, -1].numpy().copy()
+            out, _ = self.model.lstm(self._queue[:, : self._count])
+            return self.model.head(out[0, -1]).numpy().copy()
 
     def rollout(self, prefix: np.ndarray, steps: int) -> np.ndarray:
         """Closed loop: push the ``(P, D)`` normalised ``prefix``, then feed each prediction back ``steps`` times.
