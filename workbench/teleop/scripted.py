@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.asset_builder import SPOON_CUP_HALF_LENGTH
 from workbench.teleop.devices import DONE, Device, DeviceCommand, OperatorView
 
 
@@ -139,7 +140,10 @@ class ScriptedOperator(Device):
         if phase == "insert":  # aim below the floor: the bowl stops the spoon and the operator feels it
             return np.array([x0, y0, self.floor_z + 0.02]), s.pre_tilt, s.insert_s
         if phase == "drag":
-            return np.array([x0 + s.drag, y0, contact + 0.006 + self._backoff]), s.drag_tilt, s.drag_s
+            # Keep the cup's tip down in the grains while it tilts: tilting turns the tip up by
+            # a (cos(pre_tilt) - cos(drag_tilt)), so the head goes down by as much (a person sees the spoon).
+            sink = SPOON_CUP_HALF_LENGTH * (np.cos(s.pre_tilt) - np.cos(s.drag_tilt))
+            return np.array([x0 + s.drag, y0, contact - sink + 0.004 + self._backoff]), s.drag_tilt, s.drag_s
         if phase == "tilt":  # level the cup while rising just enough for the handle to clear the rim
             return np.array([x0 + s.drag + 0.01, y0, self.rim_z + 0.015]), s.lift_tilt, s.tilt_s
         if phase == "lift":
