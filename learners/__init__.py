@@ -12,9 +12,11 @@ imports the workbench, the planners or a simulator. Modules, one concept each:
     checkpoint   self-describing checkpoints and the loaders that check them
     predictor    the online predictor: a fixed-length input queue, ``reset()`` and ``step(obs)``
     figures      loss curves and the Fig. 7 style reconstruction figure
-    train        training loops (progress bars, seeds, devices) and the end-to-end training jobs
+    train        training loops: progress bars, seeds, devices, precision
+    jobs         end-to-end training jobs: episodes in, calibrated checkpoint and figures out
+    synthetic    synthetic episodes in the documented layout, for benchmarks and development
 
-``import learners`` is cheap: torch is imported by the modules that need it.
+``import learners`` is cheap: torch is imported by the modules that need it. Guide: docs/learners.md.
 """
 
 from learners.version import __version__

@@ -114,7 +114,8 @@ def list_episodes(paths: Iterable[str | os.PathLike]) -> list[EpisodeInfo]:
             if "data" not in f:
                 raise ValueError(f"{p} has no /data group; it is not in the episode format of "
                                  f"docs/episode_format.md")
-            names = sorted((n for n in f["data"] if n.startswith("demo_")), key=lambda n: int(n[5:]))
+            names = sorted((n for n in f["data"] if n.startswith("demo_") and n[5:].isdigit()),
+                           key=lambda n: int(n[5:]))
             for name in names:
                 a = f["data"][name].attrs
                 missing = [k for k in ("position", "source", "bowl", "volume") if k not in a]
