@@ -7,6 +7,7 @@ import pytest
 
 from workbench.teleop.bilateral import BilateralConfig, BilateralController
 from workbench.teleop.devices import DONE, ESTOP, DeviceCommand, DeviceLog, KeyboardDevice, ReplayDevice
+from workbench.teleop.diagnostics import free_motion_tracking, press_into_bowl
 from workbench.teleop.scripted import ScriptedOperator, spoon_orientation
 from workbench.teleop.session import operator_view, record_demonstration
 from workbench.teleop.spacemouse import SpaceMouseState, parse_report, state_to_command
@@ -20,45 +21,24 @@ def _drive(cell, controller, wrench, seconds):
 
 def test_free_motion_tracking_is_within_2mm_and_1deg(cell_factory):
     cell = cell_factory(volume="low", settle=False)
-    controller = BilateralController(cell)
-    worst = (0.0, 0.0)
-    previous = np.zeros(6)
-    for wrench in ([15, 0, 0, 0, 0, 0], [0, -15, 5, 0, 0, 0.5], [0, 0, 0, 0, -0.6, 0]):
-        for k in range(120):  # a hand's push: ramped over a quarter second, not a step
-            ramp = min(1.0, k / 60)
-            controller.step(DeviceCommand(previous + ramp * (np.array(wrench, dtype=float) - previous)))
-            cell.step()
-            err = controller.tracking_error()
-            worst = (max(worst[0], err[0]), max(worst[1], err[1]))
-        previous = np.array(wrench, dtype=float)
-    assert worst[0] < 0.002 and worst[1] < 1.0
-    moved = np.linalg.norm(cell.slave.tcp_pose()[0] - np.array([0.349, 0.109, 0.179]))
+    worst_m, worst_deg, moved = free_motion_tracking(cell)
+    assert worst_m < 0.002 and worst_deg < 1.0
     assert moved > 0.05  # the operator's push really moved the arms
 
 
-def _press_into_bowl(cell_factory, reflection: float):
-    cell = cell_factory(volume="low", bowl_xy=(0.35, 0.11))  # bowl right under the ready spoon
-    controller = BilateralController(cell, BilateralConfig(force_reflection=reflection))
-    _drive(cell, controller, [0, 0, -12.0, 0, 0, 0], 2.0)
-    measured = []
-    for _ in range(240):  # one more second in contact: the raw contact force chatters, so average it
-        controller.step(DeviceCommand(np.array([0, 0, -12.0, 0, 0, 0])))
-        cell.step()
-        measured.append(controller.slave_wrench()[2])
-    master_z = cell.master.tcp_pose()[0][2]
-    speed = abs(controller.twist[2])
-    return controller, master_z, speed, float(np.mean(measured))
-
-
 def test_pressing_the_spoon_into_the_bowl_slows_and_stops_the_master(cell_factory):
-    ctl, z_with, speed_with, measured = _press_into_bowl(cell_factory, 1.0)
-    _, z_without, speed_without, _ = _press_into_bowl(cell_factory, 0.0)
+    # The bowl right under the ready spoon; the operator pushes down with 12 N.
+    with_reflection = press_into_bowl(cell_factory(volume="low", bowl_xy=(0.35, 0.11)))
+    without = press_into_bowl(cell_factory(volume="low", bowl_xy=(0.35, 0.11)),
+                              config=BilateralConfig(force_reflection=0))
     # With reflection the master stops where the spoon met the bowl; without, it keeps going down.
-    assert speed_with < 0.01
-    assert speed_without > 0.05 or z_without < z_with - 0.02
-    # In steady contact the reflected force balances the operator's push, within 10 %.
-    assert ctl.reflected_wrench[2] == pytest.approx(12.0, rel=0.1)
-    assert measured == pytest.approx(ctl.reflected_wrench[2], rel=0.1)
+    assert with_reflection.master_speed < 0.01
+    assert without.master_z < with_reflection.master_z - 0.02
+    # In steady contact the reflected force balances the push and matches the slave's, within 10 %;
+    # and the contact does not oscillate.
+    assert with_reflection.reflected_n == pytest.approx(12.0, rel=0.1)
+    assert with_reflection.reflection_error < 0.1
+    assert with_reflection.z_wobble_mm < 0.5
 
 
 def test_estop_freezes_both_arms(cell_factory):
