@@ -111,7 +111,7 @@ def _figure(name: str, value: float, unit: str, goal: str, met: bool | None, not
 
 def training_figures(quick: bool, workdir: Path) -> list[dict]:
     frames, episodes = 64, (4 if quick else 16)  # 256 or 1024 crops
-    rounds, epochs = (1, 1) if quick else (2, 1)
+    rounds, epochs = (1, 1) if quick else (3, 1)
     path = write_synthetic_episodes(workdir / "bench.h5", [
         {"position": f"s{1 + k % 7}", "bowl": ("yellow", "green")[k % 2], "phase": 0.3 * k, "frames": frames}
         for k in range(episodes)])
