@@ -87,8 +87,8 @@ def run(quick: bool) -> list[dict]:
     figures.append({"figure": "RGB-D crop render, TinyRenderer, off-axis crop", "value": tiny, "unit": "ms",
                     "baseline": full, "ratio": full / tiny, "goal": "<= 3 ms", "met": tiny <= 3.0,
                     "notes": "baseline: full 640x480 frame, then cropped"})
-    from pybullet_utils import bullet_client
     import pybullet
+    from pybullet_utils import bullet_client
 
     probe = bullet_client.BulletClient(pybullet.DIRECT)
     has_egl = load_egl(probe)

@@ -9,7 +9,10 @@ Per physics step (240 Hz):
    through the damped least-squares inverse of the master's Jacobian.
 4. Safety: joint velocities capped at 180 deg/s, targets inside the joint limits, the TCP kept in a
    workspace box (velocity components leaving the box are removed), an e-stop that freezes both arms.
-5. The slave tracks the master's joint angles (position control with velocity feed-forward).
+5. The master's admittance produces the reference joint trajectory; the master's servo and the
+   slave's servo both track it (position control with velocity feed-forward), so in free motion the
+   slave is where the master is, and in contact the slave is held back while the reflected force
+   holds the master back too.
 
 So when the spoon meets the bowl or the barley, F_e opposes the operator's push, the master slows or
 stops in that direction, and the operator feels it.
@@ -69,7 +72,6 @@ class BilateralController:
         self._alpha = self.dt / (alpha_rc + self.dt)
         self.estopped = False
         self.last_qd_cmd = np.zeros(6)
-        self._prev_master_qd = np.zeros(6)
         self._stiffen = 1.0
         self.slave.reset_q(self.q_cmd)
 
@@ -148,17 +150,11 @@ class BilateralController:
         q_next = np.clip(self.q_cmd + qd * self.dt, self.master.LOWER, self.master.UPPER)
         self.last_qd_cmd = (q_next - self.q_cmd) / self.dt
         self.q_cmd = q_next
+        # Both servos track the admittance's reference. Feeding the slave the master's measured joints
+        # instead stacks the two servos' lags: 3.3 mm worst free-motion error in a scripted approach
+        # (6.8 mm with one step of prediction), against 0.6 mm with the shared reference.
         self._send(self.master, q_next, self.last_qd_cmd)
-        # The slave follows the master's measured joints (what its encoders report), with their velocity
-        # as feed-forward: the bilateral link, not a shared command.
-        # Prediction (q + qd dt + qdd dt^2) compensates the encoder-to-motor delay and the servo's lag:
-        # free-motion tracking error 2.7 mm without it, 1.3 mm with it. (A stiffer slave servo tracked
-        # as well but pushed grains out of the spoon.)
-        qd_master = self.master.get_qd()
-        qdd_master = (qd_master - self._prev_master_qd) / self.dt
-        self._prev_master_qd = qd_master
-        q_slave = self.master.get_q() + qd_master * self.dt + qdd_master * self.dt**2
-        self._send(self.slave, q_slave, qd_master)
+        self._send(self.slave, q_next, self.last_qd_cmd)
 
     def _send(self, arm, q: np.ndarray, qd: np.ndarray) -> None:
         c = arm.client
