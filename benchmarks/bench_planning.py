@@ -99,7 +99,7 @@ def _peer_plan(world, start, goal, timeout: float, resolution: float):
                                 resolutions=[resolution] * 6, max_time=timeout)
 
 
-def bench_ompl_vs_peer(n: int, timeout: float = 5.0, resolution: float = 0.02) -> list[dict]:
+def bench_ompl_vs_peer(n: int, timeout: float = 5.0, resolution: float = 0.01) -> list[dict]:
     from planners import JointLimits, is_path_valid, path_length, plan_joint_path
     from workbench.scoop import ScoopPlanner
 
@@ -134,7 +134,8 @@ def bench_ompl_vs_peer(n: int, timeout: float = 5.0, resolution: float = 0.02) -
     (s_o, t_o, l_o), (s_p, t_p, l_p) = summary(ours), summary(peer)
     ratio = t_p / t_o if t_o > 0 else math.nan
     notes = (f"{n} queries spoon-in-bowl <-> near-ready pose whose straight segment collides; same planning world, "
-             f"resolution {resolution} rad, {timeout} s budget; paths re-checked at {resolution / 2} rad in our "
+             f"resolution {resolution} rad (OMPL: Euclidean step, peer: per-joint step), {timeout} s budget; "
+             f"paths re-checked at {resolution / 2} rad in our "
              f"checker; pybullet-planning {s_p:.0%} success, length {l_p:.2f} rad; OMPL length {l_o:.2f} rad")
     return [
         {"figure": "OMPL RRTConnect joint plan, median", "value": round(t_o, 2), "unit": "ms",

@@ -37,7 +37,7 @@ from workbench.asset_builder import GRAIN_RADIUS
 from workbench.layout import BOWL_NAMES, GRID_X, GRID_Y, VOLUMES
 
 REASONS = ("ik", "collision", "planner", "timing", "limits", "cell")
-GRAIN_GAP = 0.01  # m: physics starts when the spoon's bounding box comes this close to the highest grain
+GRAIN_GAP = 0.005  # m: physics starts when the spoon's bounding box comes this close to the highest grain
 
 
 @dataclass(frozen=True)
@@ -67,7 +67,7 @@ class PlanDatasetConfig:
     volume: str = "high"
     seed: int = 0
     vary: bool = True
-    hold_seconds: float = 0.25
+    hold_seconds: float = 0.1
     extra_positions: tuple[tuple[str, float, float], ...] = ()
     cells: tuple[tuple[int, int], ...] | None = None
 

@@ -87,9 +87,9 @@ class ScoopParams:
     insert_speed: float = 0.1
     drag_speed: float = 0.05
     tilt_speed: float = 0.08
-    lift_speed: float = 0.1
+    lift_speed: float = 0.12
     transit_scale: float = 0.8
-    scoop_scale: float = 0.8
+    scoop_scale: float = 1.0
     waypoint_spacing: float = 0.01
     waypoint_turn: float = math.radians(6)
 
