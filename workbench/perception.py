@@ -19,9 +19,10 @@ The pipeline:
    which is far less noisy than the Kinect's depth of one pixel (7 mm steps at 1.6 m).
 4. A RANSAC circle fit in the rim plane, refined by geometric least squares on its inliers.
 
-Pixel convention: crop pixel (column c, row r) is centred at u = c + 0.5, v = r + 0.5, in the continuous
-crop coordinates that `KinectCamera.crop_pixel` returns (both PyBullet renderers agree with it to
-within half a pixel, about 1 mm at the table).
+Pixel convention: `deproject` takes the continuous crop coordinates that `KinectCamera.crop_pixel`
+returns. Where a pixel (column c, row r) samples the scene depends on the renderer, measured against
+bowls across the grid: EGL at OpenGL's (c + 0.5, r + 0.5); TinyRenderer at (c, r + 1), half a pixel
+left and down of it (`PIXEL_SAMPLE`). Ignoring that would bias every estimate by 1.8 mm.
 """
 
 from __future__ import annotations
@@ -32,6 +33,9 @@ from pathlib import Path
 import numpy as np
 
 from workbench.camera import KINECT_HEIGHT, KINECT_WIDTH
+
+# Continuous crop coordinates (u, v) sampled by pixel (c, r) = (c, r) + offset, per renderer (0.02 px std).
+PIXEL_SAMPLE: dict[str, tuple[float, float]] = {"egl": (0.5, 0.5), "tiny": (0.0, 1.0)}
 
 
 class PerceptionError(ValueError):
@@ -104,7 +108,7 @@ class BowlEstimate:
         xy: rim centre in the world frame (m).
         bowl: the detected colour name ("yellow" or "green").
         rim_z: rim height above the table (m).
-        radius: fitted outer rim radius (m).
+        radius: outer rim radius (m): the fitted circle through the edge pixels plus half a pixel.
         pixels: bowl pixels segmented in the crop.
         edge_points: rim edge pixels found; `inliers` of them lie on the fitted circle.
         inliers: edge pixels within `inlier_tol` of the circle.
@@ -137,6 +141,10 @@ def _rays(camera, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return cam_to_world[:3, 3], local @ cam_to_world[:3, :3].T
 
 
+def _sample_offset(camera) -> tuple[float, float]:
+    return PIXEL_SAMPLE.get(getattr(camera, "renderer", "egl"), (0.5, 0.5))
+
+
 def deproject(camera, u: np.ndarray, v: np.ndarray, depth: np.ndarray) -> np.ndarray:
     """World points (N,3) (m) of crop pixels at continuous crop coordinates (u right, v down; pixel
     column c is centred at u = c + 0.5) with z-depths `depth` (N,) (m), as `camera.capture` gives them.
@@ -161,34 +169,44 @@ def _rgb_to_hsv(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return hue, sat, vmax
 
 
-def colour_mask(rgb: np.ndarray, rule: ColourRule) -> np.ndarray:
-    """Boolean (H,W) mask of the pixels of `rgb` (H,W,3 uint8) that satisfy `rule`."""
-    hue, sat, val = _rgb_to_hsv(rgb)
+def colour_mask(image: np.ndarray | tuple[np.ndarray, np.ndarray, np.ndarray], rule: ColourRule) -> np.ndarray:
+    """Boolean (H,W) mask of the pixels that satisfy `rule`, from an (H,W,3) uint8 RGB image or its
+    (hue, saturation, value) planes."""
+    hue, sat, val = _rgb_to_hsv(image) if isinstance(image, np.ndarray) else image
     lo, hi = rule.hue_deg
     return (hue >= lo) & (hue <= hi) & (sat >= rule.min_saturation) & (val >= rule.min_value)
 
 
+def _bbox(mask: np.ndarray, pad: int = 0) -> tuple[slice, slice]:
+    """The smallest window holding every True pixel of a non-empty mask, grown by `pad` (clipped)."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    return (slice(max(rows[0] - pad, 0), rows[-1] + 1 + pad), slice(max(cols[0] - pad, 0), cols[-1] + 1 + pad))
+
+
 def _components(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """4-connected components: labels (H,W) (-1 off the mask, else 0..K-1) and sizes (K,)."""
-    h, w = mask.shape
+    out = np.full(mask.shape, -1, dtype=np.int64)
+    if not mask.any():
+        return out, np.zeros(0, dtype=np.int64)
+    window = _bbox(mask)
+    sub = mask[window]
+    h, w = sub.shape
     big = h * w
-    lab = np.where(mask, np.arange(big).reshape(h, w), big)
+    lab = np.where(sub, np.arange(big).reshape(h, w), big)
     while True:
         m = lab.copy()
         np.minimum(m[1:], lab[:-1], out=m[1:])
         np.minimum(m[:-1], lab[1:], out=m[:-1])
         np.minimum(m[:, 1:], lab[:, :-1], out=m[:, 1:])
         np.minimum(m[:, :-1], lab[:, 1:], out=m[:, :-1])
-        m = np.where(mask, m, big)
-        flat = np.append(m.ravel(), big)
-        m = flat[m]  # pointer jumping: take the label of the pixel my label names
+        m = np.where(sub, m, big)
+        m = np.append(m.ravel(), big)[m]  # pointer jumping: take the label of the pixel my label names
         if np.array_equal(m, lab):
             break
         lab = m
-    roots, labels = np.unique(lab[mask], return_inverse=True)
-    out = np.full((h, w), -1, dtype=np.int64)
-    out[mask] = labels
-    return out, np.bincount(labels, minlength=len(roots))
+    _, labels = np.unique(lab[sub], return_inverse=True)
+    out[window][sub] = labels
+    return out, np.bincount(labels)
 
 
 def _bowl_pixels(mask: np.ndarray) -> np.ndarray:
@@ -203,9 +221,12 @@ def _bowl_pixels(mask: np.ndarray) -> np.ndarray:
 def _rim_edge(bowl: np.ndarray, depth: np.ndarray, rim_step: float) -> tuple[np.ndarray, np.ndarray]:
     """Rows and columns of bowl pixels next to the table: a 4-neighbour outside the silhouette that is
     at least `rim_step` (m) farther from the camera."""
-    labels, _ = _components(~bowl)
-    border = np.unique(np.r_[labels[0], labels[-1], labels[:, 0], labels[:, -1]])
-    outside = np.isin(labels, border[border >= 0])
+    # Off the bowl's window (grown by a pixel) everything is outside; inside it, what touches its frame.
+    window = _bbox(bowl, pad=1)
+    labels, _ = _components(~bowl[window])
+    frame = np.unique(np.r_[labels[0], labels[-1], labels[:, 0], labels[:, -1]])
+    outside = np.ones_like(bowl)
+    outside[window] = np.isin(labels, frame[frame >= 0])
     table = outside & (depth > 0)
     edge = np.zeros_like(bowl)
     reading = bowl & (depth > 0)
@@ -238,8 +259,7 @@ def fit_circle(xy: np.ndarray, tol: float, radius_range: tuple[float, float], it
     """Robust circle through points xy (N,2) (m): RANSAC on point triples, then Gauss-Newton on the
     inliers. Returns centre (2,), radius and the inlier mask (N,). Raises PerceptionError if no circle
     with a radius in `radius_range` fits."""
-    rng = np.random.default_rng(seed)
-    idx = np.array([rng.choice(len(xy), 3, replace=False) for _ in range(iterations)])
+    idx = np.random.default_rng(seed).integers(0, len(xy), size=(iterations, 3))  # repeats are collinear: nan
     centres, radii = _circumcircles(xy[idx])
     ok = np.isfinite(radii) & (radii >= radius_range[0]) & (radii <= radius_range[1])
     if not ok.any():
@@ -268,7 +288,8 @@ def _segment(rgb: np.ndarray, config: PerceptionConfig, bowl: str | None) -> tup
     if bowl is not None and bowl not in config.colours:
         raise ValueError(f"unknown bowl {bowl!r}: choose one of {', '.join(config.colours)} or None")
     names = [bowl] if bowl is not None else list(config.colours)
-    masks = {n: _bowl_pixels(colour_mask(rgb, config.colours[n])) for n in names}
+    hsv = _rgb_to_hsv(rgb)
+    masks = {n: _bowl_pixels(colour_mask(hsv, config.colours[n])) for n in names}
     name = max(names, key=lambda n: int(masks[n].sum()))
     size = int(masks[name].sum())
     if size < config.min_pixels:
@@ -283,7 +304,8 @@ def _rim_points(depth: np.ndarray, mask: np.ndarray, camera, config: PerceptionC
     if len(rows) < config.min_edge_points:
         raise PerceptionError(f"the bowl is visible ({int(mask.sum())} px) but only {len(rows)} pixels of its "
                               f"rim edge are ({config.min_edge_points} needed): is the rim hidden?")
-    u, v = cols + 0.5, rows + 0.5
+    du, dv = _sample_offset(camera)
+    u, v = cols + du, rows + dv
     rim_z = float(np.median(deproject(camera, u, v, depth[rows, cols])[:, 2]))
     centre, dirs = _rays(camera, u, v)
     on_plane = centre + ((rim_z - centre[2]) / dirs[:, 2])[:, None] * dirs
@@ -307,17 +329,25 @@ def locate_bowl(rgb: np.ndarray, depth: np.ndarray, camera, bowl: str | None = N
     Raises:
         PerceptionError: no bowl in the crop, too little of its rim visible, or no circle fits.
     """
-    if rgb.shape[:2] != depth.shape or rgb.ndim != 3:
+    return _locate(rgb, depth, camera, bowl, config)[0]
+
+
+def _locate(rgb: np.ndarray, depth: np.ndarray, camera, bowl: str | None, config: PerceptionConfig):
+    """`locate_bowl`, also returning the mask, the edge pixels (rows, cols) and their inlier flags."""
+    if rgb.ndim != 3 or rgb.shape[:2] != depth.shape:
         raise ValueError(f"rgb {rgb.shape} and depth {depth.shape} must be (H,W,3) and (H,W) of one frame")
     name, mask = _segment(rgb, config, bowl)
-    _, _, xy, rim_z = _rim_points(depth, mask, camera, config)
+    rows, cols, xy, rim_z = _rim_points(depth, mask, camera, config)
     centre, radius, inliers = fit_circle(xy, config.inlier_tol, config.radius_range, config.iterations, config.seed)
     resid = np.hypot(*(xy[inliers] - centre).T) - radius
     angles = np.arctan2(*(xy[inliers] - centre).T[::-1])
     sectors = np.unique(((angles + np.pi) / (2 * np.pi) * 36).astype(int) % 36)
-    return BowlEstimate(xy=(float(centre[0]), float(centre[1])), bowl=name, rim_z=rim_z, radius=radius,
-                        pixels=int(mask.sum()), edge_points=len(xy), inliers=int(inliers.sum()),
-                        residual=float(np.sqrt(np.mean(resid**2))), coverage=len(sectors) / 36)
+    # Edge pixel centres lie half a pixel, on average, inside the silhouette: add it back to the radius.
+    half_pixel = 0.5 * float(np.median(depth[rows, cols])) / camera.config.fx
+    est = BowlEstimate(xy=(float(centre[0]), float(centre[1])), bowl=name, rim_z=rim_z, radius=radius + half_pixel,
+                       pixels=int(mask.sum()), edge_points=len(xy), inliers=int(inliers.sum()),
+                       residual=float(np.sqrt(np.mean(resid**2))), coverage=len(sectors) / 36)
+    return est, mask, rows, cols, inliers
 
 
 def perception_error(estimate: BowlEstimate, cell) -> float:
@@ -331,14 +361,13 @@ def save_perception_figure(rgb: np.ndarray, depth: np.ndarray, estimate: BowlEst
     circle and centre; beside it the depth image with the same circle. Returns the path."""
     from matplotlib.figure import Figure
 
-    mask = _segment(rgb, config, estimate.bowl)[1]
-    rows, cols, xy, _ = _rim_points(depth, mask, camera, config)
-    inl = np.abs(np.hypot(xy[:, 0] - estimate.xy[0], xy[:, 1] - estimate.xy[1]) - estimate.radius) < config.inlier_tol
+    _, mask, rows, cols, inl = _locate(rgb, depth, camera, estimate.bowl, config)
     a = np.linspace(0, 2 * np.pi, 181)
     ring = np.c_[estimate.xy[0] + estimate.radius * np.cos(a), estimate.xy[1] + estimate.radius * np.sin(a),
                  np.full_like(a, estimate.rim_z)]
-    ring_uv = camera.crop_pixel(ring) - 0.5  # imshow draws pixel c centred at c
-    centre_uv = camera.crop_pixel(np.array([[*estimate.xy, estimate.rim_z]]))[0] - 0.5
+    offset = np.array(_sample_offset(camera))  # imshow draws pixel c centred at c
+    ring_uv = camera.crop_pixel(ring) - offset
+    centre_uv = camera.crop_pixel(np.array([[*estimate.xy, estimate.rim_z]]))[0] - offset
     overlay = rgb.astype(np.float32) / 255.0
     overlay[mask] = 0.5 * overlay[mask] + 0.5 * np.array([1.0, 0.0, 1.0])
     fig = Figure(figsize=(9, 4.6), dpi=110)
