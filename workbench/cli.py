@@ -19,6 +19,7 @@ COMMAND_MODULES = [
     "dataset",
     "train",
     "plan_dataset",
+    "run",
 ]
 
 

@@ -1,0 +1,187 @@
+"""The three policies: learned (DCAE + LSTM-RNN), planner (perception + OMPL/TOPP-RA scoop), hybrid."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from workbench.execution.policy import Action, Observation, Policy, Switch
+
+DEFAULT_HORIZON_S = 12.0  # the paper's ~120 frames at 10 Hz
+
+
+def barley_surface_z(depth: np.ndarray, camera, estimate, inner: float = 0.6) -> float | None:
+    """Median height (m) of the depth points inside the inner `inner` fraction of the perceived bowl:
+    the barley's surface as the Kinect sees it (None when nothing valid is there)."""
+    from workbench.perception import deproject
+
+    v, u = np.nonzero(depth > 0)
+    points = deproject(camera, u, v, depth[v, u])
+    r = np.hypot(points[:, 0] - estimate.xy[0], points[:, 1] - estimate.xy[1])
+    inside = points[r < inner * estimate.radius]
+    return float(np.median(inside[:, 2])) if len(inside) else None
+
+
+class LearnedPolicy(Policy):
+    """The paper's online motion generation: each tick the DCAE encodes the crop, the LSTM predicts the
+    next joints from the queue of past (features, joints).
+
+    Args:
+        predictor: a `learners.predictor.OnlinePredictor` (its `step(obs) -> (joints, features, confidence)`).
+        horizon_s: the LSTM has no notion of "done": the episode ends after this many seconds.
+    """
+
+    name = "learned"
+
+    def __init__(self, predictor, horizon_s: float = DEFAULT_HORIZON_S):
+        super().__init__()
+        self.predictor = predictor
+        self.horizon_s = horizon_s
+        self.last_prediction = None
+
+    def reset(self) -> None:
+        self.predictor.reset()
+        self.switches = []
+        self.last_prediction = None
+
+    def predict(self, observation: Observation):
+        self.last_prediction = self.predictor.step(observation.as_obs_dict())
+        return self.last_prediction
+
+    def act(self, observation: Observation) -> Action:
+        prediction = self.predict(observation)
+        info = {"confidence_ratio": prediction.confidence.ratio, "signals": dict(prediction.confidence.signals)}
+        return Action(np.asarray(prediction.next_joints, dtype=float), self.name,
+                      done=observation.t >= self.horizon_s, info=info)
+
+
+class PlannerPolicy(Policy):
+    """Perceive the bowl in the RGB-D crop, plan the scoop (OMPL transit + TOPP-RA timing), follow it.
+
+    Args:
+        camera: the Kinect's calibration (`workbench.camera.KinectCamera`): intrinsics and pose only.
+        bowl: the bowl model to plan with ("yellow"/"green"), or None to use the perceived colour.
+        params: `workbench.scoop.ScoopParams`.
+        lookahead_s: the target handed to the loop is the trajectory at t + lookahead (one tick).
+    """
+
+    name = "planner"
+
+    def __init__(self, camera, bowl: str | None = None, params=None, lookahead_s: float = 0.1,
+                 planner_timeout: float = 1.0):
+        super().__init__()
+        from workbench.scoop import ScoopParams
+
+        self.camera = camera
+        self.bowl = bowl
+        self.params = params or ScoopParams()
+        self.lookahead_s = lookahead_s
+        self.planner_timeout = planner_timeout
+        self._planners: dict[str, object] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        self.switches = []
+        self.plan = None
+        self.t0 = 0.0
+        self.estimate = None
+        self.failure: str | None = None
+
+    def _planner_for(self, bowl: str, bowl_xy):
+        from workbench.scoop import ScoopPlanner
+
+        if bowl not in self._planners:
+            self._planners[bowl] = ScoopPlanner(bowl=bowl, bowl_xy=tuple(bowl_xy),
+                                                planner_timeout=self.planner_timeout)
+        planner = self._planners[bowl]
+        planner.set_bowl(tuple(bowl_xy))
+        return planner
+
+    def start(self, observation: Observation) -> None:
+        """Perceive and plan from the observed state (also the hybrid's take-over)."""
+        from workbench.perception import PerceptionError, locate_bowl
+        from workbench.scoop import ScoopPlanningError
+
+        self.t0 = observation.t
+        try:
+            self.estimate = locate_bowl(observation.rgb, observation.depth, self.camera, bowl=self.bowl)
+            bowl = self.bowl or self.estimate.bowl
+            surface = barley_surface_z(observation.depth, self.camera, self.estimate)
+            planner = self._planner_for(bowl, self.estimate.xy)
+            self.plan = planner.plan(np.asarray(observation.joint_pos, dtype=float), self.params,
+                                     surface_z=surface, bowl_xy=tuple(self.estimate.xy))
+        except (PerceptionError, ScoopPlanningError) as err:
+            self.failure = f"{type(err).__name__}: {err}"
+            self.plan = None
+
+    def act(self, observation: Observation) -> Action:
+        if self.plan is None and self.failure is None:
+            self.start(observation)
+        if self.plan is None:  # nothing to do but hold still
+            return Action(np.asarray(observation.joint_pos, dtype=float), self.name, done=True,
+                          info={"failure": self.failure})
+        traj = self.plan.trajectory
+        t = observation.t - self.t0 + self.lookahead_s
+        q = traj.sample(min(t, traj.duration))
+        k = int(np.searchsorted(traj.t, min(t, traj.duration)))
+        info = {"phase": self.plan.phase_of(min(k, len(traj.t) - 1))}
+        return Action(np.asarray(q, dtype=float).reshape(-1), self.name, done=t >= traj.duration + 0.5, info=info)
+
+    def close(self) -> None:
+        for planner in self._planners.values():
+            planner.close()
+        self._planners.clear()
+
+
+class HybridPolicy(Policy):
+    """Learned while confident; when confidence stays low for `persistence` ticks, the planner takes
+    over from the current state and completes the scoop. Every switch is logged with its reason.
+
+    Args:
+        learned: a `LearnedPolicy`.
+        planner: a `PlannerPolicy`.
+        gate: a `learners.confidence.HandoverGate` over the predictor's calibration.
+        persistence: consecutive low-confidence ticks before the hand-over (hysteresis against noise).
+    """
+
+    name = "hybrid"
+
+    def __init__(self, learned: LearnedPolicy, planner: PlannerPolicy, gate, persistence: int = 3):
+        super().__init__()
+        if persistence < 1:
+            raise ValueError(f"persistence must be at least 1 tick (got {persistence})")
+        self.learned, self.planner, self.gate = learned, planner, gate
+        self.persistence = persistence
+        self.reset()
+
+    def reset(self) -> None:
+        self.learned.reset()
+        self.planner.reset()
+        self.gate.reset()
+        self.switches = []
+        self.mode = "learned"
+        self._low_ticks = 0
+
+    def act(self, observation: Observation) -> Action:
+        if self.mode == "learned":
+            prediction = self.learned.predict(observation)
+            confident = self.gate.update(prediction.confidence)
+            self._low_ticks = 0 if confident else self._low_ticks + 1
+            info = {"confidence_ratio": prediction.confidence.ratio, "signals": dict(prediction.confidence.signals)}
+            if self._low_ticks < self.persistence:
+                return Action(np.asarray(prediction.next_joints, dtype=float), "learned",
+                              done=observation.t >= self.learned.horizon_s, info=info)
+            ratios = prediction.confidence.ratios
+            worst = max(ratios, key=ratios.get) if ratios else "confidence"
+            reason = (f"{worst} at {ratios.get(worst, 0.0):.2f}x its threshold for {self._low_ticks} ticks "
+                      f"({', '.join(prediction.confidence.exceeded) or 'hysteresis'})")
+            self.switches.append(Switch(observation.t, "learned", "planner", reason))
+            self.mode = "planner"
+            self.planner.reset()
+            self.planner.start(observation)
+            if self.planner.failure:
+                self.switches.append(Switch(observation.t, "planner", "none", self.planner.failure))
+        action = self.planner.act(observation)
+        return Action(action.joint_target, "planner", action.done, action.info)
+
+    def close(self) -> None:
+        self.planner.close()

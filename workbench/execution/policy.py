@@ -1,0 +1,83 @@
+"""The policy interface of the real-time loop: `reset()`, then `act(observation)` once per prediction tick.
+
+A policy never sees the simulator: it gets what the robot senses (the Kinect crop, joint angles, the
+wrist wrench) and returns the slave's next joint target. The loop (`workbench.execution.loop`)
+interpolates between targets at the control rate and enforces the joint limits and 180 deg/s.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What the robot senses at a prediction tick.
+
+    Attributes:
+        t: seconds since the episode started.
+        rgb: (130,130,3) uint8 Kinect crop.
+        depth: (130,130) float32 Kinect depth crop, metres (0 = no reading).
+        joint_pos: (6,) slave joint angles, rad.
+        ft: (6,) slave wrist wrench, gravity-compensated, sensor frame (N, N m).
+    """
+
+    t: float
+    rgb: np.ndarray
+    depth: np.ndarray
+    joint_pos: np.ndarray
+    ft: np.ndarray
+
+    def as_obs_dict(self) -> dict[str, np.ndarray]:
+        """Keyed like the HDF5 episode's `obs` group (what the learners read)."""
+        return {"rgb": self.rgb, "depth": self.depth, "joint_pos": self.joint_pos, "ft": self.ft}
+
+
+@dataclass(frozen=True)
+class Action:
+    """A policy's answer.
+
+    Attributes:
+        joint_target: (6,) the slave's joint target for the next prediction tick, rad.
+        source: which policy produced it ("learned", "planner").
+        done: the policy considers the scoop finished.
+        info: signals worth logging (confidence ratios, the planner's phase, ...).
+    """
+
+    joint_target: np.ndarray
+    source: str
+    done: bool = False
+    info: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Switch:
+    """A hand-over between policies, logged with its reason."""
+
+    t: float
+    from_policy: str
+    to_policy: str
+    reason: str
+
+
+class Policy(ABC):
+    """Base class. `switches` lists the hand-overs of the current episode (empty for single policies)."""
+
+    name: str = "policy"
+
+    def __init__(self) -> None:
+        self.switches: list[Switch] = []
+
+    @abstractmethod
+    def reset(self) -> None:
+        """Start a new episode (clear recurrent state and plans)."""
+
+    @abstractmethod
+    def act(self, observation: Observation) -> Action:
+        """The joint target for the next prediction tick."""
+
+    def close(self) -> None:  # noqa: B027 - optional hook
+        """Release resources (planning worlds)."""
