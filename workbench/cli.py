@@ -20,6 +20,9 @@ COMMAND_MODULES = [
     "train",
     "plan_dataset",
     "run",
+    "compare",
+    "experiment",
+    "demo",
 ]
 
 

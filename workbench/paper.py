@@ -118,7 +118,7 @@ class PaperReproduction:
         self.say(f"2/5 planned images: {s.grid}x{s.grid} cells x {s.poses} poses x {s.rotations} rotations")
         report = run_dataset(PlanDatasetConfig(out=str(self.planned), grid=s.grid, poses=s.poses,
                                                rotations=s.rotations, seed=self.seed), workers=s.workers)
-        self.say(f"   kept {report.get('images_kept', report.get('kept', '?'))} images")
+        self.say(f"   {report.get('images_in_file', '?')} images in {self.planned}")
 
     # --- models ---------------------------------------------------------------------------------------
     def dcae(self, name: str, modality: str = "rgb") -> Path:
