@@ -146,8 +146,9 @@ def _sample_offset(camera) -> tuple[float, float]:
 
 
 def deproject(camera, u: np.ndarray, v: np.ndarray, depth: np.ndarray) -> np.ndarray:
-    """World points (N,3) (m) of crop pixels at continuous crop coordinates (u right, v down; pixel
-    column c is centred at u = c + 0.5) with z-depths `depth` (N,) (m), as `camera.capture` gives them.
+    """World points (N,3) (m) of crop points at continuous crop coordinates u, v (N,) (px, u right, v down;
+    pixel (c, r) of a captured image samples (c, r) + `PIXEL_SAMPLE[camera.renderer]`) with z-depths
+    `depth` (N,) (m) along the optical axis, as `camera.capture` gives them.
 
     Inverts `camera.crop_pixel`: the Kinect intrinsics (fx, fy, principal point at the 640x480 image
     centre), the crop's offset and the inverse of the view matrix.
@@ -270,6 +271,8 @@ def fit_circle(xy: np.ndarray, tol: float, radius_range: tuple[float, float], it
     centre, radius = centres[best], float(radii[best])
     for _ in range(3):  # re-select inliers around the refined circle
         inliers = np.abs(np.hypot(*(xy - centre).T) - radius) < tol
+        if inliers.sum() < 3:
+            break
         pts = xy[inliers]
         for _ in range(10):  # Gauss-Newton on the geometric distance
             diff = pts - centre

@@ -121,6 +121,18 @@ def test_bowl_within_1cm_with_the_spoon_over_it(cells, offset):
     assert perception_error(est, cell) < TOL
 
 
+@pytest.mark.parametrize("bowl", BOWL_NAMES)
+@pytest.mark.parametrize("gain,gamma", [(0.45, 1.0), (1.0, 1.6), (1.25, 0.8)], ids=["dim", "dark_gamma", "bright"])
+def test_bowl_within_1cm_under_other_lighting(cells, bowl, gain, gamma):
+    """Shading scales the channels (and a camera's gamma curves them): hue and saturation hold up."""
+    cell = cells[bowl]
+    _place(cell, NAMED_POSITIONS["s6"])
+    rgb, depth = cell.camera.capture()
+    relit = np.clip(255.0 * gain * (rgb / 255.0) ** gamma, 0, 255).astype(np.uint8)
+    est = locate_bowl(relit, depth, cell.camera)
+    assert est.bowl == bowl and perception_error(est, cell) < TOL
+
+
 def test_bowl_argument_restricts_the_colour(cells):
     cell = cells["green"]
     _place(cell, NAMED_POSITIONS["s1"])
