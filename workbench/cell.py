@@ -150,6 +150,8 @@ class ScoopCell:
         c.setPhysicsEngineParameter(fixedTimeStep=phys.time_step, numSolverIterations=phys.solver_iterations,
                                     contactBreakingThreshold=phys.contact_breaking_threshold,
                                     enableConeFriction=int(phys.cone_friction))
+        # The camera first: PyBullet's EGL plugin only draws bodies loaded after it.
+        self.camera = KinectCamera(c, config.camera, seed=config.seed, renderer=config.renderer)
         if gui:
             c.configureDebugVisualizer(c.COV_ENABLE_GUI, 0)
             c.resetDebugVisualizerCamera(1.5, 50, -35, (0.35, -0.4, 0.1))
@@ -164,7 +166,6 @@ class ScoopCell:
         self.rng = np.random.default_rng(config.seed)
         pts = pour_positions(self.bowl_shape, self.bowl_xy, GRAIN_COUNTS[config.volume], self.rng)
         self.grain_ids = create_grains(c, pts, phys.grain_maximal_coordinates, phys.grain_sleeping)
-        self.camera = KinectCamera(c, config.camera, seed=config.seed, renderer=config.renderer)
         self.sim_time = 0.0
         if settle:
             self.settle()

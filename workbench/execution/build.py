@@ -8,9 +8,9 @@ POLICIES = ("learned", "planner", "hybrid")
 
 
 def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None = None, horizon_s: float = 12.0,
-                persistence: int = 3, bowl: str | None = None):
+                persistence: int = 3, margin: float | None = None, bowl: str | None = None):
     """A policy by name. `learned` and `hybrid` need the LSTM checkpoint (`dcae` defaults to the one it records)."""
-    from workbench.execution.policies import HybridPolicy, LearnedPolicy, PlannerPolicy
+    from workbench.execution.policies import DEFAULT_MARGIN, HybridPolicy, LearnedPolicy, PlannerPolicy
 
     if name not in POLICIES:
         raise ValueError(f"unknown policy {name!r}: choose one of {', '.join(POLICIES)}")
@@ -18,7 +18,6 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
         return PlannerPolicy(camera, bowl=bowl)
     if lstm is None:
         raise ValueError(f"the {name} policy needs --lstm LSTM.pt (train one with `workbench train lstm`)")
-    from learners.confidence import HandoverGate
     from learners.predictor import load_predictor
 
     # MC-dropout off in the loop: novelty and surprise suffice, and 8 extra decoder passes cost ~3 ms a tick.
@@ -26,5 +25,5 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
     learned = LearnedPolicy(predictor, horizon_s=horizon_s)
     if name == "learned":
         return learned
-    gate = HandoverGate(predictor.calibration)
-    return HybridPolicy(learned, PlannerPolicy(camera, bowl=bowl), gate, persistence=persistence)
+    return HybridPolicy(learned, PlannerPolicy(camera, bowl=bowl), persistence=persistence,
+                        margin=DEFAULT_MARGIN if margin is None else margin)

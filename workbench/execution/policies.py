@@ -7,15 +7,20 @@ import numpy as np
 from workbench.execution.policy import Action, Observation, Policy, Switch
 
 DEFAULT_HORIZON_S = 12.0  # the paper's ~120 frames at 10 Hz
+# Thresholds are high quantiles of the signals on held-out demonstrations, fed the true inputs. In
+# closed loop the signals run higher even where the policy works: measured 1.0-1.5x at a demonstrated
+# position, 3-4x at a bowl far from every demonstration. The hand-over needs 2x for 3 ticks.
+DEFAULT_MARGIN = 2.0
 
 
 def barley_surface_z(depth: np.ndarray, camera, estimate, inner: float = 0.6) -> float | None:
     """Median height (m) of the depth points inside the inner `inner` fraction of the perceived bowl:
     the barley's surface as the Kinect sees it (None when nothing valid is there)."""
-    from workbench.perception import deproject
+    from workbench.perception import PIXEL_SAMPLE, deproject
 
     v, u = np.nonzero(depth > 0)
-    points = deproject(camera, u, v, depth[v, u])
+    du, dv = PIXEL_SAMPLE[camera.renderer]  # where the renderer samples inside a pixel
+    points = deproject(camera, u + du, v + dv, depth[v, u])
     r = np.hypot(points[:, 0] - estimate.xy[0], points[:, 1] - estimate.xy[1])
     inside = points[r < inner * estimate.radius]
     return float(np.median(inside[:, 2])) if len(inside) else None
@@ -82,6 +87,7 @@ class PlannerPolicy(Policy):
     def reset(self) -> None:
         self.switches = []
         self.plan = None
+        self.retreat = None  # a straight lift out of a collision, before the plan
         self.t0 = 0.0
         self.estimate = None
         self.failure: str | None = None
@@ -107,11 +113,28 @@ class PlannerPolicy(Policy):
             bowl = self.bowl or self.estimate.bowl
             surface = barley_surface_z(observation.depth, self.camera, self.estimate)
             planner = self._planner_for(bowl, self.estimate.xy)
-            self.plan = planner.plan(np.asarray(observation.joint_pos, dtype=float), self.params,
-                                     surface_z=surface, bowl_xy=tuple(self.estimate.xy))
+            q = np.asarray(observation.joint_pos, dtype=float)
+            if not planner.world.is_valid(q):  # e.g. a learned policy left the spoon against the table
+                self.retreat = self._retreat(planner, q)
+                q = self.retreat.end
+            self.plan = planner.plan(q, self.params, surface_z=surface, bowl_xy=tuple(self.estimate.xy))
         except (PerceptionError, ScoopPlanningError) as err:
             self.failure = f"{type(err).__name__}: {err}"
             self.plan = None
+
+    def _retreat(self, planner, q: np.ndarray):
+        """Lift the spoon head straight up (same orientation) until the arm is free: a timed joint line."""
+        from planners import time_parameterize
+        from workbench.scoop import ScoopPlanningError
+
+        pose = planner.world.tcp_matrix(q)
+        position, rotation = pose[:3, 3], pose[:3, :3]
+        for rise in (0.02, 0.04, 0.06, 0.09, 0.12):
+            solution = planner.ik.solve(np.asarray(position) + [0.0, 0.0, rise], rotation, q)
+            if solution.success and planner.world.is_valid(solution.q):
+                return time_parameterize(np.vstack([q, solution.q]), planner.limits, dt=planner.dt,
+                                         velocity_scale=0.5, acceleration_scale=0.5)
+        raise ScoopPlanningError("collision", "the arm is in collision and no straight lift of up to 12 cm frees it")
 
     def act(self, observation: Observation) -> Action:
         if self.plan is None and self.failure is None:
@@ -119,8 +142,13 @@ class PlannerPolicy(Policy):
         if self.plan is None:  # nothing to do but hold still
             return Action(np.asarray(observation.joint_pos, dtype=float), self.name, done=True,
                           info={"failure": self.failure})
-        traj = self.plan.trajectory
         t = observation.t - self.t0 + self.lookahead_s
+        if self.retreat is not None:
+            if t < self.retreat.duration:
+                return Action(np.asarray(self.retreat.sample(t), dtype=float).reshape(-1), self.name,
+                              info={"phase": "retreat"})
+            t -= self.retreat.duration
+        traj = self.plan.trajectory
         q = traj.sample(min(t, traj.duration))
         k = int(np.searchsorted(traj.t, min(t, traj.duration)))
         info = {"phase": self.plan.phase_of(min(k, len(traj.t) - 1))}
@@ -133,30 +161,33 @@ class PlannerPolicy(Policy):
 
 
 class HybridPolicy(Policy):
-    """Learned while confident; when confidence stays low for `persistence` ticks, the planner takes
-    over from the current state and completes the scoop. Every switch is logged with its reason.
+    """Learned while confident; when a confidence signal stays above its calibrated threshold (times
+    `margin`) for `persistence` consecutive ticks, the planner takes over from the current state and
+    completes the scoop. One noisy tick does not flip it. Every switch is logged with its reason.
 
     Args:
         learned: a `LearnedPolicy`.
         planner: a `PlannerPolicy`.
-        gate: a `learners.confidence.HandoverGate` over the predictor's calibration.
-        persistence: consecutive low-confidence ticks before the hand-over (hysteresis against noise).
+        persistence: consecutive low-confidence ticks before the hand-over.
+        margin: a signal counts as low confidence above `margin` x its threshold (see DEFAULT_MARGIN).
     """
 
     name = "hybrid"
 
-    def __init__(self, learned: LearnedPolicy, planner: PlannerPolicy, gate, persistence: int = 3):
+    def __init__(self, learned: LearnedPolicy, planner: PlannerPolicy, persistence: int = 3,
+                 margin: float = DEFAULT_MARGIN):
         super().__init__()
         if persistence < 1:
             raise ValueError(f"persistence must be at least 1 tick (got {persistence})")
-        self.learned, self.planner, self.gate = learned, planner, gate
-        self.persistence = persistence
+        if margin <= 0:
+            raise ValueError(f"margin must be positive (got {margin})")
+        self.learned, self.planner = learned, planner
+        self.persistence, self.margin = persistence, margin
         self.reset()
 
     def reset(self) -> None:
         self.learned.reset()
         self.planner.reset()
-        self.gate.reset()
         self.switches = []
         self.mode = "learned"
         self._low_ticks = 0
@@ -164,16 +195,15 @@ class HybridPolicy(Policy):
     def act(self, observation: Observation) -> Action:
         if self.mode == "learned":
             prediction = self.learned.predict(observation)
-            confident = self.gate.update(prediction.confidence)
-            self._low_ticks = 0 if confident else self._low_ticks + 1
+            ratios = prediction.confidence.ratios
+            low = [k for k, r in ratios.items() if r > self.margin]
+            self._low_ticks = self._low_ticks + 1 if low else 0
             info = {"confidence_ratio": prediction.confidence.ratio, "signals": dict(prediction.confidence.signals)}
             if self._low_ticks < self.persistence:
                 return Action(np.asarray(prediction.next_joints, dtype=float), "learned",
                               done=observation.t >= self.learned.horizon_s, info=info)
-            ratios = prediction.confidence.ratios
-            worst = max(ratios, key=ratios.get) if ratios else "confidence"
-            reason = (f"{worst} at {ratios.get(worst, 0.0):.2f}x its threshold for {self._low_ticks} ticks "
-                      f"({', '.join(prediction.confidence.exceeded) or 'hysteresis'})")
+            worst = max(low, key=ratios.get)
+            reason = f"{worst} above its threshold for {self._low_ticks} ticks (now {ratios[worst]:.2f}x)"
             self.switches.append(Switch(observation.t, "learned", "planner", reason))
             self.mode = "planner"
             self.planner.reset()
