@@ -25,7 +25,7 @@ def _tracking(shared_reference: bool) -> tuple[float, float]:
 
             def naive_step(self, command):
                 original(self, command)
-                self._send(self.slave, self.master.get_q(), self.master.get_qd())
+                self.slave.command(self.master.get_q(), self.master.get_qd())
 
             bilateral.BilateralController.step = naive_step
             try:

@@ -105,6 +105,14 @@ class UR5Arm:
         for j in self.joint_indices:
             self.client.changeDynamics(self.body, j, maxJointVelocity=vmax)
 
+    def command(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """One control tick's servo command: position target q (rad) with velocity feed-forward qd
+        (rad/s). The caller keeps q inside the limits; cheaper than `set_target` (no dynamics change)."""
+        self.client.setJointMotorControlArray(
+            self.body, self.joint_indices, self.client.POSITION_CONTROL, targetPositions=q.tolist(),
+            targetVelocities=qd.tolist(), forces=list(UR5_EFFORT), positionGains=[0.3] * 6, velocityGains=[1.0] * 6,
+        )
+
     # --- frames ----------------------------------------------------------------------------------
     def link_pose(self, link: int) -> tuple[np.ndarray, np.ndarray]:
         """World position (3,) and quaternion xyzw (4,) of a link's URDF frame."""

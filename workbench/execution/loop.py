@@ -18,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.arm import UR5Arm
 from workbench.execution.policy import Observation, Policy
 from workbench.outcome import ScoopOutcome, scoop_outcome
 
@@ -91,13 +90,6 @@ def _jsonable(value):
     raise TypeError(f"not JSON-serialisable: {type(value).__name__}")
 
 
-def _send(arm: UR5Arm, q: np.ndarray, qd: np.ndarray) -> None:
-    c = arm.client
-    c.setJointMotorControlArray(arm.body, arm.joint_indices, c.POSITION_CONTROL, targetPositions=q.tolist(),
-                                targetVelocities=qd.tolist(), forces=[150.0] * 3 + [28.0] * 3,
-                                positionGains=[0.3] * 6, velocityGains=[1.0] * 6)
-
-
 def run_episode(cell, policy: Policy, config: LoopConfig | None = None,
                 hooks: Sequence[Callable[[object, float, object], None]] = ()) -> RunResult:
     """Execute one scoop in `cell` with `policy`; `hooks(cell, t, action)` run after every tick."""
@@ -140,7 +132,7 @@ def run_episode(cell, policy: Policy, config: LoopConfig | None = None,
         step = np.clip(desired - command, -max_step, max_step)
         max_target_step = max(max_target_step, float(np.abs(step).max()))
         command = np.clip(command + step, arm.LOWER, arm.UPPER)
-        _send(arm, command, step / tick_dt)
+        arm.command(command, step / tick_dt)
         cell.step(steps_per_tick)
         for hook in hooks:
             hook(cell, t, action)

@@ -125,8 +125,8 @@ class BilateralController:
         if ESTOP in command.buttons:
             self.estopped = True
             self.twist[:] = 0.0
-            self.master.set_target(self.q_cmd)
-            self.slave.set_target(self.q_cmd)
+            self.master.command(self.q_cmd, np.zeros(6))
+            self.slave.command(self.q_cmd, np.zeros(6))
             return
         self.estopped = False
         self._apply_operator(command.wrench)
@@ -153,14 +153,8 @@ class BilateralController:
         # Both servos track the admittance's reference. Feeding the slave the master's measured joints
         # instead stacks the two servos' lags: 3.3 mm worst free-motion error in a scripted approach
         # (6.8 mm with one step of prediction), against 0.6 mm with the shared reference.
-        self._send(self.master, q_next, self.last_qd_cmd)
-        self._send(self.slave, q_next, self.last_qd_cmd)
-
-    def _send(self, arm, q: np.ndarray, qd: np.ndarray) -> None:
-        c = arm.client
-        c.setJointMotorControlArray(arm.body, arm.joint_indices, c.POSITION_CONTROL, targetPositions=q.tolist(),
-                                    targetVelocities=qd.tolist(), forces=[150.0] * 3 + [28.0] * 3,
-                                    positionGains=[0.3] * 6, velocityGains=[1.0] * 6)
+        self.master.command(q_next, self.last_qd_cmd)
+        self.slave.command(q_next, self.last_qd_cmd)
 
     # --- figures -------------------------------------------------------------------------------------
     def tracking_error(self) -> tuple[float, float]:
