@@ -37,6 +37,11 @@ OBS_SPEC: dict[str, tuple[np.dtype, tuple[int, ...]]] = {
     "master_joint_pos": (np.dtype(np.float32), (DOF,)),
     "ft": (np.dtype(np.float32), (DOF,)),
 }
+# Optional observations: checked when present. `reflected_force`: the wrench fed back to the master
+# (N, N m, world frame), recorded by teleoperation.
+OPTIONAL_OBS_SPEC: dict[str, tuple[np.dtype, tuple[int, ...]]] = {
+    "reflected_force": (np.dtype(np.float32), (DOF,)),
+}
 ACTIONS_SPEC: tuple[np.dtype, tuple[int, ...]] = (np.dtype(np.float32), (DOF,))
 IMAGE_KEYS = ("rgb", "depth")
 # Optional planner trajectory: name -> per-sample shape; float64 (seconds, rad, rad/s, rad/s^2).
@@ -175,9 +180,10 @@ def array_problems(obs: Mapping[str, Any], actions: Any, check_values: bool = Tr
     (with `check_values=False` only the metadata is read)."""
     problems = []
     lengths = {}
-    for name, (dtype, shape) in OBS_SPEC.items():
+    for name, (dtype, shape) in {**OBS_SPEC, **OPTIONAL_OBS_SPEC}.items():
         if name not in obs:
-            problems.append(f"obs/{name}: missing")
+            if name in OBS_SPEC:
+                problems.append(f"obs/{name}: missing")
             continue
         arr = obs[name]
         if arr.dtype != dtype:
@@ -186,7 +192,8 @@ def array_problems(obs: Mapping[str, Any], actions: Any, check_values: bool = Tr
             problems.append(f"obs/{name}: shape {tuple(arr.shape)}, expected (T, {', '.join(map(str, shape))})")
         elif arr.shape[0] > 0:
             lengths[f"obs/{name}"] = arr.shape[0]
-    problems += [f"obs/{name}: not a documented observation" for name in obs if name not in OBS_SPEC]
+    problems += [f"obs/{name}: not a documented observation" for name in obs
+                 if name not in OBS_SPEC and name not in OPTIONAL_OBS_SPEC]
     if actions is None:
         problems.append("actions: missing")
     else:
@@ -328,7 +335,8 @@ def read_episode(group) -> Episode:
 
 __all__ = [
     "ACTIONS_SPEC", "ATTR_NAMES", "CROP_SIZE", "DEFAULT_RATE_HZ", "DOF", "ENV_NAME", "FORMAT_VERSION", "IMAGE_KEYS",
-    "OBS_SPEC", "SOURCES", "TRAJECTORY_SPEC", "Episode", "EpisodeAttrs", "array_problems", "attr_problems",
+    "OBS_SPEC", "OPTIONAL_OBS_SPEC", "SOURCES", "TRAJECTORY_SPEC", "Episode", "EpisodeAttrs", "array_problems",
+    "attr_problems",
     "env_args_json", "env_args_problems", "make_env_args", "normalize_env_args", "read_episode", "show",
     "trajectory_problems",
 ]

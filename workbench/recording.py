@@ -43,6 +43,7 @@ from workbench.episode_format import (
     DEFAULT_RATE_HZ,
     IMAGE_KEYS,
     OBS_SPEC,
+    OPTIONAL_OBS_SPEC,
     TRAJECTORY_SPEC,
     Episode,
     EpisodeAttrs,
@@ -176,7 +177,8 @@ def write_episode(group: h5py.Group, obs: Mapping[str, np.ndarray], actions: np.
         group.attrs[name] = value
     group.attrs["num_samples"] = np.int64(T)
     obs_group = group.create_group("obs")
-    for name, (dtype, shape) in OBS_SPEC.items():
+    present = {**OBS_SPEC, **{k: v for k, v in OPTIONAL_OBS_SPEC.items() if k in obs}}
+    for name, (dtype, shape) in present.items():
         data = np.asarray(obs[name], dtype=dtype)
         if name in IMAGE_KEYS:
             obs_group.create_dataset(name, data=data, chunks=(1, *shape), compression="gzip",

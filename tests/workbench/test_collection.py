@@ -70,6 +70,11 @@ def test_teleop_command_records_a_scripted_demo_with_video(tmp_path, capsys):
     assert "wrote video" in text and "grains in the spoon" in text
     assert video.stat().st_size > 10_000
     assert validate(out).ok
+    with h5py.File(out) as f:
+        demo = f["data/demo_0"]
+        reflected = demo["obs/reflected_force"][()]
+        assert reflected.shape == (demo.attrs["num_samples"], 6)
+        assert abs(reflected[:, 2]).max() > 0.5  # the operator felt the barley and the bowl
 
 
 def test_teleop_command_rejects_impossible_combinations(tmp_path, capsys):

@@ -111,6 +111,7 @@ def record_demonstration(cell, device: Device, record_hz: float = 10.0, max_seco
         "joint_pos": np.stack(frames["joint_pos"]).astype(np.float32),
         "master_joint_pos": np.stack(frames["master_joint_pos"]).astype(np.float32),
         "ft": np.stack(frames["ft"]).astype(np.float32),
+        "reflected_force": np.array(reflected, dtype=np.float32),
     }
     actions = np.concatenate([obs["joint_pos"][1:], obs["joint_pos"][-1:]], axis=0)
     outcome = scoop_outcome(cell)
