@@ -27,7 +27,11 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+# One BLAS/OpenMP thread, as in the dataset workers: figures are per process, CPU time = one core.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:

@@ -304,7 +304,6 @@ _WORKER: CellWorker | None = None
 
 def _init_worker(config: PlanDatasetConfig) -> None:
     global _WORKER
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     _WORKER = CellWorker(config)
 
 
@@ -382,6 +381,9 @@ def _results(config: PlanDatasetConfig, todo: list, workers: int, backend: str):
         return
     import multiprocessing as mp
 
+    # Spawned workers import numpy afresh: one BLAS/OpenMP thread each (2 workers on 2 cores).
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(name, "1")
     ctx = mp.get_context("spawn")
     with ctx.Pool(workers, initializer=_init_worker, initargs=(config,)) as pool:
         yield from pool.imap_unordered(_run_task, todo)

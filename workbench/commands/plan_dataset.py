@@ -43,6 +43,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import os
+
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):  # before numpy is imported: one thread
+        os.environ.setdefault(name, "1")
     from workbench.plan_dataset import PlanDatasetConfig, run_dataset
 
     config = PlanDatasetConfig(out=args.out, grid=args.grid, poses=args.poses, rotations=args.rotations,
