@@ -30,12 +30,14 @@ def tiny_models(tmp_path_factory):
     return root, plan
 
 
-def _run(policy_name, lstm, **cell):
+def _run(policy_name, lstm, placement_check=True, **cell):
     from workbench.cell import CellConfig, ScoopCell
     from workbench.execution.build import make_policy
 
     with ScoopCell(CellConfig(**cell)) as c:
         policy = make_policy(policy_name, c.camera, None, lstm)
+        if not placement_check:
+            policy.demonstrated_xy = None
         try:
             return run_episode(c, policy, LoopConfig(max_seconds=13.0)), c.slave
         finally:
@@ -60,13 +62,16 @@ def test_hybrid_keeps_the_learned_policy_at_a_demonstrated_position(tiny_models)
     assert result.learned_share == 1.0
 
 
-def test_hybrid_falls_back_to_the_planner_far_from_every_demonstration(tiny_models):
+@pytest.mark.parametrize("placement_check,reason", [(True, "from the nearest demonstrated position"),
+                                                     (False, "x its threshold for 3 ticks")])
+def test_hybrid_falls_back_to_the_planner_far_from_every_demonstration(tiny_models, placement_check, reason):
     root, _ = tiny_models
-    result, _ = _run("hybrid", root / "lstm.pt", bowl="green", volume="high", grid_cell=(9, 0), seed=5)
+    result, _ = _run("hybrid", root / "lstm.pt", placement_check=placement_check, bowl="green", volume="high",
+                     grid_cell=(9, 0), seed=5)
     assert len(result.switches) == 1
     switch = result.switches[0]
     assert switch["from_policy"] == "learned" and switch["to_policy"] == "planner"
-    assert "threshold" in switch["reason"]
+    assert reason in switch["reason"]
     assert result.ticks_by_policy["planner"] > 0
     assert result.outcome.success  # the planner completes the scoop from where it took over
     assert np.hypot(*(np.array(result.info["estimate"]["xy"]) - np.array([0.59, -0.09]))) < 0.01

@@ -26,4 +26,18 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
     if name == "learned":
         return learned
     return HybridPolicy(learned, PlannerPolicy(camera, bowl=bowl), persistence=persistence,
-                        margin=DEFAULT_MARGIN if margin is None else margin)
+                        margin=DEFAULT_MARGIN if margin is None else margin,
+                        demonstrated_xy=demonstrated_positions(predictor.lstm.meta))
+
+
+def demonstrated_positions(meta: dict) -> list[tuple[float, float]]:
+    """Bowl positions (m) of an LSTM's training episodes, from its checkpoint's provenance."""
+    from workbench.layout import grid_cell_xy, named_position_xy
+
+    xy = []
+    for name in meta.get("provenance", {}).get("positions", []):
+        if name.startswith("grid_"):
+            xy.append(grid_cell_xy(*(int(v) for v in name.split("_")[1:])))
+        elif name.startswith("s"):
+            xy.append(named_position_xy(name))
+    return xy
