@@ -67,7 +67,7 @@ class PlannerPolicy(Policy):
     Args:
         camera: the Kinect's calibration (`workbench.camera.KinectCamera`): intrinsics and pose only.
         bowl: the bowl model to plan with ("yellow"/"green"), or None to use the perceived colour.
-        params: `workbench.scoop.ScoopParams`.
+        params: `workbench.scoop.ScoopParams`, or None for the ladder `DEFAULT_SCOOPS` (the first that plans).
         lookahead_s: the target handed to the loop is the trajectory at t + lookahead (one tick).
     """
 
@@ -80,7 +80,9 @@ class PlannerPolicy(Policy):
 
         self.camera = camera
         self.bowl = bowl
-        self.params = params or ScoopParams()
+        # A 3 cm drag fills the spoon better in shallow barley (yellow/low: 7-8 grains against 4-5) but
+        # only fits the wider bowl; where it collides, the planner's default 2 cm drag is planned.
+        self.scoops = (params,) if params is not None else (ScoopParams(drag_length=0.03), ScoopParams())
         self.lookahead_s = lookahead_s
         self.planner_timeout = planner_timeout
         self._planners: dict[str, object] = {}
@@ -119,10 +121,21 @@ class PlannerPolicy(Policy):
             if not planner.world.is_valid(q):  # e.g. a learned policy left the spoon against the table
                 self.retreat = self._retreat(planner, q)
                 q = self.retreat.end
-            self.plan = planner.plan(q, self.params, surface_z=surface, bowl_xy=tuple(self.estimate.xy))
+            self.plan = self._plan_first_feasible(planner, q, surface)
         except (PerceptionError, ScoopPlanningError) as err:
             self.failure = f"{type(err).__name__}: {err}"
             self.plan = None
+
+    def _plan_first_feasible(self, planner, q: np.ndarray, surface: float | None):
+        from workbench.scoop import ScoopPlanningError
+
+        for k, params in enumerate(self.scoops):
+            try:
+                return planner.plan(q, params, surface_z=surface, bowl_xy=tuple(self.estimate.xy))
+            except ScoopPlanningError:
+                if k == len(self.scoops) - 1:
+                    raise
+        raise AssertionError("unreachable")
 
     def _retreat(self, planner, q: np.ndarray):
         """Lift the spoon head straight up (same orientation) until the arm is free: a timed joint line."""
