@@ -57,8 +57,8 @@ def _symbol(success_rate: float) -> str:
     return "○" if success_rate >= 0.5 else "×"
 
 
-def format_table(results: dict[tuple[str, str], float], title: str) -> list[str]:
-    """Markdown rows of Table I from {(row, column): success rate}."""
+def format_table(results: dict[tuple[str, str], float], title: str, rates: bool = True) -> list[str]:
+    """Markdown rows of Table I from {(row, column): success rate} (`rates`: show them in brackets)."""
     lines = [f"| {title} | " + " | ".join(COLUMNS) + " |", "|---|" + "---|" * len(COLUMNS)]
     for row in ROWS:
         cells = []
@@ -66,7 +66,8 @@ def format_table(results: dict[tuple[str, str], float], title: str) -> list[str]
             if (row, col) not in TESTED:
                 cells.append("–")
             elif (row, col) in results:
-                cells.append(f"{_symbol(results[(row, col)])} ({100 * results[(row, col)]:.0f} %)")
+                rate = results[(row, col)]
+                cells.append(f"{_symbol(rate)} ({100 * rate:.0f} %)" if rates else _symbol(rate))
             else:
                 cells.append("?")
         lines.append(f"| position {row} | " + " | ".join(cells) + " |")
@@ -78,7 +79,7 @@ def write_table(learned: dict, hybrid: dict, out: Path, notes: list[str]) -> Pat
     lines = ["# Results of scooping using DCAE and LSTM-RNN (Table I, reproduced)", "",
              "Cells: ○ when at least half of the trials succeed (>= 5 grains in the spoon after lifting "
              "5 cm and holding 1 s), × otherwise, – not tested (as in the paper); the success rate in brackets.",
-             "", "## Paper", "", *format_table(paper, "paper"), "", "## Learned (DCAE + LSTM-RNN)", "",
+             "", "## Paper", "", *format_table(paper, "paper", rates=False), "", "## Learned (DCAE + LSTM-RNN)", "",
              *format_table(learned, "learned"), "", "## Hybrid (learned, planner fallback)", "",
              *format_table(hybrid, "hybrid"), "", "## Notes", "", *[f"- {n}" for n in notes], ""]
     out.write_text("\n".join(lines))
