@@ -126,11 +126,11 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
     init = (None if dcae is None else str(dcae), None if lstm is None else str(lstm), tick_hz, horizon_s)
     bar = progress(total=len(cases), initial=len(cases) - len(todo), desc="scoops", unit="run") if progress else None
     jobs = [(c, str(out_dir)) for c in todo]
+    pool = None
     try:
         if workers == 1 or len(todo) <= 1:
             _init_worker(*init)
             iterator = map(_run_star, jobs)
-            pool = None
         else:
             pool = mp.get_context("spawn").Pool(min(workers, len(todo)), initializer=_init_worker, initargs=init)
             iterator = pool.imap_unordered(_run_star, jobs)
@@ -141,7 +141,7 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
     finally:
         if bar is not None:
             bar.close()
-        if workers > 1 and len(todo) > 1:
+        if pool is not None:
             pool.terminate()
             pool.join()
     wanted = {c.name for c in cases}
