@@ -11,19 +11,22 @@ OVERVIEW_SIZE = (624, 468)  # fills the width of the strip of crops below it
 FORCE_BAR_MAX_N = 30.0
 
 
-class DemoVideo:
-    """Headless recording: third-person view + Kinect crops + reflected-force bar, `VIDEO_FPS` frames/s."""
+class CellVideo:
+    """A headless video of a cell: third-person view + Kinect crops + a force bar, `fps` frames/s."""
 
     def __init__(self, path: Path, caption: str = "", fps: int = VIDEO_FPS):
         from workbench.video import VideoWriter
 
         self.path = Path(path)
+        if not self.path.parent.exists():
+            raise FileNotFoundError(f"the folder {self.path.parent} for the video does not exist: create it first")
         self.writer = VideoWriter(self.path, fps=fps)
         self.caption = caption
         self.period = 1.0 / fps
         self.next_t = 0.0
 
-    def on_step(self, cell, controller, t: float) -> None:
+    def record(self, cell, t: float, force_n: float, label: str = "") -> None:
+        """Add a frame if one is due at simulated time `t` (s)."""
         if t + 1e-9 < self.next_t:
             return
         self.next_t += self.period
@@ -32,12 +35,18 @@ class DemoVideo:
 
         rgb, depth = cell.camera.capture()
         overview = overview_image(cell.client, *OVERVIEW_SIZE)
-        force = float(np.linalg.norm(controller.reflected_wrench[:3]))
-        self.writer.append(compose_frame(overview, rgb, depth, force, FORCE_BAR_MAX_N,
-                                         caption=f"{self.caption}  t={t:4.1f}s"))
+        self.writer.append(compose_frame(overview, rgb, depth, force_n, FORCE_BAR_MAX_N,
+                                         caption=f"{self.caption}  {label}t={t:4.1f}s"))
 
     def close(self) -> Path:
         return self.writer.close()
+
+
+class DemoVideo(CellVideo):
+    """A teleoperation hook: the bar shows the force reflected to the master."""
+
+    def on_step(self, cell, controller, t: float) -> None:
+        self.record(cell, t, float(np.linalg.norm(controller.reflected_wrench[:3])))
 
 
 class GuiForceDisplay:
