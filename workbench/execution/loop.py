@@ -141,11 +141,11 @@ def run_episode(cell, policy: Policy, config: LoopConfig | None = None,
     outcome = scoop_outcome(cell)
     lat = np.array(latencies) if latencies else np.zeros(1)
     info = {}
-    for attr in ("estimate", "failure"):
-        for p in (policy, getattr(policy, "planner", None)):
-            value = getattr(p, attr, None) if p is not None else None
-            if value is not None and attr not in info:
-                info[attr] = value if isinstance(value, str) else {"xy": list(map(float, value.xy)), "bowl": value.bowl}
+    planner = getattr(policy, "planner", policy)  # the hybrid's planner, or the planner policy itself
+    if getattr(planner, "estimate", None) is not None:
+        info["estimate"] = {"xy": [float(v) for v in planner.estimate.xy], "bowl": planner.estimate.bowl}
+    if getattr(planner, "failure", None):
+        info["failure"] = planner.failure
     return RunResult(outcome=outcome, duration=duration, ticks_by_policy=dict(ticks_by_policy),
                      switches=[asdict(s) for s in policy.switches],
                      latency_ms={"mean": float(lat.mean()), "p95": float(np.percentile(lat, 95)),
