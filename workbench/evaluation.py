@@ -218,7 +218,7 @@ def write_heatmap(rows: list[dict], path: Path) -> bool:
     policies = sorted({r["policy"] for r in rows})
     if not policies:
         return False
-    fig, axes = plt.subplots(1, len(policies), figsize=(4.2 * len(policies), 4), squeeze=False)
+    fig, axes = plt.subplots(1, len(policies), figsize=(4.8 * len(policies), 4), squeeze=False, layout="constrained")
     for ax, policy in zip(axes[0], policies, strict=True):
         grid = np.full((GRID_SIZE, GRID_SIZE), np.nan)
         counts = defaultdict(list)
