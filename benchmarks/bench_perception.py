@@ -47,14 +47,8 @@ def _ms_per_call(fn, n: int) -> float:
 
 
 def _arm_over_bowl(cell) -> None:
-    """The slave's spoon head 10 cm above the rim, over the bowl centre (position-only IK, iterated)."""
-    target = np.array([*cell.bowl_xy, cell.bowl_shape.floor + cell.bowl_shape.depth + 0.10])
-    for _ in range(30):
-        q = cell.client.calculateInverseKinematics(cell.slave.body, cell.slave.tcp_link, target.tolist(),
-                                                   maxNumIterations=100, residualThreshold=1e-5)
-        cell.slave.reset_q(np.array(q[:6]))
-        if np.linalg.norm(cell.slave.tcp_pose()[0] - target) < 1e-3:
-            return
+    """The slave's spoon head 10 cm above the rim, over the bowl centre."""
+    cell.slave.reset_tcp([*cell.bowl_xy, cell.bowl_shape.floor + cell.bowl_shape.depth + 0.10])
 
 
 def run(quick: bool) -> list[dict]:

@@ -113,6 +113,19 @@ class UR5Arm:
             targetVelocities=qd.tolist(), forces=list(UR5_EFFORT), positionGains=[0.3] * 6, velocityGains=[1.0] * 6,
         )
 
+    def reset_tcp(self, position, quaternion=None, tol: float = 1e-3, rounds: int = 30) -> bool:
+        """Teleport the arm so its TCP is at `position` (m, world) and, if given, `quaternion` (xyzw),
+        by PyBullet IK repeated from its own answer. Returns whether the position is within `tol` m."""
+        target = np.asarray(position, dtype=float)
+        for _ in range(rounds):
+            kwargs = {} if quaternion is None else {"targetOrientation": list(quaternion)}
+            q = self.client.calculateInverseKinematics(self.body, self.tcp_link, target.tolist(),
+                                                       maxNumIterations=100, residualThreshold=1e-5, **kwargs)
+            self.reset_q(np.array(q[:6]))
+            if np.linalg.norm(self.tcp_pose()[0] - target) < tol:
+                return True
+        return False
+
     # --- frames ----------------------------------------------------------------------------------
     def link_pose(self, link: int) -> tuple[np.ndarray, np.ndarray]:
         """World position (3,) and quaternion xyzw (4,) of a link's URDF frame."""

@@ -9,14 +9,8 @@ from workbench.outcome import SUCCESS_MIN_GRAINS, count_grains, grains_in_spoon_
 
 def _cup_up_pose(cell):
     """Turn the spoon so its cup faces up, head 20 cm above the table."""
-    c, arm = cell.client, cell.slave
-    quat = [0, 0, 0, 1]  # head frame = world axes: handle along +x, cup opening up
-    for _ in range(30):
-        q = c.calculateInverseKinematics(arm.body, arm.tcp_link, [0.45, 0.0, 0.2], quat,
-                                         lowerLimits=arm.LOWER.tolist(), upperLimits=arm.UPPER.tolist(),
-                                         jointRanges=(arm.UPPER - arm.LOWER).tolist(),
-                                         restPoses=arm.get_q().tolist(), maxNumIterations=100)
-        arm.reset_q(np.array(q[:6]))
+    arm = cell.slave
+    arm.reset_tcp([0.45, 0.0, 0.2], quaternion=[0, 0, 0, 1])  # head frame = world: handle +x, cup up
     T = arm.tcp_matrix()
     assert T[2, 2] > 0.99 and abs(T[2, 3] - 0.2) < 0.005
     return T

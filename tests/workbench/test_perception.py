@@ -53,14 +53,8 @@ def cells():
 
 
 def _spoon_over(cell: ScoopCell, target: np.ndarray) -> None:
-    """Put the slave's spoon head (TCP) at `target` (m) by repeated position-only IK."""
-    for _ in range(30):
-        q = cell.client.calculateInverseKinematics(cell.slave.body, cell.slave.tcp_link, target.tolist(),
-                                                   maxNumIterations=100, residualThreshold=1e-5)
-        cell.slave.reset_q(np.array(q[:6]))
-        if np.linalg.norm(cell.slave.tcp_pose()[0] - target) < 1e-3:
-            return
-    raise AssertionError(f"IK did not reach {target}")
+    """Put the slave's spoon head (TCP) at `target` (m)."""
+    assert cell.slave.reset_tcp(target), f"IK did not reach {target}"
 
 
 # --- geometry ------------------------------------------------------------------------------------

@@ -101,7 +101,7 @@ def _report(kind: str, result) -> None:
 
 
 def run_dcae(args: argparse.Namespace) -> int:
-    from learners.jobs import CalibrationConfig, train_dcae_job
+    from learners.jobs import train_dcae_job
     from learners.train import DCAETrainConfig
 
     filters, selection = _filters(args, "dcae")
@@ -110,8 +110,7 @@ def run_dcae(args: argparse.Namespace) -> int:
         train_config=DCAETrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed,
                                      device=args.device, precision=args.precision, threads=args.threads,
                                      progress=not args.quiet),
-        calibration=CalibrationConfig(holdout=args.holdout, quantile=args.quantile,
-                                      low_quantile=min(0.9, args.quantile)),
+        calibration=_calibration(args),
         selection=selection)
     print(f"DCAE: {result.summary['train_images']} training and {result.summary['held_out_images']} held-out crops, "
           f"{result.summary['images_per_s']:.0f} images/s ({result.summary['precision']})")
@@ -119,8 +118,14 @@ def run_dcae(args: argparse.Namespace) -> int:
     return 0
 
 
+def _calibration(args: argparse.Namespace):
+    from learners.jobs import CalibrationConfig
+
+    return CalibrationConfig(holdout=args.holdout, quantile=args.quantile, low_quantile=min(0.9, args.quantile))
+
+
 def run_lstm(args: argparse.Namespace) -> int:
-    from learners.jobs import CalibrationConfig, train_lstm_job
+    from learners.jobs import train_lstm_job
     from learners.lstm import LSTMConfig
     from learners.train import LSTMTrainConfig
 
@@ -135,8 +140,7 @@ def run_lstm(args: argparse.Namespace) -> int:
         train_config=LSTMTrainConfig(iterations=args.iterations, batch_size=args.batch_size, lr=args.lr,
                                      seed=args.seed, device=args.device, threads=args.threads,
                                      progress=not args.quiet),
-        calibration=CalibrationConfig(holdout=args.holdout, quantile=args.quantile,
-                                      low_quantile=min(0.9, args.quantile)),
+        calibration=_calibration(args),
         selection=selection)
     print(f"LSTM: {result.summary['train_episodes']} training and {result.summary['held_out_episodes']} held-out "
           f"episodes; one-step joint error {result.summary['one_step_joint_mae_rad']:.4f} rad")
