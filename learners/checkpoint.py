@@ -90,7 +90,7 @@ def _payload(kind: str, model: torch.nn.Module, config: dict, normalisation: dic
              provenance: dict, training: dict) -> dict:
     state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
     return plain({"format": FORMAT, "format_version": FORMAT_VERSION, "kind": kind,
-                  "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+                  "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
                   "config": config, "state_dict": state, "fingerprint": state_fingerprint(state),
                   "normalisation": normalisation, "calibration": calibration.to_dict(), "provenance": provenance,
                   "training": training, "versions": library_versions()})
