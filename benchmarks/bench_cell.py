@@ -33,7 +33,7 @@ def _sweep_targets(cell, n_ticks: int, period_s: float, tick_s: float) -> list[n
 
 def _physics_rate(physics, seconds: float) -> tuple[float, int]:
     """Steps per second with the spoon sweeping; returns (steps/s, grains in contact with the spoon)."""
-    from workbench.cell import CellConfig, ScoopCell
+    from workbench.sim.cell import CellConfig, ScoopCell
 
     with ScoopCell(CellConfig(volume="high", physics=physics, renderer="tiny")) as cell:
         substeps = 4  # targets at 60 Hz, physics at 240 Hz
@@ -53,7 +53,7 @@ def _physics_rate(physics, seconds: float) -> tuple[float, int]:
 
 
 def _render_ms(renderer: str, full_frame: bool, n: int) -> float:
-    from workbench.cell import CellConfig, ScoopCell
+    from workbench.sim.cell import CellConfig, ScoopCell
 
     with ScoopCell(CellConfig(volume="high", renderer=renderer)) as cell:
         cell.camera.capture(full_frame=full_frame)
@@ -67,8 +67,8 @@ def _render_ms(renderer: str, full_frame: bool, n: int) -> float:
 
 
 def run(quick: bool) -> list[dict]:
-    from workbench.camera import load_egl
-    from workbench.cell import PhysicsConfig
+    from workbench.sim.camera import load_egl
+    from workbench.sim.cell import PhysicsConfig
 
     seconds = 2.0 if quick else 6.0
     fast, contacts = _physics_rate(PhysicsConfig(), seconds)

@@ -32,9 +32,9 @@ def _models(root: Path) -> Path:
 def _loop(lstm: Path, seconds: float, mc_samples: int, threads: int) -> tuple[float, float, float]:
     """(mean sense-predict-act ms, p95 ms, achieved tick rate Hz) of the learned policy at 30 Hz ticks."""
     from learners.predictor import load_predictor
-    from workbench.cell import CellConfig, ScoopCell
+    from workbench.execution.learned import LearnedPolicy
     from workbench.execution.loop import LoopConfig, run_episode
-    from workbench.execution.policies import LearnedPolicy
+    from workbench.sim.cell import CellConfig, ScoopCell
 
     with ScoopCell(CellConfig(volume="low")) as cell:
         predictor = load_predictor(lstm, threads=threads, mc_samples=mc_samples)

@@ -22,7 +22,7 @@ EXAMPLE = HERE / "perception_example.png"
 
 def centroid_estimate(rgb: np.ndarray, depth: np.ndarray, camera) -> tuple[float, float]:
     """The naive estimate: the mean world xy of every pixel of the more frequent bowl colour (m)."""
-    from workbench.perception import BOWL_COLOURS, PIXEL_SAMPLE, colour_mask, deproject
+    from workbench.perception.bowl import BOWL_COLOURS, PIXEL_SAMPLE, colour_mask, deproject
 
     du, dv = PIXEL_SAMPLE[camera.renderer]  # the same pixel convention as locate_bowl: a fair baseline
     masks = [colour_mask(rgb, rule) & (depth > 0) for rule in BOWL_COLOURS.values()]
@@ -52,9 +52,9 @@ def _arm_over_bowl(cell) -> None:
 
 
 def run(quick: bool) -> list[dict]:
-    from workbench.cell import CellConfig, ScoopCell
-    from workbench.layout import BOWL_NAMES, NAMED_POSITIONS
-    from workbench.perception import locate_bowl, perception_error, save_perception_figure
+    from workbench.perception.bowl import locate_bowl, perception_error, save_perception_figure
+    from workbench.sim.cell import CellConfig, ScoopCell
+    from workbench.sim.layout import BOWL_NAMES, NAMED_POSITIONS
 
     positions = ["s1", "s2", "s5"] if quick else list(NAMED_POSITIONS)
     robust, naive, wrong_colour = [], [], 0

@@ -43,9 +43,9 @@ OUT_DIR = ROOT / "runs" / "planning"
 
 # --- 1. one planned scoop ----------------------------------------------------------------------------
 def bench_scoop_planning(n: int) -> dict:
-    from workbench.arm import READY_Q
-    from workbench.layout import grid_cell_xy
-    from workbench.scoop import ScoopParams, ScoopPlanner
+    from workbench.planning.scoop import ScoopParams, ScoopPlanner
+    from workbench.sim.arm import READY_Q
+    from workbench.sim.layout import grid_cell_xy
 
     planner = ScoopPlanner(bowl="yellow")
     rng = np.random.default_rng(0)
@@ -74,8 +74,8 @@ def bench_scoop_planning(n: int) -> dict:
 def _queries(world, planner, n: int, rng) -> list[tuple[np.ndarray, np.ndarray]]:
     """(start, goal) pairs whose straight joint segment collides: spoon in the bowl <-> ready pose."""
     from planners import is_path_valid
-    from workbench.arm import READY_Q
-    from workbench.scoop import ScoopParams
+    from workbench.planning.scoop import ScoopParams
+    from workbench.sim.arm import READY_Q
 
     pairs = []
     while len(pairs) < n:
@@ -105,7 +105,7 @@ def _peer_plan(world, start, goal, timeout: float, resolution: float):
 
 def bench_ompl_vs_peer(n: int, timeout: float = 5.0, resolution: float = 0.01) -> list[dict]:
     from planners import JointLimits, is_path_valid, path_length, plan_joint_path
-    from workbench.scoop import ScoopPlanner
+    from workbench.planning.scoop import ScoopPlanner
 
     try:
         import pybullet_planning  # noqa: F401
@@ -156,7 +156,7 @@ def bench_ompl_vs_peer(n: int, timeout: float = 5.0, resolution: float = 0.01) -
 
 # --- 3. dataset throughput ---------------------------------------------------------------------------
 def bench_dataset(cells: int) -> list[dict]:
-    from workbench.plan_dataset import CellWorker, PlanDatasetConfig
+    from workbench.data.plan_dataset import CellWorker, PlanDatasetConfig
 
     with tempfile.TemporaryDirectory() as tmp:
         config = PlanDatasetConfig(out=os.path.join(tmp, "P.h5"), grid=10, poses=45, rotations=3, seed=0)
@@ -190,9 +190,9 @@ def grid_success(bowl: str = "yellow", volume: str = "high", cells: list[tuple[i
 
     Writes `<out_dir>/grid_success_<bowl>_<volume>.json` (per cell) and a heatmap PNG when out_dir is set.
     """
-    from workbench.cell import CellConfig, ScoopCell
-    from workbench.outcome import scoop_outcome
-    from workbench.scoop import ScoopParams, ScoopPlanner, ScoopPlanningError, barley_surface_z, execute
+    from workbench.planning.scoop import ScoopParams, ScoopPlanner, ScoopPlanningError, execute, true_barley_surface_z
+    from workbench.sim.cell import CellConfig, ScoopCell
+    from workbench.sim.outcome import scoop_outcome
 
     cells = cells or [(i, j) for i in range(10) for j in range(10)]
     planner = ScoopPlanner(bowl=bowl)
@@ -201,7 +201,7 @@ def grid_success(bowl: str = "yellow", volume: str = "high", cells: list[tuple[i
         t0 = time.perf_counter()
         with ScoopCell(CellConfig(bowl=bowl, volume=volume, grid_cell=(i, j), seed=seed)) as cell:
             planner.dt = cell.config.physics.time_step
-            surface = barley_surface_z(cell.grain_positions(), cell.bowl_xy, bowl)
+            surface = true_barley_surface_z(cell.grain_positions(), cell.bowl_xy, bowl)
             try:
                 plan = planner.plan(cell.slave.get_q(), ScoopParams(), surface_z=surface, bowl_xy=cell.bowl_xy)
             except ScoopPlanningError as err:
@@ -256,7 +256,7 @@ def bench_grid_success(quick: bool) -> dict:
     return {"figure": f"planned scoop success over {n} grid cells (yellow, high)",
             "value": round(result["success_rate"], 3), "unit": "fraction", "goal": ">= 0.95",
             "met": result["success_rate"] >= 0.95,
-            "notes": f"executed in the cell, counted by workbench.outcome.scoop_outcome; failed cells: "
+            "notes": f"executed in the cell, counted by workbench.sim.outcome.scoop_outcome; failed cells: "
                      f"{failed or 'none'}" + ("" if quick else f"; per cell and heatmap in {OUT_DIR}")}
 
 

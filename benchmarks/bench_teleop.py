@@ -15,7 +15,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 def _tracking(shared_reference: bool) -> tuple[float, float]:
-    from workbench.cell import CellConfig, ScoopCell
+    from workbench.sim.cell import CellConfig, ScoopCell
     from workbench.teleop import bilateral
     from workbench.teleop.diagnostics import free_motion_tracking
 
@@ -38,7 +38,7 @@ def _tracking(shared_reference: bool) -> tuple[float, float]:
 
 
 def _press(reflection: float):
-    from workbench.cell import CellConfig, ScoopCell
+    from workbench.sim.cell import CellConfig, ScoopCell
     from workbench.teleop.bilateral import BilateralConfig
     from workbench.teleop.diagnostics import press_into_bowl
 
@@ -48,7 +48,7 @@ def _press(reflection: float):
 
 def _throughput(n: int, workers: int) -> float:
     """Seconds per demonstration recording `n` experiment-2 demonstrations (half high, half low)."""
-    from workbench.collection import collect, experiment_plan
+    from workbench.data.collection import collect, experiment_plan
 
     plan = experiment_plan(2)
     picked = [p for p in plan if p.volume == "high"][: n // 2] + [p for p in plan if p.volume == "low"][: n - n // 2]

@@ -17,8 +17,8 @@ from tqdm import tqdm
 from learners.data import EpisodeFilter
 from learners.jobs import train_dcae_job, train_lstm_job
 from learners.train import DCAETrainConfig, LSTMTrainConfig
-from workbench.collection import collect, experiment_plan
-from workbench.evaluation import make_cases, run_cases, write_report
+from workbench.data.collection import collect, experiment_plan
+from workbench.eval.evaluation import make_cases, run_cases, write_report
 
 
 def main(out: Path) -> None:

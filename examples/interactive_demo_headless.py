@@ -12,12 +12,12 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from workbench.cell import CellConfig, ScoopCell
-from workbench.episode_format import make_env_args
-from workbench.recording import EpisodeStore
-from workbench.teleop.overlay import DemoVideo
+from learners.episodes.spec import make_env_args
+from learners.episodes.store import EpisodeStore
+from workbench.sim.cell import CellConfig, ScoopCell
 from workbench.teleop.scripted import ScriptedOperator
 from workbench.teleop.session import record_demonstration
+from workbench.viz.cell_video import DemoVideo
 
 
 def main(out: Path) -> None:

@@ -10,8 +10,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from workbench.dataset_tools import format_summary, preview, summarize
-from workbench.plan_dataset import PlanDatasetConfig, run_dataset
+from learners.episodes.inspect import format_summary, preview, summarize
+from workbench.data.plan_dataset import PlanDatasetConfig, run_dataset
 
 
 def main(out: Path) -> None:

@@ -109,7 +109,7 @@ def list_episodes(paths: Iterable[str | os.PathLike]) -> list[EpisodeInfo]:
             handle = h5py.File(p, "r")
         except OSError as err:
             raise ValueError(f"{p} is not a readable HDF5 file ({err}); was it written by "
-                             f"workbench.recording?") from err
+                             f"learners.episodes.store?") from err
         with handle as f:
             if "data" not in f:
                 raise ValueError(f"{p} has no /data group; it is not in the episode format of "

@@ -87,7 +87,7 @@ def write_synthetic_episodes(path: str | os.PathLike, episodes: Sequence[dict], 
                            position=spec.get("position", "s1"), bowl_xy=np.zeros(2), seed=n, source=source,
                            success=True, grains_scooped=10)
             obs = g.create_group("obs")
-            # Stored as workbench.recording stores them: gzip 4, one chunk per frame, checksummed.
+            # Stored as learners.episodes.store stores them: gzip 4, one chunk per frame, checksummed.
             for name, shuffle in (("rgb", True), ("depth", False)):
                 obs.create_dataset(name, data=arrays[name], chunks=(1, *arrays[name].shape[1:]),
                                    compression="gzip", compression_opts=4, shuffle=shuffle, fletcher32=True)

@@ -13,7 +13,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 @pytest.fixture
 def cell_factory():
     """Build cells that are closed after the test: `cell = cell_factory(bowl="green", ...)`."""
-    from workbench.cell import CellConfig, ScoopCell
+    from workbench.sim.cell import CellConfig, ScoopCell
 
     cells = []
 

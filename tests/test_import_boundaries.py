@@ -50,7 +50,7 @@ def test_leaf_packages_do_not_import_what_they_must_not(package):
 
 def test_the_checker_sees_nested_and_dynamic_imports(tmp_path):
     sample = tmp_path / "sample.py"
-    sample.write_text("import os\ndef f():\n    import pybullet as p\n    from workbench.cell import Cell\n"
+    sample.write_text("import os\ndef f():\n    import pybullet as p\n    from workbench.sim.cell import Cell\n"
                       "    import importlib\n    importlib.import_module('torch.nn')\nfrom . import sibling\n")
     names = {name for name, _ in imported_roots(sample)}
     assert {"os", "pybullet", "workbench", "torch"} <= names and "sibling" not in names

@@ -135,8 +135,8 @@ def test_bad_experiment_names_show_the_form(bad):
 
 def test_reads_files_written_by_the_workbench_recorder(tmp_path):
     """The real writer's output (gzip chunks, checksums, shards consolidated) reads the same way."""
-    recording = pytest.importorskip("workbench.recording")
-    from workbench.episode_format import make_env_args
+    recording = pytest.importorskip("learners.episodes.store")
+    from learners.episodes.spec import make_env_args
 
     store = recording.EpisodeStore(tmp_path / "demos.h5", make_env_args())
     rgb, depth = disk_frames(6, "s4", "green")

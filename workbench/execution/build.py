@@ -10,7 +10,9 @@ POLICIES = ("learned", "planner", "hybrid")
 def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None = None, horizon_s: float = 12.0,
                 persistence: int = 3, margin: float | None = None, bowl: str | None = None):
     """A policy by name. `learned` and `hybrid` need the LSTM checkpoint (`dcae` defaults to the one it records)."""
-    from workbench.execution.policies import DEFAULT_MARGIN, HybridPolicy, LearnedPolicy, PlannerPolicy
+    from workbench.execution.hybrid import DEFAULT_MARGIN, HybridPolicy
+    from workbench.execution.learned import LearnedPolicy
+    from workbench.execution.planner import PlannerPolicy
 
     if name not in POLICIES:
         raise ValueError(f"unknown policy {name!r}: choose one of {', '.join(POLICIES)}")
@@ -32,7 +34,7 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
 
 def demonstrated_positions(meta: dict) -> list[tuple[float, float]]:
     """Bowl positions (m) of an LSTM's training episodes, from its checkpoint's provenance."""
-    from workbench.layout import grid_cell_xy, named_position_xy
+    from workbench.sim.layout import grid_cell_xy, named_position_xy
 
     xy = []
     for name in meta.get("provenance", {}).get("positions", []):

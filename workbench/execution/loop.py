@@ -4,7 +4,7 @@ Every tick (default 30 Hz) the slave gets a joint target interpolated between th
 answers; every prediction tick (default 10 Hz, the rate the demonstrations were recorded at) the loop
 senses (Kinect crop, joint angles, wrist wrench) and asks the policy. Targets are clipped to the joint
 limits and to 180 deg/s before they reach the arm. After the policy is done (or the time is up) the
-scoop is scored by lifting, holding and counting (workbench.outcome).
+scoop is scored by lifting, holding and counting (workbench.sim.outcome).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.execution.policy import Observation, Policy
-from workbench.outcome import ScoopOutcome, scoop_outcome
+from workbench.sim.outcome import ScoopOutcome, scoop_outcome
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from workbench.asset_builder import SPOON_CUP_HALF_LENGTH
+from workbench.sim.geometry import SPOON_CUP_HALF_LENGTH
 from workbench.teleop.devices import DONE, Device, DeviceCommand, OperatorView
 
 

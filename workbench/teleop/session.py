@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.outcome import ScoopOutcome, scoop_outcome
+from workbench.sim.outcome import ScoopOutcome, scoop_outcome
 from workbench.teleop.bilateral import BilateralConfig, BilateralController
 from workbench.teleop.devices import DONE, Device, DeviceLog, OperatorView
 

@@ -1,0 +1,397 @@
+"""Look at episode files: a summary and a validation that names the episode and field at fault.
+Backs `workbench dataset info|validate` (the contact-sheet preview is `workbench.viz.preview`).
+
+Plain h5py + numpy; no PyBullet.
+
+    print(format_summary(summarize("demos.h5")))
+    report = validate("demos.h5")
+    if not report.ok:
+        print(report.format())
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from learners.episodes.spec import (
+    OBS_SPEC,
+    Episode,
+    array_problems,
+    attr_problems,
+    env_args_problems,
+    read_episode,
+    show,
+    trajectory_problems,
+)
+
+_DEMO_RE = re.compile(r"^demo_(\d+)$")
+
+
+class DatasetError(ValueError):
+    """The file cannot be read as an episode file at all. `str()` is one line: "PATH: reason"."""
+
+    def __init__(self, path: str | os.PathLike, reason: str):
+        super().__init__(f"{path}: {reason}")
+        self.path = str(path)
+        self.reason = reason
+
+
+def _first_line(err: BaseException) -> str:
+    """The gist of an h5py/HDF5 error: its first line without h5py's "Unable to ... (...)" wrapper."""
+    text = str(err).strip()
+    text = text.splitlines()[0] if text else type(err).__name__
+    if "filter returned failure" in text:
+        return "checksum or decompression failed"
+    m = re.match(r"^Unable to [^(]*\((.*)\)$", text)
+    return m[1] if m else text
+
+
+def open_dataset(path: str | os.PathLike) -> h5py.File:
+    """Open an episode file read-only.
+
+    Raises:
+        DatasetError: missing (with a hint when only its `.parts/` shards exist), not HDF5, truncated or
+            corrupt, or without a `/data` group.
+    """
+    path = Path(path)
+    if not path.exists():
+        parts = path.with_name(path.name + ".parts")
+        shards = len(list(parts.glob("*.h5"))) if parts.is_dir() else 0
+        if shards:
+            raise DatasetError(path, f"does not exist yet, but {parts}/ holds {shards} recorded episodes: build "
+                                     f"it with `workbench dataset consolidate {path}`")
+        raise DatasetError(path, "no such file")
+    if path.is_dir():
+        raise DatasetError(path, "is a folder, not an episode file")
+    if not h5py.is_hdf5(path):
+        raise DatasetError(path, f"not an HDF5 file (no HDF5 signature in its {path.stat().st_size} bytes)")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as err:
+        raise DatasetError(path, f"truncated or corrupt HDF5 file ({_first_line(err)}); rebuild it with "
+                                 f"`workbench dataset consolidate` if its .parts/ folder is there, else record "
+                                 f"it again") from None
+    if "data" not in f or not isinstance(f["data"], h5py.Group):
+        f.close()
+        raise DatasetError(path, "HDF5 but not an episode file: it has no /data group")
+    return f
+
+
+def demo_names(data: h5py.Group) -> list[str]:
+    """The `demo_N` names under /data in numeric order (h5py lists them alphabetically)."""
+    names = [n for n in data if _DEMO_RE.match(n)]
+    return sorted(names, key=lambda n: int(_DEMO_RE.match(n)[1]))
+
+
+def _text(value: Any) -> Any:
+    return value.decode("utf-8") if isinstance(value, bytes) else value
+
+
+def _env_args(data: h5py.Group) -> dict[str, Any]:
+    try:
+        env = json.loads(_text(data.attrs.get("env_args", "{}")))
+    except (TypeError, ValueError):
+        return {}
+    return env if isinstance(env, dict) else {}
+
+
+# --- info ------------------------------------------------------------------------------------------
+
+@dataclass
+class DatasetSummary:
+    """What `workbench dataset info` prints. Counts are over episodes; `frames` over all frames."""
+
+    path: str
+    file_bytes: int
+    episodes: int
+    frames: int
+    frames_min: int
+    frames_max: int
+    sources: dict[str, int]
+    positions: dict[str, int]
+    bowl_volume: dict[str, dict[str, float]]  # "yellow/high" -> {episodes, successes, mean_grains}
+    success_rate: float  # NaN without episodes
+    mean_grains: float  # NaN without episodes
+    env_args: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def bytes_per_frame(self) -> float:
+        return self.file_bytes / self.frames if self.frames else float("nan")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**asdict(self), "bytes_per_frame": self.bytes_per_frame}
+
+
+def _natural(text: str) -> list:
+    return [(0, int(p), "") if p.isdigit() else (1, 0, p) for p in re.split(r"(\d+)", text) if p]
+
+
+def summarize(path: str | os.PathLike) -> DatasetSummary:
+    """Summarise an episode file from its attributes and shapes (image data is not read).
+
+    Raises:
+        DatasetError: the file cannot be read (see `open_dataset`), or an episode lacks the attributes
+            the summary needs (run `validate` for the full list).
+    """
+    path = Path(path)
+    with open_dataset(path) as f:
+        data = f["data"]
+        names = demo_names(data)
+        lengths, rows = [], []
+        for name in names:
+            try:
+                group = data[name]
+                attrs = {k: _text(group.attrs[k]) for k in ("source", "position", "bowl", "volume", "success",
+                                                             "grains_scooped")}
+                lengths.append(int(group["actions"].shape[0]))
+            except (KeyError, OSError) as err:
+                raise DatasetError(path, f"{name} cannot be summarised ({_first_line(err)}); run "
+                                         f"`workbench dataset validate {path}` for details") from None
+            rows.append(attrs)
+        env = _env_args(data)
+    sources = Counter(r["source"] for r in rows)
+    positions = Counter(r["position"] for r in rows)
+    groups: dict[str, list[dict]] = {}
+    for r in rows:
+        groups.setdefault(f"{r['bowl']}/{r['volume']}", []).append(r)
+    bowl_volume = {
+        name: {"episodes": len(rs), "successes": sum(bool(r["success"]) for r in rs),
+               "mean_grains": float(np.mean([int(r["grains_scooped"]) for r in rs]))}
+        for name, rs in sorted(groups.items())
+    }
+    return DatasetSummary(
+        path=str(path), file_bytes=path.stat().st_size, episodes=len(names), frames=int(sum(lengths)),
+        frames_min=min(lengths, default=0), frames_max=max(lengths, default=0),
+        sources=dict(sorted(sources.items())),
+        positions=dict(sorted(positions.items(), key=lambda kv: _natural(kv[0]))),
+        bowl_volume=bowl_volume,
+        success_rate=float(np.mean([bool(r["success"]) for r in rows])) if rows else float("nan"),
+        mean_grains=float(np.mean([int(r["grains_scooped"]) for r in rows])) if rows else float("nan"),
+        env_args=env,
+    )
+
+
+def _size(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB"):
+        if n < 1000 or unit == "GB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1000
+    return f"{n:.1f} GB"
+
+
+def format_summary(s: DatasetSummary) -> str:
+    """The text `workbench dataset info` prints."""
+    mean = s.frames / s.episodes if s.episodes else 0.0
+    lines = [
+        f"{s.path}: {s.episodes} episodes, {s.frames} frames "
+        f"({mean:.1f} per episode, min {s.frames_min}, max {s.frames_max})",
+        f"file size: {_size(s.file_bytes)} ({_size(s.bytes_per_frame) if s.frames else '-'} per frame)",
+    ]
+    env = s.env_args
+    if env:
+        rate = f", {env['rate_hz']:g} Hz" if isinstance(env.get("rate_hz"), (int, float)) else ""
+        lines.append(f"env: {env.get('env_name', '?')}, format {env.get('format_version', '?')}{rate}")
+    lines.append("sources: " + (", ".join(f"{k} {v}" for k, v in s.sources.items()) or "-"))
+    lines.append("positions: " + (", ".join(f"{k} {v}" for k, v in s.positions.items()) or "-"))
+    if s.episodes:
+        lines.append(f"{'bowl/volume':<14}{'episodes':>9}{'success':>14}{'mean grains':>13}")
+        for name, g in s.bowl_volume.items():
+            n, ok = int(g["episodes"]), int(g["successes"])
+            lines.append(f"{name:<14}{n:>9}{f'{ok} ({100 * ok / n:.0f}%)':>14}{g['mean_grains']:>13.1f}")
+        ok = round(s.success_rate * s.episodes)
+        lines.append(f"{'all':<14}{s.episodes:>9}{f'{ok} ({100 * s.success_rate:.0f}%)':>14}{s.mean_grains:>13.1f}")
+    return "\n".join(lines)
+
+
+# --- validate --------------------------------------------------------------------------------------
+
+@dataclass
+class ValidationReport:
+    """The outcome of `validate`. `problems` make the file invalid; `warnings` do not."""
+
+    path: str
+    episodes: int = 0
+    frames: int = 0
+    problems: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+    def format(self, max_lines: int = 20) -> str:
+        """One line when valid or unreadable; else a header and one line per problem."""
+        if self.ok:
+            head = f"{self.path}: valid ({self.episodes} episodes, {self.frames} frames)"
+            extra = [f"  warning: {w}" for w in self.warnings[:max_lines]]
+            return "\n".join([head, *extra])
+        if self.episodes == 0 and len(self.problems) == 1:
+            return f"{self.path}: invalid: {self.problems[0]}"
+        lines = [f"{self.path}: invalid: {len(self.problems)} problem{'s' * (len(self.problems) != 1)}"]
+        lines += [f"  {p}" for p in self.problems[:max_lines]]
+        if len(self.problems) > max_lines:
+            lines.append(f"  ... and {len(self.problems) - max_lines} more")
+        lines += [f"  warning: {w}" for w in self.warnings[:max_lines]]
+        return "\n".join(lines)
+
+
+def _check_episode(data: h5py.Group, name: str, report: ValidationReport) -> int:
+    """Check one demo group; returns its T (0 when unknown)."""
+    group = data[name]
+    try:
+        key = _text(group.attrs.get("key"))
+    except OSError:
+        key = None
+    where = f"{name} [{key}]" if isinstance(key, str) else name
+    problems: list[str] = []
+    try:
+        attrs = {k: group.attrs[k] for k in group.attrs}
+    except OSError as err:
+        report.problems.append(f"{where}: attributes unreadable ({_first_line(err)})")
+        attrs = None
+    if attrs is not None:
+        problems += attr_problems(attrs)
+    try:
+        obs = group.get("obs", {})
+        actions = group.get("actions")
+    except (OSError, KeyError) as err:
+        report.problems.append(f"{where}: unreadable ({_first_line(err)})")
+        return 0
+    if not isinstance(obs, (h5py.Group, dict)):
+        problems.append("obs: not a group")
+        obs = {}
+    not_datasets = [f"obs/{k}" for k in obs if not isinstance(obs[k], h5py.Dataset)]
+    if actions is not None and not isinstance(actions, h5py.Dataset):
+        not_datasets.append("actions")
+    if not_datasets:
+        report.problems += [f"{where}: {p}: not a dataset" for p in not_datasets]
+        report.problems += [f"{where}: {p}" for p in problems]
+        return 0
+    meta = array_problems(obs, actions, check_values=False)
+    problems += meta
+    T = int(actions.shape[0]) if actions is not None and len(actions.shape) >= 1 else 0
+    if not meta:
+        arrays, unreadable = {}, []
+        for field_name, dset in [*((f"obs/{k}", obs[k]) for k in OBS_SPEC), ("actions", actions)]:
+            try:
+                arrays[field_name] = dset[()]
+            except (OSError, ValueError) as err:
+                unreadable.append(f"{field_name}: unreadable data, the file is corrupt ({_first_line(err)})")
+        problems += unreadable
+        if not unreadable:
+            obs_arrays = {k: arrays[f"obs/{k}"] for k in OBS_SPEC}
+            problems += array_problems(obs_arrays, arrays["actions"])
+            jp = obs_arrays["joint_pos"]
+            expected = np.concatenate([jp[1:], jp[-1:]])
+            if arrays["actions"].shape == expected.shape and np.isfinite(arrays["actions"]).all():
+                err = float(np.abs(arrays["actions"] - expected).max()) if T else 0.0
+                if err > 1e-6:
+                    report.warnings.append(f"{where}: actions differ from joint_pos[t+1] by up to {err:.3g} rad")
+    if attrs is not None and "num_samples" in attrs:
+        ns = attrs["num_samples"]
+        if not isinstance(ns, (int, np.integer)) or isinstance(ns, (bool, np.bool_)):
+            problems.append(f"attribute 'num_samples' is {show(ns)}: expected an integer")
+        elif T and int(ns) != T:
+            problems.append(f"attribute 'num_samples' is {int(ns)} but the arrays have T = {T}")
+    elif attrs is not None:
+        problems.append("attribute 'num_samples' is missing")
+    if "trajectory" in group:
+        try:
+            traj = {k: group["trajectory"][k] for k in group["trajectory"]}
+            problems += trajectory_problems(traj)
+        except (OSError, KeyError, TypeError) as err:
+            problems.append(f"trajectory: unreadable ({_first_line(err)})")
+    report.problems += [f"{where}: {p}" for p in problems]
+    return T
+
+
+def validate(path: str | os.PathLike) -> ValidationReport:
+    """Check an episode file against docs/episode_format.md.
+
+    Checks: the file opens (a truncated or corrupt file gets one problem saying so); /data has `total`
+    (= the sum of T) and `env_args` (JSON, this env, this format version); episodes are demo_0..demo_{N-1}
+    with unique keys; in each, every documented attribute with a documented value, `num_samples` = T,
+    every obs field and `actions` with its dtype and shape and one T, values finite, depth >= 0, the
+    optional trajectory's shapes; /mask lists name existing episodes. Each problem names the episode
+    (and its key) and the field. A warning (not a problem): actions that are not joint_pos[t+1].
+    """
+    path = Path(path)
+    report = ValidationReport(path=str(path))
+    try:
+        f = open_dataset(path)
+    except DatasetError as err:
+        report.problems.append(err.reason)
+        return report
+    with f:
+        data = f["data"]
+        names = demo_names(data)
+        report.episodes = len(names)
+        others = [n for n in data if n not in names]
+        report.problems += [f"data/{n}: not an episode (expected demo_N)" for n in others]
+        numbers = sorted(int(_DEMO_RE.match(n)[1]) for n in names)
+        if numbers != list(range(len(numbers))):
+            missing = sorted(set(range(max(numbers, default=-1) + 1)) - set(numbers))
+            report.problems.append(f"data: episodes are not numbered demo_0..demo_{len(numbers) - 1} "
+                                   f"(missing {', '.join(f'demo_{i}' for i in missing[:5])})")
+        if "env_args" not in data.attrs:
+            report.problems.append("data: attribute 'env_args' is missing")
+        else:
+            report.problems += [f"data: {p}" for p in env_args_problems(data.attrs["env_args"])]
+        keys: dict[str, str] = {}
+        total = 0
+        for name in names:
+            try:
+                total += _check_episode(data, name, report)
+            except (OSError, KeyError, TypeError, ValueError) as err:
+                report.problems.append(f"{name}: unreadable ({_first_line(err)})")
+                continue
+            key = _text(data[name].attrs.get("key")) if "key" in data[name].attrs else None
+            if isinstance(key, str):
+                if key in keys:
+                    report.problems.append(f"{name}: key {key!r} is also the key of {keys[key]}")
+                keys[key] = name
+        report.frames = total
+        if "total" not in data.attrs:
+            report.problems.append("data: attribute 'total' is missing")
+        else:
+            stored = data.attrs["total"]
+            if not isinstance(stored, (int, np.integer)) or int(stored) != total:
+                report.problems.append(f"data: attribute 'total' is {show(stored)} but the episodes hold {total} "
+                                       f"frames")
+        if "mask" in f:
+            for mask_name in f["mask"]:
+                listed = [_text(n) for n in f["mask"][mask_name][()]]
+                unknown = [n for n in listed if n not in names]
+                if unknown:
+                    report.problems.append(f"mask/{mask_name}: names episodes that do not exist ({unknown[:3]})")
+    return report
+
+
+# --- preview ---------------------------------------------------------------------------------------
+
+def load_episode(path: str | os.PathLike, episode: int) -> tuple[Episode, dict[str, Any]]:
+    """Read `demo_<episode>` into memory; returns (episode, env_args).
+
+    Raises:
+        DatasetError: unreadable file. IndexError: no such episode (saying the valid range).
+    """
+    with open_dataset(path) as f:
+        names = demo_names(f["data"])
+        if not 0 <= episode < len(names) or f"demo_{episode}" not in f["data"]:
+            raise IndexError(f"episode {episode} is not in {path}: it has {len(names)} episodes "
+                             f"(0..{len(names) - 1})")
+        return read_episode(f["data"][f"demo_{episode}"]), _env_args(f["data"])
+
+
+
+__all__ = ["DatasetError", "DatasetSummary", "ValidationReport", "demo_names", "format_summary", "load_episode",
+           "open_dataset", "summarize", "validate"]

@@ -1,0 +1,121 @@
+"""Execution: a tiny end-to-end run (demonstrate -> train -> execute), hybrid fallback, limits, reports."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from workbench.eval.paper import COLUMNS, PAPER_TABLE, format_table, write_table
+from workbench.execution.loop import LoopConfig, run_episode
+
+
+@pytest.fixture(scope="session")
+def tiny_models(tmp_path_factory):
+    """Two scripted demonstrations at s1 (low volume), a small DCAE and LSTM trained on them."""
+    from learners.data import EpisodeFilter
+    from learners.jobs import train_dcae_job, train_lstm_job
+    from learners.train import DCAETrainConfig, LSTMTrainConfig
+    from workbench.data.collection import collect, experiment_plan
+
+    root = tmp_path_factory.mktemp("tiny")
+    plan = [p for p in experiment_plan(1) if p.volume == "low" and p.bowl == "yellow"][:2]
+    collect(plan, root / "demos.h5")
+    everything = [EpisodeFilter()]
+    train_dcae_job([root / "demos.h5"], everything, "rgb", root / "dcae.pt",
+                   train_config=DCAETrainConfig(epochs=3, seed=0, progress=False, device="cpu"))
+    train_lstm_job([root / "demos.h5"], everything, root / "dcae.pt", root / "lstm.pt",
+                   train_config=LSTMTrainConfig(iterations=200, seed=0, progress=False, device="cpu"))
+    return root, plan
+
+
+def _run(policy_name, lstm, placement_check=True, **cell):
+    from workbench.execution.build import make_policy
+    from workbench.sim.cell import CellConfig, ScoopCell
+
+    with ScoopCell(CellConfig(**cell)) as c:
+        policy = make_policy(policy_name, c.camera, None, lstm)
+        if not placement_check:
+            policy.demonstrated_xy = None
+        try:
+            return run_episode(c, policy, LoopConfig(max_seconds=13.0)), c.slave
+        finally:
+            policy.close()
+
+
+def test_tiny_end_to_end_learned_run_respects_the_limits(tiny_models):
+    root, plan = tiny_models
+    result, arm = _run("learned", root / "lstm.pt", bowl="yellow", volume="low", position="s1", seed=plan[0].seed)
+    assert result.ticks_by_policy == {"learned": len(result.log)}
+    assert result.duration > 10.0
+    assert result.max_target_step <= arm.MAX_VELOCITY / 30.0 + 1e-9  # 180 deg/s at 30 Hz ticks
+    targets = np.array([entry["target"] for entry in result.log])
+    assert (targets >= arm.LOWER - 1e-9).all() and (targets <= arm.UPPER + 1e-9).all()
+    assert result.latency_ms["mean"] > 0
+
+
+def test_hybrid_keeps_the_learned_policy_at_a_demonstrated_position(tiny_models):
+    root, plan = tiny_models
+    result, _ = _run("hybrid", root / "lstm.pt", bowl="yellow", volume="low", position="s1", seed=plan[0].seed)
+    assert result.switches == []
+    assert result.learned_share == 1.0
+
+
+@pytest.mark.parametrize("placement_check,reason", [(True, "from the nearest demonstrated position"),
+                                                     (False, "x its threshold for 3 ticks")])
+def test_hybrid_falls_back_to_the_planner_far_from_every_demonstration(tiny_models, placement_check, reason):
+    root, _ = tiny_models
+    result, _ = _run("hybrid", root / "lstm.pt", placement_check=placement_check, bowl="green", volume="high",
+                     grid_cell=(9, 0), seed=5)
+    assert len(result.switches) == 1
+    switch = result.switches[0]
+    assert switch["from_policy"] == "learned" and switch["to_policy"] == "planner"
+    assert reason in switch["reason"]
+    assert result.ticks_by_policy["planner"] > 0
+    assert result.outcome.success  # the planner completes the scoop from where it took over
+    assert np.hypot(*(np.array(result.info["estimate"]["xy"]) - np.array([0.59, -0.09]))) < 0.01
+
+
+def test_run_command_prints_the_outcome_and_writes_the_log(tiny_models, tmp_path, capsys):
+    from workbench.cli import main
+
+    root, _ = tiny_models
+    log = tmp_path / "run.json"
+    assert main(["run", "--policy", "planner", "--volume", "low", "--position", "s3", "--log", str(log)]) == 0
+    text = capsys.readouterr().out
+    assert "grains in the spoon" in text and "perceived bowl" in text
+    data = json.loads(log.read_text())
+    assert data["ticks_by_policy"]["planner"] > 0 and data["info"]["perception_error_m"] < 0.01
+    assert main(["run", "--policy", "learned", "--volume", "low"]) == 2
+    assert "--lstm" in capsys.readouterr().err
+
+
+def test_table_writer_has_the_papers_layout(tmp_path):
+    learned = {key: 1.0 for key in PAPER_TABLE}
+    learned[("s4", "A1A4_s1s4")] = 0.0
+    path = write_table(learned, dict(learned), tmp_path / "table.md", notes=["n"])
+    text = path.read_text()
+    header = "| paper | " + " | ".join(COLUMNS) + " |"
+    assert header in text
+    rows = format_table(learned, "learned")
+    assert rows[2].startswith("| position s1 |") and rows[3].startswith("| position s4 |")
+    s1 = rows[2].split("|")[2:-1]
+    assert [c.strip()[0] for c in s1] == ["○", "○", "–", "○", "–", "○"]
+    s4 = rows[3].split("|")[2:-1]
+    assert [c.strip()[0] for c in s4] == ["–", "○", "○", "–", "○", "×"]
+    assert text.count("## ") == 4
+
+
+def test_report_and_heatmap_from_results(tmp_path):
+    from workbench.eval.evaluation import write_report
+
+    rows = [{"policy": p, "position": pos, "trial": 0, "success": ok, "grains": 9 if ok else 1, "duration": 10.0,
+             "learned_share": 1.0 if p == "learned" else 0.3, "fallbacks": 0 if p == "learned" else 1,
+             "switches": []}
+            for p in ("learned", "hybrid") for pos, ok in (("s1", True), ("grid_9_0", p == "hybrid"))]
+    summary = write_report(rows, tmp_path)
+    assert summary["hybrid"]["all"]["success_rate"] == 1.0
+    assert summary["learned"]["all"]["success_rate"] == 0.5
+    assert (tmp_path / "heatmap.png").stat().st_size > 1000
+    assert "| hybrid | **all** | 2 | 100 %" in (tmp_path / "report.md").read_text()

@@ -1,0 +1,56 @@
+"""`workbench compare`: learned vs hybrid vs planner over the named positions and the grid."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from workbench.sim.layout import NAMED_POSITIONS
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("compare", help="compare learned / hybrid / planner execution over positions and the grid",
+                       description="Run each policy at each position (named and grid cells) for N trials; write "
+                                   "report.md, results.json and heatmap.png. Resumable: finished runs are kept.")
+    p.add_argument("--policies", default="learned,hybrid,planner", help="comma-separated (default: all three)")
+    p.add_argument("--positions", default=",".join(NAMED_POSITIONS),
+                   help="comma-separated named positions and/or grid_I_J cells (default: s1..s7)")
+    p.add_argument("--grid-step", type=int, default=0, metavar="K",
+                   help="add every K-th grid cell in each direction (1 = all 100 cells; default: none)")
+    p.add_argument("--trials", type=int, default=2, help="trials per policy and position (default: 2)")
+    p.add_argument("--dcae", type=Path, help="DCAE checkpoint (default: the LSTM's)")
+    p.add_argument("--lstm", type=Path, help="LSTM checkpoint (needed for learned and hybrid)")
+    p.add_argument("--workers", type=int, default=2, help="parallel processes (default: 2)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from workbench.eval.evaluation import grid_positions, make_cases, run_cases, write_report
+
+    policies = [p for p in args.policies.split(",") if p]
+    for name in policies:
+        if name not in ("learned", "hybrid", "planner"):
+            raise ValueError(f"unknown policy {name!r}: choose from learned, hybrid, planner")
+    if any(p != "planner" for p in policies) and args.lstm is None:
+        raise ValueError("learned and hybrid need --lstm LSTM.pt (train one with `workbench train lstm`)")
+    if args.lstm is not None and not args.lstm.is_file():
+        raise FileNotFoundError(f"--lstm {args.lstm} does not exist: train it with `workbench train lstm`")
+    positions = [p for p in args.positions.split(",") if p]
+    if args.grid_step:
+        positions += grid_positions(args.grid_step)
+    cases = make_cases(policies, positions, args.trials, base_seed=args.seed)
+    print(f"{len(cases)} scoops: {', '.join(policies)} x {len(positions)} positions x {args.trials} trials "
+          f"-> {args.out}")
+    rows = run_cases(cases, args.out, args.dcae, args.lstm, workers=args.workers, progress=tqdm)
+    summary = write_report(rows, args.out)
+    for policy, by_pos in sorted(summary.items()):
+        s = by_pos["all"]
+        print(f"{policy:8s} success {100 * s['success_rate']:5.1f} %  grains {s['grains']:5.1f}  "
+              f"learned share {100 * s['learned_share']:5.1f} %  fallbacks {s['fallbacks']}")
+    for name in ("report.md", "results.json", "heatmap.png"):
+        print(f"wrote {args.out / name}")
+    return 0

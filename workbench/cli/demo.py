@@ -1,0 +1,26 @@
+"""`workbench demo`: the end-to-end job on a small default (the README's first command)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("demo", help="end to end: demonstrate, plan, train, compare learned vs hybrid, videos",
+                       description="Collect a few scripted demonstrations, plan a small augmentation set, train a "
+                                   "small DCAE and LSTM, compare learned against hybrid execution, write the report, "
+                                   "figures and videos. Resumable.")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--device", default="auto", help="training device: auto, cpu, cuda")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from workbench.eval.demo import run_demo
+
+    index = run_demo(args.out, seed=args.seed, workers=args.workers, device=args.device)
+    print(index.read_text())
+    return 0

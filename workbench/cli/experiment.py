@@ -1,0 +1,32 @@
+"""`workbench experiment paper`: reproduce the paper's experiments 1-3 and Table I."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("experiment", help="reproduce the paper's experiments 1-3 and Table I (+ a hybrid row set)",
+                       description="Collect demonstrations, plan the augmentation images, train the DCAEs and "
+                                   "LSTMs of Table I's columns, run trials at s1 and s4, write DIR/table.md. "
+                                   "Resumable: rerun the same command after an interruption.")
+    p.add_argument("which", choices=("paper",), help="the experiment set (the paper's)")
+    p.add_argument("--scale", choices=("small", "paper"), default="small",
+                   help="small: 28 demonstrations, 3x3 grid, short training; paper: the paper's sizes")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--device", default="auto", help="training device: auto (CUDA when present), cpu, cuda")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from workbench.eval.paper import PaperReproduction, Scale
+
+    scale = replace(Scale.named(args.scale), workers=args.workers)
+    table = PaperReproduction(args.out, scale, seed=args.seed, device=args.device).run()
+    print(table.read_text())
+    return 0

@@ -1,0 +1,66 @@
+"""`workbench plan-dataset`: the planned-scoop augmentation dataset over a grid of bowl positions."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from workbench.sim.layout import BOWL_NAMES, VOLUMES
+
+
+def _cell(text: str) -> tuple[int, int]:
+    try:
+        i, j = (int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a grid cell I,J (e.g. 3,7)") from None
+    return i, j
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "plan-dataset", help="planned scoops over a grid of bowl positions: RGB-D + joints at sampled poses",
+        description="For every grid cell: place the bowl, settle the barley, plan a scoop (OMPL + TOPP-RA), "
+                    "play it and record Kinect crops with joint angles at POSES instants x ROTATIONS wrist "
+                    "angles, in the episode format (source 'planner'), with the planned trajectories. "
+                    "Deterministic by --seed; rerun the same command to resume after a kill.")
+    p.add_argument("--out", required=True, help="episode file to write, e.g. PLANNED.h5 (shards in OUT.parts/)")
+    p.add_argument("--grid", type=int, default=10, help="grid size: GRID x GRID bowl positions (default: 10)")
+    p.add_argument("--poses", type=int, default=45, help="recorded arm poses per scoop (default: 45)")
+    p.add_argument("--rotations", type=int, default=3, help="wrist rotation angles per pose (default: 3)")
+    p.add_argument("--rotation-step", type=float, default=15.0, metavar="DEG",
+                   help="spacing of the wrist rotation angles in degrees: 0, +D, -D, ... (default: 15)")
+    p.add_argument("--bowl", choices=BOWL_NAMES, default="yellow", help="bowl (default: yellow)")
+    p.add_argument("--volume", choices=VOLUMES, default="high", help="barley volume (default: high)")
+    p.add_argument("--seed", type=int, default=0, help="collection seed (default: 0)")
+    p.add_argument("--no-vary", action="store_true", help="the default scoop everywhere (no per-cell variation)")
+    p.add_argument("--cells", type=_cell, nargs="+", metavar="I,J", help="only these grid cells")
+    p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default: 1)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local processes, or Ray (the optional extra scoop-workbench[ray]; RAY_ADDRESS picks "
+                        "a cluster, whose nodes must share the output folder)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import os
+
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):  # before numpy is imported: one thread
+        os.environ.setdefault(name, "1")
+    from workbench.data.plan_dataset import PlanDatasetConfig, run_dataset
+
+    config = PlanDatasetConfig(out=args.out, grid=args.grid, poses=args.poses, rotations=args.rotations,
+                               rotation_step=math.radians(args.rotation_step), bowl=args.bowl, volume=args.volume,
+                               seed=args.seed, vary=not args.no_vary,
+                               cells=tuple(args.cells) if args.cells else None)
+    report = run_dataset(config, workers=args.workers, backend=args.backend, progress=not args.no_progress)
+    rejected = ", ".join(f"{n} {reason}" for reason, n in sorted(report["rejected_images"].items())) or "none"
+    print(f"{report.get('images_in_file', 0)} of {report['nominal_images']} nominal images kept in "
+          f"{report.get('episodes', 0)} episodes ({args.out}); rejected: {rejected}")
+    print(f"cells: {report['cells_ok']} ok, {report['cells_failed']} failed; "
+          f"this run: {report['kept_images_this_run']} images in {report['seconds_this_run']:.1f} s; "
+          f"report: {args.out}.report.json")
+    for position, cell in report["cells"].items():
+        if cell["status"] != "ok":
+            print(f"  {position}: {cell['status']}: {cell['reason']}")
+    return 0

@@ -1,0 +1,72 @@
+"""`workbench run`: execute one scoop with the learned, planner or hybrid policy."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from workbench.cli.cell_options import add_cell_options, cell_config_from_args
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="execute a scoop with the learned, planner or hybrid policy; print the outcome",
+                       description="Sense -> predict -> act in real time; print success, grains, duration, ticks "
+                                   "under each policy and the switches; write a JSON log.")
+    p.add_argument("--policy", choices=("learned", "planner", "hybrid"), required=True)
+    p.add_argument("--dcae", type=Path, help="DCAE checkpoint (default: the one the LSTM was trained with)")
+    p.add_argument("--lstm", type=Path, help="LSTM checkpoint (learned and hybrid)")
+    p.add_argument("--record", type=Path, metavar="RUN.mp4", help="write a video of the run")
+    p.add_argument("--log", type=Path, metavar="RUN.json", help="JSON log (default: next to --record, or run.json)")
+    p.add_argument("--gui", action="store_true", help="watch in the PyBullet window")
+    p.add_argument("--tick-hz", type=float, default=30.0, help="control loop rate (default 30 Hz)")
+    p.add_argument("--policy-hz", type=float, default=10.0, help="prediction rate (default 10 Hz, the data's)")
+    p.add_argument("--max-seconds", type=float, default=15.0, help="longest run (default 15 s)")
+    p.add_argument("--horizon", type=float, default=12.0, help="seconds the learned policy runs (default 12)")
+    add_cell_options(p, free_placement=True)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    config = cell_config_from_args(args)
+    for name in ("dcae", "lstm"):
+        path = getattr(args, name)
+        if path is not None and not path.is_file():
+            raise FileNotFoundError(f"--{name} {path} does not exist: train it with `workbench train {name}`")
+    from workbench.execution.build import make_policy
+    from workbench.execution.loop import LoopConfig, run_episode
+    from workbench.sim.cell import ScoopCell
+    from workbench.viz.cell_video import RunVideo
+
+    loop = LoopConfig(tick_hz=args.tick_hz, policy_hz=args.policy_hz, max_seconds=args.max_seconds)
+    log_path = args.log or (args.record.with_suffix(".json") if args.record else Path("run.json"))
+    with ScoopCell(config, gui=args.gui) as cell:
+        policy = make_policy(args.policy, cell.camera, args.dcae, args.lstm, horizon_s=args.horizon)
+        video = RunVideo(args.record, caption=f"{args.policy} {config.position_name}") if args.record else None
+        try:
+            result = run_episode(cell, policy, loop, hooks=[video.on_tick] if video else ())
+        finally:
+            policy.close()
+            if video is not None:
+                video.close()
+        result.info["bowl_xy_true"] = list(cell.bowl_xy)
+        if "estimate" in result.info:
+            est = result.info["estimate"]["xy"]
+            result.info["perception_error_m"] = float(((est[0] - cell.bowl_xy[0]) ** 2
+                                                       + (est[1] - cell.bowl_xy[1]) ** 2) ** 0.5)
+    result.save_json(log_path)
+    o = result.outcome
+    print(f"{'success' if o.success else 'failure'}: {o.in_spoon} grains in the spoon, {o.spilled} spilled; "
+          f"{result.duration:.1f} s; ticks {json.dumps(result.ticks_by_policy)}; "
+          f"sense-predict-act {result.latency_ms['mean']:.1f} ms mean; real-time factor {result.real_time_factor:.2f}")
+    for s in result.switches:
+        print(f"  switch at t={s['t']:.1f} s: {s['from_policy']} -> {s['to_policy']}: {s['reason']}")
+    if "perception_error_m" in result.info:
+        print(f"  perceived bowl {result.info['estimate']['bowl']} at {result.info['estimate']['xy']}, "
+              f"error {result.info['perception_error_m'] * 1000:.1f} mm")
+    if "failure" in result.info:
+        print(f"  planner: {result.info['failure']}")
+    if video is not None:
+        print(f"wrote {args.record}")
+    print(f"wrote {log_path}")
+    return 0

@@ -1,0 +1,120 @@
+"""`workbench teleop`: drive the master with a keyboard, a SpaceMouse or the scripted operator."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from workbench.cli.cell_options import add_cell_options, cell_config_from_args
+
+DEVICES = ("keyboard", "spacemouse", "scripted", "replay")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("teleop", help="bilateral teleoperation: record demonstrations (keyboard, SpaceMouse, scripted)",
+                       description="Teleoperate the slave through the master with force feedback and record "
+                                   "each demonstration (Kinect crops + joint angles) to HDF5.")
+    p.add_argument("--device", choices=DEVICES, default="scripted", help="master input (default: scripted)")
+    p.add_argument("--replay", type=Path, metavar="LOG.json", help="device log to replay (--device replay)")
+    p.add_argument("--out", type=Path, required=True, help="HDF5 episode file (appended to; resumable)")
+    p.add_argument("--episodes", type=int, default=1, help="demonstrations to record (default: 1)")
+    view = p.add_mutually_exclusive_group()
+    view.add_argument("--headless", action="store_true", help="no window (the default for scripted and replay)")
+    view.add_argument("--gui", action="store_true", help="PyBullet window (the default for keyboard and spacemouse)")
+    p.add_argument("--record", type=Path, metavar="VIDEO.mp4", help="write a video of each demonstration")
+    p.add_argument("--device-log", type=Path, metavar="LOG.json", help="save the device commands for --replay")
+    p.add_argument("--rate", type=float, default=10.0, help="recording rate in Hz (default: 10)")
+    p.add_argument("--max-seconds", type=float, default=60.0, help="longest demonstration (default: 60 s)")
+    p.add_argument("--force", type=float, default=15.0, help="keyboard/SpaceMouse force per unit input, N")
+    add_cell_options(p, free_placement=True)
+    p.set_defaults(func=run)
+
+
+def _device(args, cell):
+    from workbench.teleop.devices import KeyboardDevice, ReplayDevice
+    from workbench.teleop.scripted import ScriptedOperator
+
+    if args.device == "keyboard":
+        return KeyboardDevice(cell.client, force=args.force)
+    if args.device == "spacemouse":
+        from workbench.teleop.spacemouse import SpaceMouseDevice
+
+        return SpaceMouseDevice(force=args.force)
+    if args.device == "replay":
+        return ReplayDevice(args.replay)
+    return ScriptedOperator.for_cell(cell, cell.config.seed)
+
+
+def _video_path(base: Path, episode: int, episodes: int) -> Path:
+    return base if episodes == 1 else base.with_name(f"{base.stem}_{episode:02d}{base.suffix}")
+
+
+def run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    if args.episodes < 1:
+        raise ValueError(f"--episodes must be at least 1 (got {args.episodes})")
+    if args.device == "replay" and args.replay is None:
+        raise ValueError("--device replay needs --replay LOG.json (a log written by --device-log)")
+    people = args.device in ("keyboard", "spacemouse")
+    gui = args.gui or (people and not args.headless)
+    if args.device == "keyboard" and not gui:
+        raise ValueError("the keyboard is read from the PyBullet window: drop --headless, or use --device scripted")
+    if not args.out.parent.exists():
+        raise FileNotFoundError(f"the folder {args.out.parent} for {args.out.name} does not exist: create it first")
+    if args.record is not None and not args.record.parent.exists():
+        raise FileNotFoundError(f"the folder {args.record.parent} for the video does not exist: create it first")
+    base = cell_config_from_args(args)
+
+    from learners.episodes.spec import make_env_args
+    from learners.episodes.store import EpisodeStore
+    from workbench.sim.cell import ScoopCell
+    from workbench.teleop.devices import DeviceLog
+    from workbench.teleop.overlay import GuiForceDisplay
+    from workbench.teleop.session import record_demonstration
+    from workbench.viz.cell_video import DemoVideo
+
+    store = EpisodeStore(args.out, make_env_args(base, rate_hz=args.rate))
+    source = "teleop" if args.device in ("keyboard", "spacemouse", "replay") else "scripted"
+    for k in range(args.episodes):
+        config = replace(base, seed=base.seed + k)
+        key = f"{source}/{config.position_name}/{config.bowl}/{config.volume}/seed{config.seed}"
+        if source == "scripted" and store.has(key):
+            print(f"[{k + 1}/{args.episodes}] {key}: already recorded, skipped")
+            continue
+        with ScoopCell(config, gui=gui) as cell:
+            device = _device(args, cell)
+            hooks = []
+            video = None
+            if args.record is not None:
+                video = DemoVideo(_video_path(args.record, k, args.episodes), caption=f"{args.device} {key}")
+                hooks.append(video.on_step)
+            if gui:
+                hooks.append(GuiForceDisplay().on_step)
+            log = DeviceLog(args.device) if args.device_log else None
+            print(f"[{k + 1}/{args.episodes}] {key}: recording ...", flush=True)
+            try:
+                demo = record_demonstration(cell, device, record_hz=args.rate, max_seconds=args.max_seconds,
+                                            hooks=hooks, device_log=log)
+            finally:
+                if video is not None:
+                    video.close()
+        if source != "scripted":
+            key = f"{key}/{len(store)}"  # people repeat the same cell: keep every take
+        attrs = {"bowl": config.bowl, "volume": config.volume, "position": config.position_name,
+                 "bowl_xy": config.resolved_bowl_xy, "seed": config.seed, "source": source,
+                 "success": demo.outcome.success, "grains_scooped": demo.outcome.in_spoon}
+        store.put(key, demo.obs, demo.actions, attrs)
+        o = demo.outcome
+        print(f"    {'success' if o.success else 'failure'}: {o.in_spoon} grains in the spoon, {o.spilled} spilled, "
+              f"{demo.num_frames} frames over {demo.duration:.1f} s; peak reflected force "
+              f"{abs(demo.reflected[:, 2]).max():.1f} N")
+        if video is not None:
+            print(f"    wrote video {video.path}")
+        if log is not None:
+            log_path = _video_path(args.device_log, k, args.episodes)
+            log.save(log_path)
+            print(f"    wrote device log {log_path}")
+    store.consolidate()
+    print(f"wrote {args.out} ({len(store)} episodes)")
+    return 0

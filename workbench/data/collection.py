@@ -1,0 +1,153 @@
+"""Collecting the paper's demonstration sets with the scripted operator, in parallel, resumably.
+
+Experiment 1: 20 sequences at one position, 5 for each bowl x volume. Experiment 2: 140 sequences,
+20 at each of the 7 named positions (5 per bowl x volume). Each episode has a key
+("exp2/s3/green/low/04") and a seed derived from it, so a collection is deterministic, its episodes
+can be recorded in any order by any worker, and a killed collection resumes with the episodes it
+has not finished (see `learners.episodes.store.EpisodeStore`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import multiprocessing as mp
+import time
+import zlib
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from workbench.sim.layout import BOWL_NAMES, NAMED_POSITIONS, VOLUMES
+
+EXPERIMENT_1_POSITION = "s1"
+REPETITIONS = 5
+
+
+@dataclass(frozen=True)
+class EpisodePlan:
+    """One demonstration to record."""
+
+    key: str
+    bowl: str
+    volume: str
+    position: str
+    seed: int
+
+
+def experiment_plan(experiment: int, base_seed: int = 0, positions: list[str] | None = None,
+                    repetitions: int = REPETITIONS) -> list[EpisodePlan]:
+    """The demonstrations of the paper's experiment 1 or 2 (or a subset of positions)."""
+    if experiment not in (1, 2):
+        raise ValueError(f"experiment {experiment} has no demonstration set: use 1 (one position) or 2 (seven)")
+    if repetitions < 1:
+        raise ValueError(f"repetitions must be at least 1 (got {repetitions})")
+    if positions is None:
+        positions = [EXPERIMENT_1_POSITION] if experiment == 1 else list(NAMED_POSITIONS)
+    for p in positions:
+        if p not in NAMED_POSITIONS:
+            raise ValueError(f"unknown position {p!r}: choose from {', '.join(NAMED_POSITIONS)}")
+    plan = []
+    for position, bowl, volume, rep in itertools.product(positions, BOWL_NAMES, VOLUMES, range(repetitions)):
+        key = f"exp{experiment}/{position}/{bowl}/{volume}/{rep:02d}"
+        # A stable seed per key (crc32 is the same in every process and Python version).
+        seed = (zlib.crc32(key.encode()) + 7919 * base_seed) % (2**31 - 1)
+        plan.append(EpisodePlan(key, bowl, volume, position, seed))
+    return plan
+
+
+def record_one(plan: EpisodePlan, out: str, rate_hz: float) -> dict:
+    """Record one planned demonstration into the store at `out`; returns its summary. Runs in workers."""
+    from learners.episodes.spec import make_env_args
+    from learners.episodes.store import EpisodeStore
+    from workbench.sim.cell import CellConfig, ScoopCell
+    from workbench.teleop.scripted import ScriptedOperator
+    from workbench.teleop.session import record_demonstration
+
+    start = time.perf_counter()
+    config = CellConfig(bowl=plan.bowl, volume=plan.volume, position=plan.position, seed=plan.seed)
+    with ScoopCell(config) as cell:
+        demo = record_demonstration(cell, ScriptedOperator.for_cell(cell, plan.seed), record_hz=rate_hz)
+    store = EpisodeStore(out, make_env_args(config, rate_hz=rate_hz))
+    attrs = {"bowl": plan.bowl, "volume": plan.volume, "position": plan.position, "bowl_xy": config.resolved_bowl_xy,
+             "seed": plan.seed, "source": "scripted", "success": demo.outcome.success,
+             "grains_scooped": demo.outcome.in_spoon}
+    store.put(plan.key, demo.obs, demo.actions, attrs)
+    return {"key": plan.key, "position": plan.position, "success": demo.outcome.success,
+            "grains": demo.outcome.in_spoon, "frames": demo.num_frames, "seconds": time.perf_counter() - start}
+
+
+def _record_star(args) -> dict:
+    return record_one(*args)
+
+
+@dataclass
+class CollectionSummary:
+    recorded: int
+    skipped: int
+    successes: int
+    frames: int
+    seconds: float
+    per_position: dict[str, tuple[int, int]]  # position -> (successes, recorded)
+
+    def format(self) -> str:
+        lines = [f"recorded {self.recorded} demonstrations ({self.skipped} already there), "
+                 f"{self.successes}/{self.recorded} successful, {self.frames} frames, {self.seconds:.0f} s"]
+        for pos, (ok, n) in sorted(self.per_position.items()):
+            lines.append(f"  {pos}: {ok}/{n} successful")
+        return "\n".join(lines)
+
+
+def collect(plan: list[EpisodePlan], out: Path, workers: int = 1, rate_hz: float = 10.0,
+            progress: Callable | None = None) -> CollectionSummary:
+    """Record every planned episode not yet in `out`, with `workers` processes, then consolidate.
+
+    Interrupting loses at most the episodes in flight; rerunning the same command resumes.
+    """
+    from learners.episodes.spec import make_env_args
+    from learners.episodes.store import EpisodeStore
+    from workbench.sim.cell import CellConfig
+
+    if workers < 1:
+        raise ValueError(f"--workers must be at least 1 (got {workers})")
+    out = Path(out)
+    if not out.parent.exists():
+        raise FileNotFoundError(f"the folder {out.parent} for {out.name} does not exist: create it first")
+    store = EpisodeStore(out, make_env_args(CellConfig(), rate_hz=rate_hz))
+    store.remove_stale_temporaries()
+    todo = [p for p in plan if not store.has(p.key)]
+    skipped = len(plan) - len(todo)
+    start = time.perf_counter()
+    results = []
+    bar = progress(total=len(plan), initial=skipped, desc="demonstrations", unit="demo") if progress else None
+    jobs = [(p, str(out), rate_hz) for p in todo]
+    if workers == 1 or len(todo) <= 1:
+        iterator = map(_record_star, jobs)
+        pool = None
+    else:
+        pool = mp.get_context("spawn").Pool(min(workers, len(todo)))
+        iterator = pool.imap_unordered(_record_star, jobs)
+    try:
+        for result in iterator:
+            results.append(result)
+            if bar is not None:
+                ok = sum(r["success"] for r in results)
+                bar.set_postfix(success=f"{ok}/{len(results)}", last=result["key"])
+                bar.update(1)
+    finally:
+        if pool is not None:
+            pool.terminate()
+            pool.join()
+        if bar is not None:
+            bar.close()
+    store.consolidate()
+    per_position: Counter = Counter()
+    per_position_ok: Counter = Counter()
+    for r in results:
+        per_position[r["position"]] += 1
+        per_position_ok[r["position"]] += int(r["success"])
+    return CollectionSummary(
+        recorded=len(results), skipped=skipped, successes=sum(r["success"] for r in results),
+        frames=sum(r["frames"] for r in results), seconds=time.perf_counter() - start,
+        per_position={p: (per_position_ok[p], per_position[p]) for p in per_position},
+    )

@@ -1,0 +1,456 @@
+"""The augmentation dataset: planned scoops over a grid of bowl positions (the paper's experiment 3).
+
+For every grid cell: build the cell with the bowl there (its own seed), settle the barley, plan a
+scoop (`workbench.planning.scoop`, parameters varied per cell), re-check it densely against collisions and the
+joint limits, play it in the cell, and record RGB-D crops with joint angles at `poses` instants evenly
+spread over the scoop, each at `rotations` wrist rotation angles. One episode per cell and rotation
+angle (key `planner/grid_I_J/rot_R`) goes through `learners.episodes.store.EpisodeStore`, so every
+episode is written atomically, workers write concurrently, and a killed run resumes where it
+stopped; the planned trajectory is stored with each episode.
+
+Wrist rotations. The UR5's last joint turns the spoon about its handle. The scoop is executed once
+per cell, unrotated; at each recorded instant the wrist is turned kinematically to each rotation
+angle (no physics step happens), the crop is rendered, and the joint is restored with its velocity,
+so the barley sees one physical scoop. A rotated pose that collides with the bowl or table in the
+planning world, or leaves the joint limits, is not recorded (reason "collision" / "limits").
+
+Physics shortcut. Until the spoon's bounding box comes within `GRAIN_GAP` of the highest grain it
+cannot touch the barley, so the scoop is played kinematically up to there (the arm is set to each
+sample, no physics steps; F/T reads zero: no contact, and the inertial reaction of the 0.35 kg spoon
+and sensor is ignored). From there on, one position target per control tick with physics stepping
+in between, as in `workbench.planning.scoop.execute`. After the last sample the arm holds still for
+`hold_seconds` and the grains in the spoon are counted (`workbench.sim.outcome.count_grains`): that
+count is the episode's `grains_scooped`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from workbench.sim.geometry import GRAIN_RADIUS
+from workbench.sim.layout import BOWL_NAMES, GRID_X, GRID_Y, VOLUMES
+
+REASONS = ("ik", "collision", "planner", "timing", "limits", "cell")
+GRAIN_GAP = 0.005  # m: physics starts when the spoon's bounding box comes this close to the highest grain
+
+
+@dataclass(frozen=True)
+class PlanDatasetConfig:
+    """What `workbench plan-dataset` builds.
+
+    Args:
+        out: the consolidated episode file (its shards go to `<out>.parts/`).
+        grid: the grid is grid x grid cells over layout.GRID_X x GRID_Y.
+        poses: recorded instants per scoop.
+        rotations: wrist rotation angles per instant (0, +step, -step, +2 step, ...).
+        rotation_step: spacing of the wrist rotation angles, rad.
+        bowl, volume: the cell's bowl and barley volume.
+        seed: the collection seed (each cell's seed derives from it and the cell).
+        vary: vary the scoop parameters per cell (`ScoopParams.varied`).
+        hold_seconds: hold after the scoop before counting grains, s.
+        extra_positions: additional (name, x, y) bowl placements (name used in keys and reports).
+        cells: only these grid cells (None: all).
+    """
+
+    out: str
+    grid: int = 10
+    poses: int = 45
+    rotations: int = 3
+    rotation_step: float = math.radians(15)
+    bowl: str = "yellow"
+    volume: str = "high"
+    seed: int = 0
+    vary: bool = True
+    hold_seconds: float = 0.1
+    extra_positions: tuple[tuple[str, float, float], ...] = ()
+    cells: tuple[tuple[int, int], ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.grid < 1:
+            raise ValueError(f"--grid must be at least 1, got {self.grid}")
+        if self.poses < 1 or self.rotations < 1:
+            raise ValueError(f"--poses and --rotations must be at least 1, got {self.poses}, {self.rotations}")
+        widest = self.rotation_step * (self.rotations // 2)
+        if self.rotations > 1 and not 0 < widest <= 0.6:
+            raise ValueError(f"wrist rotations reach {widest:.2f} rad: keep rotation_step * (rotations // 2) "
+                             "within (0, 0.6] rad")
+        object.__setattr__(self, "out", os.fspath(self.out))
+        if self.cells is not None:
+            object.__setattr__(self, "cells", tuple((int(i), int(j)) for i, j in self.cells))
+            bad = [c for c in self.cells if not (0 <= c[0] < self.grid and 0 <= c[1] < self.grid)]
+            if bad:
+                raise ValueError(f"cells {bad} are outside the {self.grid}x{self.grid} grid")
+        object.__setattr__(self, "extra_positions",
+                           tuple((str(n), float(x), float(y)) for n, x, y in self.extra_positions))
+        if self.bowl not in BOWL_NAMES or self.volume not in VOLUMES:
+            raise ValueError(f"bowl must be one of {BOWL_NAMES} and volume one of {VOLUMES}")
+        if self.hold_seconds < 0:
+            raise ValueError("hold_seconds must be >= 0")
+
+    def rotation_angles(self) -> list[float]:
+        """Wrist rotation offsets, rad: 0, +step, -step, +2 step, -2 step, ..."""
+        out = [0.0]
+        k = 1
+        while len(out) < self.rotations:
+            out.append(k * self.rotation_step)
+            if len(out) < self.rotations:
+                out.append(-k * self.rotation_step)
+            k += 1
+        return out
+
+    def tasks(self) -> list[tuple[str, float, float]]:
+        """(position name, bowl x, bowl y) of every cell to do, in order."""
+        dx = (GRID_X[1] - GRID_X[0]) / self.grid
+        dy = (GRID_Y[1] - GRID_Y[0]) / self.grid
+        cells = self.cells if self.cells is not None else [(i, j) for i in range(self.grid) for j in range(self.grid)]
+        out = [(f"grid_{i}_{j}", round(GRID_X[0] + (i + 0.5) * dx, 6), round(GRID_Y[0] + (j + 0.5) * dy, 6))
+               for i, j in cells]
+        return out + [(str(n), float(x), float(y)) for n, x, y in self.extra_positions]
+
+    def episode_key(self, position: str, rotation: int) -> str:
+        return f"planner/{position}/rot{rotation}"
+
+    def cell_seed(self, position: str) -> int:
+        """The cell's seed: a deterministic function of the collection seed and the position name."""
+        digest = np.random.SeedSequence([self.seed, *position.encode()]).generate_state(1)[0]
+        return int(digest % 1_000_000_007)
+
+
+@dataclass
+class CellResult:
+    """What one grid cell gave.
+
+    Attributes:
+        position: "grid_I_J" (or an extra position's name).
+        status: "ok", or the failure stage (see REASONS) when the cell gave no episode.
+        reason: the failure message ("" when ok).
+        kept: images recorded (frames x rotations over its episodes).
+        rejected: images not recorded, by reason.
+        success, grains_scooped: the scoop outcome (ok cells only).
+        seconds: wall time of the cell.
+        skipped: already in the store (resumed).
+    """
+
+    position: str
+    status: str
+    reason: str = ""
+    kept: int = 0
+    rejected: dict[str, int] = field(default_factory=dict)
+    success: bool = False
+    grains_scooped: int = 0
+    plan_seconds: float = 0.0
+    seconds: float = 0.0
+    skipped: bool = False
+
+
+def _env_args(config: PlanDatasetConfig) -> dict:
+    from learners.episodes.spec import make_env_args
+    from workbench.sim.cell import CellConfig
+
+    return make_env_args(CellConfig(bowl=config.bowl, volume=config.volume), source="planner",
+                         frames="planner poses", poses=config.poses, rotations=config.rotation_angles(),
+                         grid=config.grid, collection_seed=config.seed, vary=config.vary)
+
+
+class CellWorker:
+    """Does cells one after another in this process: one planner, a fresh cell per task."""
+
+    def __init__(self, config: PlanDatasetConfig):
+        from learners.episodes.store import EpisodeStore
+        from workbench.planning.scoop import ScoopPlanner
+
+        self.config = config
+        self.store = EpisodeStore(config.out, _env_args(config))
+        self.planner = ScoopPlanner(bowl=config.bowl)
+
+    def close(self) -> None:
+        self.planner.close()
+
+    def done(self, position: str) -> bool:
+        cfg = self.config
+        return all(self.store.has(cfg.episode_key(position, r)) for r in range(cfg.rotations))
+
+    def run(self, task: tuple[str, float, float]) -> CellResult:
+        position, x, y = task
+        start = time.perf_counter()
+        if self.done(position):
+            return CellResult(position, "ok", skipped=True)
+        try:
+            result = self._run(position, (x, y))
+        except Exception as err:  # a cell that cannot be built or played is reported, not fatal
+            result = CellResult(position, "cell", f"{type(err).__name__}: {err}")
+        if result.status != "ok":
+            result.rejected = {result.status: self.config.poses * self.config.rotations}
+        result.seconds = time.perf_counter() - start
+        return result
+
+    def _run(self, position: str, bowl_xy: tuple[float, float]) -> CellResult:
+        from workbench.planning.collision import check_trajectory
+        from workbench.planning.scoop import ScoopParams, ScoopPlanningError, true_barley_surface_z
+        from workbench.sim.cell import CellConfig, ScoopCell
+
+        cfg = self.config
+        seed = cfg.cell_seed(position)
+        rng = np.random.default_rng(seed)
+        params = ScoopParams().varied(rng) if cfg.vary else ScoopParams()
+        planner = self.planner
+        planner.set_bowl(bowl_xy)
+        with ScoopCell(CellConfig(bowl=cfg.bowl, volume=cfg.volume, bowl_xy=bowl_xy, seed=seed)) as cell:
+            if abs(cell.config.physics.time_step - planner.dt) > 1e-12:
+                planner.dt = cell.config.physics.time_step
+            surface = true_barley_surface_z(cell.grain_positions(), bowl_xy, cfg.bowl)
+            t0 = time.perf_counter()
+            try:
+                plan = planner.plan(cell.slave.get_q(), params, surface_z=surface, seed=seed)
+            except ScoopPlanningError as err:
+                return CellResult(position, err.stage, err.message)
+            plan_seconds = time.perf_counter() - t0
+            problems = check_trajectory(plan.trajectory, planner.world.is_valid, planner.limits, max_step=0.01)
+            if problems:
+                stage = "collision" if any("collision" in p for p in problems) else "limits"
+                return CellResult(position, stage, "; ".join(problems))
+            frames, rejected = self._play_and_record(cell, plan)
+            from workbench.sim.outcome import count_grains
+
+            cell.step(int(round(cfg.hold_seconds / cell.config.physics.time_step)))
+            outcome = count_grains(cell)
+        kept = self._store(position, bowl_xy, seed, plan, params, frames, outcome)
+        return CellResult(position, "ok", kept=kept, rejected=rejected, success=outcome.success,
+                          grains_scooped=outcome.in_spoon, plan_seconds=plan_seconds)
+
+    def _play_and_record(self, cell, plan) -> tuple[list[list[dict]], dict[str, int]]:
+        """Execute the plan; at each recorded instant capture every wrist rotation. Returns frames per
+        rotation and the rejected-image counts."""
+        cfg = self.config
+        traj = plan.trajectory
+        k_total = len(traj)
+        record_at = set(np.unique(np.linspace(0, k_total - 1, cfg.poses).round().astype(int)).tolist())
+        # Kinematic until the spoon comes within GRAIN_GAP of the highest grain (it cannot touch any).
+        grain_top = float(cell.grain_positions()[:, 2].max()) + GRAIN_RADIUS
+        angles = cfg.rotation_angles()
+        frames: list[list[dict]] = [[] for _ in angles]
+        rejected: dict[str, int] = {}
+        arm, c = cell.slave, cell.client
+        wrist = arm.joint_indices[5]
+        world, limits = self.planner.world, self.planner.limits
+        kinematic = True
+        for k, q in enumerate(traj.q):
+            if kinematic:
+                arm.reset_q(q)
+                if c.getAABB(arm.body, arm.tool_link)[0][2] < grain_top + GRAIN_GAP:
+                    kinematic = False  # from here on the spoon may touch barley: physics
+                    for j, v, w in zip(arm.joint_indices, q, traj.qd[k], strict=True):
+                        c.resetJointState(arm.body, j, float(v), float(w))
+            if not kinematic:
+                arm.set_target(q)
+                cell.step(1)
+            if k not in record_at:
+                continue
+            q_now = arm.get_q()
+            wrist_angle, wrist_speed = c.getJointState(arm.body, wrist)[:2]
+            ft = np.zeros(6) if kinematic else arm.read_ft()
+            for r, offset in enumerate(angles):
+                q_rot = q_now.copy()
+                q_rot[5] += offset
+                if not limits.contains(q_rot):
+                    rejected["limits"] = rejected.get("limits", 0) + 1
+                    continue
+                if offset != 0.0 and not world.is_valid(q_rot):
+                    rejected["collision"] = rejected.get("collision", 0) + 1
+                    continue
+                if offset != 0.0:
+                    c.resetJointState(arm.body, wrist, float(q_rot[5]), wrist_speed)
+                rgb, depth = cell.camera.capture()
+                frames[r].append({"rgb": rgb, "depth": depth, "joint_pos": q_rot, "ft": ft})
+            c.resetJointState(arm.body, wrist, wrist_angle, wrist_speed)
+        return frames, rejected
+
+    def _store(self, position, bowl_xy, seed, plan, params, frames, outcome) -> int:
+        from learners.episodes.store import actions_from_joint_pos
+        from workbench.planning.scoop import params_to_dict
+
+        cfg = self.config
+        kept = 0
+        trajectory = plan.trajectory.to_dict()
+        for r, (offset, fs) in enumerate(zip(cfg.rotation_angles(), frames, strict=True)):
+            if not fs:
+                continue
+            joint_pos = np.array([f["joint_pos"] for f in fs], dtype=np.float32)
+            obs = {"rgb": np.stack([f["rgb"] for f in fs]).astype(np.uint8),
+                   "depth": np.stack([f["depth"] for f in fs]).astype(np.float32),
+                   "joint_pos": joint_pos, "master_joint_pos": joint_pos.copy(),
+                   "ft": np.array([f["ft"] for f in fs], dtype=np.float32)}
+            attrs = {"bowl": cfg.bowl, "volume": cfg.volume, "position": position if position.startswith("grid_")
+                     else "xy", "bowl_xy": bowl_xy, "seed": seed, "source": "planner",
+                     "success": bool(outcome.success), "grains_scooped": int(outcome.in_spoon),
+                     "wrist_rotation": float(offset), "rotation_index": r, "place": position,
+                     "scoop_params": json.dumps(params_to_dict(params), sort_keys=True),
+                     "surface_z": float(plan.surface_z)}
+            self.store.put(cfg.episode_key(position, r), obs, actions_from_joint_pos(joint_pos), attrs,
+                           trajectory=trajectory)
+            kept += len(fs)
+        return kept
+
+
+# --- running -------------------------------------------------------------------------------------
+_WORKER: CellWorker | None = None
+
+
+def _init_worker(config: PlanDatasetConfig) -> None:
+    global _WORKER
+    _WORKER = CellWorker(config)
+
+
+def _run_task(task: tuple[str, float, float]) -> CellResult:
+    assert _WORKER is not None, "worker not initialised"
+    return _WORKER.run(task)
+
+
+def run_dataset(config: PlanDatasetConfig, workers: int = 1, backend: str = "local",
+                progress: bool = True) -> dict:
+    """Build (or resume) the dataset; returns the report (also written to `<out>.report.json`).
+
+    Args:
+        config: what to build.
+        workers: processes (local) or Ray tasks in flight (ray).
+        backend: "local" (multiprocessing; 1 worker runs in this process) or "ray".
+        progress: show a tqdm progress bar.
+    """
+    from tqdm import tqdm
+
+    from learners.episodes.store import EpisodeStore
+
+    if workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {workers}")
+    if backend not in ("local", "ray"):
+        raise ValueError(f"unknown backend {backend!r}: use local or ray")
+    tasks = config.tasks()
+    store = EpisodeStore(config.out, _env_args(config))  # validates the path and env_args up front
+    store.remove_stale_temporaries()
+    report_path = config.out + ".report.json"
+    previous = _load_report(report_path)
+    failed_before = {p for p, r in previous.get("cells", {}).items() if r["status"] != "ok"}
+    results: dict[str, CellResult] = {}
+    todo = []
+    for task in tasks:
+        if task[0] in failed_before:
+            results[task[0]] = CellResult(**{**previous["cells"][task[0]], "skipped": True})
+        else:
+            todo.append(task)
+    start = time.perf_counter()
+    bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc="plan-dataset", unit="cell",
+               disable=not progress)
+    try:
+        for result in _results(config, todo, workers, backend):
+            results[result.position] = result
+            bar.update(1)
+            bar.set_postfix_str(f"{result.position} {result.status}")
+            _write_report(report_path, config, results, time.perf_counter() - start)
+    finally:
+        bar.close()
+    episodes = store.consolidate() if store.keys() else 0
+    total = 0
+    if episodes:
+        import h5py
+
+        with h5py.File(config.out, "r") as f:
+            total = int(f["data"].attrs["total"])
+    return _write_report(report_path, config, results, time.perf_counter() - start,
+                         final={"episodes": episodes, "images_in_file": total})
+
+
+def _results(config: PlanDatasetConfig, todo: list, workers: int, backend: str):
+    if not todo:
+        return
+    if backend == "ray":
+        yield from _ray_results(config, todo, workers)
+        return
+    if workers == 1:
+        worker = CellWorker(config)
+        try:
+            for task in todo:
+                yield worker.run(task)
+        finally:
+            worker.close()
+        return
+    import multiprocessing as mp
+
+    # Spawned workers import numpy afresh: one BLAS/OpenMP thread each (2 workers on 2 cores).
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(name, "1")
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(workers, initializer=_init_worker, initargs=(config,)) as pool:
+        yield from pool.imap_unordered(_run_task, todo)
+
+
+def _ray_results(config: PlanDatasetConfig, todo: list, workers: int):
+    """Cells as Ray tasks on `workers` actors (each its own planner and cells). Uses the cluster named by
+    RAY_ADDRESS when set (the output folder must then be shared by every node), else a local instance."""
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("--backend ray needs Ray, an optional extra: pip install 'scoop-workbench[ray]'") from None
+    started = not ray.is_initialized()
+    if started:
+        ray.init(num_cpus=None if os.environ.get("RAY_ADDRESS") else workers, include_dashboard=False,
+                 log_to_driver=False, configure_logging=False)
+    try:
+        actor_class = ray.remote(num_cpus=1)(CellWorker)
+        actors = [actor_class.remote(config) for _ in range(min(workers, len(todo)))]
+        queue = list(todo)
+        pending = {}
+        for actor in actors:
+            pending[actor.run.remote(queue.pop(0))] = actor
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            actor = pending.pop(ready[0])
+            yield ray.get(ready[0])
+            if queue:
+                pending[actor.run.remote(queue.pop(0))] = actor
+        for actor in actors:
+            ray.get(actor.close.remote())
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _load_report(path: str) -> dict:
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (FileNotFoundError, json.JSONDecodeError):
+        return {}
+
+
+def _write_report(path: str, config: PlanDatasetConfig, results: dict[str, CellResult], seconds: float,
+                  final: dict | None = None) -> dict:
+    cells = {p: asdict(r) for p, r in sorted(results.items())}
+    done = [r for r in results.values() if r.status == "ok"]
+    rejected: dict[str, int] = {}
+    for r in results.values():
+        for reason, n in r.rejected.items():
+            rejected[reason] = rejected.get(reason, 0) + n
+    nominal = len(config.tasks()) * config.poses * config.rotations
+    report = {
+        "nominal_images": nominal,
+        "kept_images_this_run": sum(r.kept for r in done if not r.skipped),
+        **(final or {}),
+        "rejected_images": rejected,
+        "cells": cells,
+        "cells_ok": len(done),
+        "cells_failed": len(results) - len(done),
+        "scoop_success_this_run": sum(r.success for r in done if not r.skipped),
+        "seconds_this_run": round(seconds, 2),
+        "config": {**asdict(config), "rotation_angles": config.rotation_angles()},
+    }
+    tmp = f"{path}.{os.getpid()}.tmp"
+    with open(tmp, "w") as f:
+        json.dump(report, f, indent=1)
+    os.replace(tmp, path)
+    return report

@@ -1,0 +1,247 @@
+"""Comparing policies over bowl positions: trials, per-position figures, report, results, heatmap.
+
+A *case* is one policy at one bowl placement with one seed (bowl and volume alternate with the
+trial index). Every finished case is written to `DIR/cases/<name>.json`, so an interrupted
+comparison resumes with the cases it has not run; cases run in parallel worker processes, each
+loading the checkpoints once.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+from collections import defaultdict
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from workbench.sim.layout import GRID_SIZE, NAMED_POSITIONS, grid_cell_xy
+
+COMBINATIONS = (("yellow", "high"), ("green", "low"), ("yellow", "low"), ("green", "high"))
+
+
+@dataclass(frozen=True)
+class Case:
+    policy: str
+    position: str  # "s1".."s7" or "grid_I_J"
+    trial: int
+    bowl: str
+    volume: str
+    seed: int
+
+    @property
+    def name(self) -> str:
+        return f"{self.policy}__{self.position}__{self.trial:02d}"
+
+    def cell_kwargs(self) -> dict:
+        where = ({"position": self.position} if self.position in NAMED_POSITIONS
+                 else {"grid_cell": tuple(int(v) for v in self.position.split("_")[1:])})
+        return {"bowl": self.bowl, "volume": self.volume, "seed": self.seed, **where}
+
+
+def grid_positions(step: int = 1) -> list[str]:
+    """Grid cells as position names, every `step`-th cell in each direction (1 = all 100)."""
+    if step < 1:
+        raise ValueError(f"grid step must be at least 1 (got {step})")
+    return [f"grid_{i}_{j}" for i in range(0, GRID_SIZE, step) for j in range(0, GRID_SIZE, step)]
+
+
+def make_cases(policies: list[str], positions: list[str], trials: int, base_seed: int = 0) -> list[Case]:
+    if trials < 1:
+        raise ValueError(f"--trials must be at least 1 (got {trials})")
+    for p in positions:
+        if p not in NAMED_POSITIONS and not p.startswith("grid_"):
+            raise ValueError(f"unknown position {p!r}: use s1..s7 or grid_I_J")
+    cases = []
+    for policy in policies:
+        for k, position in enumerate(positions):
+            for trial in range(trials):
+                bowl, volume = COMBINATIONS[(trial + k) % len(COMBINATIONS)]
+                cases.append(Case(policy, position, trial, bowl, volume, seed=base_seed + 1000 * trial + k))
+    return cases
+
+
+# --- running ---------------------------------------------------------------------------------------
+_WORKER: dict = {}
+
+
+def _init_worker(dcae: str | None, lstm: str | None, tick_hz: float, horizon_s: float) -> None:
+    os.environ["OMP_NUM_THREADS"] = "1"
+    _WORKER.update(dcae=dcae, lstm=lstm, tick_hz=tick_hz, horizon_s=horizon_s, policies={})
+
+
+def _policy(name: str, camera):
+    from workbench.execution.build import make_policy
+
+    cache = _WORKER["policies"]
+    if name not in cache:
+        cache[name] = make_policy(name, camera, _WORKER["dcae"], _WORKER["lstm"], horizon_s=_WORKER["horizon_s"])
+    policy = cache[name]
+    # The camera's calibration is the same in every cell; point the planner at this cell's camera object.
+    for p in (policy, getattr(policy, "planner", None)):
+        if p is not None and hasattr(p, "camera"):
+            p.camera = camera
+    return policy
+
+
+def run_case(case: Case, out_dir: str) -> dict:
+    """Run one case (in a worker) and write its JSON; returns the summary row."""
+    from workbench.execution.loop import LoopConfig, run_episode
+    from workbench.sim.cell import CellConfig, ScoopCell
+
+    with ScoopCell(CellConfig(**case.cell_kwargs())) as cell:
+        policy = _policy(case.policy, cell.camera)
+        result = run_episode(cell, policy, LoopConfig(tick_hz=_WORKER["tick_hz"]))
+        truth = cell.bowl_xy
+    row = {**asdict(case), "success": result.outcome.success, "grains": result.outcome.in_spoon,
+           "spilled": result.outcome.spilled, "duration": result.duration, "learned_share": result.learned_share,
+           "fallbacks": sum(1 for s in result.switches if s["to_policy"] == "planner"),
+           "switches": result.switches, "latency_ms": result.latency_ms["mean"],
+           "real_time_factor": result.real_time_factor, "bowl_xy": list(truth)}
+    if "estimate" in result.info:
+        est = result.info["estimate"]["xy"]
+        row["perception_error_m"] = float(np.hypot(est[0] - truth[0], est[1] - truth[1]))
+    path = Path(out_dir) / "cases" / f"{case.name}.json"
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(row, indent=1))
+    os.replace(tmp, path)  # a case is recorded whole or not at all
+    return row
+
+
+def _run_star(args) -> dict:
+    return run_case(*args)
+
+
+def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | None, workers: int = 1,
+              tick_hz: float = 30.0, horizon_s: float = 12.0, progress=None) -> list[dict]:
+    """Run every case not yet in `out_dir/cases/`; returns all rows (old and new)."""
+    if workers < 1:
+        raise ValueError(f"--workers must be at least 1 (got {workers})")
+    out_dir = Path(out_dir)
+    (out_dir / "cases").mkdir(parents=True, exist_ok=True)
+    done = {p.stem for p in (out_dir / "cases").glob("*.json")}
+    todo = [c for c in cases if c.name not in done]
+    init = (None if dcae is None else str(dcae), None if lstm is None else str(lstm), tick_hz, horizon_s)
+    bar = progress(total=len(cases), initial=len(cases) - len(todo), desc="scoops", unit="run") if progress else None
+    jobs = [(c, str(out_dir)) for c in todo]
+    pool = None
+    try:
+        if workers == 1 or len(todo) <= 1:
+            _init_worker(*init)
+            iterator = map(_run_star, jobs)
+        else:
+            pool = mp.get_context("spawn").Pool(min(workers, len(todo)), initializer=_init_worker, initargs=init)
+            iterator = pool.imap_unordered(_run_star, jobs)
+        for row in iterator:
+            if bar is not None:
+                bar.set_postfix(last=f"{row['policy']}@{row['position']}", ok=row["success"])
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+        if pool is not None:
+            pool.terminate()
+            pool.join()
+    wanted = {c.name for c in cases}
+    return [json.loads(p.read_text()) for p in sorted((out_dir / "cases").glob("*.json")) if p.stem in wanted]
+
+
+# --- summarising -----------------------------------------------------------------------------------
+def summarize(rows: list[dict]) -> dict:
+    """{policy: {position: figures}} plus an "all" entry per policy."""
+    groups: dict = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        groups[r["policy"]][r["position"]].append(r)
+        groups[r["policy"]]["all"].append(r)
+    out: dict = {}
+    for policy, by_pos in groups.items():
+        out[policy] = {}
+        for pos, rs in by_pos.items():
+            out[policy][pos] = {
+                "trials": len(rs), "success_rate": float(np.mean([r["success"] for r in rs])),
+                "grains": float(np.mean([r["grains"] for r in rs])),
+                "duration": float(np.mean([r["duration"] for r in rs])),
+                "learned_share": float(np.mean([r["learned_share"] for r in rs])),
+                "fallbacks": int(sum(r["fallbacks"] for r in rs)),
+            }
+    return out
+
+
+def _sort_key(position: str):
+    if position == "all":
+        return (2, 0, 0)
+    if position.startswith("grid_"):
+        _, i, j = position.split("_")
+        return (1, int(i), int(j))
+    return (0, int(position[1:]), 0)
+
+
+def write_report(rows: list[dict], out_dir: Path, title: str = "Learned vs hybrid execution") -> dict:
+    """Write report.md, results.json and heatmap.png; returns the summary."""
+    out_dir = Path(out_dir)
+    summary = summarize(rows)
+    (out_dir / "results.json").write_text(json.dumps({"summary": summary, "cases": rows}, indent=1))
+    lines = [f"# {title}", "", f"{len(rows)} scoops. Success: at least 5 grains in the spoon after lifting "
+             "5 cm and holding 1 s. Learned share: prediction ticks under the learned policy.", ""]
+    lines += ["| policy | position | trials | success | grains/scoop | duration s | learned share | fallbacks |",
+              "|---|---|---|---|---|---|---|---|"]
+    for policy in sorted(summary):
+        for pos in sorted(summary[policy], key=_sort_key):
+            s = summary[policy][pos]
+            name = f"**{pos}**" if pos == "all" else pos
+            lines.append(f"| {policy} | {name} | {s['trials']} | {100 * s['success_rate']:.0f} % | {s['grains']:.1f} |"
+                         f" {s['duration']:.1f} | {100 * s['learned_share']:.0f} % | {s['fallbacks']} |")
+    errors = [r["perception_error_m"] for r in rows if "perception_error_m" in r]
+    if errors:
+        lines += ["", f"Perception (planner takes): mean bowl error {1000 * np.mean(errors):.1f} mm, "
+                      f"max {1000 * np.max(errors):.1f} mm over {len(errors)} estimates."]
+    switches = [(r["policy"], r["position"], s) for r in rows for s in r.get("switches", [])]
+    if switches:
+        lines += ["", "## Switches", ""]
+        lines += [f"- {p} at {pos}: t={s['t']:.1f} s {s['from_policy']} -> {s['to_policy']}: {s['reason']}"
+                  for p, pos, s in switches[:50]]
+    if write_heatmap(rows, out_dir / "heatmap.png"):
+        lines += ["", "![success over the grid](heatmap.png)"]
+    (out_dir / "report.md").write_text("\n".join(lines) + "\n")
+    return summary
+
+
+def write_heatmap(rows: list[dict], path: Path) -> bool:
+    """Success rate over the 10x10 grid (and the named positions as markers), one panel per policy."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    policies = sorted({r["policy"] for r in rows})
+    if not policies:
+        return False
+    fig, axes = plt.subplots(1, len(policies), figsize=(4.8 * len(policies), 4), squeeze=False, layout="constrained")
+    for ax, policy in zip(axes[0], policies, strict=True):
+        grid = np.full((GRID_SIZE, GRID_SIZE), np.nan)
+        counts = defaultdict(list)
+        for r in rows:
+            if r["policy"] == policy and r["position"].startswith("grid_"):
+                counts[r["position"]].append(r["success"])
+        for pos, ok in counts.items():
+            _, i, j = pos.split("_")
+            grid[int(i), int(j)] = np.mean(ok)
+        x0, y0 = grid_cell_xy(0, 0)
+        x1, y1 = grid_cell_xy(GRID_SIZE - 1, GRID_SIZE - 1)
+        half = (x1 - x0) / (GRID_SIZE - 1) / 2
+        im = ax.imshow(grid.T, origin="lower", vmin=0, vmax=1, cmap="RdYlGn",
+                       extent=(x0 - half, x1 + half, y0 - half, y1 + half))
+        for name, (x, y) in NAMED_POSITIONS.items():
+            ok = [r["success"] for r in rows if r["policy"] == policy and r["position"] == name]
+            color = "white" if not ok else ("green" if np.mean(ok) >= 0.5 else "red")
+            ax.scatter([x], [y], s=90, c=color, edgecolors="black")
+            ax.annotate(name, (x, y), textcoords="offset points", xytext=(6, 4), fontsize=8)
+        ax.set_title(f"{policy}: success rate")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+    fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True

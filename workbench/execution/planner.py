@@ -1,0 +1,122 @@
+"""The planner policy: perceive the bowl in the RGB-D crop, plan the scoop with OMPL + TOPP-RA, follow it."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from workbench.execution.policy import Action, Observation, Policy
+
+
+class PlannerPolicy(Policy):
+    """Perceive the bowl in the RGB-D crop, plan the scoop (OMPL transit + TOPP-RA timing), follow it.
+
+    Args:
+        camera: the Kinect's calibration (`workbench.sim.camera.KinectCamera`): intrinsics and pose only.
+        bowl: the bowl model to plan with ("yellow"/"green"), or None to use the perceived colour.
+        params: `workbench.planning.scoop.ScoopParams`, or None for the ladder `DEFAULT_SCOOPS` (the first that plans).
+        lookahead_s: the target handed to the loop is the trajectory at t + lookahead (one tick).
+    """
+
+    name = "planner"
+
+    def __init__(self, camera, bowl: str | None = None, params=None, lookahead_s: float = 0.1,
+                 planner_timeout: float = 1.0):
+        super().__init__()
+        from workbench.planning.scoop import ScoopParams
+
+        self.camera = camera
+        self.bowl = bowl
+        # A 3 cm drag fills the spoon better in shallow barley (yellow/low: 7-8 grains against 4-5) but
+        # only fits the wider bowl; where it collides, the planner's default 2 cm drag is planned.
+        self.scoops = (params,) if params is not None else (ScoopParams(drag_length=0.03), ScoopParams())
+        self.lookahead_s = lookahead_s
+        self.planner_timeout = planner_timeout
+        self._planners: dict[str, object] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        self.switches = []
+        self.plan = None
+        self.retreat = None  # a straight lift out of a collision, before the plan
+        self.t0 = 0.0
+        self.estimate = None
+        self.failure: str | None = None
+
+    def _planner_for(self, bowl: str, bowl_xy):
+        from workbench.planning.scoop import ScoopPlanner
+
+        if bowl not in self._planners:
+            self._planners[bowl] = ScoopPlanner(bowl=bowl, bowl_xy=tuple(bowl_xy),
+                                                planner_timeout=self.planner_timeout)
+        planner = self._planners[bowl]
+        planner.set_bowl(tuple(bowl_xy))
+        return planner
+
+    def start(self, observation: Observation) -> None:
+        """Perceive and plan from the observed state (also the hybrid's take-over)."""
+        from workbench.perception.bowl import PerceptionError, locate_bowl
+        from workbench.perception.surface import barley_surface_from_depth
+        from workbench.planning.scoop import ScoopPlanningError
+
+        self.t0 = observation.t
+        try:
+            self.estimate = locate_bowl(observation.rgb, observation.depth, self.camera, bowl=self.bowl)
+            bowl = self.bowl or self.estimate.bowl
+            surface = barley_surface_from_depth(observation.depth, self.camera, self.estimate)
+            planner = self._planner_for(bowl, self.estimate.xy)
+            q = np.asarray(observation.joint_pos, dtype=float)
+            if not planner.world.is_valid(q):  # e.g. a learned policy left the spoon against the table
+                self.retreat = self._retreat(planner, q)
+                q = self.retreat.end
+            self.plan = self._plan_first_feasible(planner, q, surface)
+        except (PerceptionError, ScoopPlanningError) as err:
+            self.failure = f"{type(err).__name__}: {err}"
+            self.plan = None
+
+    def _plan_first_feasible(self, planner, q: np.ndarray, surface: float | None):
+        from workbench.planning.scoop import ScoopPlanningError
+
+        for k, params in enumerate(self.scoops):
+            try:
+                return planner.plan(q, params, surface_z=surface, bowl_xy=tuple(self.estimate.xy))
+            except ScoopPlanningError:
+                if k == len(self.scoops) - 1:
+                    raise
+        raise AssertionError("unreachable")
+
+    def _retreat(self, planner, q: np.ndarray):
+        """Lift the spoon head straight up (same orientation) until the arm is free: a timed joint line."""
+        from planners import time_parameterize
+        from workbench.planning.scoop import ScoopPlanningError
+
+        pose = planner.world.tcp_matrix(q)
+        position, rotation = pose[:3, 3], pose[:3, :3]
+        for rise in (0.02, 0.04, 0.06, 0.09, 0.12):
+            solution = planner.ik.solve(np.asarray(position) + [0.0, 0.0, rise], rotation, q)
+            if solution.success and planner.world.is_valid(solution.q):
+                return time_parameterize(np.vstack([q, solution.q]), planner.limits, dt=planner.dt,
+                                         velocity_scale=0.5, acceleration_scale=0.5)
+        raise ScoopPlanningError("collision", "the arm is in collision and no straight lift of up to 12 cm frees it")
+
+    def act(self, observation: Observation) -> Action:
+        if self.plan is None and self.failure is None:
+            self.start(observation)
+        if self.plan is None:  # nothing to do but hold still
+            return Action(np.asarray(observation.joint_pos, dtype=float), self.name, done=True,
+                          info={"failure": self.failure})
+        t = observation.t - self.t0 + self.lookahead_s
+        if self.retreat is not None:
+            if t < self.retreat.duration:
+                return Action(np.asarray(self.retreat.sample(t), dtype=float).reshape(-1), self.name,
+                              info={"phase": "retreat"})
+            t -= self.retreat.duration
+        traj = self.plan.trajectory
+        q = traj.sample(min(t, traj.duration))
+        k = int(np.searchsorted(traj.t, min(t, traj.duration)))
+        info = {"phase": self.plan.phase_of(min(k, len(traj.t) - 1))}
+        return Action(np.asarray(q, dtype=float).reshape(-1), self.name, done=t >= traj.duration + 0.5, info=info)
+
+    def close(self) -> None:
+        for planner in self._planners.values():
+            planner.close()
+        self._planners.clear()

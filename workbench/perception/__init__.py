@@ -1,0 +1,5 @@
+"""Perception on the Kinect crop: where the bowl is, and how high its barley stands.
+
+    bowl     `locate_bowl`: HSV segmentation, the rim's depth step, a RANSAC circle in the rim plane
+    surface  `barley_surface_from_depth`: the barley's height inside the perceived bowl
+"""

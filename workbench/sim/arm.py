@@ -1,0 +1,177 @@
+"""One UR5 arm in a PyBullet world: joints, position control, the wrist F/T sensor, the tool frame.
+
+The URDF (`urdf/ur5_{master,slave}.urdf`, built by `workbench.sim.asset_builder`) has joints 0-5 revolute,
+`ft_joint` (fixed, carries the force-torque sensor), `tool_joint` (the spoon or handle) and
+`tcp_joint` (the tool centre point: the spoon head's frame on the slave).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from workbench.sim.assets import asset_path
+from workbench.sim.geometry import (
+    UR5_DH_A,
+    UR5_DH_ALPHA,
+    UR5_DH_D,
+    UR5_EFFORT,
+    UR5_LIMIT_LOWER,
+    UR5_LIMIT_UPPER,
+    UR5_MAX_VELOCITY,
+)
+
+# The "ready" pose: shoulder turned to face +x (the DH zero pose points along -x), the spoon's handle
+# pointing straight down with its head at about (0.35, 0.11, 0.18) m, the cup opening facing +x.
+READY_Q = np.array([math.pi, -1.9, 1.9, -1.57, -math.pi / 2, math.pi / 2])
+
+
+def dh_forward_kinematics(q: np.ndarray) -> np.ndarray:
+    """Flange pose (4x4, base frame) of the UR5 from its DH parameters; q in radians, shape (6,)."""
+    T = np.eye(4)
+    for i in range(6):
+        ct, st = math.cos(q[i]), math.sin(q[i])
+        ca, sa = math.cos(UR5_DH_ALPHA[i]), math.sin(UR5_DH_ALPHA[i])
+        T = T @ np.array([
+            [ct, -st * ca, st * sa, UR5_DH_A[i] * ct],
+            [st, ct * ca, -ct * sa, UR5_DH_A[i] * st],
+            [0.0, sa, ca, UR5_DH_D[i]],
+            [0.0, 0.0, 0.0, 1.0],
+        ])
+    return T
+
+
+class UR5Arm:
+    """A UR5 loaded into `client` at `base_xy` (on the table top, facing +x).
+
+    Args:
+        client: a `pybullet_utils.bullet_client.BulletClient`; every call goes through it.
+        role: "slave" (with the spoon) or "master" (with a handle).
+        base_xy: base position on the table, metres.
+        self_collision: load with self-collision between non-adjacent links (planning worlds).
+    """
+
+    NUM_JOINTS = 6
+    LOWER = np.array(UR5_LIMIT_LOWER)
+    UPPER = np.array(UR5_LIMIT_UPPER)
+    MAX_VELOCITY = UR5_MAX_VELOCITY
+
+    def __init__(self, client, role: str, base_xy: tuple[float, float], self_collision: bool = False):
+        if role not in ("slave", "master"):
+            raise ValueError(f"arm role {role!r} is unknown: use 'slave' or 'master'")
+        self.client = client
+        self.role = role
+        flags = client.URDF_USE_INERTIA_FROM_FILE
+        if self_collision:
+            flags |= client.URDF_USE_SELF_COLLISION | client.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT
+        self.base_position = np.array([*base_xy, 0.0])  # the base link's frame (not its centre of mass)
+        self.body = client.loadURDF(asset_path(f"ur5_{role}.urdf"), basePosition=self.base_position.tolist(),
+                                    useFixedBase=True, flags=flags)
+        names = {client.getJointInfo(self.body, j)[1].decode(): j for j in range(client.getNumJoints(self.body))}
+        self.joint_indices = [names[f"{n}_joint"] for n in
+                              ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")]
+        self.ft_joint = names["ft_joint"]
+        self.tool_link = names["tool_joint"]
+        self.tcp_link = names["tcp_joint"]
+        client.enableJointForceTorqueSensor(self.body, self.ft_joint, True)
+        # Links carried by the sensor (it reads their weight): the sensor body, the tool, the TCP frame.
+        self._ft_payload = [j for j in range(client.getNumJoints(self.body)) if j >= self.ft_joint]
+        self._ft_masses = [client.getDynamicsInfo(self.body, j)[0] for j in self._ft_payload]
+        self.reset_q(READY_Q)
+
+    # --- joints ----------------------------------------------------------------------------------
+    def reset_q(self, q: np.ndarray) -> None:
+        """Teleport to joint angles q (rad) at rest, and hold them under position control."""
+        q = np.asarray(q, dtype=float)
+        for j, v in zip(self.joint_indices, q, strict=True):
+            self.client.resetJointState(self.body, j, float(v), 0.0)
+        self.set_target(q)
+
+    def get_q(self) -> np.ndarray:
+        return np.array([s[0] for s in self.client.getJointStates(self.body, self.joint_indices)])
+
+    def get_qd(self) -> np.ndarray:
+        return np.array([s[1] for s in self.client.getJointStates(self.body, self.joint_indices)])
+
+    def set_target(self, q: np.ndarray, max_velocity: float | None = None) -> None:
+        """Position-control target (rad), clipped to the joint limits; velocity capped at 180 deg/s."""
+        q = np.clip(np.asarray(q, dtype=float), self.LOWER, self.UPPER)
+        vmax = self.MAX_VELOCITY if max_velocity is None else min(max_velocity, self.MAX_VELOCITY)
+        self.client.setJointMotorControlArray(
+            self.body, self.joint_indices, self.client.POSITION_CONTROL, targetPositions=q.tolist(),
+            forces=list(UR5_EFFORT), positionGains=[0.3] * 6, velocityGains=[1.0] * 6,
+        )
+        for j in self.joint_indices:
+            self.client.changeDynamics(self.body, j, maxJointVelocity=vmax)
+
+    def command(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """One control tick's servo command: position target q (rad) with velocity feed-forward qd
+        (rad/s). The caller keeps q inside the limits; cheaper than `set_target` (no dynamics change)."""
+        self.client.setJointMotorControlArray(
+            self.body, self.joint_indices, self.client.POSITION_CONTROL, targetPositions=q.tolist(),
+            targetVelocities=qd.tolist(), forces=list(UR5_EFFORT), positionGains=[0.3] * 6, velocityGains=[1.0] * 6,
+        )
+
+    def reset_tcp(self, position, quaternion=None, tol: float = 1e-3, rounds: int = 30) -> bool:
+        """Teleport the arm so its TCP is at `position` (m, world) and, if given, `quaternion` (xyzw),
+        by PyBullet IK repeated from its own answer. Returns whether the position is within `tol` m."""
+        target = np.asarray(position, dtype=float)
+        for _ in range(rounds):
+            kwargs = {} if quaternion is None else {"targetOrientation": list(quaternion)}
+            q = self.client.calculateInverseKinematics(self.body, self.tcp_link, target.tolist(),
+                                                       maxNumIterations=100, residualThreshold=1e-5, **kwargs)
+            self.reset_q(np.array(q[:6]))
+            if np.linalg.norm(self.tcp_pose()[0] - target) < tol:
+                return True
+        return False
+
+    # --- frames ----------------------------------------------------------------------------------
+    def link_pose(self, link: int) -> tuple[np.ndarray, np.ndarray]:
+        """World position (3,) and quaternion xyzw (4,) of a link's URDF frame."""
+        state = self.client.getLinkState(self.body, link, computeForwardKinematics=True)
+        return np.array(state[4]), np.array(state[5])
+
+    def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """The tool centre point: the spoon head frame on the slave, the handle tip on the master."""
+        return self.link_pose(self.tcp_link)
+
+    def tcp_matrix(self) -> np.ndarray:
+        pos, quat = self.tcp_pose()
+        T = np.eye(4)
+        T[:3, :3] = np.array(self.client.getMatrixFromQuaternion(quat)).reshape(3, 3)
+        T[:3, 3] = pos
+        return T
+
+    # --- force-torque sensor -----------------------------------------------------------------------
+    def raw_ft(self) -> np.ndarray:
+        """PyBullet's joint reaction at `ft_joint`: minus (external wrench + weight below), sensor frame."""
+        return np.array(self.client.getJointState(self.body, self.ft_joint)[2])
+
+    def payload_gravity_wrench(self) -> np.ndarray:
+        """The weight of everything the sensor carries, as a wrench about the sensor origin, sensor frame."""
+        origin, quat = self.link_pose(self.ft_joint)
+        R = np.array(self.client.getMatrixFromQuaternion(quat)).reshape(3, 3)
+        force, torque = np.zeros(3), np.zeros(3)
+        states = self.client.getLinkStates(self.body, self._ft_payload, computeForwardKinematics=True)
+        for state, mass in zip(states, self._ft_masses, strict=True):
+            weight = np.array([0.0, 0.0, -9.81 * mass])
+            force += weight
+            torque += np.cross(np.array(state[0]) - origin, weight)
+        return np.concatenate([R.T @ force, R.T @ torque])
+
+    def read_ft(self) -> np.ndarray:
+        """External wrench on the tool (Fx, Fy, Fz in N; Tx, Ty, Tz in N m), sensor frame.
+
+        Gravity-compensated with the payload's known masses at the current orientation, and with
+        PyBullet's sign undone, so pushing the tool along the sensor's +x reads +Fx. Unfiltered:
+        it includes the payload's inertial forces while the arm accelerates.
+        """
+        return -self.raw_ft() - self.payload_gravity_wrench()
+
+    def ft_world(self) -> np.ndarray:
+        """`read_ft()`'s force and torque rotated into the world frame (6,)."""
+        _, quat = self.link_pose(self.ft_joint)
+        R = np.array(self.client.getMatrixFromQuaternion(quat)).reshape(3, 3)
+        w = self.read_ft()
+        return np.concatenate([R @ w[:3], R @ w[3:]])

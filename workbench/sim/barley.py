@@ -1,0 +1,79 @@
+"""Barley: granular grains poured into the bowl and settled.
+
+Each grain is a sphere of radius 5 mm (pearl barley is 4-6 mm) and 0.45 g, drawn as a 20-face
+icosahedron. Volumes: `high` = 320 grains (about 3.5 cm deep in either bowl, so the spoon's 1.8 cm
+cup dips fully into them), `low` = 160 grains (about half). Grains are created in one batch with
+maximal coordinates and allowed to sleep once at rest: both cut the cost of a step severalfold.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from workbench.sim.assets import asset_path
+from workbench.sim.geometry import GRAIN_RADIUS, BowlShape
+
+GRAIN_COUNTS = {"high": 320, "low": 160}
+GRAIN_MASS = 0.00045  # kg
+GRAIN_FRICTION = 0.6
+# No rolling friction: it adds three constraint rows per contact (1.3x slower) and measured no better
+# at keeping grains in the spoon.
+GRAIN_ROLLING_FRICTION = 0.0
+GRAIN_RGBA = (0.86, 0.76, 0.52, 1.0)
+
+
+def pour_positions(shape: BowlShape, bowl_xy: tuple[float, float], count: int,
+                   rng: np.random.Generator) -> np.ndarray:
+    """Starting centres (count, 3) on a jittered hexagonal lattice filling the bowl from its floor up."""
+    r = GRAIN_RADIUS
+    spacing = 2.15 * r
+    positions: list[tuple[float, float, float]] = []
+    z = shape.floor + r + 0.001
+    layer = 0
+    while len(positions) < count:
+        # The free radius at this height: the wall flares from bottom_radius to top_radius.
+        frac = min(max((z - shape.floor) / shape.depth, 0.0), 1.0)
+        radius = shape.bottom_radius + frac * (shape.top_radius - shape.bottom_radius) - 1.3 * r
+        offset = (layer % 2) * spacing / 2
+        n = int(radius // spacing)
+        for ix in range(-n, n + 1):
+            for iy in range(-n, n + 1):
+                x = ix * spacing + offset
+                y = iy * spacing * math.sqrt(3) / 2 + offset
+                if x * x + y * y <= radius * radius and len(positions) < count:
+                    positions.append((x, y, z))
+        z += spacing
+        layer += 1
+    pts = np.array(positions)
+    pts[:, :2] += rng.uniform(-0.15 * r, 0.15 * r, size=(len(pts), 2))
+    pts[:, :2] += np.asarray(bowl_xy)
+    return pts
+
+
+def create_grains(client, positions: np.ndarray, maximal_coordinates: bool = True,
+                  sleeping: bool = True) -> list[int]:
+    """Create all grains in one batch; returns their body ids."""
+    collision = client.createCollisionShape(client.GEOM_SPHERE, radius=GRAIN_RADIUS)
+    visual = client.createVisualShape(client.GEOM_MESH, fileName=asset_path("meshes/grain.obj"),
+                                      rgbaColor=GRAIN_RGBA)
+    ids = client.createMultiBody(
+        baseMass=GRAIN_MASS, baseCollisionShapeIndex=collision, baseVisualShapeIndex=visual,
+        batchPositions=positions.tolist(), useMaximalCoordinates=maximal_coordinates,
+    )
+    ids = list(ids) if isinstance(ids, (list, tuple)) else [ids]
+    activation = client.ACTIVATION_STATE_ENABLE_SLEEPING if sleeping else client.ACTIVATION_STATE_DISABLE_SLEEPING
+    for body in ids:
+        client.changeDynamics(body, -1, lateralFriction=GRAIN_FRICTION, rollingFriction=GRAIN_ROLLING_FRICTION,
+                              spinningFriction=GRAIN_ROLLING_FRICTION, restitution=0.0, activationState=activation)
+    return ids
+
+
+def grain_positions(client, ids: list[int]) -> np.ndarray:
+    """Current grain centres (N, 3), metres."""
+    return np.array([client.getBasePositionAndOrientation(b)[0] for b in ids]).reshape(-1, 3)
+
+
+def grain_speeds(client, ids: list[int]) -> np.ndarray:
+    return np.array([np.linalg.norm(client.getBaseVelocity(b)[0]) for b in ids])

@@ -1,0 +1,182 @@
+"""A Kinect-v1-like RGB-D camera that renders only the paper's 130x130 crop window.
+
+Intrinsics: 640x480 with a 57 x 43 degree field of view (fx = 320 / tan(28.5 deg) = 589.4 px,
+fy = 240 / tan(21.5 deg) = 609.4 px, principal point at the image centre). The crop is a fixed
+130x130 window of that image around the workspace (as in the paper); rendering it through an
+off-axis projection draws 130x130 pixels instead of 640x480 and gives the same pixels (tested).
+
+Depth is the Kinect's: metric z-depth through a structured-light disparity model,
+disparity = f b / z with f = 580 px and baseline b = 7.5 cm, Gaussian disparity noise
+(sigma 0.065 px, i.e. 1.5 mm at 1 m) and quantisation to 1/8 px, so the error and the step between
+depth levels grow with z squared (about 7 mm steps at 1.6 m). Readings outside 0.8-4.0 m are 0.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import pkgutil
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+
+from workbench.sim.layout import GRID_X, GRID_Y, WORKSPACE_CENTER_XY
+
+KINECT_WIDTH, KINECT_HEIGHT = 640, 480
+KINECT_HFOV_DEG, KINECT_VFOV_DEG = 57.0, 43.0
+CROP_SIZE = 130
+
+_DISPARITY_F_PX = 580.0
+_BASELINE_M = 0.075
+_DISPARITY_SIGMA_PX = 0.065
+_DISPARITY_STEP_PX = 1.0 / 8.0
+_MIN_RANGE_M, _MAX_RANGE_M = 0.8, 4.0
+
+
+@dataclass(frozen=True)
+class KinectConfig:
+    """Pose and crop of the camera. Defaults: 1.6 m above the table, behind-above the workspace."""
+
+    eye: tuple[float, float, float] = (0.40, 0.0, 1.60)
+    target: tuple[float, float, float] = (*WORKSPACE_CENTER_XY, 0.0)
+    up: tuple[float, float, float] = (1.0, 0.0, 0.0)  # image top points away from the robot
+    near: float = 0.3
+    far: float = 4.5
+    crop: int = CROP_SIZE
+    depth_noise: bool = True
+
+    @property
+    def fx(self) -> float:
+        return (KINECT_WIDTH / 2) / math.tan(math.radians(KINECT_HFOV_DEG / 2))
+
+    @property
+    def fy(self) -> float:
+        return (KINECT_HEIGHT / 2) / math.tan(math.radians(KINECT_VFOV_DEG / 2))
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Silence C-level prints (the EGL plugin writes its GL vendor strings to fd 1)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    with open(os.devnull, "w") as devnull:
+        os.dup2(devnull.fileno(), 1)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+
+
+def load_egl(client) -> bool:
+    """Load PyBullet's EGL renderer plugin into `client`; False where it is unavailable."""
+    loader = pkgutil.get_loader("eglRenderer")
+    if loader is None:
+        return False
+    try:
+        with _quiet_stdout():
+            return client.loadPlugin(loader.get_filename(), "_eglRendererPlugin") >= 0
+    except Exception:  # noqa: BLE001 - any failure means "no EGL here"; TinyRenderer is the fallback
+        return False
+
+
+def default_renderer() -> str:
+    """EGL where a GPU drives it; TinyRenderer on the CPU, where it measured faster at 130x130
+    (6-8 ms against 13-16 ms for EGL on Mesa llvmpipe: benchmarks/bench_cell.py)."""
+    return "egl" if os.path.exists("/dev/nvidia0") else "tiny"
+
+
+class KinectCamera:
+    """Renders the RGB-D crop of one world.
+
+    Args:
+        client: the world's BulletClient.
+        config: pose and crop.
+        seed: seeds the depth noise; the same seed and capture sequence give identical images.
+        renderer: "egl" (PyBullet's EGL plugin, CPU Mesa or GPU), "tiny" (TinyRenderer), or "auto"
+            (see `default_renderer`).
+    """
+
+    def __init__(self, client, config: KinectConfig = KinectConfig(), seed: int = 0, renderer: str = "auto"):
+        if renderer not in ("auto", "egl", "tiny"):
+            raise ValueError(f"renderer {renderer!r} is unknown: use auto, egl or tiny")
+        self.client = client
+        self.config = config
+        self.rng = np.random.default_rng(seed)
+        if renderer == "auto":
+            renderer = default_renderer()
+        if renderer == "egl":
+            has_egl = load_egl(client)
+            if not has_egl:
+                raise RuntimeError("PyBullet's EGL renderer plugin failed to load: use renderer 'tiny'")
+        self.renderer = renderer
+        self._flag = client.ER_BULLET_HARDWARE_OPENGL if renderer == "egl" else client.ER_TINY_RENDERER
+        self.view = client.computeViewMatrix(config.eye, config.target, config.up)
+        self.crop_origin = self._crop_origin()
+        self.crop_projection = self._projection(*self.crop_origin, config.crop, config.crop)
+        self.full_projection = self._projection(0, 0, KINECT_WIDTH, KINECT_HEIGHT)
+
+    # --- geometry --------------------------------------------------------------------------------
+    def _projection(self, u0: int, v0: int, width: int, height: int) -> list[float]:
+        """OpenGL frustum for pixel columns [u0, u0+width) and rows [v0, v0+height) of the Kinect image."""
+        c, n = self.config, self.config.near
+        cx, cy = KINECT_WIDTH / 2, KINECT_HEIGHT / 2
+        left, right = (u0 - cx) / c.fx * n, (u0 + width - cx) / c.fx * n
+        top, bottom = (cy - v0) / c.fy * n, (cy - v0 - height) / c.fy * n
+        return self.client.computeProjectionMatrix(left, right, bottom, top, n, c.far)
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """Pixel coordinates (u right, v down) in the full 640x480 image of world points (N,3)."""
+        V = np.array(self.view).reshape(4, 4).T  # PyBullet gives column-major matrices
+        pts = np.c_[np.atleast_2d(points), np.ones(len(np.atleast_2d(points)))] @ V.T
+        z = -pts[:, 2]
+        u = KINECT_WIDTH / 2 + self.config.fx * pts[:, 0] / z
+        v = KINECT_HEIGHT / 2 - self.config.fy * pts[:, 1] / z
+        return np.c_[u, v]
+
+    def _crop_origin(self) -> tuple[int, int]:
+        """Top-left pixel of the crop window: centred on the image of the bowl workspace."""
+        corners = np.array([[x, y, 0.0] for x in GRID_X for y in GRID_Y])
+        u, v = self.project(corners).mean(axis=0)
+        half = self.config.crop // 2
+        u0 = int(np.clip(round(u) - half, 0, KINECT_WIDTH - self.config.crop))
+        v0 = int(np.clip(round(v) - half, 0, KINECT_HEIGHT - self.config.crop))
+        return u0, v0
+
+    def crop_pixel(self, points: np.ndarray) -> np.ndarray:
+        """Pixel coordinates inside the crop of world points (N,3)."""
+        return self.project(points) - np.array(self.crop_origin)
+
+    # --- capture ---------------------------------------------------------------------------------
+    def capture(self, full_frame: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """One RGB-D frame: rgb (H,W,3) uint8 and depth (H,W) float32 metres (0 = no reading).
+
+        H = W = 130 for the crop; `full_frame=True` renders the whole 640x480 Kinect image instead.
+        """
+        if full_frame:
+            width, height, proj = KINECT_WIDTH, KINECT_HEIGHT, self.full_projection
+        else:
+            width = height = self.config.crop
+            proj = self.crop_projection
+        _, _, rgba, zbuf, _ = self.client.getCameraImage(
+            width, height, self.view, proj, renderer=self._flag, flags=self.client.ER_NO_SEGMENTATION_MASK,
+            shadow=0, lightDirection=(0.3, 0.2, 1.0),
+        )
+        rgb = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[..., :3].copy()
+        zbuf = np.asarray(zbuf, dtype=np.float64).reshape(height, width)
+        near, far = self.config.near, self.config.far
+        depth = far * near / (far - (far - near) * zbuf)
+        return rgb, self.kinect_depth(depth)
+
+    def kinect_depth(self, depth: np.ndarray) -> np.ndarray:
+        """Apply the Kinect's disparity noise, quantisation and range limits to exact depth (metres)."""
+        fb = _DISPARITY_F_PX * _BASELINE_M
+        disparity = fb / np.maximum(depth, 1e-6)
+        if self.config.depth_noise:
+            disparity = disparity + self.rng.normal(0.0, _DISPARITY_SIGMA_PX, size=disparity.shape)
+        disparity = np.round(disparity / _DISPARITY_STEP_PX) * _DISPARITY_STEP_PX
+        out = fb / np.maximum(disparity, 1e-6)
+        out[(depth < _MIN_RANGE_M) | (depth > _MAX_RANGE_M)] = 0.0
+        return out.astype(np.float32)

@@ -1,0 +1,218 @@
+"""The scooping cell of the paper: two UR5 arms, a table, a bowl of barley and a Kinect above.
+
+A cell is built from a frozen `CellConfig` into a PyBullet world of its own (an explicit
+`BulletClient`), so several cells in one process never interfere: dataset workers rely on it.
+
+    cell = ScoopCell(CellConfig(bowl="green", volume="low", position="s4", seed=3))
+    rgb, depth = cell.camera.capture()
+    cell.slave.set_target(q); cell.step(24)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import pybullet
+from pybullet_utils import bullet_client
+
+from workbench.sim.arm import READY_Q, UR5Arm
+from workbench.sim.assets import asset_path
+from workbench.sim.barley import GRAIN_COUNTS, create_grains, grain_positions, grain_speeds, pour_positions
+from workbench.sim.camera import KinectCamera, KinectConfig
+from workbench.sim.geometry import BOWLS, TABLE_CENTER_XY, TABLE_SIZE
+from workbench.sim.layout import (
+    MASTER_BASE_XY,
+    NAMED_POSITIONS,
+    SLAVE_BASE_XY,
+    VOLUMES,
+    grid_cell_xy,
+    named_position_xy,
+)
+
+TIME_STEP = 1.0 / 240.0
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """Engine settings. Defaults are the fast ones measured in benchmarks/bench_cell.py."""
+
+    time_step: float = TIME_STEP
+    solver_iterations: int = 10
+    contact_breaking_threshold: float = 0.001  # PyBullet's default 0.02 m makes grains 4-5x slower
+    cone_friction: bool = False  # the pyramid approximation: ~1.2x faster with 1,400 grain contacts
+    grain_sleeping: bool = True
+    grain_maximal_coordinates: bool = True
+
+    @classmethod
+    def pybullet_defaults(cls) -> PhysicsConfig:
+        """PyBullet's own defaults: the baseline the benchmarks compare against."""
+        return cls(solver_iterations=50, contact_breaking_threshold=0.02, cone_friction=True,
+                   grain_sleeping=False, grain_maximal_coordinates=False)
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    """Everything that defines a cell. Give at most one of `position`, `grid_cell`, `bowl_xy`.
+
+    Args:
+        bowl: "yellow" or "green".
+        volume: "high" or "low" barley.
+        position: a named position "s1".."s7" (the default is s1).
+        grid_cell: (i, j) on the 10x10 grid, 0-based.
+        bowl_xy: any (x, y) on the table, metres.
+        seed: grain jitter, depth noise; the same seed gives the same grains and images.
+        renderer: "auto", "egl" or "tiny".
+    """
+
+    bowl: str = "yellow"
+    volume: str = "high"
+    position: str | None = None
+    grid_cell: tuple[int, int] | None = None
+    bowl_xy: tuple[float, float] | None = None
+    seed: int = 0
+    renderer: str = "auto"
+    physics: PhysicsConfig = PhysicsConfig()
+    camera: KinectConfig = KinectConfig()
+
+    def __post_init__(self):
+        if self.bowl not in BOWLS:
+            raise ValueError(f"unknown bowl {self.bowl!r}: choose one of {', '.join(BOWLS)}")
+        if self.volume not in VOLUMES:
+            raise ValueError(f"unknown volume {self.volume!r}: choose one of {', '.join(VOLUMES)}")
+        given = [n for n in ("position", "grid_cell", "bowl_xy") if getattr(self, n) is not None]
+        if len(given) > 1:
+            raise ValueError(f"give only one of position, grid_cell, bowl_xy (got {', '.join(given)})")
+        if self.position is not None:
+            named_position_xy(self.position)
+        if self.grid_cell is not None:
+            object.__setattr__(self, "grid_cell", tuple(int(v) for v in self.grid_cell))
+            grid_cell_xy(*self.grid_cell)
+        if self.bowl_xy is not None:
+            x, y = (float(v) for v in self.bowl_xy)
+            object.__setattr__(self, "bowl_xy", (x, y))
+            if not _on_table(x, y, margin=BOWLS[self.bowl].top_radius + 0.01):
+                raise ValueError(f"bowl_xy {self.bowl_xy} is off the table: keep x in {_table_range(0)} "
+                                 f"and y in {_table_range(1)}")
+            if np.hypot(x - SLAVE_BASE_XY[0], y - SLAVE_BASE_XY[1]) < 0.2:
+                raise ValueError(f"bowl_xy {self.bowl_xy} collides with the slave's base: keep it 0.2 m away")
+
+    @property
+    def resolved_bowl_xy(self) -> tuple[float, float]:
+        if self.bowl_xy is not None:
+            return self.bowl_xy
+        if self.grid_cell is not None:
+            return grid_cell_xy(*self.grid_cell)
+        return named_position_xy(self.position or "s1")
+
+    @property
+    def position_name(self) -> str:
+        """As stored in episode attributes: 's1'..'s7', 'grid_I_J' or 'xy'."""
+        if self.bowl_xy is not None:
+            return "xy"
+        if self.grid_cell is not None:
+            return f"grid_{self.grid_cell[0]}_{self.grid_cell[1]}"
+        return self.position or "s1"
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self))
+
+
+def _table_range(axis: int) -> tuple[float, float]:
+    half = TABLE_SIZE[axis] / 2
+    return (round(TABLE_CENTER_XY[axis] - half, 3), round(TABLE_CENTER_XY[axis] + half, 3))
+
+
+def _on_table(x: float, y: float, margin: float) -> bool:
+    (x0, x1), (y0, y1) = _table_range(0), _table_range(1)
+    return x0 + margin <= x <= x1 - margin and y0 + margin <= y <= y1 - margin
+
+
+class ScoopCell:
+    """A built cell. Attributes: `client`, `slave`, `master` (UR5Arm), `bowl_id`, `bowl_shape`,
+    `bowl_xy`, `grain_ids`, `camera` (KinectCamera), `config`.
+
+    Args:
+        config: the frozen description of the cell.
+        gui: open PyBullet's GUI instead of a headless DIRECT world.
+        settle: pour and settle the barley now (False leaves grains where they were poured).
+    """
+
+    def __init__(self, config: CellConfig = CellConfig(), gui: bool = False, settle: bool = True):
+        self.config = config
+        self.gui = gui
+        self.client = bullet_client.BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        c, phys = self.client, config.physics
+        c.resetSimulation()
+        c.setGravity(0, 0, -9.81)
+        c.setPhysicsEngineParameter(fixedTimeStep=phys.time_step, numSolverIterations=phys.solver_iterations,
+                                    contactBreakingThreshold=phys.contact_breaking_threshold,
+                                    enableConeFriction=int(phys.cone_friction))
+        # The camera first: PyBullet's EGL plugin only draws bodies loaded after it.
+        self.camera = KinectCamera(c, config.camera, seed=config.seed, renderer=config.renderer)
+        if gui:
+            c.configureDebugVisualizer(c.COV_ENABLE_GUI, 0)
+            c.resetDebugVisualizerCamera(1.5, 50, -35, (0.35, -0.4, 0.1))
+        self.table_id = c.loadURDF(asset_path("table.urdf"), basePosition=(*TABLE_CENTER_XY, 0.0), useFixedBase=True)
+        self.slave = UR5Arm(c, "slave", SLAVE_BASE_XY)
+        self.master = UR5Arm(c, "master", MASTER_BASE_XY)
+        self.bowl_shape = BOWLS[config.bowl]
+        self.bowl_xy = config.resolved_bowl_xy
+        self.bowl_id = c.loadURDF(asset_path(f"bowl_{config.bowl}.urdf"), basePosition=(*self.bowl_xy, 0.0),
+                                  useFixedBase=True)
+        c.changeDynamics(self.bowl_id, -1, lateralFriction=0.5)
+        self.rng = np.random.default_rng(config.seed)
+        pts = pour_positions(self.bowl_shape, self.bowl_xy, GRAIN_COUNTS[config.volume], self.rng)
+        self.grain_ids = create_grains(c, pts, phys.grain_maximal_coordinates, phys.grain_sleeping)
+        self.sim_time = 0.0
+        if settle:
+            self.settle()
+
+    # --- stepping --------------------------------------------------------------------------------
+    def step(self, n: int = 1) -> None:
+        for _ in range(n):
+            self.client.stepSimulation()
+        self.sim_time += n * self.config.physics.time_step
+
+    def settle(self, max_seconds: float = 3.0, speed_tol: float = 0.01) -> float:
+        """Step until every grain moves slower than `speed_tol` m/s (or `max_seconds`); returns seconds."""
+        dt = self.config.physics.time_step
+        steps_per_check = int(round(0.1 / dt))
+        elapsed = 0.0
+        while elapsed < max_seconds:
+            self.step(steps_per_check)
+            elapsed += steps_per_check * dt
+            if grain_speeds(self.client, self.grain_ids).max() < speed_tol:
+                break
+        return elapsed
+
+    # --- state -----------------------------------------------------------------------------------
+    def grain_positions(self) -> np.ndarray:
+        return grain_positions(self.client, self.grain_ids)
+
+    def reset_arms(self, q: np.ndarray = READY_Q) -> None:
+        self.slave.reset_q(q)
+        self.master.reset_q(q)
+
+    def close(self) -> None:
+        if self.client is not None:
+            with contextlib.suppress(pybullet.error):
+                self.client.disconnect()
+            self.client = None
+
+    def __enter__(self) -> ScoopCell:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def describe(self) -> dict:
+        """Plain-data summary (for episode attributes and logs)."""
+        return {"bowl": self.config.bowl, "volume": self.config.volume, "position": self.config.position_name,
+                "bowl_xy": list(self.bowl_xy), "seed": self.config.seed, "grains": len(self.grain_ids),
+                "renderer": self.camera.renderer}
+
+
+__all__ = ["CellConfig", "PhysicsConfig", "ScoopCell", "NAMED_POSITIONS", "TIME_STEP"]
