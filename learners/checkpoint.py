@@ -34,6 +34,7 @@ import torch
 from learners.confidence import Calibration
 from learners.data import ImageNormaliser
 from learners.dcae import DCAE, DCAEConfig
+from learners.episodes.errors import MissingFileError, UserError
 from learners.lstm import LSTMConfig, MinMaxNormaliser, SequenceLSTM
 from learners.version import __version__
 
@@ -43,7 +44,7 @@ _REQUIRED = ("kind", "config", "state_dict", "fingerprint", "normalisation", "ca
              "training", "versions")
 
 
-class CheckpointError(ValueError):
+class CheckpointError(UserError):
     """A checkpoint that cannot be used: corrupt, of the wrong kind, or not matching its partner."""
 
 
@@ -147,7 +148,7 @@ def read_checkpoint(path: str | os.PathLike, kind: str) -> dict:
     """The raw checkpoint dict of ``kind`` (``"dcae"`` or ``"lstm"``), with its envelope checked."""
     p = Path(path)
     if not p.is_file():
-        raise FileNotFoundError(f"{kind.upper()} checkpoint {p} does not exist; train one with "
+        raise MissingFileError(f"{kind.upper()} checkpoint {p} does not exist; train one with "
                                 f"`workbench train {kind} ... --out {p}`")
     try:
         raw = torch.load(p, map_location="cpu", weights_only=True)

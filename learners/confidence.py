@@ -24,6 +24,7 @@ import numpy as np
 import torch
 
 from learners.dcae import DCAE
+from learners.episodes.errors import UserError
 
 SIGNALS = ("novelty", "surprise", "mc_variance")
 
@@ -37,7 +38,7 @@ def reconstruction_error(model: DCAE, images: torch.Tensor) -> torch.Tensor:
 def mc_dropout_variance(model: DCAE, images: torch.Tensor, samples: int) -> torch.Tensor:
     """Per-image MC-dropout variance ``(B,)``: mean over features of the variance across ``samples`` draws."""
     if samples < 2:
-        raise ValueError(f"MC-dropout needs at least 2 samples, got {samples}")
+        raise UserError(f"MC-dropout needs at least 2 samples, got {samples}")
     return model.mc_features(images, samples).float().var(0).mean(1)
 
 
@@ -87,13 +88,13 @@ def calibrate(signal: str, values: np.ndarray, quantile: float = 0.99, low_quant
         ValueError: unknown signal, bad quantiles, or no finite values.
     """
     if signal not in SIGNALS:
-        raise ValueError(f"unknown confidence signal {signal!r}; use one of {SIGNALS}")
+        raise UserError(f"unknown confidence signal {signal!r}; use one of {SIGNALS}")
     if not 0.0 < low_quantile <= quantile < 1.0:
-        raise ValueError(f"need 0 < low_quantile <= quantile < 1, got {low_quantile}, {quantile}; e.g. 0.90 and 0.99")
+        raise UserError(f"need 0 < low_quantile <= quantile < 1, got {low_quantile}, {quantile}; e.g. 0.90 and 0.99")
     v = np.asarray(values, dtype=np.float64).reshape(-1)
     v = v[np.isfinite(v)]
     if v.size == 0:
-        raise ValueError(f"no finite {signal} values to calibrate on; hold out at least one episode")
+        raise UserError(f"no finite {signal} values to calibrate on; hold out at least one episode")
     return Threshold(signal, float(np.quantile(v, quantile)), float(np.quantile(v, low_quantile)), quantile,
                      low_quantile, int(v.size), source, float(v.mean()), float(v.std()), float(v.max()),
                      dict(params or {}))
@@ -169,7 +170,7 @@ class HandoverGate:
 
     def __init__(self, calibration: Calibration, patience: int = 3) -> None:
         if patience < 1:
-            raise ValueError(f"patience must be >= 1 step, got {patience}")
+            raise UserError(f"patience must be >= 1 step, got {patience}")
         self.calibration = calibration
         self.patience = patience
         self.reset()

@@ -22,6 +22,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from learners.episodes.errors import MissingFileError, UserError
+
 MODALITIES = ("rgb", "depth")
 
 
@@ -70,10 +72,10 @@ class EpisodeFilter:
         for name in ("positions", "sources", "bowls", "volumes"):
             value = getattr(self, name)
             if isinstance(value, str):
-                raise ValueError(f"EpisodeFilter.{name} must be a tuple of strings, not the string "
+                raise UserError(f"EpisodeFilter.{name} must be a tuple of strings, not the string "
                                  f"{value!r}; write ({value!r},)")
             if value is not None and len(value) == 0:
-                raise ValueError(f"EpisodeFilter.{name} is empty; pass None to accept any {name[:-1]}")
+                raise UserError(f"EpisodeFilter.{name} is empty; pass None to accept any {name[:-1]}")
 
     def matches(self, info: EpisodeInfo) -> bool:
         return ((self.positions is None or info.position in self.positions)
@@ -91,7 +93,7 @@ class EpisodeFilter:
 def _check_file(path: str | os.PathLike) -> Path:
     p = Path(path)
     if not p.is_file():
-        raise FileNotFoundError(f"episode file {p} does not exist; record episodes first or fix the --data path")
+        raise MissingFileError(f"episode file {p} does not exist; record episodes first or fix the --data path")
     return p
 
 
@@ -108,11 +110,11 @@ def list_episodes(paths: Iterable[str | os.PathLike]) -> list[EpisodeInfo]:
         try:
             handle = h5py.File(p, "r")
         except OSError as err:
-            raise ValueError(f"{p} is not a readable HDF5 file ({err}); was it written by "
+            raise UserError(f"{p} is not a readable HDF5 file ({err}); was it written by "
                              f"learners.episodes.store?") from err
         with handle as f:
             if "data" not in f:
-                raise ValueError(f"{p} has no /data group; it is not in the episode format of "
+                raise UserError(f"{p} has no /data group; it is not in the episode format of "
                                  f"docs/episode_format.md")
             names = sorted((n for n in f["data"] if n.startswith("demo_") and n[5:].isdigit()),
                            key=lambda n: int(n[5:]))
@@ -120,7 +122,7 @@ def list_episodes(paths: Iterable[str | os.PathLike]) -> list[EpisodeInfo]:
                 a = f["data"][name].attrs
                 missing = [k for k in ("position", "source", "bowl", "volume") if k not in a]
                 if missing:
-                    raise ValueError(f"{p}:/data/{name} lacks the attribute(s) {', '.join(missing)} "
+                    raise UserError(f"{p}:/data/{name} lacks the attribute(s) {', '.join(missing)} "
                                      f"required by docs/episode_format.md")
                 xy = np.asarray(a.get("bowl_xy", (0.0, 0.0)), dtype=float).reshape(-1)
                 infos.append(EpisodeInfo(
@@ -147,7 +149,7 @@ def select_episodes(infos: Sequence[EpisodeInfo], filters: Sequence[EpisodeFilte
         files = sorted({i.file for i in infos})
         present = {k: sorted({getattr(i, k) for i in infos}) for k in ("position", "source", "bowl", "volume")}
         wanted = " OR ".join(f.describe() for f in filters)
-        raise ValueError(
+        raise UserError(
             f"no episodes in {', '.join(files) or 'the given files'} match {wanted}; present are "
             + "; ".join(f"{k}s {', '.join(map(str, v)) or '-'}" for k, v in present.items())
             + ". Change --positions/--sources/--experiment or add --data files"
@@ -171,7 +173,7 @@ def split_episodes(infos: Sequence[EpisodeInfo], holdout: float = 0.1, seed: int
     ``holdout > 0``), drawn with ``seed``.
     """
     if not 0.0 <= holdout < 1.0:
-        raise ValueError(f"holdout must be in [0, 1), got {holdout}; 0.1 holds out a tenth of the episodes")
+        raise UserError(f"holdout must be in [0, 1), got {holdout}; 0.1 holds out a tenth of the episodes")
     if use_masks:
         valid: set[str] = set()
         for path in sorted({i.file for i in infos}):
@@ -201,10 +203,10 @@ class ImageNormaliser:
 
     def __post_init__(self) -> None:
         if self.modality not in MODALITIES:
-            raise ValueError(f"modality {self.modality!r} is not one of {', '.join(MODALITIES)}; "
+            raise UserError(f"modality {self.modality!r} is not one of {', '.join(MODALITIES)}; "
                              f"use --modality rgb|depth")
         if not self.depth_far_m > self.depth_near_m:
-            raise ValueError(f"depth range [{self.depth_near_m}, {self.depth_far_m}] m is empty; far must exceed near")
+            raise UserError(f"depth range [{self.depth_near_m}, {self.depth_far_m}] m is empty; far must exceed near")
 
     @property
     def channels(self) -> int:
@@ -221,7 +223,7 @@ class ImageNormaliser:
             if valid.size:
                 lo, hi = min(lo, float(valid.min())), max(hi, float(valid.max()))
         if not np.isfinite(lo):
-            raise ValueError("the depth crops hold no valid reading (all 0); check the camera or use --modality rgb")
+            raise UserError("the depth crops hold no valid reading (all 0); check the camera or use --modality rgb")
         pad = max(margin * (hi - lo), 1e-3)
         return cls("depth", max(0.0, lo - pad), hi + pad)
 
@@ -258,19 +260,19 @@ def _read(info: EpisodeInfo, key: str) -> np.ndarray:
         group = f["data"][info.name]["obs"]
         if key not in group:
             hint = " (record with the depth camera on, or use --modality rgb)" if key == "depth" else ""
-            raise ValueError(f"{info.file}:/data/{info.name}/obs has no {key!r}; present: "
+            raise UserError(f"{info.file}:/data/{info.name}/obs has no {key!r}; present: "
                              f"{', '.join(sorted(group))}{hint}")
         try:
             return group[key][()]
         except OSError as err:  # e.g. a failed fletcher32 checksum
-            raise ValueError(f"{info.file}:/data/{info.name}/obs/{key} cannot be read ({err}); check the file "
+            raise UserError(f"{info.file}:/data/{info.name}/obs/{key} cannot be read ({err}); check the file "
                              f"with `workbench dataset validate {info.file}`") from err
 
 
 def read_raw_images(info: EpisodeInfo, modality: str) -> np.ndarray:
     """One episode's raw crops: RGB uint8 ``(T, H, W, 3)`` or depth float32 metres ``(T, H, W)``."""
     if modality not in MODALITIES:
-        raise ValueError(f"modality {modality!r} is not one of {', '.join(MODALITIES)}; use --modality rgb|depth")
+        raise UserError(f"modality {modality!r} is not one of {', '.join(MODALITIES)}; use --modality rgb|depth")
     return _read(info, modality)
 
 
@@ -316,11 +318,11 @@ def load_images(infos: Sequence[EpisodeInfo], modality: str,
         normaliser = ImageNormaliser.fit(modality, (read_raw_images(i, modality) for i in infos)
                                          if modality == "depth" else ())
     if normaliser.modality != modality:
-        raise ValueError(f"the normaliser is for {normaliser.modality!r} crops, not {modality!r}")
+        raise UserError(f"the normaliser is for {normaliser.modality!r} crops, not {modality!r}")
     shapes = [_stored_shape(i, modality) for i in infos]
     sides = {s[1:3] for s in shapes if s}
     if len(sides) > 1:
-        raise ValueError(f"the episodes hold crops of different sizes {sorted(sides)}; select one camera setup")
+        raise UserError(f"the episodes hold crops of different sizes {sorted(sides)}; select one camera setup")
     side = next(iter(sides), (130, 130))
     images = np.empty((sum(s[0] for s in shapes if s), normaliser.channels, *side), np.uint8)
     episode = np.empty(len(images), np.int64)
@@ -352,7 +354,7 @@ def load_sequences(infos: Sequence[EpisodeInfo], modality: str, normaliser: Imag
         joints = read_joints(info)
         images = normaliser.to_uint8(read_raw_images(info, modality))
         if len(images) != len(joints):
-            raise ValueError(f"{info.uid}: {len(images)} crops but {len(joints)} joint samples; "
+            raise UserError(f"{info.uid}: {len(images)} crops but {len(joints)} joint samples; "
                              f"the file is inconsistent, re-record the episode")
         out.append(EpisodeSequence(info, joints, images))
     return out

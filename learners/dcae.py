@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass, fields
 import torch
 from torch import nn
 
+from learners.episodes.errors import UserError
 from learners.layers import SubPixelConvTranspose2d
 
 _NORMS = ("none", "batch")
@@ -50,32 +51,32 @@ class DCAEConfig:
         for f in ("conv_channels", "kernel_sizes", "strides", "paddings", "fc_sizes"):
             object.__setattr__(self, f, tuple(int(v) for v in getattr(self, f)))
         if self.modality not in ("rgb", "depth"):
-            raise ValueError(f"DCAEConfig.modality={self.modality!r}: use 'rgb' (3 channels) or 'depth' (1 channel)")
+            raise UserError(f"DCAEConfig.modality={self.modality!r}: use 'rgb' (3 channels) or 'depth' (1 channel)")
         n = len(self.conv_channels)
         if n == 0 or any(c <= 0 for c in self.conv_channels):
-            raise ValueError(f"DCAEConfig.conv_channels={self.conv_channels}: give one positive filter count per "
+            raise UserError(f"DCAEConfig.conv_channels={self.conv_channels}: give one positive filter count per "
                              f"convolution, e.g. (32, 16)")
         for f in ("kernel_sizes", "strides", "paddings"):
             if len(getattr(self, f)) != n:
-                raise ValueError(f"DCAEConfig.{f}={getattr(self, f)} has {len(getattr(self, f))} entries but "
+                raise UserError(f"DCAEConfig.{f}={getattr(self, f)} has {len(getattr(self, f))} entries but "
                                  f"conv_channels has {n}; give one per convolution")
         if any(k <= 0 for k in self.kernel_sizes) or any(s <= 0 for s in self.strides) or any(
                 p < 0 for p in self.paddings):
-            raise ValueError("DCAEConfig: kernel sizes and strides must be positive and paddings non-negative")
+            raise UserError("DCAEConfig: kernel sizes and strides must be positive and paddings non-negative")
         if len(self.fc_sizes) == 0 or any(u <= 0 for u in self.fc_sizes):
-            raise ValueError(f"DCAEConfig.fc_sizes={self.fc_sizes}: give positive unit counts ending with the "
+            raise UserError(f"DCAEConfig.fc_sizes={self.fc_sizes}: give positive unit counts ending with the "
                              f"number of features, e.g. (100, 10)")
         if not 0.0 <= self.dropout < 1.0:
-            raise ValueError(f"DCAEConfig.dropout={self.dropout}: must be in [0, 1); the paper uses 0.4")
+            raise UserError(f"DCAEConfig.dropout={self.dropout}: must be in [0, 1); the paper uses 0.4")
         if self.dropout_layers not in _DROPOUT_LAYERS:
-            raise ValueError(f"DCAEConfig.dropout_layers={self.dropout_layers!r}: use one of {_DROPOUT_LAYERS}")
+            raise UserError(f"DCAEConfig.dropout_layers={self.dropout_layers!r}: use one of {_DROPOUT_LAYERS}")
         if self.norm not in _NORMS:
-            raise ValueError(f"DCAEConfig.norm={self.norm!r}: use one of {_NORMS}")
+            raise UserError(f"DCAEConfig.norm={self.norm!r}: use one of {_NORMS}")
         if self.output_activation not in _OUTPUTS:
-            raise ValueError(f"DCAEConfig.output_activation={self.output_activation!r}: use one of {_OUTPUTS}")
+            raise UserError(f"DCAEConfig.output_activation={self.output_activation!r}: use one of {_OUTPUTS}")
         sizes = self.spatial_sizes
         if sizes[-1] < 1:
-            raise ValueError(f"DCAEConfig: a {self.image_size}px image shrinks to {sizes} through kernels "
+            raise UserError(f"DCAEConfig: a {self.image_size}px image shrinks to {sizes} through kernels "
                              f"{self.kernel_sizes} / strides {self.strides}; use smaller strides or kernels")
 
     @property
@@ -110,7 +111,7 @@ class DCAEConfig:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
-            raise ValueError(f"DCAE config has unknown fields {unknown}; it was written by a newer version of learners")
+            raise UserError(f"DCAE config has unknown fields {unknown}; it was written by a newer version of learners")
         return cls(**d)
 
 

@@ -18,6 +18,7 @@ import re
 from dataclasses import dataclass
 
 from learners.data import EpisodeFilter
+from learners.episodes.errors import UserError
 
 DEMONSTRATION_SOURCES: tuple[str, ...] = ("teleop", "scripted")
 PLANNER_SOURCE = "planner"
@@ -60,21 +61,21 @@ def _positions(part: str, letter: str, name: str) -> tuple[str, ...]:
     while pos < len(part):
         match = pattern.match(part, pos)
         if not match:
-            raise ValueError(
+            raise UserError(
                 f"experiment name {name!r}: cannot read {part[pos:]!r}; write positions as "
                 f"{letter}<n> or {letter}<n>-{letter}<m>, e.g. 'A1-A7r_s1s4' or 'A1A4_s1s4'"
             )
         first = int(match["a"][1:])
         last = int(match["b"][1:]) if match["b"] else first
         if last < first:
-            raise ValueError(f"experiment name {name!r}: range {match[0]!r} runs backwards; write "
+            raise UserError(f"experiment name {name!r}: range {match[0]!r} runs backwards; write "
                              f"{letter}{last}-{letter}{first}")
         for n in range(first, last + 1):
             if f"s{n}" not in out:
                 out.append(f"s{n}")
         pos = match.end()
     if not out:
-        raise ValueError(f"experiment name {name!r}: no positions in {part!r}")
+        raise UserError(f"experiment name {name!r}: no positions in {part!r}")
     return tuple(out)
 
 
@@ -86,7 +87,7 @@ def parse_experiment(name: str) -> ExperimentSpec:
     """
     text = name.strip()
     if text.count("_") != 1:
-        raise ValueError(f"experiment name {name!r}: expected '<DCAE data>_<LSTM data>' with one '_', "
+        raise UserError(f"experiment name {name!r}: expected '<DCAE data>_<LSTM data>' with one '_', "
                          f"e.g. 'A1-A7r_s1s4'")
     dcae_part, lstm_part = text.split("_")
     planner = dcae_part.endswith("r")

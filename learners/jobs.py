@@ -33,6 +33,7 @@ from learners.data import (
     split_episodes,
 )
 from learners.dcae import DCAE, DCAEConfig
+from learners.episodes.errors import UserError
 from learners.figures import plot_joint_predictions, plot_loss_curves, plot_reconstructions
 from learners.lstm import LSTMConfig, MinMaxNormaliser, SequenceLSTM, queue_predictions
 from learners.train import (
@@ -67,12 +68,12 @@ class CalibrationConfig:
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.holdout < 1.0:
-            raise ValueError(f"CalibrationConfig.holdout={self.holdout}: must be in [0, 1), e.g. 0.1")
+            raise UserError(f"CalibrationConfig.holdout={self.holdout}: must be in [0, 1), e.g. 0.1")
         if not 0.0 < self.low_quantile <= self.quantile < 1.0:
-            raise ValueError(f"CalibrationConfig: need 0 < low_quantile <= quantile < 1, got "
+            raise UserError(f"CalibrationConfig: need 0 < low_quantile <= quantile < 1, got "
                              f"{self.low_quantile}, {self.quantile}")
         if self.mc_samples == 1 or self.mc_samples < 0:
-            raise ValueError(f"CalibrationConfig.mc_samples={self.mc_samples}: use 0 (off) or >= 2")
+            raise UserError(f"CalibrationConfig.mc_samples={self.mc_samples}: use 0 (off) or >= 2")
 
 
 @dataclass
@@ -114,9 +115,9 @@ def train_dcae_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     if model_config is None:
         model_config = DCAEConfig(modality=modality, image_size=side)
     if model_config.modality != modality:
-        raise ValueError(f"the DCAE config is for {model_config.modality} but --modality is {modality}")
+        raise UserError(f"the DCAE config is for {model_config.modality} but --modality is {modality}")
     if (model_config.image_size, model_config.image_size) != train_set.images.shape[-2:]:
-        raise ValueError(f"the crops are {train_set.images.shape[-2]}x{train_set.images.shape[-1]} but the DCAE "
+        raise UserError(f"the crops are {train_set.images.shape[-2]}x{train_set.images.shape[-1]} but the DCAE "
                          f"expects {model_config.image_size}x{model_config.image_size}; set image_size accordingly")
     seed_everything(tcfg.seed)
     model = DCAE(model_config)
@@ -194,7 +195,7 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     if model_config is None:
         model_config = LSTMConfig(feature_dim=dcae.config.feature_dim, joint_dim=joint_dim)
     if (model_config.feature_dim, model_config.joint_dim) != (dcae.config.feature_dim, joint_dim):
-        raise ValueError(f"the LSTM config takes {model_config.feature_dim} features + {model_config.joint_dim} "
+        raise UserError(f"the LSTM config takes {model_config.feature_dim} features + {model_config.joint_dim} "
                          f"joints, but the DCAE gives {dcae.config.feature_dim} and the episodes hold {joint_dim}")
     lo, hi = model_config.norm_range
     normaliser = MinMaxNormaliser.fit(train_raw, lo, hi)

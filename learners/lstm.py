@@ -19,6 +19,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from learners.episodes.errors import UserError
+
 
 @dataclass(frozen=True)
 class LSTMConfig:
@@ -48,16 +50,16 @@ class LSTMConfig:
         object.__setattr__(self, "norm_range", tuple(float(v) for v in self.norm_range))
         for name in ("feature_dim", "hidden_size", "num_layers", "window"):
             if int(getattr(self, name)) < 1:
-                raise ValueError(f"LSTMConfig.{name}={getattr(self, name)}: must be at least 1")
+                raise UserError(f"LSTMConfig.{name}={getattr(self, name)}: must be at least 1")
         if self.joint_dim < 0:
-            raise ValueError(f"LSTMConfig.joint_dim={self.joint_dim}: must be >= 0 (6 for the UR5)")
+            raise UserError(f"LSTMConfig.joint_dim={self.joint_dim}: must be >= 0 (6 for the UR5)")
         if not 0.0 <= self.dropout < 1.0:
-            raise ValueError(f"LSTMConfig.dropout={self.dropout}: must be in [0, 1)")
+            raise UserError(f"LSTMConfig.dropout={self.dropout}: must be in [0, 1)")
         if self.input_noise_std < 0:
-            raise ValueError(f"LSTMConfig.input_noise_std={self.input_noise_std}: must be >= 0 (0 turns noise off)")
+            raise UserError(f"LSTMConfig.input_noise_std={self.input_noise_std}: must be >= 0 (0 turns noise off)")
         lo, hi = self.norm_range
         if not (len(self.norm_range) == 2 and hi > lo):
-            raise ValueError(f"LSTMConfig.norm_range={self.norm_range}: give (low, high) with high > low, "
+            raise UserError(f"LSTMConfig.norm_range={self.norm_range}: give (low, high) with high > low, "
                              f"e.g. (-0.9, 0.9)")
 
     @property
@@ -71,7 +73,7 @@ class LSTMConfig:
     def from_dict(cls, d: dict) -> LSTMConfig:
         unknown = sorted(set(d) - {f.name for f in fields(cls)})
         if unknown:
-            raise ValueError(f"LSTM config has unknown fields {unknown}; it was written by a newer version of learners")
+            raise UserError(f"LSTM config has unknown fields {unknown}; it was written by a newer version of learners")
         return cls(**d)
 
 
@@ -161,7 +163,7 @@ def make_windows(sequences: Sequence[np.ndarray], window: int) -> list[tuple[int
         length = min(window, steps)
         out += [(k, s, length) for s in range(steps - length + 1)]
     if not out:
-        raise ValueError("no sequence has two or more steps; the LSTM needs episodes of at least 2 frames")
+        raise UserError("no sequence has two or more steps; the LSTM needs episodes of at least 2 frames")
     return out
 
 

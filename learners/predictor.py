@@ -26,6 +26,7 @@ import torch
 
 from learners.checkpoint import LoadedDCAE, LoadedLSTM, check_pair, load_dcae, load_lstm
 from learners.confidence import Confidence
+from learners.episodes.errors import MissingFileError, UserError
 from learners.lstm import MinMaxNormaliser, SequenceLSTM
 
 
@@ -52,7 +53,7 @@ class QueuedLSTM:
 
     def __init__(self, model: SequenceLSTM, window: int) -> None:
         if window < 1:
-            raise ValueError(f"window must be at least 1 step, got {window}")
+            raise UserError(f"window must be at least 1 step, got {window}")
         self.model = model.eval()
         self.window = window
         self._queue = torch.zeros(1, window, model.config.input_dim)
@@ -110,7 +111,7 @@ class OnlinePredictor:
         """
         check_pair(dcae, lstm)
         if not 0.0 <= input_ratio <= 1.0:
-            raise ValueError(f"input_ratio must be in [0, 1] (EIPL uses 0.8-1.0), got {input_ratio}")
+            raise UserError(f"input_ratio must be in [0, 1] (EIPL uses 0.8-1.0), got {input_ratio}")
         if threads is not None:
             torch.set_num_threads(threads)
         self.dcae, self.lstm = dcae, lstm
@@ -121,7 +122,7 @@ class OnlinePredictor:
         if mc_samples is None:
             mc_samples = int(mc.params.get("samples", 0)) if mc is not None else 0
         if mc_samples == 1 or mc_samples < 0:
-            raise ValueError(f"mc_samples must be 0 (off) or >= 2, got {mc_samples}")
+            raise UserError(f"mc_samples must be 0 (off) or >= 2, got {mc_samples}")
         self.mc_samples = mc_samples
         self.feature_dim = lstm.config.feature_dim
         self._norm: MinMaxNormaliser = lstm.normaliser
@@ -163,13 +164,13 @@ class OnlinePredictor:
             ``mc_variance`` when MC-dropout is on.
         """
         if self.modality not in obs:
-            raise ValueError(f"obs has no {self.modality!r} crop (keys: {', '.join(sorted(obs))}); this DCAE "
+            raise UserError(f"obs has no {self.modality!r} crop (keys: {', '.join(sorted(obs))}); this DCAE "
                              f"is for {self.modality} images")
         if "joint_pos" not in obs:
             raise ValueError(f"obs has no 'joint_pos' (keys: {', '.join(sorted(obs))})")
         joints = np.asarray(obs["joint_pos"], dtype=np.float64).reshape(-1)
         if joints.shape[0] != self.lstm.config.joint_dim:
-            raise ValueError(f"joint_pos has {joints.shape[0]} angles, the LSTM expects {self.lstm.config.joint_dim}")
+            raise UserError(f"joint_pos has {joints.shape[0]} angles, the LSTM expects {self.lstm.config.joint_dim}")
         features, novelty, mc = self.encode(obs[self.modality])
         sensed = (np.concatenate([features, joints]) * self._scale + self._offset).astype(np.float32)
         signals = {"novelty": novelty}
@@ -199,6 +200,6 @@ def load_predictor(lstm_path: str | os.PathLike, dcae_path: str | os.PathLike | 
     if dcae_path is None:
         dcae_path = lstm.dcae.get("path", "")
         if not Path(dcae_path).is_file():
-            raise FileNotFoundError(f"LSTM {lstm_path} was trained on DCAE {dcae_path}, which does not exist; "
+            raise MissingFileError(f"LSTM {lstm_path} was trained on DCAE {dcae_path}, which does not exist; "
                                     f"pass the DCAE checkpoint explicitly (dcae_path=...)")
     return OnlinePredictor(load_dcae(dcae_path), lstm, **kwargs)

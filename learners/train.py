@@ -29,6 +29,7 @@ from tqdm.auto import tqdm
 
 from learners.confidence import mc_dropout_variance, reconstruction_error
 from learners.dcae import DCAE, to_float_images
+from learners.episodes.errors import UserError
 from learners.lstm import SequenceLSTM, make_windows, window_batch
 
 _PRECISIONS = ("auto", "fp32", "bf16")
@@ -36,13 +37,13 @@ _PRECISIONS = ("auto", "fp32", "bf16")
 
 def _check_common(cls: str, batch_size: int, lr: float, device: str, threads: int | None) -> None:
     if batch_size < 1:
-        raise ValueError(f"{cls}.batch_size={batch_size}: must be >= 1 (the paper uses 32)")
+        raise UserError(f"{cls}.batch_size={batch_size}: must be >= 1 (the paper uses 32)")
     if not lr > 0:
-        raise ValueError(f"{cls}.lr={lr}: must be > 0, e.g. 1e-3")
+        raise UserError(f"{cls}.lr={lr}: must be > 0, e.g. 1e-3")
     if device not in ("auto", "cpu", "cuda") and not device.startswith("cuda:"):
-        raise ValueError(f"{cls}.device={device!r}: use auto, cpu, cuda or cuda:N")
+        raise UserError(f"{cls}.device={device!r}: use auto, cpu, cuda or cuda:N")
     if threads is not None and threads < 1:
-        raise ValueError(f"{cls}.threads={threads}: must be >= 1, or None for torch's default")
+        raise UserError(f"{cls}.threads={threads}: must be >= 1, or None for torch's default")
 
 
 @dataclass(frozen=True)
@@ -63,10 +64,10 @@ class DCAETrainConfig:
 
     def __post_init__(self) -> None:
         if self.epochs < 1:
-            raise ValueError(f"DCAETrainConfig.epochs={self.epochs}: must be >= 1 (the paper uses 50)")
+            raise UserError(f"DCAETrainConfig.epochs={self.epochs}: must be >= 1 (the paper uses 50)")
         _check_common("DCAETrainConfig", self.batch_size, self.lr, self.device, self.threads)
         if self.precision not in _PRECISIONS:
-            raise ValueError(f"DCAETrainConfig.precision={self.precision!r}: use one of {_PRECISIONS}")
+            raise UserError(f"DCAETrainConfig.precision={self.precision!r}: use one of {_PRECISIONS}")
 
 
 @dataclass(frozen=True)
@@ -86,10 +87,10 @@ class LSTMTrainConfig:
 
     def __post_init__(self) -> None:
         if self.iterations < 1:
-            raise ValueError(f"LSTMTrainConfig.iterations={self.iterations}: must be >= 1 (the paper uses 3000)")
+            raise UserError(f"LSTMTrainConfig.iterations={self.iterations}: must be >= 1 (the paper uses 3000)")
         _check_common("LSTMTrainConfig", self.batch_size, self.lr, self.device, self.threads)
         if self.eval_every < 1:
-            raise ValueError(f"LSTMTrainConfig.eval_every={self.eval_every}: must be >= 1")
+            raise UserError(f"LSTMTrainConfig.eval_every={self.eval_every}: must be >= 1")
 
 
 def resolve_device(name: str) -> torch.device:
@@ -97,7 +98,7 @@ def resolve_device(name: str) -> torch.device:
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if name.startswith("cuda") and not torch.cuda.is_available():
-        raise ValueError(f"--device {name} asked for, but torch sees no CUDA device; use --device cpu or auto")
+        raise UserError(f"--device {name} asked for, but torch sees no CUDA device; use --device cpu or auto")
     return torch.device(name)
 
 
@@ -181,7 +182,7 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
     if train_images.dtype != np.uint8 or train_images.ndim != 4:
         raise ValueError(f"train_images must be uint8 (N, C, H, W), got {train_images.dtype} {train_images.shape}")
     if len(train_images) == 0:
-        raise ValueError("no training images; select more episodes")
+        raise UserError("no training images; select more episodes")
     device = resolve_device(cfg.device)
     precision = resolve_precision(cfg.precision, device)
     memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format

@@ -22,6 +22,7 @@ from typing import Any
 import h5py
 import numpy as np
 
+from learners.episodes.errors import UserError
 from learners.episodes.spec import (
     OBS_SPEC,
     Episode,
@@ -36,7 +37,7 @@ from learners.episodes.spec import (
 _DEMO_RE = re.compile(r"^demo_(\d+)$")
 
 
-class DatasetError(ValueError):
+class DatasetError(UserError):
     """The file cannot be read as an episode file at all. `str()` is one line: "PATH: reason"."""
 
     def __init__(self, path: str | os.PathLike, reason: str):

@@ -39,6 +39,7 @@ from urllib.parse import quote, unquote
 import h5py
 import numpy as np
 
+from learners.episodes.errors import MissingFileError, UserError
 from learners.episodes.spec import (
     DEFAULT_RATE_HZ,
     IMAGE_KEYS,
@@ -153,7 +154,7 @@ class FrameBuffer:
         master_joint_pos, ft (T,6) float32} and actions (T,6) float32 = joint_pos[t+1], the last
         repeating the last pose. Raises ValueError when no frame was added."""
         if not len(self):
-            raise ValueError("no frames were recorded: add at least one frame before to_episode()")
+            raise UserError("no frames were recorded: add at least one frame before to_episode()")
         obs = {name: np.stack(frames) for name, frames in self._frames.items()}
         return obs, actions_from_joint_pos(obs["joint_pos"])
 
@@ -224,16 +225,16 @@ def _pid_alive(pid: int) -> bool:
 def _open_episode_file(path: Path, what: str = "episode file") -> h5py.File:
     """Open an existing episode file read-only, or raise ValueError with a one-line reason."""
     if not h5py.is_hdf5(path):
-        raise ValueError(f"{path} exists but is not an HDF5 {what} (or is truncated): move it away or pick "
+        raise UserError(f"{path} exists but is not an HDF5 {what} (or is truncated): move it away or pick "
                          f"another path")
     try:
         f = h5py.File(path, "r")
     except OSError as err:
-        raise ValueError(f"{path} cannot be read ({str(err).splitlines()[0]}): it is truncated or corrupt; "
+        raise UserError(f"{path} cannot be read ({str(err).splitlines()[0]}): it is truncated or corrupt; "
                          f"move it away, or delete it to rebuild it from {path.name}.parts/") from None
     if "data" not in f or "env_args" not in f["data"].attrs:
         f.close()
-        raise ValueError(f"{path} is an HDF5 file but not an {what} (no /data group with env_args): move it "
+        raise UserError(f"{path} is an HDF5 file but not an {what} (no /data group with env_args): move it "
                          f"away or pick another path")
     return f
 
@@ -261,10 +262,10 @@ class EpisodeStore:
     def __init__(self, path: str | os.PathLike, env_args: Mapping[str, Any] | None = None):
         self.path = Path(path)
         if not self.path.parent.is_dir():
-            raise FileNotFoundError(f"the folder {self.path.parent} for episode file {self.path.name} does not "
+            raise MissingFileError(f"the folder {self.path.parent} for episode file {self.path.name} does not "
                                     f"exist: create it first")
         if self.path.is_dir():
-            raise ValueError(f"{self.path} is a folder: give the path of an .h5 episode file")
+            raise UserError(f"{self.path} is a folder: give the path of an .h5 episode file")
         self.parts_dir = self.path.with_name(self.path.name + ".parts")
         self._env_json = env_args_json(env_args) if env_args is not None else None
         self._consolidated: dict[str, tuple[str, EpisodeAttrs]] = {}  # key -> (demo name, attrs)
@@ -290,22 +291,22 @@ class EpisodeStore:
             env_text = env_text.decode() if isinstance(env_text, bytes) else env_text
             problems = env_args_problems(env_text)
             if problems:
-                raise ValueError(f"{self.path}: {'; '.join(problems)}")
+                raise UserError(f"{self.path}: {'; '.join(problems)}")
             existing = json.dumps(json.loads(env_text), sort_keys=True)
             if self._env_json is None:
                 self._env_json = existing
             elif existing != self._env_json:
-                raise ValueError(f"{self.path} was recorded with other env_args ({existing}); this collection has "
+                raise UserError(f"{self.path} was recorded with other env_args ({existing}); this collection has "
                                  f"{self._env_json}: write to another path")
             index = {}
             for name in _demo_names(f["data"]):
                 try:
                     attrs = EpisodeAttrs.from_mapping(f["data"][name].attrs)
                 except (ValueError, OSError, KeyError) as err:
-                    raise ValueError(f"{self.path}: {name} has bad attributes ({err}); it was not written by "
+                    raise UserError(f"{self.path}: {name} has bad attributes ({err}); it was not written by "
                                      f"learners.episodes.store, so it cannot be resumed into") from None
                 if attrs.key in index:
-                    raise ValueError(f"{self.path}: {name} and {index[attrs.key][0]} share the key {attrs.key!r}")
+                    raise UserError(f"{self.path}: {name} and {index[attrs.key][0]} share the key {attrs.key!r}")
                 index[attrs.key] = (name, attrs)
         self._consolidated = index
 
@@ -378,7 +379,7 @@ class EpisodeStore:
                 with h5py.File(shard, "r") as f:
                     return EpisodeAttrs.from_mapping(f["data/demo_0"].attrs)
             except (OSError, KeyError) as err:
-                raise ValueError(f"shard {shard} of episode {key!r} cannot be read ({str(err).splitlines()[0]}): "
+                raise UserError(f"shard {shard} of episode {key!r} cannot be read ({str(err).splitlines()[0]}): "
                                  f"delete it to record that episode again") from None
         self._refresh()
         if key in self._consolidated:
@@ -425,7 +426,7 @@ class EpisodeStore:
             diff = [f"{n}: stored {show(getattr(stored, n))}, new {show(getattr(attrs, n))}" for n in
                     ("bowl", "volume", "position", "bowl_xy", "seed", "source", "success", "grains_scooped", "extra")
                     if getattr(stored, n) != getattr(attrs, n)]
-            raise ValueError(f"episode key {key!r} is already recorded with different attributes ({'; '.join(diff)}):"
+            raise UserError(f"episode key {key!r} is already recorded with different attributes ({'; '.join(diff)}):"
                              f" keys must be unique in a collection plan")
         final = self.shard_path(key)
         self.parts_dir.mkdir(exist_ok=True)
@@ -478,13 +479,13 @@ class EpisodeStore:
                 with other env_args.
         """
         if self.env_args is None:
-            raise ValueError(f"nothing to consolidate: {self.path} and {self.parts_dir} hold no episodes")
+            raise UserError(f"nothing to consolidate: {self.path} and {self.parts_dir} hold no episodes")
         self.remove_stale_temporaries()
         self._refresh()
         shard_keys = self._shard_keys()
         keys = sorted(set(shard_keys) | set(self._consolidated), key=_natural_key)
         if not keys:
-            raise ValueError(f"nothing to consolidate: {self.path} and {self.parts_dir} hold no episodes")
+            raise UserError(f"nothing to consolidate: {self.path} and {self.parts_dir} hold no episodes")
         shard_set = set(shard_keys)
         tmp = self.path.with_name(f"{self.path.name}.{os.getpid()}.tmp")
         old = h5py.File(self.path, "r") if self._consolidated else None
@@ -534,10 +535,10 @@ class EpisodeStore:
             with h5py.File(shard, "r") as f:
                 env = f["data"].attrs["env_args"]
                 if env_args_json(json.loads(env)) != self._env_json:
-                    raise ValueError(f"shard {shard} was recorded with other env_args ({env}): move it away")
+                    raise UserError(f"shard {shard} was recorded with other env_args ({env}): move it away")
                 f.copy(f["data/demo_0"], data, name=name)
         except (OSError, KeyError) as err:
-            raise ValueError(f"shard {shard} of episode {key!r} cannot be read ({str(err).splitlines()[0]}): "
+            raise UserError(f"shard {shard} of episode {key!r} cannot be read ({str(err).splitlines()[0]}): "
                              f"delete it to record that episode again") from None
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from workbench.errors import MissingFileError, UserError
 from workbench.sim.layout import NAMED_POSITIONS
 
 
@@ -34,11 +35,11 @@ def run(args: argparse.Namespace) -> int:
     policies = [p for p in args.policies.split(",") if p]
     for name in policies:
         if name not in ("learned", "hybrid", "planner"):
-            raise ValueError(f"unknown policy {name!r}: choose from learned, hybrid, planner")
+            raise UserError(f"unknown policy {name!r}: choose from learned, hybrid, planner")
     if any(p != "planner" for p in policies) and args.lstm is None:
-        raise ValueError("learned and hybrid need --lstm LSTM.pt (train one with `workbench train lstm`)")
+        raise UserError("learned and hybrid need --lstm LSTM.pt (train one with `workbench train lstm`)")
     if args.lstm is not None and not args.lstm.is_file():
-        raise FileNotFoundError(f"--lstm {args.lstm} does not exist: train it with `workbench train lstm`")
+        raise MissingFileError(f"--lstm {args.lstm} does not exist: train it with `workbench train lstm`")
     positions = [p for p in args.positions.split(",") if p]
     if args.grid_step:
         positions += grid_positions(args.grid_step)

@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from workbench.errors import UserError
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("dataset", help="summarise, validate, preview or consolidate an HDF5 episode file",
@@ -67,7 +69,7 @@ def run_preview(args: argparse.Namespace) -> int:
     try:
         out = preview(args.path, args.episode, args.out, n_frames=args.frames)
     except IndexError as err:
-        raise ValueError(str(err)) from None
+        raise UserError(str(err)) from None
     print(f"wrote {out}")
     return 0
 

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from workbench.cli.cell_options import add_cell_options, cell_config_from_args
+from workbench.errors import MissingFileError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -32,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
     for name in ("dcae", "lstm"):
         path = getattr(args, name)
         if path is not None and not path.is_file():
-            raise FileNotFoundError(f"--{name} {path} does not exist: train it with `workbench train {name}`")
+            raise MissingFileError(f"--{name} {path} does not exist: train it with `workbench train {name}`")
     from workbench.execution.build import make_policy
     from workbench.execution.loop import LoopConfig, run_episode
     from workbench.sim.cell import ScoopCell

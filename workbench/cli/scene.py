@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 from workbench.cli.cell_options import add_cell_options, cell_config_from_args
+from workbench.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -21,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     if not args.gui and args.out is None:
-        raise ValueError("give --out DIR to write the images, or --gui to open the cell in a window")
+        raise UserError("give --out DIR to write the images, or --gui to open the cell in a window")
     config = cell_config_from_args(args)
     from workbench.sim.cell import ScoopCell
     from workbench.sim.render import save_scene_images

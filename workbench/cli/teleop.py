@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from workbench.cli.cell_options import add_cell_options, cell_config_from_args
+from workbench.errors import MissingFileError, UserError
 
 DEVICES = ("keyboard", "spacemouse", "scripted", "replay")
 
@@ -53,17 +54,17 @@ def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     if args.episodes < 1:
-        raise ValueError(f"--episodes must be at least 1 (got {args.episodes})")
+        raise UserError(f"--episodes must be at least 1 (got {args.episodes})")
     if args.device == "replay" and args.replay is None:
-        raise ValueError("--device replay needs --replay LOG.json (a log written by --device-log)")
+        raise UserError("--device replay needs --replay LOG.json (a log written by --device-log)")
     people = args.device in ("keyboard", "spacemouse")
     gui = args.gui or (people and not args.headless)
     if args.device == "keyboard" and not gui:
-        raise ValueError("the keyboard is read from the PyBullet window: drop --headless, or use --device scripted")
+        raise UserError("the keyboard is read from the PyBullet window: drop --headless, or use --device scripted")
     if not args.out.parent.exists():
-        raise FileNotFoundError(f"the folder {args.out.parent} for {args.out.name} does not exist: create it first")
+        raise MissingFileError(f"the folder {args.out.parent} for {args.out.name} does not exist: create it first")
     if args.record is not None and not args.record.parent.exists():
-        raise FileNotFoundError(f"the folder {args.record.parent} for the video does not exist: create it first")
+        raise MissingFileError(f"the folder {args.record.parent} for the video does not exist: create it first")
     base = cell_config_from_args(args)
 
     from learners.episodes.spec import make_env_args

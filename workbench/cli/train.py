@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import argparse
 
+from workbench.errors import UserError
+
 
 def _csv(text: str) -> tuple[str, ...]:
     items = tuple(t.strip() for t in text.split(",") if t.strip())
@@ -79,7 +81,7 @@ def _filters(args: argparse.Namespace, part: str):
 
     if args.experiment:
         if args.positions:
-            raise ValueError("--experiment already chooses the positions; drop --positions or --experiment")
+            raise UserError("--experiment already chooses the positions; drop --positions or --experiment")
         spec = parse_experiment(args.experiment)
         sources = args.sources or DEMONSTRATION_SOURCES
         filters = spec.dcae_filters(sources) if part == "dcae" else spec.lstm_filters(sources)

@@ -18,6 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from workbench.errors import MissingFileError, UserError
 from workbench.sim.layout import BOWL_NAMES, NAMED_POSITIONS, VOLUMES
 
 EXPERIMENT_1_POSITION = "s1"
@@ -39,14 +40,14 @@ def experiment_plan(experiment: int, base_seed: int = 0, positions: list[str] | 
                     repetitions: int = REPETITIONS) -> list[EpisodePlan]:
     """The demonstrations of the paper's experiment 1 or 2 (or a subset of positions)."""
     if experiment not in (1, 2):
-        raise ValueError(f"experiment {experiment} has no demonstration set: use 1 (one position) or 2 (seven)")
+        raise UserError(f"experiment {experiment} has no demonstration set: use 1 (one position) or 2 (seven)")
     if repetitions < 1:
-        raise ValueError(f"repetitions must be at least 1 (got {repetitions})")
+        raise UserError(f"repetitions must be at least 1 (got {repetitions})")
     if positions is None:
         positions = [EXPERIMENT_1_POSITION] if experiment == 1 else list(NAMED_POSITIONS)
     for p in positions:
         if p not in NAMED_POSITIONS:
-            raise ValueError(f"unknown position {p!r}: choose from {', '.join(NAMED_POSITIONS)}")
+            raise UserError(f"unknown position {p!r}: choose from {', '.join(NAMED_POSITIONS)}")
     plan = []
     for position, bowl, volume, rep in itertools.product(positions, BOWL_NAMES, VOLUMES, range(repetitions)):
         key = f"exp{experiment}/{position}/{bowl}/{volume}/{rep:02d}"
@@ -109,10 +110,10 @@ def collect(plan: list[EpisodePlan], out: Path, workers: int = 1, rate_hz: float
     from workbench.sim.cell import CellConfig
 
     if workers < 1:
-        raise ValueError(f"--workers must be at least 1 (got {workers})")
+        raise UserError(f"--workers must be at least 1 (got {workers})")
     out = Path(out)
     if not out.parent.exists():
-        raise FileNotFoundError(f"the folder {out.parent} for {out.name} does not exist: create it first")
+        raise MissingFileError(f"the folder {out.parent} for {out.name} does not exist: create it first")
     store = EpisodeStore(out, make_env_args(CellConfig(), rate_hz=rate_hz))
     store.remove_stale_temporaries()
     todo = [p for p in plan if not store.has(p.key)]

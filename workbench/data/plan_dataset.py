@@ -33,6 +33,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from workbench.errors import UserError
 from workbench.sim.geometry import GRAIN_RADIUS
 from workbench.sim.layout import BOWL_NAMES, GRID_X, GRID_Y, VOLUMES
 
@@ -73,25 +74,25 @@ class PlanDatasetConfig:
 
     def __post_init__(self) -> None:
         if self.grid < 1:
-            raise ValueError(f"--grid must be at least 1, got {self.grid}")
+            raise UserError(f"--grid must be at least 1, got {self.grid}")
         if self.poses < 1 or self.rotations < 1:
-            raise ValueError(f"--poses and --rotations must be at least 1, got {self.poses}, {self.rotations}")
+            raise UserError(f"--poses and --rotations must be at least 1, got {self.poses}, {self.rotations}")
         widest = self.rotation_step * (self.rotations // 2)
         if self.rotations > 1 and not 0 < widest <= 0.6:
-            raise ValueError(f"wrist rotations reach {widest:.2f} rad: keep rotation_step * (rotations // 2) "
+            raise UserError(f"wrist rotations reach {widest:.2f} rad: keep rotation_step * (rotations // 2) "
                              "within (0, 0.6] rad")
         object.__setattr__(self, "out", os.fspath(self.out))
         if self.cells is not None:
             object.__setattr__(self, "cells", tuple((int(i), int(j)) for i, j in self.cells))
             bad = [c for c in self.cells if not (0 <= c[0] < self.grid and 0 <= c[1] < self.grid)]
             if bad:
-                raise ValueError(f"cells {bad} are outside the {self.grid}x{self.grid} grid")
+                raise UserError(f"cells {bad} are outside the {self.grid}x{self.grid} grid")
         object.__setattr__(self, "extra_positions",
                            tuple((str(n), float(x), float(y)) for n, x, y in self.extra_positions))
         if self.bowl not in BOWL_NAMES or self.volume not in VOLUMES:
-            raise ValueError(f"bowl must be one of {BOWL_NAMES} and volume one of {VOLUMES}")
+            raise UserError(f"bowl must be one of {BOWL_NAMES} and volume one of {VOLUMES}")
         if self.hold_seconds < 0:
-            raise ValueError("hold_seconds must be >= 0")
+            raise UserError("hold_seconds must be >= 0")
 
     def rotation_angles(self) -> list[float]:
         """Wrist rotation offsets, rad: 0, +step, -step, +2 step, -2 step, ..."""
@@ -327,9 +328,9 @@ def run_dataset(config: PlanDatasetConfig, workers: int = 1, backend: str = "loc
     from learners.episodes.store import EpisodeStore
 
     if workers < 1:
-        raise ValueError(f"--workers must be at least 1, got {workers}")
+        raise UserError(f"--workers must be at least 1, got {workers}")
     if backend not in ("local", "ray"):
-        raise ValueError(f"unknown backend {backend!r}: use local or ray")
+        raise UserError(f"unknown backend {backend!r}: use local or ray")
     tasks = config.tasks()
     store = EpisodeStore(config.out, _env_args(config))  # validates the path and env_args up front
     store.remove_stale_temporaries()
@@ -395,7 +396,7 @@ def _ray_results(config: PlanDatasetConfig, todo: list, workers: int):
     try:
         import ray
     except ImportError:
-        raise ValueError("--backend ray needs Ray, an optional extra: pip install 'scoop-workbench[ray]'") from None
+        raise UserError("--backend ray needs Ray, an optional extra: pip install 'scoop-workbench[ray]'") from None
     started = not ray.is_initialized()
     if started:
         ray.init(num_cpus=None if os.environ.get("RAY_ADDRESS") else workers, include_dashboard=False,

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.errors import UserError
 from workbench.sim.layout import GRID_SIZE, NAMED_POSITIONS, grid_cell_xy
 
 COMBINATIONS = (("yellow", "high"), ("green", "low"), ("yellow", "low"), ("green", "high"))
@@ -44,16 +45,16 @@ class Case:
 def grid_positions(step: int = 1) -> list[str]:
     """Grid cells as position names, every `step`-th cell in each direction (1 = all 100)."""
     if step < 1:
-        raise ValueError(f"grid step must be at least 1 (got {step})")
+        raise UserError(f"grid step must be at least 1 (got {step})")
     return [f"grid_{i}_{j}" for i in range(0, GRID_SIZE, step) for j in range(0, GRID_SIZE, step)]
 
 
 def make_cases(policies: list[str], positions: list[str], trials: int, base_seed: int = 0) -> list[Case]:
     if trials < 1:
-        raise ValueError(f"--trials must be at least 1 (got {trials})")
+        raise UserError(f"--trials must be at least 1 (got {trials})")
     for p in positions:
         if p not in NAMED_POSITIONS and not p.startswith("grid_"):
-            raise ValueError(f"unknown position {p!r}: use s1..s7 or grid_I_J")
+            raise UserError(f"unknown position {p!r}: use s1..s7 or grid_I_J")
     cases = []
     for policy in policies:
         for k, position in enumerate(positions):
@@ -118,7 +119,7 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
               tick_hz: float = 30.0, horizon_s: float = 12.0, progress=None) -> list[dict]:
     """Run every case not yet in `out_dir/cases/`; returns all rows (old and new)."""
     if workers < 1:
-        raise ValueError(f"--workers must be at least 1 (got {workers})")
+        raise UserError(f"--workers must be at least 1 (got {workers})")
     out_dir = Path(out_dir)
     (out_dir / "cases").mkdir(parents=True, exist_ok=True)
     done = {p.stem for p in (out_dir / "cases").glob("*.json")}

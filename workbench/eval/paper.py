@@ -18,6 +18,8 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from workbench.errors import UserError
+
 COLUMNS = ("A1-A7r_s1", "A1-A7r_s1s4", "A1-A7r_s4", "A1_s1", "A4_s4", "A1A4_s1s4")
 ROWS = ("s1", "s4")
 # Table I: which (row, column) cells the paper filled in ("-" elsewhere).
@@ -50,7 +52,7 @@ class Scale:
         if name == "small":
             return Scale("small", repetitions=1, grid=3, poses=6, rotations=3, dcae_epochs=8,
                          lstm_iterations=600, trials=2)
-        raise ValueError(f"unknown scale {name!r}: use small or paper")
+        raise UserError(f"unknown scale {name!r}: use small or paper")
 
 
 def _symbol(success_rate: float) -> str:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from workbench.errors import UserError
+
 POLICIES = ("learned", "planner", "hybrid")
 
 
@@ -15,11 +17,11 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
     from workbench.execution.planner import PlannerPolicy
 
     if name not in POLICIES:
-        raise ValueError(f"unknown policy {name!r}: choose one of {', '.join(POLICIES)}")
+        raise UserError(f"unknown policy {name!r}: choose one of {', '.join(POLICIES)}")
     if name == "planner":
         return PlannerPolicy(camera, bowl=bowl)
     if lstm is None:
-        raise ValueError(f"the {name} policy needs --lstm LSTM.pt (train one with `workbench train lstm`)")
+        raise UserError(f"the {name} policy needs --lstm LSTM.pt (train one with `workbench train lstm`)")
     from learners.predictor import load_predictor
 
     # MC-dropout off in the loop: novelty and surprise suffice, and 8 extra decoder passes cost ~3 ms a tick.

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from workbench.errors import UserError
 from workbench.execution.learned import LearnedPolicy
 from workbench.execution.planner import PlannerPolicy
 from workbench.execution.policy import Action, Observation, Policy, Switch
@@ -45,9 +46,9 @@ class HybridPolicy(Policy):
                  max_offset: float = DEFAULT_MAX_OFFSET):
         super().__init__()
         if persistence < 1:
-            raise ValueError(f"persistence must be at least 1 tick (got {persistence})")
+            raise UserError(f"persistence must be at least 1 tick (got {persistence})")
         if margin <= 0 or max_offset <= 0:
-            raise ValueError(f"margin and max_offset must be positive (got {margin}, {max_offset})")
+            raise UserError(f"margin and max_offset must be positive (got {margin}, {max_offset})")
         self.learned, self.planner = learned, planner
         self.persistence, self.margin = persistence, margin
         self.demonstrated_xy = None if not demonstrated_xy else np.asarray(demonstrated_xy, dtype=float)

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.errors import UserError
 from workbench.execution.policy import Observation, Policy
 from workbench.sim.outcome import ScoopOutcome, scoop_outcome
 
@@ -32,12 +33,12 @@ class LoopConfig:
 
     def __post_init__(self):
         if self.tick_hz <= 0 or self.policy_hz <= 0 or self.policy_hz > self.tick_hz:
-            raise ValueError(f"rates must satisfy 0 < policy_hz ({self.policy_hz}) <= tick_hz ({self.tick_hz})")
+            raise UserError(f"rates must satisfy 0 < policy_hz ({self.policy_hz}) <= tick_hz ({self.tick_hz})")
         ratio = self.tick_hz / self.policy_hz
         if abs(ratio - round(ratio)) > 1e-9:
-            raise ValueError(f"tick_hz ({self.tick_hz}) must be a whole multiple of policy_hz ({self.policy_hz})")
+            raise UserError(f"tick_hz ({self.tick_hz}) must be a whole multiple of policy_hz ({self.policy_hz})")
         if self.max_seconds <= 0:
-            raise ValueError(f"max_seconds must be positive (got {self.max_seconds})")
+            raise UserError(f"max_seconds must be positive (got {self.max_seconds})")
 
 
 @dataclass

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.errors import UserError
 from workbench.sim.camera import KINECT_HEIGHT, KINECT_WIDTH
 
 # Continuous crop coordinates (u, v) sampled by pixel (c, r) = (c, r) + offset, per renderer (0.02 px std).
@@ -53,9 +54,9 @@ class ColourRule:
     def __post_init__(self):
         lo, hi = self.hue_deg
         if not 0.0 <= lo < hi <= 360.0:
-            raise ValueError(f"hue_deg {self.hue_deg} must satisfy 0 <= lo < hi <= 360 (degrees)")
+            raise UserError(f"hue_deg {self.hue_deg} must satisfy 0 <= lo < hi <= 360 (degrees)")
         if not (0.0 <= self.min_saturation <= 1.0 and 0.0 <= self.min_value <= 1.0):
-            raise ValueError("min_saturation and min_value are fractions in [0, 1]")
+            raise UserError("min_saturation and min_value are fractions in [0, 1]")
 
 
 # Rendered bowls: yellow hue 48 deg, saturation 0.90; green 127 deg, 0.68 (asset_builder.BOWLS).
@@ -91,13 +92,13 @@ class PerceptionConfig:
 
     def __post_init__(self):
         if not self.colours:
-            raise ValueError("colours is empty: give at least one bowl colour rule")
+            raise UserError("colours is empty: give at least one bowl colour rule")
         if self.min_pixels < 1 or self.min_edge_points < 3 or self.iterations < 1:
-            raise ValueError("min_pixels >= 1, min_edge_points >= 3 and iterations >= 1 are required")
+            raise UserError("min_pixels >= 1, min_edge_points >= 3 and iterations >= 1 are required")
         if not 0.0 < self.radius_range[0] < self.radius_range[1]:
-            raise ValueError(f"radius_range {self.radius_range} must be 0 < lo < hi (metres)")
+            raise UserError(f"radius_range {self.radius_range} must be 0 < lo < hi (metres)")
         if self.rim_step <= 0 or self.inlier_tol <= 0:
-            raise ValueError("rim_step and inlier_tol are positive distances in metres")
+            raise UserError("rim_step and inlier_tol are positive distances in metres")
 
 
 @dataclass(frozen=True)
@@ -289,7 +290,7 @@ def fit_circle(xy: np.ndarray, tol: float, radius_range: tuple[float, float], it
 def _segment(rgb: np.ndarray, config: PerceptionConfig, bowl: str | None) -> tuple[str, np.ndarray]:
     """The bowl's colour name and pixel mask; PerceptionError if no colour has `min_pixels`."""
     if bowl is not None and bowl not in config.colours:
-        raise ValueError(f"unknown bowl {bowl!r}: choose one of {', '.join(config.colours)} or None")
+        raise UserError(f"unknown bowl {bowl!r}: choose one of {', '.join(config.colours)} or None")
     names = [bowl] if bowl is not None else list(config.colours)
     hsv = _rgb_to_hsv(rgb)
     masks = {n: _bowl_pixels(colour_mask(hsv, config.colours[n])) for n in names}

@@ -29,6 +29,7 @@ import pybullet
 from pybullet_utils import bullet_client
 
 from planners import JointLimits, Trajectory, densify
+from workbench.errors import UserError
 from workbench.sim.arm import READY_Q
 from workbench.sim.assets import asset_path
 from workbench.sim.geometry import BOWLS, TABLE_CENTER_XY
@@ -55,16 +56,16 @@ class PlanningScene:
 
     def __post_init__(self) -> None:
         if self.bowl not in BOWLS:
-            raise ValueError(f"unknown bowl {self.bowl!r}: choose one of {', '.join(BOWLS)}")
+            raise UserError(f"unknown bowl {self.bowl!r}: choose one of {', '.join(BOWLS)}")
         object.__setattr__(self, "bowl_xy", tuple(float(v) for v in self.bowl_xy))
         if len(self.bowl_xy) != 2:
-            raise ValueError(f"bowl_xy must be (x, y) in metres, got {self.bowl_xy}")
+            raise UserError(f"bowl_xy must be (x, y) in metres, got {self.bowl_xy}")
         if self.master_q is not None:
             object.__setattr__(self, "master_q", tuple(float(v) for v in self.master_q))
             if len(self.master_q) != 6:
-                raise ValueError(f"master_q must have 6 joint angles (rad), got {len(self.master_q)}")
+                raise UserError(f"master_q must have 6 joint angles (rad), got {len(self.master_q)}")
         if not 0.0 <= self.margin <= 0.05:
-            raise ValueError(f"margin must be in [0, 0.05] m, got {self.margin}")
+            raise UserError(f"margin must be in [0, 0.05] m, got {self.margin}")
 
 
 _SLAVE_GROUP, _OBSTACLE_GROUP = 1, 2

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planners import JointLimits
+from workbench.errors import UserError
 
 
 @dataclass(frozen=True)
@@ -42,11 +43,11 @@ class IKConfig:
 
     def __post_init__(self) -> None:
         if self.position_tol <= 0 or self.angle_tol <= 0:
-            raise ValueError("IKConfig tolerances must be positive (metres, radians)")
+            raise UserError("IKConfig tolerances must be positive (metres, radians)")
         if self.damping <= 0:
-            raise ValueError(f"IKConfig.damping must be positive, got {self.damping}")
+            raise UserError(f"IKConfig.damping must be positive, got {self.damping}")
         if self.max_rounds < 1 or self.iterations < 1:
-            raise ValueError("IKConfig.max_rounds and iterations must be at least 1")
+            raise UserError("IKConfig.max_rounds and iterations must be at least 1")
 
 
 @dataclass(frozen=True, eq=False)

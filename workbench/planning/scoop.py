@@ -35,6 +35,7 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 
 from planners import JointLimits, Trajectory, densify, plan_joint_path, time_parameterize
+from workbench.errors import UserError
 from workbench.planning.collision import CollisionWorld, PlanningScene
 from workbench.planning.ik import IKConfig, SpoonIK
 from workbench.sim.arm import READY_Q
@@ -101,12 +102,12 @@ class ScoopParams:
         for name, (lo, hi) in ranges.items():
             v = getattr(self, name)
             if not lo <= v <= hi:
-                raise ValueError(f"ScoopParams.{name}={v} is outside [{lo}, {hi}]: choose a value inside")
+                raise UserError(f"ScoopParams.{name}={v} is outside [{lo}, {hi}]: choose a value inside")
         if not 0.0 <= self.tilt <= self.pitch + 0.5:
-            raise ValueError(f"ScoopParams.tilt={self.tilt:.3f} rad must be in [0, pitch + 0.5]")
+            raise UserError(f"ScoopParams.tilt={self.tilt:.3f} rad must be in [0, pitch + 0.5]")
         for name in ("insert_speed", "drag_speed", "tilt_speed", "lift_speed"):
             if getattr(self, name) <= 0:
-                raise ValueError(f"ScoopParams.{name} must be a positive speed in m/s")
+                raise UserError(f"ScoopParams.{name} must be a positive speed in m/s")
 
     def varied(self, rng: np.random.Generator, amount: float = 1.0) -> ScoopParams:
         """A random variation around these parameters (uniform, +-`amount` times VARIATION)."""

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from workbench.errors import MissingFileError
+
 _HERE = Path(__file__).resolve().parent
 
 
@@ -26,7 +28,7 @@ def asset_path(name: str) -> str:
     """Absolute path of an asset file, e.g. `asset_path("ur5_slave.urdf")`."""
     path = URDF_DIR / name
     if not path.is_file():
-        raise FileNotFoundError(
+        raise MissingFileError(
             f"asset {name!r} not found in {URDF_DIR}; regenerate the assets with "
             "`python -m workbench.sim.asset_builder` or reinstall the package"
         )

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.errors import UserError
 from workbench.sim.layout import GRID_X, GRID_Y, WORKSPACE_CENTER_XY
 
 KINECT_WIDTH, KINECT_HEIGHT = 640, 480
@@ -101,7 +102,7 @@ class KinectCamera:
 
     def __init__(self, client, config: KinectConfig = KinectConfig(), seed: int = 0, renderer: str = "auto"):
         if renderer not in ("auto", "egl", "tiny"):
-            raise ValueError(f"renderer {renderer!r} is unknown: use auto, egl or tiny")
+            raise UserError(f"renderer {renderer!r} is unknown: use auto, egl or tiny")
         self.client = client
         self.config = config
         self.rng = np.random.default_rng(seed)

@@ -18,6 +18,7 @@ import numpy as np
 import pybullet
 from pybullet_utils import bullet_client
 
+from workbench.errors import UserError
 from workbench.sim.arm import READY_Q, UR5Arm
 from workbench.sim.assets import asset_path
 from workbench.sim.barley import GRAIN_COUNTS, create_grains, grain_positions, grain_speeds, pour_positions
@@ -79,12 +80,12 @@ class CellConfig:
 
     def __post_init__(self):
         if self.bowl not in BOWLS:
-            raise ValueError(f"unknown bowl {self.bowl!r}: choose one of {', '.join(BOWLS)}")
+            raise UserError(f"unknown bowl {self.bowl!r}: choose one of {', '.join(BOWLS)}")
         if self.volume not in VOLUMES:
-            raise ValueError(f"unknown volume {self.volume!r}: choose one of {', '.join(VOLUMES)}")
+            raise UserError(f"unknown volume {self.volume!r}: choose one of {', '.join(VOLUMES)}")
         given = [n for n in ("position", "grid_cell", "bowl_xy") if getattr(self, n) is not None]
         if len(given) > 1:
-            raise ValueError(f"give only one of position, grid_cell, bowl_xy (got {', '.join(given)})")
+            raise UserError(f"give only one of position, grid_cell, bowl_xy (got {', '.join(given)})")
         if self.position is not None:
             named_position_xy(self.position)
         if self.grid_cell is not None:
@@ -94,10 +95,10 @@ class CellConfig:
             x, y = (float(v) for v in self.bowl_xy)
             object.__setattr__(self, "bowl_xy", (x, y))
             if not _on_table(x, y, margin=BOWLS[self.bowl].top_radius + 0.01):
-                raise ValueError(f"bowl_xy {self.bowl_xy} is off the table: keep x in {_table_range(0)} "
+                raise UserError(f"bowl_xy {self.bowl_xy} is off the table: keep x in {_table_range(0)} "
                                  f"and y in {_table_range(1)}")
             if np.hypot(x - SLAVE_BASE_XY[0], y - SLAVE_BASE_XY[1]) < 0.2:
-                raise ValueError(f"bowl_xy {self.bowl_xy} collides with the slave's base: keep it 0.2 m away")
+                raise UserError(f"bowl_xy {self.bowl_xy} collides with the slave's base: keep it 0.2 m away")
 
     @property
     def resolved_bowl_xy(self) -> tuple[float, float]:

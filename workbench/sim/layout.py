@@ -18,6 +18,7 @@ import math
 # The bowls and volumes are part of the episode contract (re-exported: the cell uses the same names).
 from learners.episodes.spec import BOWL_NAMES as BOWL_NAMES
 from learners.episodes.spec import VOLUMES as VOLUMES
+from workbench.errors import UserError
 
 SLAVE_BASE_XY = (0.0, 0.0)
 MASTER_BASE_XY = (0.0, -0.85)
@@ -41,7 +42,7 @@ GRID_Y = (-0.10, 0.10)
 def grid_cell_xy(i: int, j: int, size: int = GRID_SIZE) -> tuple[float, float]:
     """Centre of grid cell (i, j) in world metres. Raises ValueError naming the valid range."""
     if not (0 <= i < size and 0 <= j < size):
-        raise ValueError(f"grid cell ({i}, {j}) is outside the {size}x{size} grid: use 0 <= i, j <= {size - 1}")
+        raise UserError(f"grid cell ({i}, {j}) is outside the {size}x{size} grid: use 0 <= i, j <= {size - 1}")
     dx = (GRID_X[1] - GRID_X[0]) / size
     dy = (GRID_Y[1] - GRID_Y[0]) / size
     return (round(GRID_X[0] + (i + 0.5) * dx, 6), round(GRID_Y[0] + (j + 0.5) * dy, 6))
@@ -49,7 +50,7 @@ def grid_cell_xy(i: int, j: int, size: int = GRID_SIZE) -> tuple[float, float]:
 
 def named_position_xy(name: str) -> tuple[float, float]:
     if name not in NAMED_POSITIONS:
-        raise ValueError(f"unknown position {name!r}: choose one of {', '.join(NAMED_POSITIONS)}")
+        raise UserError(f"unknown position {name!r}: choose one of {', '.join(NAMED_POSITIONS)}")
     return NAMED_POSITIONS[name]
 
 
@@ -58,6 +59,6 @@ def parse_grid_cell(text: str, size: int = GRID_SIZE) -> tuple[int, int]:
     try:
         i, j = (int(v) for v in text.split(","))
     except ValueError:
-        raise ValueError(f"grid cell {text!r} is not of the form I,J (e.g. 3,7)") from None
+        raise UserError(f"grid cell {text!r} is not of the form I,J (e.g. 3,7)") from None
     grid_cell_xy(i, j, size)
     return i, j

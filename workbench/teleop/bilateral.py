@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.errors import UserError
 from workbench.teleop.devices import ESTOP, DeviceCommand
 
 
@@ -51,9 +52,9 @@ class BilateralConfig:
     def __post_init__(self):
         for name in ("mass", "damping", "inertia", "angular_damping", "ft_cutoff_hz"):
             if getattr(self, name) <= 0:
-                raise ValueError(f"BilateralConfig.{name} must be positive (got {getattr(self, name)})")
+                raise UserError(f"BilateralConfig.{name} must be positive (got {getattr(self, name)})")
         if not 0 <= self.force_reflection <= 2:
-            raise ValueError(f"force_reflection {self.force_reflection} is outside [0, 2]: 1 reflects the full force")
+            raise UserError(f"force_reflection {self.force_reflection} is outside [0, 2]: 1 reflects the full force")
 
 
 class BilateralController:
@@ -95,16 +96,10 @@ class BilateralController:
 
     # --- control -------------------------------------------------------------------------------------
     def _apply_operator(self, wrench: np.ndarray) -> None:
-        c, m = self.master.client, self.master
-        tcp_pos, _ = m.tcp_pose()
-        c.applyExternalForce(m.body, m.tcp_link, wrench[:3].tolist(), tcp_pos.tolist(), c.WORLD_FRAME)
-        c.applyExternalTorque(m.body, m.tcp_link, wrench[3:].tolist(), c.WORLD_FRAME)
+        self.master.apply_tcp_wrench(wrench)
 
     def _jacobian(self, q: np.ndarray) -> np.ndarray:
-        c, m = self.master.client, self.master
-        zeros = [0.0] * 6
-        lin, ang = c.calculateJacobian(m.body, m.tcp_link, [0, 0, 0], q.tolist(), zeros, zeros)
-        return np.vstack([np.array(lin), np.array(ang)])
+        return self.master.tcp_jacobian(q)
 
     def _workspace_clip(self, v: np.ndarray) -> np.ndarray:
         pos = self.master.tcp_pose()[0] - self.master.base_position

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.errors import MissingFileError, UserError
+
 # Buttons every device may report.
 ESTOP = "estop"  # freeze both arms until released
 DONE = "done"  # the operator says the demonstration is over
@@ -115,10 +117,10 @@ class KeyboardDevice(Device):
                  torque: float = 0.8):
         if event_source is None:
             if client is None:
-                raise ValueError("the keyboard device needs the GUI client (run with --gui) or an event source")
+                raise UserError("the keyboard device needs the GUI client (run with --gui) or an event source")
             event_source = client.getKeyboardEvents
         if force <= 0 or torque <= 0:
-            raise ValueError(f"keyboard sensitivities must be positive (got force={force}, torque={torque})")
+            raise UserError(f"keyboard sensitivities must be positive (got force={force}, torque={torque})")
         self.events = event_source
         self.keymap = keymap
         self.scale = np.array([force] * 3 + [torque] * 3)
@@ -169,14 +171,14 @@ class ReplayDevice(Device):
     def __init__(self, path: Path):
         path = Path(path)
         if not path.is_file():
-            raise FileNotFoundError(f"device log {path} does not exist: record one with `workbench teleop "
+            raise MissingFileError(f"device log {path} does not exist: record one with `workbench teleop "
                                     "--device-log LOG.json`")
         try:
             data = json.loads(path.read_text())
             self.wrenches = np.asarray(data["wrenches"], dtype=float).reshape(-1, 6)
             self.buttons = [frozenset(b) for b in data["buttons"]]
         except (ValueError, KeyError, TypeError) as err:
-            raise ValueError(f"{path} is not a device log ({err}); logs are written by --device-log") from None
+            raise UserError(f"{path} is not a device log ({err}); logs are written by --device-log") from None
         self.tick = 0
 
     def read(self, view: OperatorView) -> DeviceCommand:

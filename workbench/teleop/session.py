@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from workbench.errors import UserError
 from workbench.sim.outcome import ScoopOutcome, scoop_outcome
 from workbench.teleop.bilateral import BilateralConfig, BilateralController
 from workbench.teleop.devices import DONE, Device, DeviceLog, OperatorView
@@ -44,10 +45,8 @@ class Demonstration:
 
 
 def operator_view(cell, controller: BilateralController, t: float) -> OperatorView:
-    c, arm = cell.client, cell.slave
-    state = c.getLinkState(arm.body, arm.tcp_link, computeLinkVelocity=1, computeForwardKinematics=True)
-    velocity = np.array(state[6] + state[7])
-    return OperatorView(t=t, tcp_pose=arm.tcp_matrix(), tcp_velocity=velocity,
+    arm = cell.slave
+    return OperatorView(t=t, tcp_pose=arm.tcp_matrix(), tcp_velocity=arm.tcp_velocity(),
                         reflected_wrench=controller.reflected_wrench, bowl_xy=cell.bowl_xy)
 
 
@@ -65,7 +64,7 @@ def record_demonstration(cell, device: Device, record_hz: float = 10.0, max_seco
         device_log: if given, every command is appended to it (for replay).
     """
     if record_hz <= 0:
-        raise ValueError(f"record rate must be positive (got {record_hz} Hz)")
+        raise UserError(f"record rate must be positive (got {record_hz} Hz)")
     dt = cell.config.physics.time_step
     steps_per_frame = max(1, int(round(1.0 / (record_hz * dt))))
     controller = BilateralController(cell, controller_config or BilateralConfig())

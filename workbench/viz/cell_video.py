@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.errors import MissingFileError
+
 VIDEO_FPS = 15
 OVERVIEW_SIZE = (624, 468)  # fills the width of the strip of crops below it
 FORCE_BAR_MAX_N = 30.0
@@ -24,7 +26,7 @@ class CellVideo:
 
         self.path = Path(path)
         if not self.path.parent.exists():
-            raise FileNotFoundError(f"the folder {self.path.parent} for the video does not exist: create it first")
+            raise MissingFileError(f"the folder {self.path.parent} for the video does not exist: create it first")
         self.writer = VideoWriter(self.path, fps=fps)
         self.caption = caption
         self.period = 1.0 / fps

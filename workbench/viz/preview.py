@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from learners.episodes.inspect import load_episode
+from workbench.errors import MissingFileError, UserError
 
 
 def preview(path: str | os.PathLike, episode: int, out: str | os.PathLike, n_frames: int = 8) -> Path:
@@ -25,9 +26,9 @@ def preview(path: str | os.PathLike, episode: int, out: str | os.PathLike, n_fra
 
     out = Path(out)
     if not out.parent.is_dir():
-        raise FileNotFoundError(f"the folder {out.parent} for {out.name} does not exist: create it first")
+        raise MissingFileError(f"the folder {out.parent} for {out.name} does not exist: create it first")
     if n_frames < 1:
-        raise ValueError(f"n_frames must be >= 1 (got {n_frames})")
+        raise UserError(f"n_frames must be >= 1 (got {n_frames})")
     ep, env = load_episode(path, episode)
     T = ep.num_samples
     idx = np.unique(np.linspace(0, T - 1, min(n_frames, T)).round().astype(int))

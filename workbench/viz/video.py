@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.errors import MissingFileError, UserError
+
 INSET_SCALE = 2
 DEPTH_RANGE_M = (1.40, 1.64)  # near/far of the colour scale: the spoon over the bowl .. the table at ~1.6 m
 _MARGIN = 8
@@ -216,16 +218,16 @@ class VideoWriter:
     def __init__(self, path: str | os.PathLike, fps: float, quality: float = 7.0):
         self.path = Path(path)
         if self.path.suffix.lower() != ".mp4":
-            raise ValueError(f"video path {self.path} must end in .mp4")
+            raise UserError(f"video path {self.path} must end in .mp4")
         if not self.path.parent.is_dir():
-            raise FileNotFoundError(f"the folder {self.path.parent} for video {self.path.name} does not exist: "
+            raise MissingFileError(f"the folder {self.path.parent} for video {self.path.name} does not exist: "
                                     f"create it first")
         if self.path.is_dir():
-            raise ValueError(f"video path {self.path} is a folder")
+            raise UserError(f"video path {self.path} is a folder")
         if not os.access(self.path.parent, os.W_OK):
             raise PermissionError(f"cannot write video {self.path}: its folder is not writable")
         if not (math.isfinite(fps) and fps > 0):
-            raise ValueError(f"fps must be > 0 (got {fps})")
+            raise UserError(f"fps must be > 0 (got {fps})")
         self.fps = float(fps)
         self.quality = quality
         self.frames_written = 0
