@@ -19,12 +19,16 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
-from learners.dcae import DCAE
 from learners.episodes.errors import UserError
+
+if TYPE_CHECKING:  # torch only for the signals' type hints: the gate and calibration import without it
+    import torch
+
+    from learners.dcae import DCAE
 
 SIGNALS = ("novelty", "surprise", "mc_variance")
 
@@ -44,8 +48,8 @@ def mc_dropout_variance(model: DCAE, images: torch.Tensor, samples: int) -> torc
 
 def feature_surprise(predicted: torch.Tensor | np.ndarray, actual: torch.Tensor | np.ndarray) -> np.ndarray:
     """Mean squared difference over the last axis between predicted and actual normalised features."""
-    p = predicted.detach().cpu().numpy() if isinstance(predicted, torch.Tensor) else np.asarray(predicted)
-    a = actual.detach().cpu().numpy() if isinstance(actual, torch.Tensor) else np.asarray(actual)
+    p = predicted.detach().cpu().numpy() if hasattr(predicted, "detach") else np.asarray(predicted)
+    a = actual.detach().cpu().numpy() if hasattr(actual, "detach") else np.asarray(actual)
     return np.mean((p.astype(np.float64) - a) ** 2, axis=-1)
 
 
@@ -160,35 +164,107 @@ class Calibration:
         return cls(tuple(Threshold(**t) for t in d.get("thresholds", [])))
 
 
-class HandoverGate:
-    """Hysteresis over a ``Calibration`` (ThriftyDAgger style).
+@dataclass(frozen=True)
+class GateSwitch:
+    """Why a ``HandoverGate`` switched.
 
-    ``update(confidence)`` returns True while the learner may act. It hands over (returns False)
-    as soon as any signal exceeds its high threshold, and hands back only after every available
-    calibrated signal has stayed below its low threshold for ``patience`` consecutive steps.
+    Attributes:
+        to_learner: True for a hand-back to the learner, False for a hand-over away from it.
+        signal: the deciding signal: on a hand-over the one furthest above its threshold at the switching
+            step; on a hand-back the one closest to its low threshold ("" when no calibrated signal was
+            available).
+        value: that signal's value at the switching step, in the signal's own units.
+        threshold: its calibrated threshold: the high one on a hand-over, the low one on a hand-back.
+        ticks: consecutive steps the condition held (``persistence`` or ``patience``).
+        margin: the hand-over's factor on the high threshold (1 on a hand-back).
     """
 
-    def __init__(self, calibration: Calibration, patience: int = 3) -> None:
-        if patience < 1:
-            raise UserError(f"patience must be >= 1 step, got {patience}")
+    to_learner: bool
+    signal: str
+    value: float
+    threshold: float
+    ticks: int
+    margin: float = 1.0
+
+    @property
+    def ratio(self) -> float:
+        """``value / threshold``."""
+        return self.value / max(self.threshold, 1e-12)
+
+    def describe(self) -> str:
+        """One line for logs, e.g. "surprise above 2x its threshold for 3 ticks (now 3.41x: 0.0123 vs 0.0036)"."""
+        if self.to_learner:
+            detail = f" ({self.signal} {self.value:.3g} < {self.threshold:.3g})" if self.signal else ""
+            return f"every signal below its low threshold for {self.ticks} ticks{detail}"
+        return (f"{self.signal} above {self.margin:g}x its threshold for {self.ticks} ticks "
+                f"(now {self.ratio:.2f}x: {self.value:.3g} vs threshold {self.threshold:.3g})")
+
+
+class HandoverGate:
+    """Hysteresis over confidence signals (ThriftyDAgger style), with persistence against one-step spikes.
+
+    ``update(confidence)`` returns True while the learner may act. It hands over (returns False) once some
+    calibrated signal has been above ``margin`` x its high threshold for ``persistence`` consecutive steps.
+    With ``patience`` set it hands back after every available calibrated signal has stayed below its low
+    threshold for ``patience`` consecutive steps; with ``patience=None`` a hand-over is final.
+    ``switched`` tells what the latest ``update`` did (a ``GateSwitch``, or None) and ``switches`` lists
+    every switch since ``reset()``.
+
+    Args:
+        calibration: the low thresholds for the hand-back (high ones come with each ``Confidence``);
+            may be None when ``patience`` is None.
+        patience: calm steps before handing back; None: never hand back.
+        margin: a signal counts as unfamiliar above ``margin`` x its high threshold (1: the threshold).
+        persistence: consecutive unfamiliar steps before the hand-over (1: at the first).
+    """
+
+    def __init__(self, calibration: Calibration | None = None, patience: int | None = 3, margin: float = 1.0,
+                 persistence: int = 1) -> None:
+        if patience is not None and patience < 1:
+            raise UserError(f"patience must be >= 1 step (or None: never hand back), got {patience}")
+        if patience is not None and calibration is None:
+            raise UserError("handing back needs the calibration's low thresholds: pass calibration= or "
+                             "patience=None")
+        if persistence < 1:
+            raise UserError(f"persistence must be at least 1 tick, got {persistence}")
+        if not margin > 0:
+            raise UserError(f"margin must be positive, got {margin}; e.g. 2.0 for twice the threshold")
         self.calibration = calibration
-        self.patience = patience
+        self.patience, self.margin, self.persistence = patience, margin, persistence
         self.reset()
 
     def reset(self) -> None:
         """Start in the learner's hands."""
         self.learner_in_control = True
+        self.switched: GateSwitch | None = None
+        self.switches: list[GateSwitch] = []
+        self._low_steps = 0
         self._calm_steps = 0
 
     def update(self, confidence: Confidence) -> bool:
+        """Feed one step's signals; True while the learner may act."""
+        self.switched = None
         if self.learner_in_control:
-            if confidence.exceeded:
-                self.learner_in_control = False
-                self._calm_steps = 0
-        else:
-            calm = all(v < t.low for k, v in confidence.signals.items()
-                       if (t := self.calibration.get(k)) is not None)
+            ratios = confidence.ratios
+            low = {k: r for k, r in ratios.items() if r > self.margin}
+            self._low_steps = self._low_steps + 1 if low else 0
+            if self._low_steps >= self.persistence:
+                worst = max(low, key=low.get)
+                self._switch(GateSwitch(False, worst, confidence.signals[worst], confidence.thresholds[worst],
+                                        self._low_steps, self.margin))
+        elif self.patience is not None:
+            lows = {k: (v, t.low) for k, v in confidence.signals.items()
+                    if (t := self.calibration.get(k)) is not None}
+            calm = all(v < lo for v, lo in lows.values())
             self._calm_steps = self._calm_steps + 1 if calm else 0
             if self._calm_steps >= self.patience:
-                self.learner_in_control = True
+                closest = max(lows, key=lambda k: lows[k][0] / max(lows[k][1], 1e-12), default="")
+                value, low = lows.get(closest, (0.0, 0.0))
+                self._switch(GateSwitch(True, closest, value, low, self._calm_steps))
         return self.learner_in_control
+
+    def _switch(self, switch: GateSwitch) -> None:
+        self.learner_in_control = switch.to_learner
+        self.switched = switch
+        self.switches.append(switch)
+        self._low_steps = self._calm_steps = 0

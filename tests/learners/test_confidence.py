@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from synthetic_h5 import disk_frames
 
-from learners.confidence import Calibration, Confidence, HandoverGate, Threshold, calibrate
+from learners.confidence import Calibration, Confidence, GateSwitch, HandoverGate, Threshold, calibrate
 from learners.data import ImageNormaliser
 from learners.dcae import DCAE, DCAEConfig
+from learners.synthetic import disk_frames
 from learners.train import DCAETrainConfig, evaluate_dcae, fit_dcae, seed_everything
 
 
@@ -47,6 +47,48 @@ def test_handover_gate_has_hysteresis():
     assert states == [True, False, False, False, False, False, True, True]
     gate.reset()
     assert gate.learner_in_control
+
+
+def _feed(gate: HandoverGate, calib: Calibration, values) -> list[bool]:
+    return [gate.update(calib.assess({"novelty": v, "surprise": 0.1})) for v in values]
+
+
+def test_gate_persistence_and_margin_and_its_reason():
+    calib = Calibration((Threshold("novelty", 1.0, 0.5, 0.99, 0.9, 10), Threshold("surprise", 4.0, 2.0, 0.99, 0.9, 10)))
+    gate = HandoverGate(calib, patience=None, margin=2.0, persistence=3)
+    # a spike, then a broken streak of two: no hand-over; 1.9x (below the margin) never counts
+    assert all(_feed(gate, calib, [0.2, 5.0, 0.2, 2.5, 2.5, 1.9, 1.9, 1.9, 1.9]))
+    assert gate.switches == [] and gate.switched is None
+    states = _feed(gate, calib, [2.1, 3.0, 2.6, 0.1, 0.1, 0.1, 0.1])
+    assert states == [True, True, False, False, False, False, False]  # the third tick above 2x; no hand-back
+    (switch,) = gate.switches
+    assert switch == GateSwitch(False, "novelty", 2.6, 1.0, 3, 2.0) and switch.ratio == pytest.approx(2.6)
+    assert switch.describe() == "novelty above 2x its threshold for 3 ticks (now 2.60x: 2.6 vs threshold 1)"
+    gate.reset()
+    assert gate.learner_in_control and gate.switches == []
+    assert _feed(gate, calib, [2.1, 2.1]) == [True, True]  # reset cleared the streak too
+
+
+def test_gate_hands_back_after_patience_calm_ticks_and_says_why():
+    calib = Calibration((Threshold("novelty", 1.0, 0.5, 0.99, 0.9, 10), Threshold("surprise", 4.0, 2.0, 0.99, 0.9, 10)))
+    gate = HandoverGate(calib, patience=2, margin=1.5, persistence=2)
+    assert _feed(gate, calib, [1.6, 1.6, 0.4, 0.6, 0.4, 0.3]) == [True, False, False, False, False, True]
+    over, back = gate.switches
+    assert not over.to_learner and over.ticks == 2 and over.margin == 1.5
+    assert back.to_learner and back.ticks == 2 and back.signal == "novelty"  # 0.3/0.5 is closer than 0.1/2.0
+    assert back.value == 0.3 and back.threshold == 0.5
+    assert back.describe() == "every signal below its low threshold for 2 ticks (novelty 0.3 < 0.5)"
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"persistence": 0}, "persistence must be at least 1"), ({"margin": 0.0}, "margin must be positive"),
+    ({"patience": 0}, "patience must be >= 1"),
+])
+def test_gate_rejects_bad_settings(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        HandoverGate(Calibration(), **kwargs)
+    with pytest.raises(ValueError, match="pass calibration= or patience=None"):
+        HandoverGate(None, patience=3)
 
 
 def _crops(specs, frames: int) -> np.ndarray:
