@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
+from learners.confidence import HandoverGate
 from workbench.errors import UserError
 from workbench.execution.learned import LearnedPolicy
 from workbench.execution.planner import PlannerPolicy
@@ -25,58 +28,81 @@ class HybridPolicy(Policy):
        miss this case when the DCAE has seen bowls there (planned images) and the LSTM's replay of the
        demonstrated motion stays self-consistent while missing the bowl (measured at s4 and grid
        cell (0, 0) with an LSTM taught at s1).
-    2. confidence, every tick: a signal (LSTM surprise, DCAE novelty) above `margin` x its calibrated
-       threshold for `persistence` consecutive ticks (one noisy tick does not flip it).
-    The planner then takes over from the current state and completes the scoop. Every switch is
-    logged with its reason.
+    2. confidence, every tick, through a `learners.confidence.HandoverGate`: a signal (LSTM surprise,
+       DCAE novelty) above `margin` x its calibrated threshold for `persistence` consecutive ticks (one
+       noisy tick does not flip it).
+    The planner then takes over from the current state and completes the scoop; with `hand_back_patience`
+    set, a confidence hand-over (never a placement one) is undone after that many calm ticks below the
+    low thresholds (the learned policy keeps being fed while the planner acts). Every switch is logged
+    with its reason.
 
     Args:
         learned: a `LearnedPolicy`.
-        planner: a `PlannerPolicy`.
+        planner: a `PlannerPolicy` (or any policy with its `camera`, `bowl`, `start(observation)` and
+            `failure`).
         persistence: consecutive low-confidence ticks before the hand-over.
         margin: a signal counts as low confidence above `margin` x its threshold (see DEFAULT_MARGIN).
         demonstrated_xy: bowl positions (m) of the LSTM's training demonstrations; None skips check 1.
         max_offset: the placement check's limit, m.
+        hand_back_patience: calm ticks before handing back to the learned policy; None (the default):
+            once handed over, the planner finishes.
+        locate: the placement check's bowl estimate, `locate(observation) -> (x, y) m or None` (not
+            found); None: perception (`workbench.perception.bowl.locate_bowl`) through the planner's camera.
     """
 
     name = "hybrid"
 
     def __init__(self, learned: LearnedPolicy, planner: PlannerPolicy, persistence: int = 3,
                  margin: float = DEFAULT_MARGIN, demonstrated_xy: list[tuple[float, float]] | None = None,
-                 max_offset: float = DEFAULT_MAX_OFFSET):
+                 max_offset: float = DEFAULT_MAX_OFFSET, hand_back_patience: int | None = None,
+                 locate: Callable[[Observation], tuple[float, float] | None] | None = None):
         super().__init__()
-        if persistence < 1:
-            raise UserError(f"persistence must be at least 1 tick (got {persistence})")
-        if margin <= 0 or max_offset <= 0:
-            raise UserError(f"margin and max_offset must be positive (got {margin}, {max_offset})")
+        if max_offset <= 0:
+            raise UserError(f"max_offset must be positive (got {max_offset} m); e.g. {DEFAULT_MAX_OFFSET}")
+        calibration = learned.predictor.calibration if hand_back_patience is not None else None
+        self.gate = HandoverGate(calibration, patience=hand_back_patience, margin=margin, persistence=persistence)
         self.learned, self.planner = learned, planner
-        self.persistence, self.margin = persistence, margin
         self.demonstrated_xy = None if not demonstrated_xy else np.asarray(demonstrated_xy, dtype=float)
         self.max_offset = max_offset
+        self.locate = locate or self._perceive_bowl
         self.reset()
+
+    @property
+    def persistence(self) -> int:
+        return self.gate.persistence
+
+    @property
+    def margin(self) -> float:
+        return self.gate.margin
+
+    def _perceive_bowl(self, observation: Observation) -> tuple[float, float] | None:
+        from workbench.perception.bowl import PerceptionError, locate_bowl
+
+        try:
+            return locate_bowl(observation.rgb, observation.depth, self.planner.camera, bowl=self.planner.bowl).xy
+        except PerceptionError:
+            return None
 
     def _placement_reason(self, observation: Observation) -> str | None:
         """Why the bowl's placement is outside what was demonstrated (None when it is inside)."""
-        from workbench.perception.bowl import PerceptionError, locate_bowl
-
         if self.demonstrated_xy is None:
             return None
-        try:
-            estimate = locate_bowl(observation.rgb, observation.depth, self.planner.camera, bowl=self.planner.bowl)
-        except PerceptionError:
+        xy = self.locate(observation)
+        if xy is None:
             return None  # the planner would not find it either: leave it to the learned policy
-        offsets = np.hypot(*(self.demonstrated_xy - np.asarray(estimate.xy)).T)
+        offsets = np.hypot(*(self.demonstrated_xy - np.asarray(xy, dtype=float)).T)
         if offsets.min() <= self.max_offset:
             return None
-        return (f"bowl perceived at ({estimate.xy[0]:.3f}, {estimate.xy[1]:.3f}) m, {100 * offsets.min():.1f} cm "
+        return (f"bowl perceived at ({xy[0]:.3f}, {xy[1]:.3f}) m, {100 * offsets.min():.1f} cm "
                 f"from the nearest demonstrated position (limit {100 * self.max_offset:.0f} cm)")
 
     def reset(self) -> None:
         self.learned.reset()
         self.planner.reset()
+        self.gate.reset()
         self.switches = []
         self.mode = "learned"
-        self._low_ticks = 0
+        self._final = False  # a placement hand-over is never undone
         self._checked_placement = False
 
     def _hand_over(self, observation: Observation, reason: str) -> None:
@@ -87,24 +113,31 @@ class HybridPolicy(Policy):
         if self.planner.failure:
             self.switches.append(Switch(observation.t, "planner", "none", self.planner.failure))
 
+    def _learned_action(self, observation: Observation, prediction) -> Action:
+        info = {"confidence_ratio": prediction.confidence.ratio, "signals": dict(prediction.confidence.signals)}
+        return Action(np.asarray(prediction.next_joints, dtype=float), "learned",
+                      done=observation.t >= self.learned.horizon_s, info=info)
+
     def act(self, observation: Observation) -> Action:
         if self.mode == "learned" and not self._checked_placement:
             self._checked_placement = True
             reason = self._placement_reason(observation)
             if reason is not None:
+                self._final = True
                 self._hand_over(observation, reason)
-        if self.mode == "learned":
+        # With hand-back on, the learned policy keeps being fed while the planner acts, so its queue and
+        # signals stay current; a placement hand-over is final.
+        if self.mode == "learned" or (self.gate.patience is not None and not self._final):
             prediction = self.learned.predict(observation)
-            ratios = prediction.confidence.ratios
-            low = [k for k, r in ratios.items() if r > self.margin]
-            self._low_ticks = self._low_ticks + 1 if low else 0
-            info = {"confidence_ratio": prediction.confidence.ratio, "signals": dict(prediction.confidence.signals)}
-            if self._low_ticks < self.persistence:
-                return Action(np.asarray(prediction.next_joints, dtype=float), "learned",
-                              done=observation.t >= self.learned.horizon_s, info=info)
-            worst = max(low, key=ratios.get)
-            self._hand_over(observation, f"{worst} above {self.margin:g}x its threshold for {self._low_ticks} "
-                                         f"ticks (now {ratios[worst]:.2f}x)")
+            self.gate.update(prediction.confidence)
+            switch = self.gate.switched
+            if switch is not None and not switch.to_learner:
+                self._hand_over(observation, switch.describe())
+            elif switch is not None:
+                self.switches.append(Switch(observation.t, "planner", "learned", switch.describe()))
+                self.mode = "learned"
+            if self.mode == "learned":
+                return self._learned_action(observation, prediction)
         action = self.planner.act(observation)
         return Action(action.joint_target, "planner", action.done, action.info)
 
