@@ -28,7 +28,7 @@ CROP_SIZE = 130
 DOF = 6
 
 SOURCES = ("teleop", "scripted", "planner")
-POSITION_RE = re.compile(r"^(s[1-7]|grid_\d+_\d+|xy)$")
+POSITION_RE = re.compile(r"^(s[1-7]|grid(\d+x\d+)?_\d+_\d+|xy)$")  # gridNxN_I_J: a cell of an N x N grid
 
 # name -> (dtype, per-frame shape); every array has a leading T axis.
 OBS_SPEC: dict[str, tuple[np.dtype, tuple[int, ...]]] = {

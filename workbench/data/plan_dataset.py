@@ -4,9 +4,9 @@ For every grid cell: build the cell with the bowl there (its own seed), settle t
 scoop (`workbench.planning.scoop`, parameters varied per cell), re-check it densely against collisions and the
 joint limits, play it in the cell, and record RGB-D crops with joint angles at `poses` instants evenly
 spread over the scoop, each at `rotations` wrist rotation angles. One episode per cell and rotation
-angle (key `planner/grid_I_J/rot_R`) goes through `learners.episodes.store.EpisodeStore`, so every
-episode is written atomically, workers write concurrently, and a killed run resumes where it
-stopped; the planned trajectory is stored with each episode.
+angle (key `planner/<cell name>/rot_R`, `grid_I_J` on the 10x10 grid) goes through
+`learners.episodes.store.EpisodeStore`, so every episode is written atomically, workers write
+concurrently, and a killed run resumes where it stopped; the planned trajectory is stored with each episode.
 
 Wrist rotations. The UR5's last joint turns the spoon about its handle. The scoop is executed once
 per cell, unrotated; at each recorded instant the wrist is turned kinematically to each rotation
@@ -35,7 +35,7 @@ import numpy as np
 
 from workbench.errors import UserError
 from workbench.sim.geometry import GRAIN_RADIUS
-from workbench.sim.layout import BOWL_NAMES, GRID_X, GRID_Y, VOLUMES
+from workbench.sim.layout import BOWL_NAMES, VOLUMES, grid_cell_name, grid_cell_xy, parse_grid_name
 
 REASONS = ("ik", "collision", "planner", "timing", "limits", "cell")
 GRAIN_GAP = 0.005  # m: physics starts when the spoon's bounding box comes this close to the highest grain
@@ -107,11 +107,9 @@ class PlanDatasetConfig:
 
     def tasks(self) -> list[tuple[str, float, float]]:
         """(position name, bowl x, bowl y) of every cell to do, in order."""
-        dx = (GRID_X[1] - GRID_X[0]) / self.grid
-        dy = (GRID_Y[1] - GRID_Y[0]) / self.grid
         cells = self.cells if self.cells is not None else [(i, j) for i in range(self.grid) for j in range(self.grid)]
-        out = [(f"grid_{i}_{j}", round(GRID_X[0] + (i + 0.5) * dx, 6), round(GRID_Y[0] + (j + 0.5) * dy, 6))
-               for i, j in cells]
+        # named by the layout, so a name means one place whatever the grid size ('grid2x2_1_1' on a 2x2 grid)
+        out = [(grid_cell_name(i, j, self.grid), *grid_cell_xy(i, j, self.grid)) for i, j in cells]
         return out + [(str(n), float(x), float(y)) for n, x, y in self.extra_positions]
 
     def episode_key(self, position: str, rotation: int) -> str:
@@ -128,7 +126,8 @@ class CellResult:
     """What one grid cell gave.
 
     Attributes:
-        position: "grid_I_J" (or an extra position's name).
+        position: the cell's name, "grid_I_J" / "gridNxN_I_J" (`layout.grid_cell_name`), or an extra
+            position's name.
         status: "ok", or the failure stage (see REASONS) when the cell gave no episode.
         reason: the failure message ("" when ok).
         kept: images recorded (frames x rotations over its episodes).
@@ -287,8 +286,8 @@ class CellWorker:
                    "depth": np.stack([f["depth"] for f in fs]).astype(np.float32),
                    "joint_pos": joint_pos, "master_joint_pos": joint_pos.copy(),
                    "ft": np.array([f["ft"] for f in fs], dtype=np.float32)}
-            attrs = {"bowl": cfg.bowl, "volume": cfg.volume, "position": position if position.startswith("grid_")
-                     else "xy", "bowl_xy": bowl_xy, "seed": seed, "source": "planner",
+            attrs = {"bowl": cfg.bowl, "volume": cfg.volume, "position": "xy" if parse_grid_name(position) is None
+                     else position, "bowl_xy": bowl_xy, "seed": seed, "source": "planner",
                      "success": bool(outcome.success), "grains_scooped": int(outcome.in_spoon),
                      "wrist_rotation": float(offset), "rotation_index": r, "place": position,
                      "scoop_params": json.dumps(params_to_dict(params), sort_keys=True),

@@ -35,13 +35,15 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
 
 
 def demonstrated_positions(meta: dict) -> list[tuple[float, float]]:
-    """Bowl positions (m) of an LSTM's training episodes, from its checkpoint's provenance."""
-    from workbench.sim.layout import grid_cell_xy, named_position_xy
+    """Bowl positions (m) of an LSTM's training episodes, from its checkpoint's provenance.
 
-    xy = []
-    for name in meta.get("provenance", {}).get("positions", []):
-        if name.startswith("grid_"):
-            xy.append(grid_cell_xy(*(int(v) for v in name.split("_")[1:])))
-        elif name.startswith("s"):
-            xy.append(named_position_xy(name))
-    return xy
+    The recorded `bowl_xy` list ([x, y] per training position, metres) when the checkpoint has it, else
+    each position name resolved by `workbench.sim.layout.position_xy` ('xy', a free placement, names no
+    place and is skipped).
+    """
+    from workbench.sim.layout import position_xy
+
+    provenance = meta.get("provenance", {})
+    if provenance.get("bowl_xy"):
+        return [(float(x), float(y)) for x, y in provenance["bowl_xy"]]
+    return [position_xy(name) for name in provenance.get("positions", []) if name != "xy"]

@@ -29,6 +29,7 @@ from workbench.sim.layout import (
     NAMED_POSITIONS,
     SLAVE_BASE_XY,
     VOLUMES,
+    grid_cell_name,
     grid_cell_xy,
     named_position_xy,
 )
@@ -114,7 +115,7 @@ class CellConfig:
         if self.bowl_xy is not None:
             return "xy"
         if self.grid_cell is not None:
-            return f"grid_{self.grid_cell[0]}_{self.grid_cell[1]}"
+            return grid_cell_name(*self.grid_cell)
         return self.position or "s1"
 
     def to_json(self) -> str:

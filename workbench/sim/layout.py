@@ -9,11 +9,16 @@ Named positions (the paper's s1..s7; their exact layout is not published, this o
 s1 at the workspace centre and s2..s7 on a hexagon of radius 6 cm around it, counter-clockwise from
 +x (s2 farthest from the robot). The 10x10 grid spans `GRID_X` x `GRID_Y`; cell (i, j) has its centre
 at x = GRID_X[0] + (i + 0.5) * dx, y = GRID_Y[0] + (j + 0.5) * dy, with i, j = 0..9.
+
+Position names say where they are, whatever grid produced them: `grid_cell_name` names a cell
+(`grid_I_J` on the 10x10 grid, `gridNxN_I_J` on an N x N grid over the same extent) and
+`position_xy` resolves any name ('s1'..'s7' or a grid cell) to its (x, y).
 """
 
 from __future__ import annotations
 
 import math
+import re
 
 # The bowls and volumes are part of the episode contract (re-exported: the cell uses the same names).
 from learners.episodes.spec import BOWL_NAMES as BOWL_NAMES
@@ -37,6 +42,7 @@ GRID_SIZE = 10
 GRID_X = (0.40, 0.60)  # metres, world x extent of the grid (cell centres 2 cm apart)
 GRID_Y = (-0.10, 0.10)
 
+_GRID_NAME = re.compile(r"^grid(?:(\d+)x(\d+))?_(\d+)_(\d+)$")
 
 
 def grid_cell_xy(i: int, j: int, size: int = GRID_SIZE) -> tuple[float, float]:
@@ -62,3 +68,36 @@ def parse_grid_cell(text: str, size: int = GRID_SIZE) -> tuple[int, int]:
         raise UserError(f"grid cell {text!r} is not of the form I,J (e.g. 3,7)") from None
     grid_cell_xy(i, j, size)
     return i, j
+
+
+def grid_cell_name(i: int, j: int, size: int = GRID_SIZE) -> str:
+    """The position name of grid cell (i, j) of a `size` x `size` grid: 'grid_I_J' on the 10x10 grid (the
+    names existing data and the command line use), 'gridNxN_I_J' on any other, so that a name means one
+    place. Raises UserError outside the grid."""
+    grid_cell_xy(i, j, size)
+    return f"grid_{i}_{j}" if size == GRID_SIZE else f"grid{size}x{size}_{i}_{j}"
+
+
+def parse_grid_name(name: str) -> tuple[int, int, int] | None:
+    """(i, j, grid size) of a grid cell's name (see `grid_cell_name`), or None when `name` is not one."""
+    m = _GRID_NAME.match(name)
+    if m is None:
+        return None
+    rows, cols, i, j = m.groups()
+    if rows is not None and rows != cols:
+        return None  # grids are square
+    return int(i), int(j), GRID_SIZE if rows is None else int(rows)
+
+
+def position_xy(name: str) -> tuple[float, float]:
+    """World (x, y) in metres of a position name: 's1'..'s7', 'grid_I_J' (10x10) or 'gridNxN_I_J'.
+
+    Raises:
+        UserError: 'xy' (a free placement: read the episode's `bowl_xy`), or a name of no known form.
+    """
+    cell = parse_grid_name(name)
+    if cell is not None:
+        return grid_cell_xy(cell[0], cell[1], cell[2])
+    if name == "xy":
+        raise UserError("position 'xy' is a free placement and names no place: use the episode's bowl_xy")
+    return named_position_xy(name)

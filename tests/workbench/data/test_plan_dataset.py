@@ -17,6 +17,7 @@ import pytest
 
 from learners.episodes.inspect import validate
 from workbench.data.plan_dataset import PlanDatasetConfig, run_dataset
+from workbench.sim.layout import position_xy
 
 POSES, ROTATIONS = 4, 2
 FAR = ("far", 0.35, -1.25)  # on the table, 1.3 m from the slave's base: out of reach
@@ -63,7 +64,9 @@ def test_small_grid_has_the_documented_shapes_and_attributes(reference):
             assert demo["obs/joint_pos"].shape == (T, 6) and demo["actions"].shape == (T, 6)
             np.testing.assert_array_equal(demo["obs/master_joint_pos"][()], demo["obs/joint_pos"][()])
             np.testing.assert_array_equal(demo["actions"][:-1], demo["obs/joint_pos"][1:])
-            assert demo.attrs["source"] == "planner" and demo.attrs["position"].startswith("grid_")
+            assert demo.attrs["source"] == "planner"
+            # the position's name says where the bowl was (the 2x2 grid's names are not the 10x10 grid's)
+            np.testing.assert_allclose(position_xy(demo.attrs["position"]), demo.attrs["bowl_xy"], atol=1e-6)
             K = demo["trajectory/t"].shape[0]
             assert K > 100 and demo["trajectory/q"].shape == (K, 6)
             rot = float(demo.attrs["wrist_rotation"])
