@@ -19,8 +19,18 @@ def tiny(tmp_path_factory):
     return write_episodes(tmp_path_factory.mktemp("cli") / "tiny.h5", eps, depth=False)
 
 
-def test_train_is_a_registered_command():
-    assert "train" in cli.COMMAND_MODULES
+def test_help_lists_train_and_its_parser_takes_the_documented_options(capsys):
+    with pytest.raises(SystemExit) as done:
+        cli.main(["--help"])
+    assert done.value.code == 0
+    assert re.search(r"^\s+train\s+train the DCAE or the LSTM-RNN", capsys.readouterr().out, re.M)
+    args = cli.build_parser().parse_args(["train", "lstm", "--data", "a.h5", "b.h5", "--dcae", "d.pt", "--out", "l.pt",
+                                          "--positions", "s1,s4", "--window", "5"])
+    assert args.func.__name__ == "run_lstm" and args.data == ["a.h5", "b.h5"] and args.positions == ("s1", "s4")
+    assert args.window == 5 and args.dcae == "d.pt"
+    with pytest.raises(SystemExit) as done:
+        cli.main(["train", "dcae", "--out", "x.pt"])
+    assert done.value.code == 2 and "--data" in capsys.readouterr().err
 
 
 def test_train_dcae_then_lstm_end_to_end(tiny, tmp_path, capsys):
