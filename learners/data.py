@@ -19,25 +19,37 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from learners.episodes.errors import MissingFileError, UserError
+from learners.episodes.read import (
+    demo_names,
+    num_samples,
+    open_episode_file,
+    read_attrs,
+    read_env_args,
+    text,
+)
+from learners.episodes.spec import EpisodeAttrs
 
 MODALITIES = ("rgb", "depth")
 
 
 def _text(value) -> str:
-    if isinstance(value, bytes):
-        return value.decode()
-    if isinstance(value, np.ndarray) and value.shape == ():
-        return _text(value.item())
-    return str(value)
+    return str(text(value))
 
 
 @dataclass(frozen=True)
 class EpisodeInfo:
-    """One episode's identity and attributes (no arrays)."""
+    """One episode's identity and attributes (no arrays), read strictly through `EpisodeAttrs`.
+
+    Attributes:
+        file, name: where it is (``name`` is ``demo_N``).
+        num_samples: T, frames.
+        position, source, bowl, volume, seed, success, grains_scooped: as in docs/episode_format.md.
+        bowl_xy: bowl centre on the table, metres.
+        plan_key: the episode's ``key`` attribute (unique in its collection plan).
+    """
 
     file: str
     name: str
@@ -46,11 +58,17 @@ class EpisodeInfo:
     source: str
     bowl: str
     volume: str
-    seed: int = 0
-    success: bool = False
-    grains_scooped: int = 0
-    bowl_xy: tuple[float, float] = (0.0, 0.0)
-    plan_key: str = ""
+    seed: int
+    success: bool
+    grains_scooped: int
+    bowl_xy: tuple[float, float]
+    plan_key: str
+
+    @classmethod
+    def from_attrs(cls, file: str, name: str, num_samples: int, attrs: EpisodeAttrs) -> EpisodeInfo:
+        return cls(file=file, name=name, num_samples=num_samples, position=attrs.position, source=attrs.source,
+                   bowl=attrs.bowl, volume=attrs.volume, seed=attrs.seed, success=attrs.success,
+                   grains_scooped=attrs.grains_scooped, bowl_xy=attrs.bowl_xy, plan_key=attrs.key)
 
     @property
     def uid(self) -> str:
@@ -98,44 +116,28 @@ def _check_file(path: str | os.PathLike) -> Path:
 
 
 def list_episodes(paths: Iterable[str | os.PathLike]) -> list[EpisodeInfo]:
-    """Read every episode's attributes from the given HDF5 files, in file and recording order.
+    """Read every episode's attributes from the given HDF5 files, in file and recording (demo_N) order.
 
     Raises:
         FileNotFoundError: a file does not exist.
-        ValueError: a file is not HDF5 or has no ``/data`` group of ``demo_N`` episodes.
+        ValueError: a file is not HDF5, has no ``/data`` group, or an episode lacks a documented attribute
+            (the message names the file, the episode and the attribute).
     """
     infos: list[EpisodeInfo] = []
     for path in paths:
         p = _check_file(path)
-        try:
-            handle = h5py.File(p, "r")
-        except OSError as err:
-            raise UserError(f"{p} is not a readable HDF5 file ({err}); was it written by "
-                             f"learners.episodes.store?") from err
-        with handle as f:
-            if "data" not in f:
-                raise UserError(f"{p} has no /data group; it is not in the episode format of "
-                                 f"docs/episode_format.md")
-            names = sorted((n for n in f["data"] if n.startswith("demo_") and n[5:].isdigit()),
-                           key=lambda n: int(n[5:]))
-            for name in names:
-                a = f["data"][name].attrs
-                missing = [k for k in ("position", "source", "bowl", "volume") if k not in a]
-                if missing:
-                    raise UserError(f"{p}:/data/{name} lacks the attribute(s) {', '.join(missing)} "
-                                     f"required by docs/episode_format.md")
-                xy = np.asarray(a.get("bowl_xy", (0.0, 0.0)), dtype=float).reshape(-1)
-                infos.append(EpisodeInfo(
-                    file=str(p), name=name,
-                    num_samples=int(a.get("num_samples", f["data"][name]["obs/joint_pos"].shape[0])),
-                    position=_text(a["position"]), source=_text(a["source"]),
-                    bowl=_text(a["bowl"]), volume=_text(a["volume"]),
-                    seed=int(a.get("seed", 0)), success=bool(a.get("success", False)),
-                    grains_scooped=int(a.get("grains_scooped", 0)),
-                    bowl_xy=(float(xy[0]), float(xy[1])) if xy.size >= 2 else (0.0, 0.0),
-                    plan_key=_text(a.get("key", "")),
-                ))
+        with open_episode_file(p) as f:
+            data = f["data"]
+            for name in demo_names(data):
+                attrs = read_attrs(data[name], f"{p}:/data/{name}")
+                infos.append(EpisodeInfo.from_attrs(str(p), name, num_samples(data[name]), attrs))
     return infos
+
+
+def file_env_args(path: str | os.PathLike) -> dict:
+    """The file's ``data.attrs["env_args"]`` parsed (``{}`` when absent)."""
+    with open_episode_file(path) as f:
+        return read_env_args(f["data"])
 
 
 def select_episodes(infos: Sequence[EpisodeInfo], filters: Sequence[EpisodeFilter]) -> list[EpisodeInfo]:
@@ -158,7 +160,7 @@ def select_episodes(infos: Sequence[EpisodeInfo], filters: Sequence[EpisodeFilte
 
 
 def _masks(path: str) -> dict[str, set[str]]:
-    with h5py.File(path, "r") as f:
+    with open_episode_file(path) as f:
         if "mask" not in f:
             return {}
         return {k: {_text(n) for n in f["mask"][k][()]} for k in f["mask"]}
@@ -256,7 +258,7 @@ class ImageNormaliser:
 
 
 def _read(info: EpisodeInfo, key: str) -> np.ndarray:
-    with h5py.File(info.file, "r") as f:
+    with open_episode_file(info.file) as f:
         group = f["data"][info.name]["obs"]
         if key not in group:
             hint = " (record with the depth camera on, or use --modality rgb)" if key == "depth" else ""
@@ -302,7 +304,7 @@ class ImageSet:
 
 
 def _stored_shape(info: EpisodeInfo, modality: str) -> tuple[int, ...]:
-    with h5py.File(info.file, "r") as f:
+    with open_episode_file(info.file) as f:
         obs = f["data"][info.name]["obs"]
         return tuple(obs[modality].shape) if modality in obs else ()
 

@@ -1,22 +1,35 @@
-"""Synthetic episodes in the documented HDF5 layout, for benchmarks and development without the simulator.
+"""Synthetic episodes in the documented HDF5 layout, for benchmarks, tests and development without the simulator.
 
 Each crop shows a grey table, a coloured disk for the bowl (placed by ``position``) and a small dark
 disk for the spoon, which circles as the joints follow sinusoids of one shared phase — enough
 structure for the DCAE to compress and for the LSTM to predict. Not a model of the real cell.
+
+Two generators: ``synthetic_episode`` / ``write_synthetic_episodes`` (benchmarks: period 40 frames) and the
+smaller ``disk_frames`` / ``sinusoid_joints`` / ``write_episodes`` the learners' tests use (period 20, a
+corner without depth reading). Both write through ``learners.episodes.store.EpisodeStore``, so their files
+pass ``learners.episodes.inspect.validate``.
 """
 
 from __future__ import annotations
 
-import json
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import h5py
 import numpy as np
 
+from learners.episodes.spec import DEFAULT_RATE_HZ, actions_from_joint_pos, make_env_args
+from learners.episodes.store import EpisodeStore
+
 BOWL_RGB = {"yellow": (230, 200, 40), "green": (40, 170, 70)}
 PERIOD = 40  # frames per spoon cycle
+# Stand-in bowl centres (metres) per position name: synthetic, not the cell's layout (learners never
+# import the workbench); distinct so that provenance's `bowl_xy` tells positions apart.
+BOWL_XY = {"s1": (0.5, 0.1), "s2": (0.55, 0.05), "s3": (0.6, 0.0), "s4": (0.45, -0.05), "s5": (0.5, -0.1),
+           "s6": (0.55, -0.15), "s7": (0.6, -0.2), "grid_0_0": (0.4, 0.15)}
+ENV_ARGS = make_env_args(rate_hz=DEFAULT_RATE_HZ, generator="learners.synthetic")
 
 
 def _position_px(position: str, size: int) -> tuple[float, float]:
@@ -71,31 +84,106 @@ def synthetic_episode(frames: int = 120, position: str = "s1", bowl: str = "yell
     return {"rgb": rgb, "depth": depth, "joint_pos": q}
 
 
+def store_episodes(path: str | os.PathLike, episodes: Sequence[tuple[Mapping[str, np.ndarray], Mapping[str, Any]]],
+                   valid: Sequence[str] | None = None) -> Path:
+    """Write episodes through `EpisodeStore` into one consolidated file (demo_N in the given order).
+
+    Args:
+        path: the episode file (replaced if it exists; its parent folder must exist).
+        episodes: (arrays, attrs) per episode: arrays {rgb (T,H,W,3) uint8, depth (T,H,W) m, joint_pos (T,6)
+            rad}; attrs as in `EpisodeAttrs` without ``key`` and ``seed`` (the episode index when left out).
+        valid: optional ``/mask/valid`` demo names (the rest go to ``/mask/train``).
+    """
+    path = Path(path)
+    for old in (path, path.with_name(path.name + ".parts")):
+        if old.is_dir():
+            for shard in old.iterdir():
+                shard.unlink()
+            old.rmdir()
+        elif old.exists():
+            old.unlink()
+    store = EpisodeStore(path, ENV_ARGS)
+    for n, (arrays, attrs) in enumerate(episodes):
+        q = np.asarray(arrays["joint_pos"], np.float32)
+        obs = {"rgb": arrays["rgb"], "depth": arrays["depth"], "joint_pos": q, "master_joint_pos": q,
+               "ft": np.zeros((len(q), 6), np.float32)}
+        store.put(f"synthetic/{n}", obs, actions_from_joint_pos(q), {"seed": n, **attrs})
+    store.consolidate(remove_parts=True)
+    if valid is not None:
+        with h5py.File(path, "a") as f:  # the masks only: the episodes were written by the store
+            mask = f.create_group("mask")
+            mask.create_dataset("valid", data=np.array([v.encode() for v in valid]))
+            mask.create_dataset("train", data=np.array([f"demo_{n}".encode() for n in range(len(episodes))
+                                                        if f"demo_{n}" not in valid]))
+    return path
+
+
+def _attrs(spec: Mapping[str, Any], grains: int) -> dict[str, Any]:
+    position = spec.get("position", "s1")
+    return {"bowl": spec.get("bowl", "yellow"), "volume": spec.get("volume", "high"), "position": position,
+            "bowl_xy": spec.get("bowl_xy", BOWL_XY.get(position, (0.5, 0.0))), "source": spec.get("source", "teleop"),
+            "success": True, "grains_scooped": grains}
+
+
 def write_synthetic_episodes(path: str | os.PathLike, episodes: Sequence[dict], size: int = 130) -> Path:
     """Write episodes (dicts of ``synthetic_episode`` keyword arguments plus ``source``) to one HDF5 file."""
-    path = Path(path)
-    with h5py.File(path, "w") as f:
-        data = f.create_group("data")
-        total = 0
-        for n, spec in enumerate(episodes):
-            spec = dict(spec)
-            source = spec.pop("source", "teleop")
-            arrays = synthetic_episode(size=size, **spec)
-            q = arrays["joint_pos"]
-            g = data.create_group(f"demo_{n}")
-            g.attrs.update(num_samples=len(q), bowl=spec.get("bowl", "yellow"), volume=spec.get("volume", "high"),
-                           position=spec.get("position", "s1"), bowl_xy=np.zeros(2), seed=n, source=source,
-                           success=True, grains_scooped=10)
-            obs = g.create_group("obs")
-            # Stored as learners.episodes.store stores them: gzip 4, one chunk per frame, checksummed.
-            for name, shuffle in (("rgb", True), ("depth", False)):
-                obs.create_dataset(name, data=arrays[name], chunks=(1, *arrays[name].shape[1:]),
-                                   compression="gzip", compression_opts=4, shuffle=shuffle, fletcher32=True)
-            obs["joint_pos"] = q
-            obs["master_joint_pos"] = q
-            obs["ft"] = np.zeros((len(q), 6), np.float32)
-            g["actions"] = np.concatenate([q[1:], q[-1:]])
-            total += len(q)
-        data.attrs["total"] = total
-        data.attrs["env_args"] = json.dumps({"env_name": "Synthetic", "format_version": 1})
-    return path
+    out = []
+    for spec in episodes:
+        spec = dict(spec)
+        attrs = _attrs(spec, grains=10)
+        spec.pop("source", None)
+        out.append((synthetic_episode(size=size, **spec), attrs))
+    return store_episodes(path, out)
+
+
+# --- the learners' test episodes -------------------------------------------------------------------
+
+SIZE = 130
+DISK_PERIOD = 20  # frames per spoon cycle of `disk_frames` / `sinusoid_joints`
+COLOURS = {"yellow": (230, 200, 40), "green": (40, 170, 70), "red": (200, 40, 40)}
+CENTRES = {"s1": (45, 45), "s4": (85, 85), "s7": (45, 85), "grid_0_0": (65, 40)}
+
+
+def disk_frames(frames: int, position: str = "s1", bowl: str = "yellow", phase: float = 0.0,
+                background: int = 128) -> tuple[np.ndarray, np.ndarray]:
+    """A coloured bowl disk and a dark spoon disk circling it: RGB (T,130,130,3) uint8, depth (T,130,130) m
+    (the top-left 3x3 corner has no reading, 0)."""
+    yy, xx = np.mgrid[0:SIZE, 0:SIZE]
+    cx, cy = CENTRES.get(position, (65, 65))
+    rgb = np.full((frames, SIZE, SIZE, 3), background, np.uint8)
+    depth = np.full((frames, SIZE, SIZE), 1.0, np.float32)
+    bowl_mask = (xx - cx) ** 2 + (yy - cy) ** 2 < 20**2
+    rgb[:, bowl_mask] = COLOURS[bowl]
+    depth[:, bowl_mask] = 0.93
+    for t in range(frames):
+        a = 2 * np.pi * t / DISK_PERIOD + phase
+        spoon = (xx - cx - 22 * np.cos(a)) ** 2 + (yy - cy - 22 * np.sin(a)) ** 2 < 8**2
+        rgb[t, spoon] = (30, 30, 40)
+        depth[t, spoon] = 0.85
+    depth[:, :3, :3] = 0.0  # a corner without reading
+    return rgb, depth
+
+
+def sinusoid_joints(frames: int, phase: float = 0.0) -> np.ndarray:
+    """Six sinusoidal joint angles ``(frames, 6)`` float32 radians of period ``DISK_PERIOD`` frames."""
+    t = np.arange(frames)[:, None]
+    amp = np.array([0.5, 0.4, 0.3, 0.6, 0.2, 0.35])
+    offset = np.array([0.0, -1.2, 1.5, -1.6, -1.57, 0.0])
+    return (offset + amp * np.sin(2 * np.pi * t / DISK_PERIOD + phase + np.arange(6) * 0.6)).astype(np.float32)
+
+
+def write_episodes(path: str | os.PathLike, episodes: Sequence[dict], valid: Sequence[str] | None = None) -> Path:
+    """``episodes``: dicts with frames (20), position ("s1"), bowl ("yellow"), volume ("high"), source ("teleop"),
+    phase (0), optional bowl_xy (metres; default `BOWL_XY[position]`). Every episode succeeds with 12 grains."""
+    out = []
+    for ep in episodes:
+        frames, phase = ep.get("frames", 20), ep.get("phase", 0.0)
+        rgb, depth = disk_frames(frames, ep.get("position", "s1"), ep.get("bowl", "yellow"), phase)
+        out.append(({"rgb": rgb, "depth": depth, "joint_pos": sinusoid_joints(frames, phase)}, _attrs(ep, grains=12)))
+    return store_episodes(path, out, valid=valid)
+
+
+STANDARD = [
+    {"position": p, "bowl": b, "phase": ph, "frames": 20}
+    for p in ("s1", "s4") for b in ("yellow", "green") for ph in (0.0, 2.0)
+]

@@ -11,9 +11,7 @@ Plain h5py + numpy; no PyBullet.
 
 from __future__ import annotations
 
-import json
 import os
-import re
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -22,10 +20,20 @@ from typing import Any
 import h5py
 import numpy as np
 
-from learners.episodes.errors import UserError
+from learners.episodes.read import (
+    DEMO_RE,
+    DatasetError,
+    demo_names,
+    first_line,
+    natural_key,
+    open_episode_file,
+    read_env_args,
+    text,
+)
 from learners.episodes.spec import (
     OBS_SPEC,
     Episode,
+    actions_from_joint_pos,
     array_problems,
     attr_problems,
     env_args_problems,
@@ -34,75 +42,8 @@ from learners.episodes.spec import (
     trajectory_problems,
 )
 
-_DEMO_RE = re.compile(r"^demo_(\d+)$")
-
-
-class DatasetError(UserError):
-    """The file cannot be read as an episode file at all. `str()` is one line: "PATH: reason"."""
-
-    def __init__(self, path: str | os.PathLike, reason: str):
-        super().__init__(f"{path}: {reason}")
-        self.path = str(path)
-        self.reason = reason
-
-
-def _first_line(err: BaseException) -> str:
-    """The gist of an h5py/HDF5 error: its first line without h5py's "Unable to ... (...)" wrapper."""
-    text = str(err).strip()
-    text = text.splitlines()[0] if text else type(err).__name__
-    if "filter returned failure" in text:
-        return "checksum or decompression failed"
-    m = re.match(r"^Unable to [^(]*\((.*)\)$", text)
-    return m[1] if m else text
-
-
-def open_dataset(path: str | os.PathLike) -> h5py.File:
-    """Open an episode file read-only.
-
-    Raises:
-        DatasetError: missing (with a hint when only its `.parts/` shards exist), not HDF5, truncated or
-            corrupt, or without a `/data` group.
-    """
-    path = Path(path)
-    if not path.exists():
-        parts = path.with_name(path.name + ".parts")
-        shards = len(list(parts.glob("*.h5"))) if parts.is_dir() else 0
-        if shards:
-            raise DatasetError(path, f"does not exist yet, but {parts}/ holds {shards} recorded episodes: build "
-                                     f"it with `workbench dataset consolidate {path}`")
-        raise DatasetError(path, "no such file")
-    if path.is_dir():
-        raise DatasetError(path, "is a folder, not an episode file")
-    if not h5py.is_hdf5(path):
-        raise DatasetError(path, f"not an HDF5 file (no HDF5 signature in its {path.stat().st_size} bytes)")
-    try:
-        f = h5py.File(path, "r")
-    except OSError as err:
-        raise DatasetError(path, f"truncated or corrupt HDF5 file ({_first_line(err)}); rebuild it with "
-                                 f"`workbench dataset consolidate` if its .parts/ folder is there, else record "
-                                 f"it again") from None
-    if "data" not in f or not isinstance(f["data"], h5py.Group):
-        f.close()
-        raise DatasetError(path, "HDF5 but not an episode file: it has no /data group")
-    return f
-
-
-def demo_names(data: h5py.Group) -> list[str]:
-    """The `demo_N` names under /data in numeric order (h5py lists them alphabetically)."""
-    names = [n for n in data if _DEMO_RE.match(n)]
-    return sorted(names, key=lambda n: int(_DEMO_RE.match(n)[1]))
-
-
-def _text(value: Any) -> Any:
-    return value.decode("utf-8") if isinstance(value, bytes) else value
-
-
-def _env_args(data: h5py.Group) -> dict[str, Any]:
-    try:
-        env = json.loads(_text(data.attrs.get("env_args", "{}")))
-    except (TypeError, ValueError):
-        return {}
-    return env if isinstance(env, dict) else {}
+# The one reader's pieces, re-exported: `open_dataset` is the name `workbench dataset` has always used.
+open_dataset = open_episode_file
 
 
 # --- info ------------------------------------------------------------------------------------------
@@ -132,10 +73,6 @@ class DatasetSummary:
         return {**asdict(self), "bytes_per_frame": self.bytes_per_frame}
 
 
-def _natural(text: str) -> list:
-    return [(0, int(p), "") if p.isdigit() else (1, 0, p) for p in re.split(r"(\d+)", text) if p]
-
-
 def summarize(path: str | os.PathLike) -> DatasetSummary:
     """Summarise an episode file from its attributes and shapes (image data is not read).
 
@@ -151,14 +88,14 @@ def summarize(path: str | os.PathLike) -> DatasetSummary:
         for name in names:
             try:
                 group = data[name]
-                attrs = {k: _text(group.attrs[k]) for k in ("source", "position", "bowl", "volume", "success",
+                attrs = {k: text(group.attrs[k]) for k in ("source", "position", "bowl", "volume", "success",
                                                              "grains_scooped")}
                 lengths.append(int(group["actions"].shape[0]))
             except (KeyError, OSError) as err:
-                raise DatasetError(path, f"{name} cannot be summarised ({_first_line(err)}); run "
+                raise DatasetError(path, f"{name} cannot be summarised ({first_line(err)}); run "
                                          f"`workbench dataset validate {path}` for details") from None
             rows.append(attrs)
-        env = _env_args(data)
+        env = read_env_args(data)
     sources = Counter(r["source"] for r in rows)
     positions = Counter(r["position"] for r in rows)
     groups: dict[str, list[dict]] = {}
@@ -173,7 +110,7 @@ def summarize(path: str | os.PathLike) -> DatasetSummary:
         path=str(path), file_bytes=path.stat().st_size, episodes=len(names), frames=int(sum(lengths)),
         frames_min=min(lengths, default=0), frames_max=max(lengths, default=0),
         sources=dict(sorted(sources.items())),
-        positions=dict(sorted(positions.items(), key=lambda kv: _natural(kv[0]))),
+        positions=dict(sorted(positions.items(), key=lambda kv: natural_key(kv[0]))),
         bowl_volume=bowl_volume,
         success_rate=float(np.mean([bool(r["success"]) for r in rows])) if rows else float("nan"),
         mean_grains=float(np.mean([int(r["grains_scooped"]) for r in rows])) if rows else float("nan"),
@@ -249,7 +186,7 @@ def _check_episode(data: h5py.Group, name: str, report: ValidationReport) -> int
     """Check one demo group; returns its T (0 when unknown)."""
     group = data[name]
     try:
-        key = _text(group.attrs.get("key"))
+        key = text(group.attrs.get("key"))
     except OSError:
         key = None
     where = f"{name} [{key}]" if isinstance(key, str) else name
@@ -257,7 +194,7 @@ def _check_episode(data: h5py.Group, name: str, report: ValidationReport) -> int
     try:
         attrs = {k: group.attrs[k] for k in group.attrs}
     except OSError as err:
-        report.problems.append(f"{where}: attributes unreadable ({_first_line(err)})")
+        report.problems.append(f"{where}: attributes unreadable ({first_line(err)})")
         attrs = None
     if attrs is not None:
         problems += attr_problems(attrs)
@@ -265,7 +202,7 @@ def _check_episode(data: h5py.Group, name: str, report: ValidationReport) -> int
         obs = group.get("obs", {})
         actions = group.get("actions")
     except (OSError, KeyError) as err:
-        report.problems.append(f"{where}: unreadable ({_first_line(err)})")
+        report.problems.append(f"{where}: unreadable ({first_line(err)})")
         return 0
     if not isinstance(obs, (h5py.Group, dict)):
         problems.append("obs: not a group")
@@ -286,13 +223,12 @@ def _check_episode(data: h5py.Group, name: str, report: ValidationReport) -> int
             try:
                 arrays[field_name] = dset[()]
             except (OSError, ValueError) as err:
-                unreadable.append(f"{field_name}: unreadable data, the file is corrupt ({_first_line(err)})")
+                unreadable.append(f"{field_name}: unreadable data, the file is corrupt ({first_line(err)})")
         problems += unreadable
         if not unreadable:
             obs_arrays = {k: arrays[f"obs/{k}"] for k in OBS_SPEC}
             problems += array_problems(obs_arrays, arrays["actions"])
-            jp = obs_arrays["joint_pos"]
-            expected = np.concatenate([jp[1:], jp[-1:]])
+            expected = actions_from_joint_pos(obs_arrays["joint_pos"])
             if arrays["actions"].shape == expected.shape and np.isfinite(arrays["actions"]).all():
                 err = float(np.abs(arrays["actions"] - expected).max()) if T else 0.0
                 if err > 1e-6:
@@ -310,7 +246,7 @@ def _check_episode(data: h5py.Group, name: str, report: ValidationReport) -> int
             traj = {k: group["trajectory"][k] for k in group["trajectory"]}
             problems += trajectory_problems(traj)
         except (OSError, KeyError, TypeError) as err:
-            problems.append(f"trajectory: unreadable ({_first_line(err)})")
+            problems.append(f"trajectory: unreadable ({first_line(err)})")
     report.problems += [f"{where}: {p}" for p in problems]
     return T
 
@@ -338,7 +274,7 @@ def validate(path: str | os.PathLike) -> ValidationReport:
         report.episodes = len(names)
         others = [n for n in data if n not in names]
         report.problems += [f"data/{n}: not an episode (expected demo_N)" for n in others]
-        numbers = sorted(int(_DEMO_RE.match(n)[1]) for n in names)
+        numbers = sorted(int(DEMO_RE.match(n)[1]) for n in names)
         if numbers != list(range(len(numbers))):
             missing = sorted(set(range(max(numbers, default=-1) + 1)) - set(numbers))
             report.problems.append(f"data: episodes are not numbered demo_0..demo_{len(numbers) - 1} "
@@ -353,9 +289,9 @@ def validate(path: str | os.PathLike) -> ValidationReport:
             try:
                 total += _check_episode(data, name, report)
             except (OSError, KeyError, TypeError, ValueError) as err:
-                report.problems.append(f"{name}: unreadable ({_first_line(err)})")
+                report.problems.append(f"{name}: unreadable ({first_line(err)})")
                 continue
-            key = _text(data[name].attrs.get("key")) if "key" in data[name].attrs else None
+            key = text(data[name].attrs.get("key")) if "key" in data[name].attrs else None
             if isinstance(key, str):
                 if key in keys:
                     report.problems.append(f"{name}: key {key!r} is also the key of {keys[key]}")
@@ -370,7 +306,7 @@ def validate(path: str | os.PathLike) -> ValidationReport:
                                        f"frames")
         if "mask" in f:
             for mask_name in f["mask"]:
-                listed = [_text(n) for n in f["mask"][mask_name][()]]
+                listed = [text(n) for n in f["mask"][mask_name][()]]
                 unknown = [n for n in listed if n not in names]
                 if unknown:
                     report.problems.append(f"mask/{mask_name}: names episodes that do not exist ({unknown[:3]})")
@@ -390,7 +326,7 @@ def load_episode(path: str | os.PathLike, episode: int) -> tuple[Episode, dict[s
         if not 0 <= episode < len(names) or f"demo_{episode}" not in f["data"]:
             raise IndexError(f"episode {episode} is not in {path}: it has {len(names)} episodes "
                              f"(0..{len(names) - 1})")
-        return read_episode(f["data"][f"demo_{episode}"]), _env_args(f["data"])
+        return read_episode(f["data"][f"demo_{episode}"]), read_env_args(f["data"])
 
 
 

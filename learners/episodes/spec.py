@@ -286,20 +286,27 @@ def env_args_json(env_args: Mapping[str, Any]) -> str:
     return json.dumps(normalize_env_args(env_args), sort_keys=True)
 
 
-def make_env_args(cell_config: Any = None, rate_hz: float = DEFAULT_RATE_HZ, **extra: Any) -> dict[str, Any]:
-    """The env_args of a collection: env name, format version, recording rate (Hz) and, given a
-    `workbench.sim.cell.CellConfig`, its camera, physics and renderer (the settings shared by every
-    episode; bowl, volume, position and seed are per-episode attributes). `extra` is merged in."""
-    from dataclasses import asdict
-
+def make_env_args(rate_hz: float = DEFAULT_RATE_HZ, **extra: Any) -> dict[str, Any]:
+    """The env_args of a collection: env name, format version, recording rate (Hz), and `extra` merged in
+    (JSON-serialisable). The cell's settings (camera, physics, renderer) come from the workbench side:
+    `workbench.data.env_args.env_args_from_cell`."""
     if not rate_hz > 0:
         raise ValueError(f"rate_hz must be > 0 (got {rate_hz})")
     env: dict[str, Any] = {"env_name": ENV_NAME, "format_version": FORMAT_VERSION, "rate_hz": float(rate_hz)}
-    if cell_config is not None:
-        env.update(camera=asdict(cell_config.camera), physics=asdict(cell_config.physics),
-                   renderer=cell_config.renderer)
     env.update(extra)
     return normalize_env_args(env)
+
+
+def actions_from_joint_pos(joint_pos: np.ndarray) -> np.ndarray:
+    """The documented actions of an episode: actions[t] = joint_pos[t+1], the last repeating the last pose.
+
+    Args:
+        joint_pos: (T, 6) slave joint angles, radians.
+    Returns:
+        (T, 6) float32 radians.
+    """
+    joint_pos = np.asarray(joint_pos, dtype=np.float32)
+    return np.concatenate([joint_pos[1:], joint_pos[-1:]], axis=0)
 
 
 @dataclass
@@ -336,7 +343,8 @@ def read_episode(group) -> Episode:
 
 __all__ = [
     "ACTIONS_SPEC", "ATTR_NAMES", "CROP_SIZE", "DEFAULT_RATE_HZ", "DOF", "ENV_NAME", "FORMAT_VERSION", "IMAGE_KEYS",
-    "OBS_SPEC", "OPTIONAL_OBS_SPEC", "SOURCES", "TRAJECTORY_SPEC", "Episode", "EpisodeAttrs", "array_problems",
+    "OBS_SPEC", "OPTIONAL_OBS_SPEC", "SOURCES", "TRAJECTORY_SPEC", "Episode", "EpisodeAttrs", "actions_from_joint_pos",
+    "array_problems",
     "attr_problems",
     "env_args_json", "env_args_problems", "make_env_args", "normalize_env_args", "read_episode", "show",
     "trajectory_problems",

@@ -1,18 +1,15 @@
-"""Recording demonstrations: the one writer of the HDF5 episode format (docs/episode_format.md).
+"""Storing finished episodes crash-safely: the one writer of episode files (docs/episode_format.md).
 
-Two pieces:
+`EpisodeStore` writes each episode first as a small one-episode HDF5 file (a *shard*) in the sidecar
+folder `<path>.parts/`, to a temporary name and then `os.replace`d, so a shard is complete or absent;
+shards are named after the episode's unique `key`, so worker processes `put` into the same store
+concurrently without locks. `consolidate()` (re)builds the single robomimic-layout file `<path>`
+(episodes sorted by key) the same way: a temporary file, then `os.replace`. A collection resumes from
+either the shards or the consolidated file: `has(key)` is true for an episode in either.
+The frames of one episode are collected by `learners.episodes.frames.FrameBuffer`; the datasets of one
+episode are written by `learners.episodes.writer.write_episode`.
 
-- `FrameBuffer` collects one episode's frames at the recording rate (default 10 Hz) and turns them
-  into the documented arrays, with `actions[t] = joint_pos[t+1]` (the last action repeats).
-- `EpisodeStore` stores finished episodes crash-safely. Each episode is first written as a small
-  one-episode HDF5 file (a *shard*) in the sidecar folder `<path>.parts/`, to a temporary name and
-  then `os.replace`d, so a shard is complete or absent; shards are named after the episode's unique
-  `key`, so worker processes `put` into the same store concurrently without locks. `consolidate()`
-  (re)builds the single robomimic-layout file `<path>` (episodes sorted by key) the same way: a
-  temporary file, then `os.replace`. A collection resumes from either the shards or the
-  consolidated file: `has(key)` is true for an episode in either.
-
-    store = EpisodeStore("demos.h5", make_env_args(cell.config))
+    store = EpisodeStore("demos.h5", env_args)     # env_args: workbench.data.env_args.env_args_from_cell
     for key, plan in todo:
         if store.has(key):
             continue
@@ -40,14 +37,12 @@ import h5py
 import numpy as np
 
 from learners.episodes.errors import MissingFileError, UserError
+from learners.episodes.frames import FrameBuffer
+from learners.episodes.read import DatasetError, demo_names, first_line, natural_key, open_episode_file, text
 from learners.episodes.spec import (
-    DEFAULT_RATE_HZ,
-    IMAGE_KEYS,
-    OBS_SPEC,
-    OPTIONAL_OBS_SPEC,
-    TRAJECTORY_SPEC,
     Episode,
     EpisodeAttrs,
+    actions_from_joint_pos,
     array_problems,
     env_args_json,
     env_args_problems,
@@ -56,141 +51,12 @@ from learners.episodes.spec import (
     show,
     trajectory_problems,
 )
+from learners.episodes.writer import GZIP_LEVEL, write_episode
 
-# Image compression, measured on Kinect crops of the cell (benchmark figures in docs/episode_format.md):
-# gzip 4 gives rgb ~3.6 kB and depth ~7.1 kB per frame (raw: 50.7 kB + 67.6 kB); levels 6 and 9 save
-# under 2 % for 3-7x the write time. The byte shuffle filter helps neither: rgb is one byte per sample,
-# and the Kinect's quantised float32 depth compresses 2x *worse* with it (14.4 kB), so depth goes without.
-GZIP_LEVEL = 4
-_SHUFFLE = {"rgb": True, "depth": False}
 _SHARD_SUFFIX = ".h5"
 _TMP_RE = re.compile(r"\.(?P<pid>\d+)\.[0-9a-f]+\.tmp$")  # .<shard name>.<pid>.<token>.tmp
 _CONSOLIDATE_TMP_RE = re.compile(r"\.(?P<pid>\d+)\.tmp$")  # <path name>.<pid>.tmp
 _MAX_KEY_FILENAME = 200
-
-
-class FrameBuffer:
-    """The frames of one episode, recorded at a fixed rate.
-
-    Args:
-        rate_hz: recording rate in Hz (the paper's 10 Hz gives ~120 frames per scoop).
-
-    Call `due(t)` with the simulation time (seconds) every control step and `add(...)` when it is true;
-    or call `add` at your own schedule and leave `t` out.
-    """
-
-    def __init__(self, rate_hz: float = DEFAULT_RATE_HZ):
-        if not rate_hz > 0:
-            raise ValueError(f"rate_hz must be > 0 (got {rate_hz})")
-        self.rate_hz = float(rate_hz)
-        self._frames: dict[str, list[np.ndarray]] = {name: [] for name in OBS_SPEC}
-        self._times: list[float] = []
-
-    @property
-    def period(self) -> float:
-        """Seconds between frames."""
-        return 1.0 / self.rate_hz
-
-    def __len__(self) -> int:
-        return len(self._frames["rgb"])
-
-    @property
-    def times(self) -> np.ndarray:
-        """(T,) float64 seconds at which the frames were added (NaN where `add` got no `t`)."""
-        return np.asarray(self._times, dtype=np.float64)
-
-    def due(self, t: float) -> bool:
-        """True when a frame is due at simulation time `t` (seconds): the first call, and then once per
-        period after the last recorded frame's slot (a late frame does not cause a burst of catch-up
-        frames)."""
-        if not self._times:
-            return True
-        if not np.isfinite(self._times[-1]):
-            raise ValueError("due() needs frames added with their time: pass t= to add()")
-        t0 = self._times[0]
-        slot = np.floor((self._times[-1] - t0) * self.rate_hz + 1e-6)
-        return t >= t0 + (slot + 1) * self.period - 1e-9
-
-    def add(self, rgb: np.ndarray, depth: np.ndarray, joint_pos: np.ndarray, master_joint_pos: np.ndarray,
-            ft: np.ndarray, t: float | None = None) -> None:
-        """Append one frame (copied).
-
-        Args:
-            rgb: (130,130,3) uint8 Kinect crop.
-            depth: (130,130) metres, 0 = no reading.
-            joint_pos: (6,) slave joint angles, radians.
-            master_joint_pos: (6,) master joint angles, radians.
-            ft: (6,) slave wrist wrench (Fx,Fy,Fz N; Tx,Ty,Tz N·m).
-            t: simulation time in seconds (for `due`); None when you schedule frames yourself.
-        Raises:
-            ValueError naming the field with a wrong shape or dtype, or a non-finite value.
-        """
-        given = {"rgb": rgb, "depth": depth, "joint_pos": joint_pos, "master_joint_pos": master_joint_pos, "ft": ft}
-        frame = {}
-        for name, (dtype, shape) in OBS_SPEC.items():
-            arr = np.asarray(given[name])
-            if arr.shape != shape:
-                raise ValueError(f"frame {len(self)}: {name} has shape {arr.shape}, expected {shape}")
-            if name == "rgb":
-                if arr.dtype != np.uint8:
-                    raise ValueError(f"frame {len(self)}: rgb is {arr.dtype}, expected uint8 (0-255)")
-            elif not np.isfinite(arr).all():
-                raise ValueError(f"frame {len(self)}: {name} has a non-finite value")
-            frame[name] = np.array(arr, dtype=dtype, copy=True)
-        if (frame["depth"] < 0).any():
-            raise ValueError(f"frame {len(self)}: depth has a negative value (0 means no reading)")
-        for name, arr in frame.items():
-            self._frames[name].append(arr)
-        self._times.append(float("nan") if t is None else float(t))
-
-    def clear(self) -> None:
-        """Drop every frame (start a new episode)."""
-        for frames in self._frames.values():
-            frames.clear()
-        self._times.clear()
-
-    def to_episode(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
-        """The episode's arrays: obs {rgb (T,130,130,3) uint8, depth (T,130,130) float32, joint_pos,
-        master_joint_pos, ft (T,6) float32} and actions (T,6) float32 = joint_pos[t+1], the last
-        repeating the last pose. Raises ValueError when no frame was added."""
-        if not len(self):
-            raise UserError("no frames were recorded: add at least one frame before to_episode()")
-        obs = {name: np.stack(frames) for name, frames in self._frames.items()}
-        return obs, actions_from_joint_pos(obs["joint_pos"])
-
-
-def actions_from_joint_pos(joint_pos: np.ndarray) -> np.ndarray:
-    """actions[t] = joint_pos[t+1], the last repeating the last pose: (T,6) float32 radians."""
-    joint_pos = np.asarray(joint_pos, dtype=np.float32)
-    return np.concatenate([joint_pos[1:], joint_pos[-1:]], axis=0)
-
-
-# --- writing one episode ---------------------------------------------------------------------------
-
-def write_episode(group: h5py.Group, obs: Mapping[str, np.ndarray], actions: np.ndarray, attrs: EpisodeAttrs,
-                  trajectory: Mapping[str, np.ndarray] | None = None) -> None:
-    """Write one episode into an empty group (`data/demo_N`). Images are gzip-compressed in one chunk per
-    frame (see `GZIP_LEVEL`); the small arrays are stored uncompressed. Every dataset carries HDF5's
-    fletcher32 checksum, so a flipped byte anywhere reads as an error (which `dataset validate` reports)
-    instead of as a wrong number. The caller has validated the arrays."""
-    T = int(actions.shape[0])
-    for name, value in attrs.to_hdf5().items():
-        group.attrs[name] = value
-    group.attrs["num_samples"] = np.int64(T)
-    obs_group = group.create_group("obs")
-    present = {**OBS_SPEC, **{k: v for k, v in OPTIONAL_OBS_SPEC.items() if k in obs}}
-    for name, (dtype, shape) in present.items():
-        data = np.asarray(obs[name], dtype=dtype)
-        if name in IMAGE_KEYS:
-            obs_group.create_dataset(name, data=data, chunks=(1, *shape), compression="gzip",
-                                     compression_opts=GZIP_LEVEL, shuffle=_SHUFFLE[name], fletcher32=True)
-        else:
-            obs_group.create_dataset(name, data=data, fletcher32=True)
-    group.create_dataset("actions", data=np.asarray(actions, dtype=np.float32), fletcher32=True)
-    if trajectory is not None:
-        traj = group.create_group("trajectory")
-        for name in TRAJECTORY_SPEC:
-            traj.create_dataset(name, data=np.asarray(trajectory[name], dtype=np.float64), fletcher32=True)
 
 
 def _fsync_file(path: Path) -> None:
@@ -207,11 +73,6 @@ def _fsync_dir(path: Path) -> None:
             os.close(fd)
 
 
-def _natural_key(key: str) -> list:
-    """Sort "s2" before "s10": digit runs compare as numbers."""
-    return [(0, int(part), "") if part.isdigit() else (1, 0, part) for part in re.split(r"(\d+)", key) if part]
-
-
 def _pid_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -222,25 +83,18 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def _open_episode_file(path: Path, what: str = "episode file") -> h5py.File:
-    """Open an existing episode file read-only, or raise ValueError with a one-line reason."""
-    if not h5py.is_hdf5(path):
-        raise UserError(f"{path} exists but is not an HDF5 {what} (or is truncated): move it away or pick "
-                         f"another path")
+def _open_episode_file(path: Path) -> h5py.File:
+    """Open an existing episode file read-only (`read.open_episode_file`), or raise UserError with a one-line
+    reason; a store also needs the collection's env_args on /data."""
     try:
-        f = h5py.File(path, "r")
-    except OSError as err:
-        raise UserError(f"{path} cannot be read ({str(err).splitlines()[0]}): it is truncated or corrupt; "
-                         f"move it away, or delete it to rebuild it from {path.name}.parts/") from None
-    if "data" not in f or "env_args" not in f["data"].attrs:
+        f = open_episode_file(path)
+    except DatasetError as err:
+        raise UserError(str(err)) from None
+    if "env_args" not in f["data"].attrs:
         f.close()
-        raise UserError(f"{path} is an HDF5 file but not an {what} (no /data group with env_args): move it "
+        raise UserError(f"{path} is an HDF5 file but not an episode file (no /data group with env_args): move it "
                          f"away or pick another path")
     return f
-
-
-def _demo_names(data: h5py.Group) -> list[str]:
-    return sorted((n for n in data if n.startswith("demo_")), key=_natural_key)
 
 
 class EpisodeStore:
@@ -287,8 +141,7 @@ class EpisodeStore:
     # --- reading -----------------------------------------------------------------------------------
     def _load_consolidated_index(self) -> None:
         with _open_episode_file(self.path) as f:
-            env_text = f["data"].attrs["env_args"]
-            env_text = env_text.decode() if isinstance(env_text, bytes) else env_text
+            env_text = text(f["data"].attrs["env_args"])
             problems = env_args_problems(env_text)
             if problems:
                 raise UserError(f"{self.path}: {'; '.join(problems)}")
@@ -299,7 +152,7 @@ class EpisodeStore:
                 raise UserError(f"{self.path} was recorded with other env_args ({existing}); this collection has "
                                  f"{self._env_json}: write to another path")
             index = {}
-            for name in _demo_names(f["data"]):
+            for name in demo_names(f["data"]):
                 try:
                     attrs = EpisodeAttrs.from_mapping(f["data"][name].attrs)
                 except (ValueError, OSError, KeyError) as err:
@@ -345,7 +198,7 @@ class EpisodeStore:
         """Every recorded episode key (shards and the consolidated file), sorted as `consolidate` orders
         them. Re-reads the parts folder, so it sees other workers' puts."""
         self._refresh()
-        return sorted(set(self._shard_keys()) | set(self._consolidated), key=_natural_key)
+        return sorted(set(self._shard_keys()) | set(self._consolidated), key=natural_key)
 
     def __len__(self) -> int:
         return len(self.keys())
@@ -379,7 +232,7 @@ class EpisodeStore:
                 with h5py.File(shard, "r") as f:
                     return EpisodeAttrs.from_mapping(f["data/demo_0"].attrs)
             except (OSError, KeyError) as err:
-                raise UserError(f"shard {shard} of episode {key!r} cannot be read ({str(err).splitlines()[0]}): "
+                raise UserError(f"shard {shard} of episode {key!r} cannot be read ({first_line(err)}): "
                                  f"delete it to record that episode again") from None
         self._refresh()
         if key in self._consolidated:
@@ -483,7 +336,7 @@ class EpisodeStore:
         self.remove_stale_temporaries()
         self._refresh()
         shard_keys = self._shard_keys()
-        keys = sorted(set(shard_keys) | set(self._consolidated), key=_natural_key)
+        keys = sorted(set(shard_keys) | set(self._consolidated), key=natural_key)
         if not keys:
             raise UserError(f"nothing to consolidate: {self.path} and {self.parts_dir} hold no episodes")
         shard_set = set(shard_keys)
@@ -507,7 +360,7 @@ class EpisodeStore:
                 data.attrs["env_args"] = self._env_json
                 if old is not None and "mask" in old:
                     for mask_name, names in old["mask"].items():
-                        listed = [n.decode() if isinstance(n, bytes) else str(n) for n in names[()]]
+                        listed = [str(text(n)) for n in names[()]]
                         kept = [new_names[n] for n in listed if n in new_names]
                         out.create_dataset(f"mask/{mask_name}", data=np.array(kept, dtype="S"))
             _fsync_file(tmp)
@@ -538,9 +391,11 @@ class EpisodeStore:
                     raise UserError(f"shard {shard} was recorded with other env_args ({env}): move it away")
                 f.copy(f["data/demo_0"], data, name=name)
         except (OSError, KeyError) as err:
-            raise UserError(f"shard {shard} of episode {key!r} cannot be read ({str(err).splitlines()[0]}): "
+            raise UserError(f"shard {shard} of episode {key!r} cannot be read ({first_line(err)}): "
                              f"delete it to record that episode again") from None
 
 
+# FrameBuffer, write_episode, GZIP_LEVEL and actions_from_joint_pos are re-exported: `from
+# learners.episodes.store import ...` is the one import a recorder needs.
 __all__ = ["GZIP_LEVEL", "EpisodeStore", "FrameBuffer", "actions_from_joint_pos", "normalize_env_args",
            "write_episode"]

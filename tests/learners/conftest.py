@@ -5,7 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from synthetic_h5 import STANDARD, write_episodes
+
+from learners.synthetic import STANDARD, write_episodes
 
 
 @pytest.fixture(scope="session", autouse=True)

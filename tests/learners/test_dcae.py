@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from synthetic_h5 import disk_frames
 from torch import nn
 
 from learners.dcae import DCAE, DCAEConfig
 from learners.layers import SubPixelConvTranspose2d, subpixel_conv_transpose2d
+from learners.synthetic import disk_frames
 from learners.train import DCAETrainConfig, evaluate_dcae, fit_dcae, seed_everything
 
 

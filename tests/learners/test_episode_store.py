@@ -186,7 +186,7 @@ def test_clear_errors_for_bad_paths_and_foreign_files(tmp_path):
     with pytest.raises(FileNotFoundError, match="does not exist: create it first"):
         EpisodeStore(tmp_path / "missing" / "demos.h5", ENV)
     (tmp_path / "notes.h5").write_text("not hdf5")
-    with pytest.raises(ValueError, match="is not an HDF5 episode file"):
+    with pytest.raises(ValueError, match="not an HDF5 file"):
         EpisodeStore(tmp_path / "notes.h5", ENV)
     with h5py.File(tmp_path / "other.h5", "w") as f:
         f["x"] = 1

@@ -5,7 +5,6 @@ from __future__ import annotations
 import h5py
 import numpy as np
 import pytest
-from synthetic_h5 import STANDARD, disk_frames, write_episodes
 
 from learners.data import (
     EpisodeFilter,
@@ -18,6 +17,7 @@ from learners.data import (
     split_episodes,
 )
 from learners.experiments import parse_experiment
+from learners.synthetic import STANDARD, disk_frames, write_episodes
 
 
 def test_list_episodes_reads_attributes_in_order(episode_file):
@@ -54,7 +54,7 @@ def test_missing_and_foreign_files(tmp_path):
     with pytest.raises(FileNotFoundError, match="does not exist"):
         list_episodes([tmp_path / "nope.h5"])
     (tmp_path / "text.h5").write_text("not hdf5")
-    with pytest.raises(ValueError, match="not a readable HDF5"):
+    with pytest.raises(ValueError, match="not an HDF5 file"):
         list_episodes([tmp_path / "text.h5"])
     with h5py.File(tmp_path / "empty.h5", "w"):
         pass
@@ -91,7 +91,9 @@ def test_images_are_uint8_chw_and_depth_normalised(episode_file):
 
 
 def test_missing_modality_says_how_to_fix(tmp_path):
-    path = write_episodes(tmp_path / "nodepth.h5", STANDARD[:1], depth=False)
+    path = write_episodes(tmp_path / "nodepth.h5", STANDARD[:1])
+    with h5py.File(path, "a") as f:  # a file recorded without the depth camera
+        del f["data/demo_0/obs/depth"]
     with pytest.raises(ValueError, match="has no 'depth'.*--modality rgb"):
         load_images(list_episodes([path]), "depth")
     with pytest.raises(ValueError, match="use --modality rgb\\|depth"):
@@ -151,3 +153,22 @@ def test_reads_files_written_by_the_workbench_recorder(tmp_path):
                                                                                    "exp2/s4/green/low/00")
     assert np.array_equal(load_images([info], "rgb").images, rgb.transpose(0, 3, 1, 2))
     assert load_sequences([info], "depth", load_images([info], "depth").normaliser)[0].images.shape == (6, 1, 130, 130)
+
+
+def test_an_episode_without_a_documented_attribute_is_named(tmp_path):
+    path = write_episodes(tmp_path / "noseed.h5", STANDARD[:3])
+    with h5py.File(path, "a") as f:
+        del f["data/demo_1"].attrs["seed"]
+    with pytest.raises(ValueError, match=r"noseed.h5:/data/demo_1: episode 'synthetic/1': attribute 'seed' is missing"):
+        list_episodes([path])
+
+
+def test_synthetic_files_pass_validate(tmp_path, episode_file):
+    from learners.episodes.inspect import validate
+    from learners.synthetic import write_synthetic_episodes
+
+    bench = write_synthetic_episodes(tmp_path / "bench.h5", [{"position": "s2", "frames": 5, "source": "planner"}])
+    for path in (episode_file, bench):
+        report = validate(path)
+        assert report.ok and not report.warnings, report.format()
+    assert validate(bench).episodes == 1 and list_episodes([bench])[0].source == "planner"

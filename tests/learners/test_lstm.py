@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from synthetic_h5 import PERIOD, sinusoid_joints
 
 from learners.lstm import LSTMConfig, MinMaxNormaliser, SequenceLSTM, make_windows, queue_predictions, window_batch
 from learners.predictor import QueuedLSTM
+from learners.synthetic import DISK_PERIOD as PERIOD
+from learners.synthetic import sinusoid_joints
 from learners.train import LSTMTrainConfig, fit_lstm, seed_everything
 
 

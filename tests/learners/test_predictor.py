@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from synthetic_h5 import disk_frames, sinusoid_joints
 
 from learners.checkpoint import CheckpointError, load_dcae, load_lstm
 from learners.lstm import queue_predictions
 from learners.predictor import OnlinePredictor, Prediction, load_predictor
+from learners.synthetic import disk_frames, sinusoid_joints
 from learners.train import evaluate_dcae
 
 

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import re
 
+import h5py
 import pytest
-from synthetic_h5 import write_episodes
 
 from learners.checkpoint import load_dcae, load_lstm
+from learners.synthetic import write_episodes
 from workbench import cli
 
 
@@ -16,7 +17,11 @@ def tiny(tmp_path_factory):
     eps = [{"position": p, "bowl": b, "frames": 8, "phase": ph}
            for p in ("s1", "s4") for b, ph in (("yellow", 0.0), ("green", 1.0))]
     eps += [{"position": "grid_0_0", "source": "planner", "frames": 6}, {"position": "s7", "frames": 8}]
-    return write_episodes(tmp_path_factory.mktemp("cli") / "tiny.h5", eps, depth=False)
+    path = write_episodes(tmp_path_factory.mktemp("cli") / "tiny.h5", eps)
+    with h5py.File(path, "a") as f:  # recorded without the depth camera: `--modality depth` must say so
+        for name in f["data"]:
+            del f["data"][name]["obs/depth"]
+    return path
 
 
 def test_help_lists_train_and_its_parser_takes_the_documented_options(capsys):
