@@ -54,15 +54,33 @@ def test_drag_happens_below_the_surface_and_above_the_floor(planner):
     assert travel == pytest.approx(ScoopParams().drag_length, abs=0.004)
 
 
-def test_same_seed_same_plan_and_every_grid_cell_plans(planner):
+def _spoon_bottom_z(world, q: np.ndarray) -> float:
+    """The spoon's lowest point at `q`, m: the bottom of its links' bounding boxes (slightly padded by PyBullet)."""
+    world.set_q(q)
+    return min(world.client.getAABB(world.slave, link)[0][2] for link in (world.tool_link, world.tcp_link))
+
+
+def test_same_seed_same_plan_and_every_grid_cell_gets_a_valid_scoop(planner):
     a = planner.plan(READY_Q, ScoopParams(), surface_z=0.04, seed=3)
     b = planner.plan(READY_Q, ScoopParams(), surface_z=0.04, seed=3)
     np.testing.assert_array_equal(a.trajectory.q, b.trajectory.q)
     rng = np.random.default_rng(0)
+    surface, shape, world = 0.04, planner.shape, planner.world
     try:
-        for i, j in [(0, 0), (9, 9), (0, 9), (9, 0)]:
-            planner.set_bowl(grid_cell_xy(i, j))
-            planner.plan(READY_Q, ScoopParams().varied(rng), surface_z=0.04)
+        for i, j in [(0, 0), (9, 9), (0, 9), (9, 0), (5, 5)]:  # the corners and the centre of the grid
+            bowl = np.array(grid_cell_xy(i, j))
+            planner.set_bowl(tuple(bowl))
+            traj = planner.plan(READY_Q, ScoopParams().varied(rng), surface_z=surface).trajectory
+            # collision-free under a dense re-check, within the UR5's position, velocity and acceleration limits
+            assert check_trajectory(traj, world.is_valid, JointLimits.ur5(), max_step=0.005) == [], (i, j)
+            # the spoon goes at least 1 cm into the barley, inside the bowl
+            depth, k = min((_spoon_bottom_z(world, q), k) for k, q in enumerate(traj.q[::5]))
+            assert depth < surface - 0.01, (i, j, depth)
+            assert np.hypot(*(world.tcp_matrix(traj.q[5 * k])[:2, 3] - bowl)) < shape.top_radius, (i, j)
+            # and ends at rest, lifted above the rim over the bowl
+            head = world.tcp_matrix(traj.end)
+            assert traj.is_at_rest() and head[2, 3] > shape.floor + shape.depth + 0.04, (i, j)
+            assert np.hypot(*(head[:2, 3] - bowl)) < shape.top_radius, (i, j)
     finally:
         planner.set_bowl((0.5, 0.0))
 
