@@ -149,7 +149,7 @@ def read_checkpoint(path: str | os.PathLike, kind: str) -> dict:
     p = Path(path)
     if not p.is_file():
         raise MissingFileError(f"{kind.upper()} checkpoint {p} does not exist; train one with "
-                                f"`workbench train {kind} ... --out {p}`")
+                                f"`workbench train {kind}` (or learners.jobs) and save it as {p}")
     try:
         raw = torch.load(p, map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises many types for truncated / foreign files
@@ -210,7 +210,7 @@ def load_dcae(path: str | os.PathLike, device: str | torch.device = "cpu", modal
     config = _config(p, DCAEConfig, raw["config"])
     if modality is not None and config.modality != modality:
         raise CheckpointError(f"{p} is a {config.modality} DCAE but {modality} crops were asked for; use "
-                              f"--modality {config.modality} or a {modality} DCAE")
+                              f"modality {config.modality!r} or a {modality} DCAE")
     model = DCAE(config)
     _load_state(p, model, raw["state_dict"])
     return LoadedDCAE(p, model.to(device).eval(), config, ImageNormaliser.from_dict(raw["normalisation"]),
@@ -242,7 +242,7 @@ def check_pair(dcae: LoadedDCAE, lstm: LoadedLSTM) -> None:
     if lstm.dcae.get("fingerprint") != dcae.fingerprint:
         raise CheckpointError(f"LSTM {lstm.path} was trained on DCAE {lstm.dcae.get('fingerprint', '?')[:12]} "
                               f"({lstm.dcae.get('path')}), but DCAE {dcae.path} is {dcae.fingerprint[:12]}; pass the "
-                              f"DCAE it was trained with or retrain the LSTM with --dcae {dcae.path}")
+                              f"DCAE it was trained with or retrain the LSTM on DCAE {dcae.path}")
 
 
 def _meta(raw: dict) -> dict:

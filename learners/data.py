@@ -111,7 +111,7 @@ class EpisodeFilter:
 def _check_file(path: str | os.PathLike) -> Path:
     p = Path(path)
     if not p.is_file():
-        raise MissingFileError(f"episode file {p} does not exist; record episodes first or fix the --data path")
+        raise MissingFileError(f"episode file {p} does not exist; record episodes first or fix the path")
     return p
 
 
@@ -154,7 +154,7 @@ def select_episodes(infos: Sequence[EpisodeInfo], filters: Sequence[EpisodeFilte
         raise UserError(
             f"no episodes in {', '.join(files) or 'the given files'} match {wanted}; present are "
             + "; ".join(f"{k}s {', '.join(map(str, v)) or '-'}" for k, v in present.items())
-            + ". Change --positions/--sources/--experiment or add --data files"
+            + ". Change the positions, sources or experiment, or add episode files"
         )
     return chosen
 
@@ -206,7 +206,7 @@ class ImageNormaliser:
     def __post_init__(self) -> None:
         if self.modality not in MODALITIES:
             raise UserError(f"modality {self.modality!r} is not one of {', '.join(MODALITIES)}; "
-                             f"use --modality rgb|depth")
+                             f"use modality 'rgb' or 'depth'")
         if not self.depth_far_m > self.depth_near_m:
             raise UserError(f"depth range [{self.depth_near_m}, {self.depth_far_m}] m is empty; far must exceed near")
 
@@ -225,7 +225,7 @@ class ImageNormaliser:
             if valid.size:
                 lo, hi = min(lo, float(valid.min())), max(hi, float(valid.max()))
         if not np.isfinite(lo):
-            raise UserError("the depth crops hold no valid reading (all 0); check the camera or use --modality rgb")
+            raise UserError("the depth crops hold no valid reading (all 0); check the camera or use modality 'rgb'")
         pad = max(margin * (hi - lo), 1e-3)
         return cls("depth", max(0.0, lo - pad), hi + pad)
 
@@ -261,7 +261,7 @@ def _read(info: EpisodeInfo, key: str) -> np.ndarray:
     with open_episode_file(info.file) as f:
         group = f["data"][info.name]["obs"]
         if key not in group:
-            hint = " (record with the depth camera on, or use --modality rgb)" if key == "depth" else ""
+            hint = " (record with the depth camera on, or use modality 'rgb')" if key == "depth" else ""
             raise UserError(f"{info.file}:/data/{info.name}/obs has no {key!r}; present: "
                              f"{', '.join(sorted(group))}{hint}")
         try:
@@ -274,7 +274,7 @@ def _read(info: EpisodeInfo, key: str) -> np.ndarray:
 def read_raw_images(info: EpisodeInfo, modality: str) -> np.ndarray:
     """One episode's raw crops: RGB uint8 ``(T, H, W, 3)`` or depth float32 metres ``(T, H, W)``."""
     if modality not in MODALITIES:
-        raise UserError(f"modality {modality!r} is not one of {', '.join(MODALITIES)}; use --modality rgb|depth")
+        raise UserError(f"modality {modality!r} is not one of {', '.join(MODALITIES)}; use modality 'rgb' or 'depth'")
     return _read(info, modality)
 
 

@@ -115,7 +115,7 @@ def train_dcae_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     if model_config is None:
         model_config = DCAEConfig(modality=modality, image_size=side)
     if model_config.modality != modality:
-        raise UserError(f"the DCAE config is for {model_config.modality} but --modality is {modality}")
+        raise UserError(f"the DCAE config is for {model_config.modality} but modality is {modality!r}")
     if (model_config.image_size, model_config.image_size) != train_set.images.shape[-2:]:
         raise UserError(f"the crops are {train_set.images.shape[-2]}x{train_set.images.shape[-1]} but the DCAE "
                          f"expects {model_config.image_size}x{model_config.image_size}; set image_size accordingly")

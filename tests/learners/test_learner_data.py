@@ -41,7 +41,7 @@ def test_select_by_position_source_bowl_volume(episode_file):
 
 
 def test_no_match_names_what_is_present(episode_file):
-    with pytest.raises(ValueError, match=r"positions=s9.*positions grid_0_0, s1, s4.*--positions"):
+    with pytest.raises(ValueError, match=r"positions=s9.*positions grid_0_0, s1, s4.*Change the positions"):
         select_episodes(list_episodes([episode_file]), [EpisodeFilter(positions=("s9",))])
 
 
@@ -94,9 +94,9 @@ def test_missing_modality_says_how_to_fix(tmp_path):
     path = write_episodes(tmp_path / "nodepth.h5", STANDARD[:1])
     with h5py.File(path, "a") as f:  # a file recorded without the depth camera
         del f["data/demo_0/obs/depth"]
-    with pytest.raises(ValueError, match="has no 'depth'.*--modality rgb"):
+    with pytest.raises(ValueError, match="has no 'depth'.*modality 'rgb'"):
         load_images(list_episodes([path]), "depth")
-    with pytest.raises(ValueError, match="use --modality rgb\\|depth"):
+    with pytest.raises(ValueError, match="use modality 'rgb' or 'depth'"):
         load_images(list_episodes([path]), "infrared")
 
 

@@ -9,7 +9,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+
+from workbench.errors import UserError
+
+VERBOSE_HELP = "show PyBullet's own messages (build time, EGL device, ...), silenced by default"
 
 # Order is the table of contents printed by `workbench --help`.
 COMMAND_MODULES = [
@@ -26,19 +31,20 @@ COMMAND_MODULES = [
 ]
 
 
-class UserError(Exception):
-    """A problem with the user's input: printed as one line, exit status 2, no traceback."""
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="workbench",
         description="Scoop Workbench: teach, plan, learn and execute robot scooping in PyBullet.",
     )
+    parser.add_argument("--verbose", action="store_true", help=VERBOSE_HELP)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         module = importlib.import_module(f"workbench.cli.{name}")
         module.register(sub)
+    for command in sub.choices.values():
+        # Also after the command (`workbench scene --verbose`); SUPPRESS keeps a global --verbose from
+        # being overwritten by the subcommand's default.
+        command.add_argument("--verbose", action="store_true", default=argparse.SUPPRESS, help=VERBOSE_HELP)
     return parser
 
 
@@ -48,10 +54,14 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    if args.verbose:
+        from workbench.sim.quiet import VERBOSE_ENV
+
+        os.environ[VERBOSE_ENV] = "1"  # in the environment, so worker processes inherit it
     try:
         result = args.func(args)
-    except (UserError, ValueError, FileNotFoundError) as err:
-        # Our own validation raises ValueError / FileNotFoundError with messages that name the fix.
+    except UserError as err:
+        # Bad input, with a message that names the fix. Anything else is a bug: its traceback shows.
         print(f"workbench {args.command}: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from workbench.cli.cell_options import add_cell_options, cell_config_from_args
-from workbench.errors import MissingFileError
+from workbench.errors import MissingFileError, UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -30,6 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     config = cell_config_from_args(args)
+    if args.policy != "planner" and args.lstm is None:
+        raise UserError(f"the {args.policy} policy needs --lstm LSTM.pt (train one with `workbench train lstm`)")
     for name in ("dcae", "lstm"):
         path = getattr(args, name)
         if path is not None and not path.is_file():

@@ -110,7 +110,7 @@ def collect(plan: list[EpisodePlan], out: Path, workers: int = 1, rate_hz: float
     from workbench.sim.cell import CellConfig
 
     if workers < 1:
-        raise UserError(f"--workers must be at least 1 (got {workers})")
+        raise UserError(f"workers must be at least 1 (got {workers})")
     out = Path(out)
     if not out.parent.exists():
         raise MissingFileError(f"the folder {out.parent} for {out.name} does not exist: create it first")

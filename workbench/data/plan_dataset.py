@@ -74,9 +74,9 @@ class PlanDatasetConfig:
 
     def __post_init__(self) -> None:
         if self.grid < 1:
-            raise UserError(f"--grid must be at least 1, got {self.grid}")
+            raise UserError(f"grid must be at least 1, got {self.grid}")
         if self.poses < 1 or self.rotations < 1:
-            raise UserError(f"--poses and --rotations must be at least 1, got {self.poses}, {self.rotations}")
+            raise UserError(f"poses and rotations must be at least 1, got {self.poses}, {self.rotations}")
         widest = self.rotation_step * (self.rotations // 2)
         if self.rotations > 1 and not 0 < widest <= 0.6:
             raise UserError(f"wrist rotations reach {widest:.2f} rad: keep rotation_step * (rotations // 2) "
@@ -327,7 +327,7 @@ def run_dataset(config: PlanDatasetConfig, workers: int = 1, backend: str = "loc
     from learners.episodes.store import EpisodeStore
 
     if workers < 1:
-        raise UserError(f"--workers must be at least 1, got {workers}")
+        raise UserError(f"workers must be at least 1, got {workers}")
     if backend not in ("local", "ray"):
         raise UserError(f"unknown backend {backend!r}: use local or ray")
     tasks = config.tasks()
@@ -395,7 +395,7 @@ def _ray_results(config: PlanDatasetConfig, todo: list, workers: int):
     try:
         import ray
     except ImportError:
-        raise UserError("--backend ray needs Ray, an optional extra: pip install 'scoop-workbench[ray]'") from None
+        raise UserError("backend 'ray' needs Ray, an optional extra: pip install 'scoop-workbench[ray]'") from None
     started = not ray.is_initialized()
     if started:
         ray.init(num_cpus=None if os.environ.get("RAY_ADDRESS") else workers, include_dashboard=False,

@@ -51,7 +51,7 @@ def grid_positions(step: int = 1) -> list[str]:
 
 def make_cases(policies: list[str], positions: list[str], trials: int, base_seed: int = 0) -> list[Case]:
     if trials < 1:
-        raise UserError(f"--trials must be at least 1 (got {trials})")
+        raise UserError(f"trials must be at least 1 (got {trials})")
     for p in positions:
         if p not in NAMED_POSITIONS and not p.startswith("grid_"):
             raise UserError(f"unknown position {p!r}: use s1..s7 or grid_I_J")
@@ -119,7 +119,7 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
               tick_hz: float = 30.0, horizon_s: float = 12.0, progress=None) -> list[dict]:
     """Run every case not yet in `out_dir/cases/`; returns all rows (old and new)."""
     if workers < 1:
-        raise UserError(f"--workers must be at least 1 (got {workers})")
+        raise UserError(f"workers must be at least 1 (got {workers})")
     out_dir = Path(out_dir)
     (out_dir / "cases").mkdir(parents=True, exist_ok=True)
     done = {p.stem for p in (out_dir / "cases").glob("*.json")}

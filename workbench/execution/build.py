@@ -21,7 +21,7 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
     if name == "planner":
         return PlannerPolicy(camera, bowl=bowl)
     if lstm is None:
-        raise UserError(f"the {name} policy needs --lstm LSTM.pt (train one with `workbench train lstm`)")
+        raise UserError(f"the {name} policy needs an LSTM checkpoint, lstm= (train one with `workbench train lstm`)")
     from learners.predictor import load_predictor
 
     # MC-dropout off in the loop: novelty and surprise suffice, and 8 extra decoder passes cost ~3 ms a tick.

@@ -25,8 +25,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
-import pybullet
-from pybullet_utils import bullet_client
 
 from planners import JointLimits, Trajectory, densify
 from workbench.errors import UserError
@@ -34,6 +32,7 @@ from workbench.sim.arm import READY_Q
 from workbench.sim.assets import asset_path
 from workbench.sim.geometry import BOWLS, TABLE_CENTER_XY
 from workbench.sim.layout import MASTER_BASE_XY, SLAVE_BASE_XY, WORKSPACE_CENTER_XY
+from workbench.sim.quiet import connect, quiet_c_output
 
 JOINT_NAMES = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
 
@@ -97,7 +96,7 @@ class CollisionWorld:
 
     def __init__(self, scene: PlanningScene = PlanningScene()):
         self.scene = scene
-        self.client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        self.client = connect()
         c = self.client
         # Contacts are reported up to this separation; we only need those closer than the margin.
         c.setPhysicsEngineParameter(contactBreakingThreshold=max(scene.margin, 0.0) + 0.001)
@@ -217,7 +216,7 @@ class CollisionWorld:
 
     def close(self) -> None:
         if self.client is not None:
-            with contextlib.suppress(pybullet.error):
+            with contextlib.suppress(self.client.error), quiet_c_output():
                 self.client.disconnect()
             self.client = None
 

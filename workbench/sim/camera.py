@@ -17,17 +17,17 @@ import contextlib
 import math
 import os
 import pkgutil
-import sys
 from dataclasses import dataclass
 
 import numpy as np
 
+from learners.episodes.spec import CROP_SIZE  # the crop is the episode format's image size: one home
 from workbench.errors import UserError
 from workbench.sim.layout import GRID_X, GRID_Y, WORKSPACE_CENTER_XY
+from workbench.sim.quiet import quiet_c_output
 
 KINECT_WIDTH, KINECT_HEIGHT = 640, 480
 KINECT_HFOV_DEG, KINECT_VFOV_DEG = 57.0, 43.0
-CROP_SIZE = 130
 
 _DISPARITY_F_PX = 580.0
 _BASELINE_M = 0.075
@@ -57,27 +57,13 @@ class KinectConfig:
         return (KINECT_HEIGHT / 2) / math.tan(math.radians(KINECT_VFOV_DEG / 2))
 
 
-@contextlib.contextmanager
-def _quiet_stdout():
-    """Silence C-level prints (the EGL plugin writes its GL vendor strings to fd 1)."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    with open(os.devnull, "w") as devnull:
-        os.dup2(devnull.fileno(), 1)
-        try:
-            yield
-        finally:
-            os.dup2(saved, 1)
-            os.close(saved)
-
-
 def load_egl(client) -> bool:
     """Load PyBullet's EGL renderer plugin into `client`; False where it is unavailable."""
     loader = pkgutil.get_loader("eglRenderer")
     if loader is None:
         return False
     try:
-        with _quiet_stdout():
+        with quiet_c_output():
             return client.loadPlugin(loader.get_filename(), "_eglRendererPlugin") >= 0
     except Exception:  # noqa: BLE001 - any failure means "no EGL here"; TinyRenderer is the fallback
         return False
@@ -161,10 +147,12 @@ class KinectCamera:
         else:
             width = height = self.config.crop
             proj = self.crop_projection
-        _, _, rgba, zbuf, _ = self.client.getCameraImage(
-            width, height, self.view, proj, renderer=self._flag, flags=self.client.ER_NO_SEGMENTATION_MASK,
-            shadow=0, lightDirection=(0.3, 0.2, 1.0),
-        )
+        # The EGL plugin prints its GL vendor ("ven = ...") on its first renders; silencing costs ~10 us.
+        with quiet_c_output() if self.renderer == "egl" else contextlib.nullcontext():
+            _, _, rgba, zbuf, _ = self.client.getCameraImage(
+                width, height, self.view, proj, renderer=self._flag, flags=self.client.ER_NO_SEGMENTATION_MASK,
+                shadow=0, lightDirection=(0.3, 0.2, 1.0),
+            )
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[..., :3].copy()
         zbuf = np.asarray(zbuf, dtype=np.float64).reshape(height, width)
         near, far = self.config.near, self.config.far

@@ -15,8 +15,6 @@ import json
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import pybullet
-from pybullet_utils import bullet_client
 
 from workbench.errors import UserError
 from workbench.sim.arm import READY_Q, UR5Arm
@@ -33,6 +31,7 @@ from workbench.sim.layout import (
     grid_cell_xy,
     named_position_xy,
 )
+from workbench.sim.quiet import connect, quiet_c_output
 
 TIME_STEP = 1.0 / 240.0
 
@@ -145,7 +144,7 @@ class ScoopCell:
     def __init__(self, config: CellConfig = CellConfig(), gui: bool = False, settle: bool = True):
         self.config = config
         self.gui = gui
-        self.client = bullet_client.BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        self.client = connect(gui)
         c, phys = self.client, config.physics
         c.resetSimulation()
         c.setGravity(0, 0, -9.81)
@@ -200,7 +199,7 @@ class ScoopCell:
 
     def close(self) -> None:
         if self.client is not None:
-            with contextlib.suppress(pybullet.error):
+            with contextlib.suppress(self.client.error), quiet_c_output():
                 self.client.disconnect()
             self.client = None
 

@@ -117,7 +117,7 @@ class KeyboardDevice(Device):
                  torque: float = 0.8):
         if event_source is None:
             if client is None:
-                raise UserError("the keyboard device needs the GUI client (run with --gui) or an event source")
+                raise UserError("the keyboard needs a GUI client (a cell built with gui=True) or an event_source")
             event_source = client.getKeyboardEvents
         if force <= 0 or torque <= 0:
             raise UserError(f"keyboard sensitivities must be positive (got force={force}, torque={torque})")
@@ -171,14 +171,14 @@ class ReplayDevice(Device):
     def __init__(self, path: Path):
         path = Path(path)
         if not path.is_file():
-            raise MissingFileError(f"device log {path} does not exist: record one with `workbench teleop "
-                                    "--device-log LOG.json`")
+            raise MissingFileError(f"device log {path} does not exist: record one with DeviceLog "
+                                    "(`workbench teleop` writes one on request)")
         try:
             data = json.loads(path.read_text())
             self.wrenches = np.asarray(data["wrenches"], dtype=float).reshape(-1, 6)
             self.buttons = [frozenset(b) for b in data["buttons"]]
         except (ValueError, KeyError, TypeError) as err:
-            raise UserError(f"{path} is not a device log ({err}); logs are written by --device-log") from None
+            raise UserError(f"{path} is not a device log ({err}); logs are written by DeviceLog") from None
         self.tick = 0
 
     def read(self, view: OperatorView) -> DeviceCommand:

@@ -127,7 +127,7 @@ def test_killed_run_resumes_to_the_same_dataset(reference, tmp_path):
 
 
 def test_config_errors_say_what_to_change(tmp_path):
-    with pytest.raises(ValueError, match="--poses"):
+    with pytest.raises(ValueError, match="poses and rotations"):
         PlanDatasetConfig(out=str(tmp_path / "x.h5"), poses=0)
     with pytest.raises(ValueError, match="outside the 2x2 grid"):
         PlanDatasetConfig(out=str(tmp_path / "x.h5"), grid=2, cells=((2, 0),))

@@ -52,7 +52,11 @@ def test_tiny_end_to_end_learned_run_respects_the_limits(tiny_models):
     assert result.max_target_step <= arm.MAX_VELOCITY / 30.0 + 1e-9  # 180 deg/s at 30 Hz ticks
     targets = np.array([entry["target"] for entry in result.log])
     assert (targets >= arm.LOWER - 1e-9).all() and (targets <= arm.UPPER + 1e-9).all()
-    assert result.latency_ms["mean"] > 0
+    # Latency is the policy's own time: every tick's share of the loop's wall time, and enough to run a DCAE and an
+    # LSTM step (a timer around nothing reads microseconds), within the 10 Hz prediction period (real time).
+    wall_ms = 1000 * result.duration / result.real_time_factor
+    assert result.latency_ms["mean"] * len(result.log) <= wall_ms
+    assert 0.1 < result.latency_ms["mean"] <= result.latency_ms["max"] and result.latency_ms["mean"] < 100.0
 
 
 def test_hybrid_keeps_the_learned_policy_at_a_demonstrated_position(tiny_models):
@@ -117,5 +121,23 @@ def test_report_and_heatmap_from_results(tmp_path):
     summary = write_report(rows, tmp_path)
     assert summary["hybrid"]["all"]["success_rate"] == 1.0
     assert summary["learned"]["all"]["success_rate"] == 0.5
-    assert (tmp_path / "heatmap.png").stat().st_size > 1000
+    _assert_heatmap_cell_colours(tmp_path / "heatmap.png")
     assert "| hybrid | **all** | 2 | 100 %" in (tmp_path / "report.md").read_text()
+
+
+def _assert_heatmap_cell_colours(path):
+    """Panels in policy order (hybrid, learned) left of the colour bar: grid_9_0 (the bottom-right cell) is the
+    colour map's green (success 1) in the hybrid's panel and its red (0) in the learned one's; no other cell ran."""
+    import imageio.v3 as iio
+    from matplotlib import colormaps
+
+    image = iio.imread(path)[..., :3].astype(int)
+    height, width, _ = image.shape
+    panels = {"hybrid": image[:, : width // 2], "learned": image[:, width // 2: int(0.9 * width)]}
+    for rate, policy, other in ((1.0, "hybrid", "learned"), (0.0, "learned", "hybrid")):
+        colour = np.array(colormaps["RdYlGn"](rate)[:3]) * 255
+        here = np.abs(panels[policy] - colour).max(axis=-1) <= 3
+        assert here.sum() > 500, f"no {rate:.0%} cell in the {policy} panel"
+        rows, cols = np.nonzero(here)
+        assert rows.min() > height / 2 and cols.min() > panels[policy].shape[1] / 2  # the bottom-right corner
+        assert not (np.abs(panels[other] - colour).max(axis=-1) <= 3).any()

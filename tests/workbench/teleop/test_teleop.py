@@ -86,7 +86,7 @@ def test_keyboard_buttons_and_bad_sensitivity():
     assert command.buttons == {ESTOP, DONE}
     with pytest.raises(ValueError, match="positive"):
         KeyboardDevice(event_source=dict, force=0)
-    with pytest.raises(ValueError, match="--gui"):
+    with pytest.raises(ValueError, match="gui=True"):
         KeyboardDevice()
 
 
@@ -164,7 +164,7 @@ def test_replaying_a_device_log_reproduces_the_demonstration(cell_factory, tmp_p
 
 
 def test_replay_of_a_missing_or_bad_log_is_explained(tmp_path):
-    with pytest.raises(FileNotFoundError, match="--device-log"):
+    with pytest.raises(FileNotFoundError, match="record one with DeviceLog"):
         ReplayDevice(tmp_path / "nope.json")
     (tmp_path / "bad.json").write_text("{}")
     with pytest.raises(ValueError, match="not a device log"):
