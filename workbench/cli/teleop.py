@@ -36,7 +36,7 @@ def _device(args, cell):
     from workbench.teleop.scripted import ScriptedOperator
 
     if args.device == "keyboard":
-        return KeyboardDevice(cell.client, force=args.force)
+        return KeyboardDevice(event_source=cell.keyboard_events, force=args.force)
     if args.device == "spacemouse":
         from workbench.teleop.spacemouse import SpaceMouseDevice
 

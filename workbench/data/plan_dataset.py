@@ -236,24 +236,23 @@ class CellWorker:
         angles = cfg.rotation_angles()
         frames: list[list[dict]] = [[] for _ in angles]
         rejected: dict[str, int] = {}
-        arm, c = cell.slave, cell.client
-        wrist = arm.joint_indices[5]
+        arm = cell.slave
+        wrist = 5  # the last joint turns the spoon about its handle
         world, limits = self.planner.world, self.planner.limits
         kinematic = True
         for k, q in enumerate(traj.q):
             if kinematic:
                 arm.reset_q(q)
-                if c.getAABB(arm.body, arm.tool_link)[0][2] < grain_top + GRAIN_GAP:
+                if arm.tool_aabb()[0][2] < grain_top + GRAIN_GAP:
                     kinematic = False  # from here on the spoon may touch barley: physics
-                    for j, v, w in zip(arm.joint_indices, q, traj.qd[k], strict=True):
-                        c.resetJointState(arm.body, j, float(v), float(w))
+                    arm.set_joint_states(q, traj.qd[k])
             if not kinematic:
                 arm.set_target(q)
                 cell.step(1)
             if k not in record_at:
                 continue
             q_now = arm.get_q()
-            wrist_angle, wrist_speed = c.getJointState(arm.body, wrist)[:2]
+            wrist_angle, wrist_speed = arm.joint_state(wrist)
             ft = np.zeros(6) if kinematic else arm.read_ft()
             for r, offset in enumerate(angles):
                 q_rot = q_now.copy()
@@ -265,10 +264,10 @@ class CellWorker:
                     rejected["collision"] = rejected.get("collision", 0) + 1
                     continue
                 if offset != 0.0:
-                    c.resetJointState(arm.body, wrist, float(q_rot[5]), wrist_speed)
+                    arm.set_joint_state(wrist, q_rot[5], wrist_speed)
                 rgb, depth = cell.camera.capture()
                 frames[r].append({"rgb": rgb, "depth": depth, "joint_pos": q_rot, "ft": ft})
-            c.resetJointState(arm.body, wrist, wrist_angle, wrist_speed)
+            arm.set_joint_state(wrist, wrist_angle, wrist_speed)
         return frames, rejected
 
     def _store(self, position, bowl_xy, seed, plan, params, frames, outcome) -> int:

@@ -73,18 +73,15 @@ def _init_worker(dcae: str | None, lstm: str | None, tick_hz: float, horizon_s: 
     _WORKER.update(dcae=dcae, lstm=lstm, tick_hz=tick_hz, horizon_s=horizon_s, policies={})
 
 
-def _policy(name: str, camera):
+def _policy(name: str, calibration):
+    """The worker's policy `name` for a camera `calibration` (frozen: the same in every cell), built once."""
     from workbench.execution.build import make_policy
 
     cache = _WORKER["policies"]
-    if name not in cache:
-        cache[name] = make_policy(name, camera, _WORKER["dcae"], _WORKER["lstm"], horizon_s=_WORKER["horizon_s"])
-    policy = cache[name]
-    # The camera's calibration is the same in every cell; point the planner at this cell's camera object.
-    for p in (policy, getattr(policy, "planner", None)):
-        if p is not None and hasattr(p, "camera"):
-            p.camera = camera
-    return policy
+    key = (name, calibration)
+    if key not in cache:
+        cache[key] = make_policy(name, calibration, _WORKER["dcae"], _WORKER["lstm"], horizon_s=_WORKER["horizon_s"])
+    return cache[key]
 
 
 def run_case(case: Case, out_dir: str) -> dict:
@@ -93,7 +90,7 @@ def run_case(case: Case, out_dir: str) -> dict:
     from workbench.sim.cell import CellConfig, ScoopCell
 
     with ScoopCell(CellConfig(**case.cell_kwargs())) as cell:
-        policy = _policy(case.policy, cell.camera)
+        policy = _policy(case.policy, cell.camera.calibration)
         result = run_episode(cell, policy, LoopConfig(tick_hz=_WORKER["tick_hz"]))
         truth = cell.bowl_xy
     row = {**asdict(case), "success": result.outcome.success, "grains": result.outcome.in_spoon,

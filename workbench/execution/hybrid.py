@@ -141,5 +141,9 @@ class HybridPolicy(Policy):
         action = self.planner.act(observation)
         return Action(action.joint_target, "planner", action.done, action.info)
 
+    def diagnostics(self) -> dict:
+        """The planner's (its bowl estimate and failure, when it perceived or planned)."""
+        return self.planner.diagnostics()
+
     def close(self) -> None:
         self.planner.close()

@@ -93,60 +93,47 @@ def _jsonable(value):
 
 def run_episode(cell, policy: Policy, config: LoopConfig | None = None,
                 hooks: Sequence[Callable[[object, float, object], None]] = ()) -> RunResult:
-    """Execute one scoop in `cell` with `policy`; `hooks(cell, t, action)` run after every tick."""
+    """Execute one scoop in `cell` with `policy`; `hooks(cell, t, action)` run after every tick.
+
+    The cell API `ScoopEnv` wraps does the work: `cell.sense()` at every prediction tick and a
+    `JointServo` for the control ticks in between (the env's `step` is one such period).
+    """
+    from workbench.sim.servo import JointServo
+
     config = config or LoopConfig()
-    arm = cell.slave
-    dt = cell.config.physics.time_step
-    steps_per_tick = max(1, int(round(1.0 / (config.tick_hz * dt))))
-    tick_dt = steps_per_tick * dt
-    ticks_per_prediction = int(round(config.tick_hz / config.policy_hz))
-    max_step = arm.MAX_VELOCITY * tick_dt
+    servo = JointServo(cell, config.tick_hz, config.policy_hz)
     policy.reset()
-    command = arm.get_q()
-    segment_start, goal = command.copy(), command.copy()
     ticks_by_policy: Counter = Counter()
     latencies, log = [], []
-    max_target_step = 0.0
     action = None
-    wall_start = time.perf_counter()
-    n_ticks = int(config.max_seconds / tick_dt)
-    tick = 0
-    for tick in range(n_ticks):
-        t = tick * tick_dt
-        phase_k = tick % ticks_per_prediction
-        if phase_k == 0:
-            start = time.perf_counter()
-            rgb, depth = cell.camera.capture()
-            obs = Observation(t=t, rgb=rgb, depth=depth, joint_pos=arm.get_q(), ft=arm.read_ft())
-            action = policy.act(obs)
-            latencies.append((time.perf_counter() - start) * 1000)
-            ticks_by_policy[action.source] += 1
-            segment_start = command.copy()
-            goal = np.clip(np.asarray(action.joint_target, dtype=float), arm.LOWER, arm.UPPER)
-            log.append({"t": round(t, 4), "source": action.source, "target": goal.round(5).tolist(),
-                        **{k: v for k, v in action.info.items() if isinstance(v, (int, float, str))}})
-            if action.done:
-                break
-        # Linear interpolation to the goal over one prediction period, then the speed limit.
-        alpha = (phase_k + 1) / ticks_per_prediction
-        desired = segment_start + alpha * (goal - segment_start)
-        step = np.clip(desired - command, -max_step, max_step)
-        max_target_step = max(max_target_step, float(np.abs(step).max()))
-        command = np.clip(command + step, arm.LOWER, arm.UPPER)
-        arm.command(command, step / tick_dt)
-        cell.step(steps_per_tick)
+    done = False
+
+    def after_tick(t: float) -> None:
         for hook in hooks:
             hook(cell, t, action)
-    duration = (tick + 1) * tick_dt
+
+    wall_start = time.perf_counter()
+    n_ticks = int(config.max_seconds / servo.tick_dt)
+    while servo.tick < n_ticks:
+        start = time.perf_counter()
+        t = servo.t
+        action = policy.act(Observation(t=t, **cell.sense()))
+        latencies.append((time.perf_counter() - start) * 1000)
+        ticks_by_policy[action.source] += 1
+        goal = servo.set_goal(action.joint_target)
+        log.append({"t": round(t, 4), "source": action.source, "target": goal.round(5).tolist(),
+                    **{k: v for k, v in action.info.items() if isinstance(v, (int, float, str))}})
+        if action.done:
+            done = True
+            break
+        servo.run_period(max_ticks=n_ticks - servo.tick, on_tick=after_tick)
+    # As before the servo existed: a policy that finishes at tick k reports k + 1 ticks.
+    duration = (servo.tick + 1 if done else servo.tick) * servo.tick_dt
     wall = time.perf_counter() - wall_start
     outcome = scoop_outcome(cell)
     lat = np.array(latencies) if latencies else np.zeros(1)
-    info = {}
-    planner = getattr(policy, "planner", policy)  # the hybrid's planner, or the planner policy itself
-    if getattr(planner, "estimate", None) is not None:
-        info["estimate"] = {"xy": [float(v) for v in planner.estimate.xy], "bowl": planner.estimate.bowl}
-    if getattr(planner, "failure", None):
-        info["failure"] = planner.failure
+    info = policy.diagnostics()
+    max_target_step = servo.max_target_step
     return RunResult(outcome=outcome, duration=duration, ticks_by_policy=dict(ticks_by_policy),
                      switches=[asdict(s) for s in policy.switches],
                      latency_ms={"mean": float(lat.mean()), "p95": float(np.percentile(lat, 95)),

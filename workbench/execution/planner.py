@@ -11,7 +11,7 @@ class PlannerPolicy(Policy):
     """Perceive the bowl in the RGB-D crop, plan the scoop (OMPL transit + TOPP-RA timing), follow it.
 
     Args:
-        camera: the Kinect's calibration (`workbench.sim.camera.KinectCamera`): intrinsics and pose only.
+        camera: the Kinect's `workbench.sim.camera.CameraCalibration` (a `KinectCamera` gives its own).
         bowl: the bowl model to plan with ("yellow"/"green"), or None to use the perceived colour.
         params: `workbench.planning.scoop.ScoopParams`, or None for the ladder `DEFAULT_SCOOPS` (the first that plans).
         lookahead_s: the target handed to the loop is the trajectory at t + lookahead (one tick).
@@ -24,7 +24,8 @@ class PlannerPolicy(Policy):
         super().__init__()
         from workbench.planning.scoop import ScoopParams
 
-        self.camera = camera
+        # A frozen calibration, never the live camera: the same for every cell (KinectCamera -> its calibration).
+        self.camera = getattr(camera, "calibration", camera)
         self.bowl = bowl
         # A 3 cm drag fills the spoon better in shallow barley (yellow/low: 7-8 grains against 4-5) but
         # only fits the wider bowl; where it collides, the planner's default 2 cm drag is planned.
@@ -115,6 +116,15 @@ class PlannerPolicy(Policy):
         k = int(np.searchsorted(traj.t, min(t, traj.duration)))
         info = {"phase": self.plan.phase_of(min(k, len(traj.t) - 1))}
         return Action(np.asarray(q, dtype=float).reshape(-1), self.name, done=t >= traj.duration + 0.5, info=info)
+
+    def diagnostics(self) -> dict:
+        """`estimate`: the perceived bowl ({"xy": [x, y] m, "bowl": colour}); `failure`: why no plan (if any)."""
+        info: dict = {}
+        if self.estimate is not None:
+            info["estimate"] = {"xy": [float(v) for v in self.estimate.xy], "bowl": self.estimate.bowl}
+        if self.failure:
+            info["failure"] = self.failure
+        return info
 
     def close(self) -> None:
         for planner in self._planners.values():

@@ -79,5 +79,10 @@ class Policy(ABC):
     def act(self, observation: Observation) -> Action:
         """The joint target for the next prediction tick."""
 
+    def diagnostics(self) -> dict:
+        """Plain data about the episode so far worth reporting (the planner's bowl estimate, its failure);
+        `run_episode` puts it in `RunResult.info`. Empty unless a policy has something to say."""
+        return {}
+
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release resources (planning worlds)."""

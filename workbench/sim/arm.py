@@ -88,6 +88,20 @@ class UR5Arm:
             self.client.resetJointState(self.body, j, float(v), 0.0)
         self.set_target(q)
 
+    def set_joint_states(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """Teleport the six joints to angles q (rad) moving at qd (rad/s); the motor targets are left alone."""
+        for j, v, w in zip(self.joint_indices, q, qd, strict=True):
+            self.client.resetJointState(self.body, j, float(v), float(w))
+
+    def joint_state(self, k: int) -> tuple[float, float]:
+        """Angle (rad) and speed (rad/s) of joint k (0 = shoulder pan .. 5 = wrist 3)."""
+        angle, speed = self.client.getJointState(self.body, self.joint_indices[k])[:2]
+        return float(angle), float(speed)
+
+    def set_joint_state(self, k: int, angle: float, speed: float = 0.0) -> None:
+        """Teleport joint k alone to `angle` (rad) moving at `speed` (rad/s); no physics step happens."""
+        self.client.resetJointState(self.body, self.joint_indices[k], float(angle), float(speed))
+
     def get_q(self) -> np.ndarray:
         return np.array([s[0] for s in self.client.getJointStates(self.body, self.joint_indices)])
 
@@ -135,6 +149,31 @@ class UR5Arm:
     def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """The tool centre point: the spoon head frame on the slave, the handle tip on the master."""
         return self.link_pose(self.tcp_link)
+
+    def tcp_velocity(self) -> np.ndarray:
+        """The TCP's linear (m/s) and angular (rad/s) velocity, world frame, (6,)."""
+        state = self.client.getLinkState(self.body, self.tcp_link, computeLinkVelocity=1,
+                                         computeForwardKinematics=True)
+        return np.array(state[6] + state[7])
+
+    def tcp_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """The TCP's geometric Jacobian (6,6) at joint angles q (rad): rows linear (m/rad), then angular."""
+        zeros = [0.0] * self.NUM_JOINTS
+        lin, ang = self.client.calculateJacobian(self.body, self.tcp_link, [0, 0, 0], np.asarray(q).tolist(),
+                                                 zeros, zeros)
+        return np.vstack([np.array(lin), np.array(ang)])
+
+    def apply_tcp_wrench(self, wrench: np.ndarray) -> None:
+        """Push the TCP with a world-frame wrench (N, N m) for the next physics step only."""
+        c = self.client
+        tcp_pos, _ = self.tcp_pose()
+        c.applyExternalForce(self.body, self.tcp_link, wrench[:3].tolist(), tcp_pos.tolist(), c.WORLD_FRAME)
+        c.applyExternalTorque(self.body, self.tcp_link, wrench[3:].tolist(), c.WORLD_FRAME)
+
+    def tool_aabb(self) -> tuple[np.ndarray, np.ndarray]:
+        """World axis-aligned bounding box of the tool (the spoon or handle): lower and upper corners (3,), m."""
+        lower, upper = self.client.getAABB(self.body, self.tool_link)
+        return np.array(lower), np.array(upper)
 
     def tcp_matrix(self) -> np.ndarray:
         pos, quat = self.tcp_pose()

@@ -24,7 +24,7 @@ import numpy as np
 from learners.episodes.spec import CROP_SIZE  # the crop is the episode format's image size: one home
 from workbench.errors import UserError
 from workbench.sim.layout import GRID_X, GRID_Y, WORKSPACE_CENTER_XY
-from workbench.sim.quiet import quiet_c_output
+from workbench.sim.quiet import import_pybullet, quiet_c_output
 
 KINECT_WIDTH, KINECT_HEIGHT = 640, 480
 KINECT_HFOV_DEG, KINECT_VFOV_DEG = 57.0, 43.0
@@ -57,6 +57,57 @@ class KinectConfig:
         return (KINECT_HEIGHT / 2) / math.tan(math.radians(KINECT_VFOV_DEG / 2))
 
 
+@dataclass(frozen=True)
+class CameraCalibration:
+    """What perception and a policy need of the Kinect, and nothing live: intrinsics (`config.fx`,
+    `config.fy`, principal point at the image centre), pose (`view`), the crop window and the renderer
+    (whose pixel-sampling convention perception corrects for). Equal for every cell built with the same
+    `KinectConfig` and renderer, so one calibration serves a policy across cells.
+
+    Attributes:
+        config: the camera's pose, clipping planes and crop size.
+        renderer: "egl" or "tiny" (resolved, never "auto").
+        view: the OpenGL view matrix, 16 floats, column-major (PyBullet's layout).
+        crop_origin: (u0, v0), the crop window's top-left pixel in the 640x480 image.
+    """
+
+    config: KinectConfig
+    renderer: str
+    view: tuple[float, ...]
+    crop_origin: tuple[int, int]
+
+    @classmethod
+    def build(cls, config: KinectConfig = KinectConfig(), renderer: str = "auto") -> CameraCalibration:
+        """The calibration of a camera with `config` drawn by `renderer` ("auto" resolves as the cell does)."""
+        pybullet = import_pybullet()  # computeViewMatrix is pure arithmetic: no physics server is needed
+
+        if renderer == "auto":
+            renderer = default_renderer()
+        view = tuple(float(v) for v in pybullet.computeViewMatrix(config.eye, config.target, config.up))
+        u, v = _project(view, config, np.array([[x, y, 0.0] for x in GRID_X for y in GRID_Y])).mean(axis=0)
+        half = config.crop // 2  # the crop is centred on the image of the bowl workspace
+        u0 = int(np.clip(round(u) - half, 0, KINECT_WIDTH - config.crop))
+        v0 = int(np.clip(round(v) - half, 0, KINECT_HEIGHT - config.crop))
+        return cls(config=config, renderer=renderer, view=view, crop_origin=(u0, v0))
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """Pixel coordinates (u right, v down) in the full 640x480 image of world points (N,3), m."""
+        return _project(self.view, self.config, points)
+
+    def crop_pixel(self, points: np.ndarray) -> np.ndarray:
+        """Pixel coordinates inside the crop of world points (N,3), m."""
+        return self.project(points) - np.array(self.crop_origin)
+
+
+def _project(view, config: KinectConfig, points: np.ndarray) -> np.ndarray:
+    V = np.array(view).reshape(4, 4).T  # PyBullet gives column-major matrices
+    pts = np.c_[np.atleast_2d(points), np.ones(len(np.atleast_2d(points)))] @ V.T
+    z = -pts[:, 2]
+    u = KINECT_WIDTH / 2 + config.fx * pts[:, 0] / z
+    v = KINECT_HEIGHT / 2 - config.fy * pts[:, 1] / z
+    return np.c_[u, v]
+
+
 def load_egl(client) -> bool:
     """Load PyBullet's EGL renderer plugin into `client`; False where it is unavailable."""
     loader = pkgutil.get_loader("eglRenderer")
@@ -84,6 +135,9 @@ class KinectCamera:
         seed: seeds the depth noise; the same seed and capture sequence give identical images.
         renderer: "egl" (PyBullet's EGL plugin, CPU Mesa or GPU), "tiny" (TinyRenderer), or "auto"
             (see `default_renderer`).
+
+    Attributes:
+        calibration: the frozen `CameraCalibration` (what perception and policies get).
     """
 
     def __init__(self, client, config: KinectConfig = KinectConfig(), seed: int = 0, renderer: str = "auto"):
@@ -100,8 +154,9 @@ class KinectCamera:
                 raise RuntimeError("PyBullet's EGL renderer plugin failed to load: use renderer 'tiny'")
         self.renderer = renderer
         self._flag = client.ER_BULLET_HARDWARE_OPENGL if renderer == "egl" else client.ER_TINY_RENDERER
-        self.view = client.computeViewMatrix(config.eye, config.target, config.up)
-        self.crop_origin = self._crop_origin()
+        self.calibration = CameraCalibration.build(config, renderer)
+        self.view = self.calibration.view
+        self.crop_origin = self.calibration.crop_origin
         self.crop_projection = self._projection(*self.crop_origin, config.crop, config.crop)
         self.full_projection = self._projection(0, 0, KINECT_WIDTH, KINECT_HEIGHT)
 
@@ -116,25 +171,11 @@ class KinectCamera:
 
     def project(self, points: np.ndarray) -> np.ndarray:
         """Pixel coordinates (u right, v down) in the full 640x480 image of world points (N,3)."""
-        V = np.array(self.view).reshape(4, 4).T  # PyBullet gives column-major matrices
-        pts = np.c_[np.atleast_2d(points), np.ones(len(np.atleast_2d(points)))] @ V.T
-        z = -pts[:, 2]
-        u = KINECT_WIDTH / 2 + self.config.fx * pts[:, 0] / z
-        v = KINECT_HEIGHT / 2 - self.config.fy * pts[:, 1] / z
-        return np.c_[u, v]
-
-    def _crop_origin(self) -> tuple[int, int]:
-        """Top-left pixel of the crop window: centred on the image of the bowl workspace."""
-        corners = np.array([[x, y, 0.0] for x in GRID_X for y in GRID_Y])
-        u, v = self.project(corners).mean(axis=0)
-        half = self.config.crop // 2
-        u0 = int(np.clip(round(u) - half, 0, KINECT_WIDTH - self.config.crop))
-        v0 = int(np.clip(round(v) - half, 0, KINECT_HEIGHT - self.config.crop))
-        return u0, v0
+        return self.calibration.project(points)
 
     def crop_pixel(self, points: np.ndarray) -> np.ndarray:
         """Pixel coordinates inside the crop of world points (N,3)."""
-        return self.project(points) - np.array(self.crop_origin)
+        return self.calibration.crop_pixel(points)
 
     # --- capture ---------------------------------------------------------------------------------
     def capture(self, full_frame: bool = False) -> tuple[np.ndarray, np.ndarray]:

@@ -197,6 +197,37 @@ class ScoopCell:
         self.slave.reset_q(q)
         self.master.reset_q(q)
 
+    def sense(self) -> dict[str, np.ndarray]:
+        """What the robot senses now: the Kinect crop and the slave's joints and wrist wrench.
+
+        Returns:
+            rgb (130,130,3) uint8; depth (130,130) float32, metres (0 = no reading); joint_pos (6,)
+            float64, rad; ft (6,) float64, gravity-compensated wrench in the sensor frame (N, N m).
+        """
+        rgb, depth = self.camera.capture()
+        return {"rgb": rgb, "depth": depth, "joint_pos": self.slave.get_q(), "ft": self.slave.read_ft()}
+
+    # --- pictures and the GUI window ---------------------------------------------------------------
+    def overview_image(self, width: int = 640, height: int = 480) -> np.ndarray:
+        """A third-person view of the whole cell, (height, width, 3) uint8."""
+        from workbench.sim.render import overview_image
+
+        return overview_image(self.client, width, height)
+
+    def keyboard_events(self) -> dict:
+        """The GUI window's key events since the last call (PyBullet's `getKeyboardEvents`)."""
+        return self.client.getKeyboardEvents()
+
+    def debug_line(self, start, end, color, width: float = 1.0, replace: int = -1) -> int:
+        """Draw (or move, with `replace` = an earlier id) a line in the GUI window; returns its id."""
+        return self.client.addUserDebugLine(list(start), list(end), list(color), lineWidth=width,
+                                            replaceItemUniqueId=replace)
+
+    def debug_text(self, text: str, position, color, size: float = 1.0, replace: int = -1) -> int:
+        """Draw (or move, with `replace` = an earlier id) a label in the GUI window; returns its id."""
+        return self.client.addUserDebugText(text, list(position), list(color), textSize=size,
+                                            replaceItemUniqueId=replace)
+
     def close(self) -> None:
         if self.client is not None:
             with contextlib.suppress(self.client.error), quiet_c_output():

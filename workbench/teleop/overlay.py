@@ -21,14 +21,12 @@ class GuiForceDisplay:
         self.count += 1
         if self.count % self.every:
             return
-        c = cell.client
         start, _ = cell.master.tcp_pose()
         force = controller.reflected_wrench[:3]
         end = start + force * self.scale
         magnitude = float(np.linalg.norm(force))
         color = [min(1.0, magnitude / FORCE_BAR_MAX_N), max(0.0, 1 - magnitude / FORCE_BAR_MAX_N), 0.1]
-        self.line = c.addUserDebugLine(start.tolist(), end.tolist(), color, lineWidth=4,
-                                       replaceItemUniqueId=self.line)
+        self.line = cell.debug_line(start.tolist(), end.tolist(), color, width=4, replace=self.line)
         label = f"reflected {magnitude:5.1f} N" + ("  E-STOP" if controller.estopped else "")
-        self.text = c.addUserDebugText(label, (start + [0, 0, 0.08]).tolist(), [0.9, 0.1, 0.1], textSize=1.4,
-                                       replaceItemUniqueId=self.text)
+        self.text = cell.debug_text(label, (start + [0, 0, 0.08]).tolist(), [0.9, 0.1, 0.1], size=1.4,
+                                    replace=self.text)

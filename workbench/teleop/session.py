@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from learners.episodes.frames import FrameBuffer
 from workbench.errors import UserError
 from workbench.sim.outcome import ScoopOutcome, scoop_outcome
 from workbench.teleop.bilateral import BilateralConfig, BilateralController
@@ -68,7 +69,7 @@ def record_demonstration(cell, device: Device, record_hz: float = 10.0, max_seco
     dt = cell.config.physics.time_step
     steps_per_frame = max(1, int(round(1.0 / (record_hz * dt))))
     controller = BilateralController(cell, controller_config or BilateralConfig())
-    frames: dict[str, list] = {k: [] for k in ("rgb", "depth", "joint_pos", "master_joint_pos", "ft")}
+    frames = FrameBuffer(rate_hz=record_hz)  # scheduled here, every `steps_per_frame` physics steps
     reflected, slave_force, tracking = [], [], []
     estop_ticks = 0
     device.start()
@@ -83,11 +84,7 @@ def record_demonstration(cell, device: Device, record_hz: float = 10.0, max_seco
                 device_log.append(command)
             if step % steps_per_frame == 0:
                 rgb, depth = cell.camera.capture()
-                frames["rgb"].append(rgb)
-                frames["depth"].append(depth)
-                frames["joint_pos"].append(cell.slave.get_q())
-                frames["master_joint_pos"].append(cell.master.get_q())
-                frames["ft"].append(cell.slave.read_ft())
+                frames.add(rgb, depth, cell.slave.get_q(), cell.master.get_q(), cell.slave.read_ft(), t=t)
                 reflected.append(controller.reflected_wrench.copy())
                 slave_force.append(controller.slave_wrench())
                 tracking.append(controller.tracking_error())
@@ -102,17 +99,10 @@ def record_demonstration(cell, device: Device, record_hz: float = 10.0, max_seco
     finally:
         device.close()
     duration = (step + 1) * dt
-    if not frames["rgb"]:
+    if not len(frames):
         raise RuntimeError("the demonstration ended before its first frame: nothing was recorded")
-    obs = {
-        "rgb": np.stack(frames["rgb"]).astype(np.uint8),
-        "depth": np.stack(frames["depth"]).astype(np.float32),
-        "joint_pos": np.stack(frames["joint_pos"]).astype(np.float32),
-        "master_joint_pos": np.stack(frames["master_joint_pos"]).astype(np.float32),
-        "ft": np.stack(frames["ft"]).astype(np.float32),
-        "reflected_force": np.array(reflected, dtype=np.float32),
-    }
-    actions = np.concatenate([obs["joint_pos"][1:], obs["joint_pos"][-1:]], axis=0)
+    obs, actions = frames.to_episode()
+    obs["reflected_force"] = np.array(reflected, dtype=np.float32)
     outcome = scoop_outcome(cell)
     notes = list(getattr(device, "log", []))
     return Demonstration(obs=obs, actions=actions, outcome=outcome, duration=duration,

@@ -37,11 +37,10 @@ class CellVideo:
         if t + 1e-9 < self.next_t:
             return
         self.next_t += self.period
-        from workbench.sim.render import overview_image
         from workbench.viz.video import compose_frame
 
         rgb, depth = cell.camera.capture()
-        overview = overview_image(cell.client, *OVERVIEW_SIZE)
+        overview = cell.overview_image(*OVERVIEW_SIZE)
         self.writer.append(compose_frame(overview, rgb, depth, force_n, FORCE_BAR_MAX_N,
                                          caption=f"{self.caption}  {label}t={t:4.1f}s"))
 

@@ -2,7 +2,7 @@
 
     with VideoWriter("scoop.mp4", fps=10) as video:
         for ...:
-            video.append(compose_frame(overview_image(cell.client), rgb, depth, force_n=f, force_max=30.0,
+            video.append(compose_frame(cell.overview_image(), rgb, depth, force_n=f, force_max=30.0,
                                        caption="scripted s3 yellow/high seed 3"))
     print(f"wrote {video.path} ({video.frames_written} frames)")
 

@@ -1,0 +1,206 @@
+"""`ScoopEnv`: the scooping cell behind Gymnasium's API, registered as `scoop_workbench/Scoop-v0`.
+
+    import gymnasium, workbench  # importing workbench registers the id (Gymnasium >= 1.0 loads no plugins)
+    env = gymnasium.make("scoop_workbench/Scoop-v0", bowl="green", volume="low", bowl_xy=(0.5, 0.0))
+    obs, info = env.reset(seed=3)
+    while True:
+        obs, reward, terminated, truncated, info = env.step(policy(obs))
+        if terminated or truncated:
+            break
+    info["is_success"], info["grains_in_spoon"]
+
+One `step` is one prediction period of the execution loop (`LoopConfig.policy_hz`, default 10 Hz): the
+joint target is clipped to the UR5's limits, and `LoopConfig.tick_hz / policy_hz` control ticks
+(default 3 at 30 Hz) interpolate towards it at no more than 180 deg/s (`workbench.sim.servo`), the
+same servo `run_episode` uses. At the horizon (`max_seconds`) the episode is truncated and the scoop
+is scored by lifting, holding and counting grains (`workbench.sim.outcome.scoop_outcome`); `finish()`
+scores it earlier.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from workbench.sim.camera import CROP_SIZE
+from workbench.sim.geometry import UR5_LIMIT_LOWER, UR5_LIMIT_UPPER
+from workbench.sim.registration import ENV_ID
+
+
+class ScoopEnv(gymnasium.Env):
+    """The scooping cell as a Gymnasium environment: observe the Kinect crop, the slave's joints and
+    wrist wrench; act with a joint target.
+
+    Observation (`spaces.Dict`):
+        rgb: (130,130,3) uint8 Kinect crop.
+        depth: (130,130) float32 Kinect depth crop, metres (0 = no reading).
+        joint_pos: (6,) float32 slave joint angles, rad, within the UR5 limits.
+        ft: (6,) float32 wrist wrench, gravity-compensated, sensor frame (N, N m).
+    Action: (6,) float32 slave joint target, rad, a Box over the UR5 limits (clipped to them, and
+        approached at no more than 180 deg/s).
+    Reward: 1.0 on the step that ends the episode when the scoop succeeds (at least
+        `SUCCESS_MIN_GRAINS` grains in the spoon after lift-and-hold), else 0.0: the paper's success.
+    Episode end: `truncated` at the horizon (`max_seconds`); `terminated` is always False (the task
+        has no terminal state before it is scored).
+
+    Args:
+        bowl, volume, position, grid_cell, bowl_xy, seed, renderer: as in
+            `workbench.sim.cell.CellConfig` (give at most one of position, grid_cell, bowl_xy).
+        max_seconds: the horizon, simulated seconds (default `LoopConfig.max_seconds`).
+        loop: the rates (default `LoopConfig()`; its `max_seconds` is the default horizon).
+        cell_config: a whole `CellConfig` instead of the keyword arguments above.
+        render_mode: None or "rgb_array" (`render()` returns the third-person overview).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, bowl: str = "yellow", volume: str = "high", position: str | None = None,
+                 grid_cell: tuple[int, int] | None = None, bowl_xy: tuple[float, float] | None = None,
+                 seed: int = 0, renderer: str = "auto", max_seconds: float | None = None, loop=None,
+                 cell_config=None, render_mode: str | None = None):
+        from workbench.execution.loop import LoopConfig
+        from workbench.sim.cell import CellConfig
+
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode {render_mode!r} is unknown: use None or 'rgb_array'")
+        self.loop = loop or LoopConfig()
+        self.max_seconds = float(self.loop.max_seconds if max_seconds is None else max_seconds)
+        if self.max_seconds <= 0:
+            raise ValueError(f"max_seconds must be positive (got {self.max_seconds})")
+        self.cell_config = cell_config or CellConfig(bowl=bowl, volume=volume, position=position,
+                                                     grid_cell=grid_cell, bowl_xy=bowl_xy, seed=seed,
+                                                     renderer=renderer)
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": self.loop.policy_hz}
+        lower = np.array(UR5_LIMIT_LOWER, dtype=np.float32)
+        upper = np.array(UR5_LIMIT_UPPER, dtype=np.float32)
+        self.action_space = spaces.Box(lower, upper, shape=(6,), dtype=np.float32)
+        self.observation_space = spaces.Dict({
+            "rgb": spaces.Box(0, 255, shape=(CROP_SIZE, CROP_SIZE, 3), dtype=np.uint8),
+            "depth": spaces.Box(0.0, np.inf, shape=(CROP_SIZE, CROP_SIZE), dtype=np.float32),
+            "joint_pos": spaces.Box(lower, upper, shape=(6,), dtype=np.float32),
+            "ft": spaces.Box(-np.inf, np.inf, shape=(6,), dtype=np.float32),
+        })
+        self.cell = None  # built by reset()
+        self._servo = None
+        self._n_ticks = 0
+        self._resets = 0
+        self._outcome = None
+
+    # --- Gymnasium's API ---------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
+        """Build a fresh cell (barley poured and settled, arms at the ready pose) and observe it.
+
+        Args:
+            seed: the cell's seed (grain jitter, depth noise): the same seed gives the same first
+                observation. None: the constructor's seed on the first reset, later a seed drawn from
+                `np_random` (so a seeded reset makes the resets after it repeatable too).
+            options: unused (accepted for the API).
+
+        Returns:
+            observation: the Dict described in the class docstring.
+            info: `t` (0.0 s), `seed` (the cell's), `bowl_xy` ([x, y] m, the true bowl position).
+        """
+        super().reset(seed=seed)
+        if seed is not None:
+            cell_seed = int(seed)
+        elif self._resets == 0:
+            cell_seed = self.cell_config.seed
+        else:
+            cell_seed = int(self.np_random.integers(2**31 - 1))
+        self._resets += 1
+        self._build(replace(self.cell_config, seed=cell_seed))
+        return self._observe(), self._info()
+
+    def step(self, action) -> tuple[dict, float, bool, bool, dict]:
+        """Run one prediction period towards the joint target `action` (rad, (6,)).
+
+        Returns:
+            observation: the Dict after the period (at the horizon: before the lift-and-hold).
+            reward: 1.0 at the end of a successful scoop, else 0.0.
+            terminated: always False.
+            truncated: True on the step that reaches `max_seconds`; the episode is then scored.
+            info: `t` (s since reset), `joint_target` (the clipped target, rad); on the last step also
+                `is_success`, `grains_in_spoon`, `grains_in_bowl`, `grains_spilled`, `grains_total`.
+        """
+        self._require_running()
+        goal = self._servo.set_goal(action)
+        self._servo.run_period(max_ticks=self._n_ticks - self._servo.tick)
+        truncated = self._servo.tick >= self._n_ticks
+        observation, info = self._observe(), self._info()
+        info["joint_target"] = goal.astype(np.float32)
+        reward = 0.0
+        if truncated:
+            info.update(self.finish())
+            reward = 1.0 if info["is_success"] else 0.0
+        return observation, reward, False, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        """The third-person overview of the cell, (480,640,3) uint8, in render_mode "rgb_array"; else None."""
+        if self.render_mode != "rgb_array":
+            return None
+        if self.cell is None:
+            raise gymnasium.error.ResetNeeded("call reset() before render()")
+        return self.cell.overview_image()
+
+    def close(self) -> None:
+        """Disconnect the cell's physics world (safe to call twice)."""
+        if self.cell is not None:
+            self.cell.close()
+            self.cell = None
+
+    # --- the end of an episode ---------------------------------------------------------------------
+    def finish(self) -> dict:
+        """Score the scoop now: lift the spoon 5 cm, hold 1 s, count the grains. Ends the episode (step
+        then needs a reset); called by `step` at the horizon.
+
+        Returns:
+            is_success (bool), grains_in_spoon, grains_in_bowl, grains_spilled, grains_total (int).
+        """
+        from workbench.sim.outcome import scoop_outcome
+
+        self._require_running()
+        self._outcome = scoop_outcome(self.cell)
+        o = self._outcome
+        return {"is_success": bool(o.success), "grains_in_spoon": o.in_spoon, "grains_in_bowl": o.in_bowl,
+                "grains_spilled": o.spilled, "grains_total": o.total}
+
+    @property
+    def outcome(self):
+        """The `ScoopOutcome` of the finished episode (None while it runs)."""
+        return self._outcome
+
+    # --- internals ---------------------------------------------------------------------------------
+    def _build(self, config) -> None:
+        from workbench.sim.cell import ScoopCell
+        from workbench.sim.servo import JointServo
+
+        self.close()
+        self.cell = ScoopCell(config)
+        self._servo = JointServo(self.cell, self.loop.tick_hz, self.loop.policy_hz)
+        self._n_ticks = max(1, int(self.max_seconds / self._servo.tick_dt))
+        self._outcome = None
+
+    def _require_running(self) -> None:
+        if self.cell is None:
+            raise gymnasium.error.ResetNeeded("call reset() before step() or finish()")
+        if self._outcome is not None:
+            raise gymnasium.error.ResetNeeded("the episode is over (it was scored): call reset()")
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        sensed = self.cell.sense()
+        arm = self.cell.slave
+        # Position control can overshoot a limit by a hair; the space promises the limits.
+        joint_pos = np.clip(sensed["joint_pos"], arm.LOWER, arm.UPPER)
+        return {"rgb": sensed["rgb"], "depth": sensed["depth"], "joint_pos": joint_pos.astype(np.float32),
+                "ft": sensed["ft"].astype(np.float32)}
+
+    def _info(self) -> dict:
+        return {"t": self._servo.t, "seed": self.cell.config.seed, "bowl_xy": [float(v) for v in self.cell.bowl_xy]}
+
+
+__all__ = ["ENV_ID", "ScoopEnv"]
