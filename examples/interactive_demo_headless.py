@@ -12,8 +12,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from learners.episodes.spec import make_env_args
 from learners.episodes.store import EpisodeStore
+from workbench.data.env_args import env_args_from_cell
 from workbench.sim.cell import CellConfig, ScoopCell
 from workbench.teleop.scripted import ScriptedOperator
 from workbench.teleop.session import record_demonstration
@@ -27,7 +27,7 @@ def main(out: Path) -> None:
         video = DemoVideo(out / "teleop.mp4", caption="scripted operator, green/high at s4")
         demo = record_demonstration(cell, ScriptedOperator.for_cell(cell, seed=11), hooks=[video.on_step])
         video.close()
-    store = EpisodeStore(out / "demos.h5", make_env_args(config))
+    store = EpisodeStore(out / "demos.h5", env_args_from_cell(config))
     store.put("example/s4/green/high", demo.obs, demo.actions,
               {"bowl": "green", "volume": "high", "position": "s4", "bowl_xy": config.resolved_bowl_xy,
                "seed": 11, "source": "scripted", "success": demo.outcome.success,

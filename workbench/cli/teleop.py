@@ -67,15 +67,15 @@ def run(args: argparse.Namespace) -> int:
         raise MissingFileError(f"the folder {args.record.parent} for the video does not exist: create it first")
     base = cell_config_from_args(args)
 
-    from learners.episodes.spec import make_env_args
     from learners.episodes.store import EpisodeStore
+    from workbench.data.env_args import env_args_from_cell
     from workbench.sim.cell import ScoopCell
     from workbench.teleop.devices import DeviceLog
     from workbench.teleop.overlay import GuiForceDisplay
     from workbench.teleop.session import record_demonstration
     from workbench.viz.cell_video import DemoVideo
 
-    store = EpisodeStore(args.out, make_env_args(base, rate_hz=args.rate))
+    store = EpisodeStore(args.out, env_args_from_cell(base, rate_hz=args.rate))
     source = "teleop" if args.device in ("keyboard", "spacemouse", "replay") else "scripted"
     for k in range(args.episodes):
         config = replace(base, seed=base.seed + k)

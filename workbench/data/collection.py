@@ -59,8 +59,8 @@ def experiment_plan(experiment: int, base_seed: int = 0, positions: list[str] | 
 
 def record_one(plan: EpisodePlan, out: str, rate_hz: float) -> dict:
     """Record one planned demonstration into the store at `out`; returns its summary. Runs in workers."""
-    from learners.episodes.spec import make_env_args
     from learners.episodes.store import EpisodeStore
+    from workbench.data.env_args import env_args_from_cell
     from workbench.sim.cell import CellConfig, ScoopCell
     from workbench.teleop.scripted import ScriptedOperator
     from workbench.teleop.session import record_demonstration
@@ -69,7 +69,7 @@ def record_one(plan: EpisodePlan, out: str, rate_hz: float) -> dict:
     config = CellConfig(bowl=plan.bowl, volume=plan.volume, position=plan.position, seed=plan.seed)
     with ScoopCell(config) as cell:
         demo = record_demonstration(cell, ScriptedOperator.for_cell(cell, plan.seed), record_hz=rate_hz)
-    store = EpisodeStore(out, make_env_args(config, rate_hz=rate_hz))
+    store = EpisodeStore(out, env_args_from_cell(config, rate_hz=rate_hz))
     attrs = {"bowl": plan.bowl, "volume": plan.volume, "position": plan.position, "bowl_xy": config.resolved_bowl_xy,
              "seed": plan.seed, "source": "scripted", "success": demo.outcome.success,
              "grains_scooped": demo.outcome.in_spoon}
@@ -105,8 +105,8 @@ def collect(plan: list[EpisodePlan], out: Path, workers: int = 1, rate_hz: float
 
     Interrupting loses at most the episodes in flight; rerunning the same command resumes.
     """
-    from learners.episodes.spec import make_env_args
     from learners.episodes.store import EpisodeStore
+    from workbench.data.env_args import env_args_from_cell
     from workbench.sim.cell import CellConfig
 
     if workers < 1:
@@ -114,7 +114,7 @@ def collect(plan: list[EpisodePlan], out: Path, workers: int = 1, rate_hz: float
     out = Path(out)
     if not out.parent.exists():
         raise MissingFileError(f"the folder {out.parent} for {out.name} does not exist: create it first")
-    store = EpisodeStore(out, make_env_args(CellConfig(), rate_hz=rate_hz))
+    store = EpisodeStore(out, env_args_from_cell(CellConfig(), rate_hz=rate_hz))
     store.remove_stale_temporaries()
     todo = [p for p in plan if not store.has(p.key)]
     skipped = len(plan) - len(todo)

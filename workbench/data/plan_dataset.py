@@ -150,12 +150,12 @@ class CellResult:
 
 
 def _env_args(config: PlanDatasetConfig) -> dict:
-    from learners.episodes.spec import make_env_args
+    from workbench.data.env_args import env_args_from_cell
     from workbench.sim.cell import CellConfig
 
-    return make_env_args(CellConfig(bowl=config.bowl, volume=config.volume), source="planner",
-                         frames="planner poses", poses=config.poses, rotations=config.rotation_angles(),
-                         grid=config.grid, collection_seed=config.seed, vary=config.vary)
+    return env_args_from_cell(CellConfig(bowl=config.bowl, volume=config.volume), source="planner",
+                              frames="planner poses", poses=config.poses, rotations=config.rotation_angles(),
+                              grid=config.grid, collection_seed=config.seed, vary=config.vary)
 
 
 class CellWorker:
