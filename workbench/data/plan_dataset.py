@@ -8,19 +8,8 @@ angle (key `planner/<cell name>/rot_R`, `grid_I_J` on the 10x10 grid) goes throu
 `learners.episodes.store.EpisodeStore`, so every episode is written atomically, workers write
 concurrently, and a killed run resumes where it stopped; the planned trajectory is stored with each episode.
 
-Wrist rotations. The UR5's last joint turns the spoon about its handle. The scoop is executed once
-per cell, unrotated; at each recorded instant the wrist is turned kinematically to each rotation
-angle (no physics step happens), the crop is rendered, and the joint is restored with its velocity,
-so the barley sees one physical scoop. A rotated pose that collides with the bowl or table in the
-planning world, or leaves the joint limits, is not recorded (reason "collision" / "limits").
-
-Physics shortcut. Until the spoon's bounding box comes within `GRAIN_GAP` of the highest grain it
-cannot touch the barley, so the scoop is played kinematically up to there (the arm is set to each
-sample, no physics steps; F/T reads zero: no contact, and the inertial reaction of the 0.35 kg spoon
-and sensor is ignored). From there on, one position target per control tick with physics stepping
-in between, as in `workbench.planning.scoop.execute`. After the last sample the arm holds still for
-`hold_seconds` and the grains in the spoon are counted (`workbench.sim.outcome.count_grains`): that
-count is the episode's `grains_scooped`.
+The per-cell work (build, plan, re-check, play, record, store) is `workbench.data.plan_cell.CellWorker`;
+this module holds the configuration, the runner (local processes or Ray) and the report.
 """
 
 from __future__ import annotations
@@ -34,11 +23,9 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from workbench.errors import UserError
-from workbench.sim.geometry import GRAIN_RADIUS
-from workbench.sim.layout import BOWL_NAMES, VOLUMES, grid_cell_name, grid_cell_xy, parse_grid_name
+from workbench.sim.layout import BOWL_NAMES, VOLUMES, grid_cell_name, grid_cell_xy
 
 REASONS = ("ik", "collision", "planner", "timing", "limits", "cell")
-GRAIN_GAP = 0.005  # m: physics starts when the spoon's bounding box comes this close to the highest grain
 
 
 @dataclass(frozen=True)
@@ -158,150 +145,13 @@ def _env_args(config: PlanDatasetConfig) -> dict:
                               grid=config.grid, collection_seed=config.seed, vary=config.vary)
 
 
-class CellWorker:
-    """Does cells one after another in this process: one planner, a fresh cell per task."""
-
-    def __init__(self, config: PlanDatasetConfig):
-        from learners.episodes.store import EpisodeStore
-        from workbench.planning.scoop import ScoopPlanner
-
-        self.config = config
-        self.store = EpisodeStore(config.out, _env_args(config))
-        self.planner = ScoopPlanner(bowl=config.bowl)
-
-    def close(self) -> None:
-        self.planner.close()
-
-    def done(self, position: str) -> bool:
-        cfg = self.config
-        return all(self.store.has(cfg.episode_key(position, r)) for r in range(cfg.rotations))
-
-    def run(self, task: tuple[str, float, float]) -> CellResult:
-        position, x, y = task
-        start = time.perf_counter()
-        if self.done(position):
-            return CellResult(position, "ok", skipped=True)
-        try:
-            result = self._run(position, (x, y))
-        except Exception as err:  # a cell that cannot be built or played is reported, not fatal
-            result = CellResult(position, "cell", f"{type(err).__name__}: {err}")
-        if result.status != "ok":
-            result.rejected = {result.status: self.config.poses * self.config.rotations}
-        result.seconds = time.perf_counter() - start
-        return result
-
-    def _run(self, position: str, bowl_xy: tuple[float, float]) -> CellResult:
-        from workbench.planning.collision import check_trajectory
-        from workbench.planning.scoop import ScoopParams, ScoopPlanningError, true_barley_surface_z
-        from workbench.sim.cell import CellConfig, ScoopCell
-
-        cfg = self.config
-        seed = cfg.cell_seed(position)
-        rng = np.random.default_rng(seed)
-        params = ScoopParams().varied(rng) if cfg.vary else ScoopParams()
-        planner = self.planner
-        planner.set_bowl(bowl_xy)
-        with ScoopCell(CellConfig(bowl=cfg.bowl, volume=cfg.volume, bowl_xy=bowl_xy, seed=seed)) as cell:
-            if abs(cell.config.physics.time_step - planner.dt) > 1e-12:
-                planner.dt = cell.config.physics.time_step
-            surface = true_barley_surface_z(cell.grain_positions(), bowl_xy, cfg.bowl)
-            t0 = time.perf_counter()
-            try:
-                plan = planner.plan(cell.slave.get_q(), params, surface_z=surface, seed=seed)
-            except ScoopPlanningError as err:
-                return CellResult(position, err.stage, err.message)
-            plan_seconds = time.perf_counter() - t0
-            problems = check_trajectory(plan.trajectory, planner.world.is_valid, planner.limits, max_step=0.01)
-            if problems:
-                stage = "collision" if any("collision" in p for p in problems) else "limits"
-                return CellResult(position, stage, "; ".join(problems))
-            frames, rejected = self._play_and_record(cell, plan)
-            from workbench.sim.outcome import count_grains
-
-            cell.step(int(round(cfg.hold_seconds / cell.config.physics.time_step)))
-            outcome = count_grains(cell)
-        kept = self._store(position, bowl_xy, seed, plan, params, frames, outcome)
-        return CellResult(position, "ok", kept=kept, rejected=rejected, success=outcome.success,
-                          grains_scooped=outcome.in_spoon, plan_seconds=plan_seconds)
-
-    def _play_and_record(self, cell, plan) -> tuple[list[list[dict]], dict[str, int]]:
-        """Execute the plan; at each recorded instant capture every wrist rotation. Returns frames per
-        rotation and the rejected-image counts."""
-        cfg = self.config
-        traj = plan.trajectory
-        k_total = len(traj)
-        record_at = set(np.unique(np.linspace(0, k_total - 1, cfg.poses).round().astype(int)).tolist())
-        # Kinematic until the spoon comes within GRAIN_GAP of the highest grain (it cannot touch any).
-        grain_top = float(cell.grain_positions()[:, 2].max()) + GRAIN_RADIUS
-        angles = cfg.rotation_angles()
-        frames: list[list[dict]] = [[] for _ in angles]
-        rejected: dict[str, int] = {}
-        arm = cell.slave
-        wrist = 5  # the last joint turns the spoon about its handle
-        world, limits = self.planner.world, self.planner.limits
-        kinematic = True
-        for k, q in enumerate(traj.q):
-            if kinematic:
-                arm.reset_q(q)
-                if arm.tool_aabb()[0][2] < grain_top + GRAIN_GAP:
-                    kinematic = False  # from here on the spoon may touch barley: physics
-                    arm.set_joint_states(q, traj.qd[k])
-            if not kinematic:
-                arm.set_target(q)
-                cell.step(1)
-            if k not in record_at:
-                continue
-            q_now = arm.get_q()
-            wrist_angle, wrist_speed = arm.joint_state(wrist)
-            ft = np.zeros(6) if kinematic else arm.read_ft()
-            for r, offset in enumerate(angles):
-                q_rot = q_now.copy()
-                q_rot[5] += offset
-                if not limits.contains(q_rot):
-                    rejected["limits"] = rejected.get("limits", 0) + 1
-                    continue
-                if offset != 0.0 and not world.is_valid(q_rot):
-                    rejected["collision"] = rejected.get("collision", 0) + 1
-                    continue
-                if offset != 0.0:
-                    arm.set_joint_state(wrist, q_rot[5], wrist_speed)
-                rgb, depth = cell.camera.capture()
-                frames[r].append({"rgb": rgb, "depth": depth, "joint_pos": q_rot, "ft": ft})
-            arm.set_joint_state(wrist, wrist_angle, wrist_speed)
-        return frames, rejected
-
-    def _store(self, position, bowl_xy, seed, plan, params, frames, outcome) -> int:
-        from learners.episodes.store import actions_from_joint_pos
-        from workbench.planning.scoop import params_to_dict
-
-        cfg = self.config
-        kept = 0
-        trajectory = plan.trajectory.to_dict()
-        for r, (offset, fs) in enumerate(zip(cfg.rotation_angles(), frames, strict=True)):
-            if not fs:
-                continue
-            joint_pos = np.array([f["joint_pos"] for f in fs], dtype=np.float32)
-            obs = {"rgb": np.stack([f["rgb"] for f in fs]).astype(np.uint8),
-                   "depth": np.stack([f["depth"] for f in fs]).astype(np.float32),
-                   "joint_pos": joint_pos, "master_joint_pos": joint_pos.copy(),
-                   "ft": np.array([f["ft"] for f in fs], dtype=np.float32)}
-            attrs = {"bowl": cfg.bowl, "volume": cfg.volume, "position": "xy" if parse_grid_name(position) is None
-                     else position, "bowl_xy": bowl_xy, "seed": seed, "source": "planner",
-                     "success": bool(outcome.success), "grains_scooped": int(outcome.in_spoon),
-                     "wrist_rotation": float(offset), "rotation_index": r, "place": position,
-                     "scoop_params": json.dumps(params_to_dict(params), sort_keys=True),
-                     "surface_z": float(plan.surface_z)}
-            self.store.put(cfg.episode_key(position, r), obs, actions_from_joint_pos(joint_pos), attrs,
-                           trajectory=trajectory)
-            kept += len(fs)
-        return kept
-
-
 # --- running -------------------------------------------------------------------------------------
-_WORKER: CellWorker | None = None
+_WORKER = None  # this process's CellWorker (multiprocessing pool)
 
 
 def _init_worker(config: PlanDatasetConfig) -> None:
+    from workbench.data.plan_cell import CellWorker
+
     global _WORKER
     _WORKER = CellWorker(config)
 
@@ -370,6 +220,8 @@ def _results(config: PlanDatasetConfig, todo: list, workers: int, backend: str):
     if backend == "ray":
         yield from _ray_results(config, todo, workers)
         return
+    from workbench.data.plan_cell import CellWorker
+
     if workers == 1:
         worker = CellWorker(config)
         try:
@@ -391,6 +243,8 @@ def _results(config: PlanDatasetConfig, todo: list, workers: int, backend: str):
 def _ray_results(config: PlanDatasetConfig, todo: list, workers: int):
     """Cells as Ray tasks on `workers` actors (each its own planner and cells). Uses the cluster named by
     RAY_ADDRESS when set (the output folder must then be shared by every node), else a local instance."""
+    from workbench.data.plan_cell import CellWorker
+
     try:
         import ray
     except ImportError:
