@@ -9,8 +9,11 @@
     cell       `CellConfig` and `ScoopCell`: the built world
     outcome    lift, hold and count the grains in the spoon
     render     a third-person overview and the images `workbench scene` writes
+    servo      the joint-target servo: a prediction period's interpolated, speed-limited control ticks
+    env        `ScoopEnv`: the cell behind Gymnasium's API (`registration`: the id scoop_workbench/Scoop-v0)
     gui        the PyBullet window's loop
     asset_builder  a tool (trimesh): regenerates `urdf/` from `geometry`
 
-Only this package touches a PyBullet client (tests/test_import_boundaries.py).
+Only this package touches a PyBullet client (tests/test_sim_boundary.py; the planner's own
+collision world in workbench/planning/ is the one exception).
 """
