@@ -364,18 +364,32 @@ def load_sequences(infos: Sequence[EpisodeInfo], modality: str, normaliser: Imag
 
 def provenance(train: Sequence[EpisodeInfo], held_out: Sequence[EpisodeInfo] = (),
                selection: str = "") -> dict:
-    """What a model was trained on: files (size, mtime), episode keys and counts — stored in checkpoints."""
-    files = {}
+    """What a model was trained on — stored in checkpoints.
+
+    Returns:
+        selection; files {path: {bytes, mtime}}; env_args {path: the file's parsed ``env_args``}, the
+        settings to rebuild the cell with (``workbench.data.env_args.cell_config_from_env_args``);
+        format_version: the episode format of the files (an int, or a sorted list when they differ);
+        train/held-out episode uids and frame counts; positions (names), bowl_xy (the training episodes'
+        bowl centres in metres, ``[[x, y], ...]`` unique and sorted) and sources.
+    """
+    files, env_args = {}, {}
     for path in sorted({i.file for i in [*train, *held_out]}):
         st = Path(path).stat()
-        files[str(Path(path).resolve())] = {"bytes": st.st_size, "mtime": st.st_mtime}
+        key = str(Path(path).resolve())
+        files[key] = {"bytes": st.st_size, "mtime": st.st_mtime}
+        env_args[key] = file_env_args(path)
+    versions = sorted({env.get("format_version") for env in env_args.values()}, key=str)
     return {
         "selection": selection,
         "files": files,
+        "env_args": env_args,
+        "format_version": versions[0] if len(versions) == 1 else versions,
         "train_episodes": [i.uid for i in train],
         "held_out_episodes": [i.uid for i in held_out],
         "train_frames": int(sum(i.num_samples for i in train)),
         "held_out_frames": int(sum(i.num_samples for i in held_out)),
         "positions": sorted({i.position for i in train}),
+        "bowl_xy": [list(xy) for xy in sorted({i.bowl_xy for i in train})],
         "sources": sorted({i.source for i in train}),
     }

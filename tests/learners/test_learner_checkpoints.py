@@ -18,8 +18,9 @@ from learners.checkpoint import (
     save_dcae,
 )
 from learners.confidence import Calibration, calibrate
-from learners.data import ImageNormaliser
+from learners.data import ImageNormaliser, list_episodes
 from learners.dcae import DCAE, DCAEConfig
+from learners.synthetic import BOWL_XY, ENV_ARGS
 
 
 def test_dcae_round_trip_is_self_describing(trained):
@@ -36,6 +37,14 @@ def test_dcae_round_trip_is_self_describing(trained):
     assert set(meta["versions"]) >= {"torch", "numpy", "h5py", "python", "learners"}
     assert meta["provenance"]["train_episodes"] and meta["provenance"]["held_out_episodes"]
     assert meta["provenance"]["sources"] == ["teleop"]
+    # The layout and the cell it was trained under: env_args per file, the episode format, bowl centres (m).
+    prov = meta["provenance"]
+    assert prov["format_version"] == 1
+    assert list(prov["env_args"]) == list(prov["files"]) and len(prov["env_args"]) == 1
+    assert next(iter(prov["env_args"].values())) == {**ENV_ARGS}
+    infos = {i.uid: i for i in list_episodes([trained["data"]])}
+    assert prov["bowl_xy"] == [list(xy) for xy in sorted({infos[u].bowl_xy for u in prov["train_episodes"]})]
+    assert sorted(map(tuple, prov["bowl_xy"])) == sorted(BOWL_XY[p] for p in prov["positions"])
     assert meta["training"]["config"]["epochs"] == 3 and len(meta["training"]["history"]["train_loss"]) == 3
     # The same weights give the same outputs.
     x = torch.rand(2, 3, 130, 130)
