@@ -1,9 +1,14 @@
 """The episode contract: numpy + h5py only, the leaf both `learners` and `workbench` read and write through.
 
-    spec     names, dtypes, shapes and attribute values of docs/episode_format.md; `env_args`
-    store    the one writer: atomic shards, consolidation, resume (`EpisodeStore`, `FrameBuffer`)
+    spec     names, dtypes, shapes and attribute values of docs/episode_format.md (`EpisodeAttrs`), generic
+             `env_args`, `actions_from_joint_pos`
+    read     the one reader: open a file, demo_N order, natural key order, strict attributes, arrays
+    frames   `FrameBuffer`: one episode's frames at a fixed rate
+    writer   `write_episode`: the datasets of one demo_N group
+    store    the one writer of files: atomic shards, consolidation, resume (`EpisodeStore`)
     inspect  the checker and the summary behind `workbench dataset validate|info`
+    errors   `UserError`, `MissingFileError`
 
-It imports nothing of the workbench (tests/test_import_boundaries.py): the conversion between `env_args`
-and the cell's configuration lives on the workbench side.
+It imports only the standard library, numpy and h5py (tests/test_import_boundaries.py): the conversion
+between `env_args` and the cell's configuration lives on the workbench side (`workbench.data.env_args`).
 """
