@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from workbench.sim.cell import CellConfig
 from workbench.sim.layout import BOWL_NAMES, NAMED_POSITIONS, VOLUMES
 
 
@@ -17,15 +18,17 @@ def _xy(text: str) -> tuple[float, float]:
 
 def add_cell_options(parser: argparse.ArgumentParser, free_placement: bool = False) -> None:
     group = parser.add_argument_group("cell")
-    group.add_argument("--bowl", choices=BOWL_NAMES, default="yellow", help="bowl (default: yellow)")
-    group.add_argument("--volume", choices=VOLUMES, default="high", help="barley volume (default: high)")
+    group.add_argument("--bowl", choices=BOWL_NAMES, default=CellConfig.bowl, help="bowl (default: %(default)s)")
+    group.add_argument("--volume", choices=VOLUMES, default=CellConfig.volume,
+                       help="barley volume (default: %(default)s)")
     where = group.add_mutually_exclusive_group()
     where.add_argument("--position", choices=list(NAMED_POSITIONS), help="named bowl position (default: s1)")
     where.add_argument("--grid-cell", metavar="I,J", help="bowl at cell I,J of the 10x10 grid (0-based)")
     if free_placement:
         where.add_argument("--bowl-xy", metavar="X,Y", type=_xy, help="bowl anywhere on the table (metres)")
-    group.add_argument("--seed", type=int, default=0, help="seed for grains, noise and operators (default: 0)")
-    group.add_argument("--renderer", choices=("auto", "egl", "tiny"), default="auto",
+    group.add_argument("--seed", type=int, default=CellConfig.seed,
+                       help="seed for grains, noise and operators (default: %(default)s)")
+    group.add_argument("--renderer", choices=("auto", "egl", "tiny"), default=CellConfig.renderer,
                        help="camera renderer (default: auto = EGL on a GPU, TinyRenderer on the CPU)")
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from learners.episodes.spec import DEFAULT_RATE_HZ
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("collect", help="record the paper's demonstration sets (experiment 1: 20, 2: 140) headless",
@@ -16,7 +18,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=1, help="parallel processes (default: 1)")
     p.add_argument("--positions", help="comma-separated subset of positions, e.g. s1,s4")
     p.add_argument("--repetitions", type=int, default=5, help="demonstrations per bowl x volume (default: 5)")
-    p.add_argument("--rate", type=float, default=10.0, help="recording rate in Hz (default: 10)")
+    p.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ, help="recording rate in Hz (default: %(default)g)")
     p.add_argument("--seed", type=int, default=0, help="base seed of the collection (default: 0)")
     p.set_defaults(func=run)
 

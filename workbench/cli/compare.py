@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from workbench.errors import MissingFileError, UserError
+from workbench.execution.build import POLICIES
 from workbench.sim.layout import NAMED_POSITIONS
 
 
@@ -13,7 +14,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("compare", help="compare learned / hybrid / planner execution over positions and the grid",
                        description="Run each policy at each position (named and grid cells) for N trials; write "
                                    "report.md, results.json and heatmap.png. Resumable: finished runs are kept.")
-    p.add_argument("--policies", default="learned,hybrid,planner", help="comma-separated (default: all three)")
+    p.add_argument("--policies", default=",".join(POLICIES), help="comma-separated (default: all three)")
     p.add_argument("--positions", default=",".join(NAMED_POSITIONS),
                    help="comma-separated named positions and/or grid_I_J cells (default: s1..s7)")
     p.add_argument("--grid-step", type=int, default=0, metavar="K",
@@ -34,8 +35,8 @@ def run(args: argparse.Namespace) -> int:
 
     policies = [p for p in args.policies.split(",") if p]
     for name in policies:
-        if name not in ("learned", "hybrid", "planner"):
-            raise UserError(f"unknown policy {name!r}: choose from learned, hybrid, planner")
+        if name not in POLICIES:
+            raise UserError(f"unknown policy {name!r}: choose from {', '.join(POLICIES)}")
     if any(p != "planner" for p in policies) and args.lstm is None:
         raise UserError("learned and hybrid need --lstm LSTM.pt (train one with `workbench train lstm`)")
     if args.lstm is not None and not args.lstm.is_file():

@@ -5,7 +5,10 @@ from __future__ import annotations
 import argparse
 import math
 
+from workbench.data.plan_dataset import PlanDatasetConfig
 from workbench.sim.layout import BOWL_NAMES, VOLUMES
+
+D = PlanDatasetConfig  # the defaults live on the config: class attributes of the frozen dataclass
 
 
 def _cell(text: str) -> tuple[int, int]:
@@ -24,14 +27,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "angles, in the episode format (source 'planner'), with the planned trajectories. "
                     "Deterministic by --seed; rerun the same command to resume after a kill.")
     p.add_argument("--out", required=True, help="episode file to write, e.g. PLANNED.h5 (shards in OUT.parts/)")
-    p.add_argument("--grid", type=int, default=10, help="grid size: GRID x GRID bowl positions (default: 10)")
-    p.add_argument("--poses", type=int, default=45, help="recorded arm poses per scoop (default: 45)")
-    p.add_argument("--rotations", type=int, default=3, help="wrist rotation angles per pose (default: 3)")
-    p.add_argument("--rotation-step", type=float, default=15.0, metavar="DEG",
-                   help="spacing of the wrist rotation angles in degrees: 0, +D, -D, ... (default: 15)")
-    p.add_argument("--bowl", choices=BOWL_NAMES, default="yellow", help="bowl (default: yellow)")
-    p.add_argument("--volume", choices=VOLUMES, default="high", help="barley volume (default: high)")
-    p.add_argument("--seed", type=int, default=0, help="collection seed (default: 0)")
+    p.add_argument("--grid", type=int, default=D.grid,
+                   help="grid size: GRID x GRID bowl positions (default: %(default)s)")
+    p.add_argument("--poses", type=int, default=D.poses, help="recorded arm poses per scoop (default: %(default)s)")
+    p.add_argument("--rotations", type=int, default=D.rotations,
+                   help="wrist rotation angles per pose (default: %(default)s)")
+    p.add_argument("--rotation-step", type=float, default=math.degrees(D.rotation_step), metavar="DEG",
+                   help="spacing of the wrist rotation angles in degrees: 0, +D, -D, ... (default: %(default)g)")
+    p.add_argument("--bowl", choices=BOWL_NAMES, default=D.bowl, help="bowl (default: %(default)s)")
+    p.add_argument("--volume", choices=VOLUMES, default=D.volume, help="barley volume (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=D.seed, help="collection seed (default: %(default)s)")
     p.add_argument("--no-vary", action="store_true", help="the default scoop everywhere (no per-cell variation)")
     p.add_argument("--cells", type=_cell, nargs="+", metavar="I,J", help="only these grid cells")
     p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default: 1)")

@@ -8,22 +8,29 @@ from pathlib import Path
 
 from workbench.cli.cell_options import add_cell_options, cell_config_from_args
 from workbench.errors import MissingFileError, UserError
+from workbench.execution.build import POLICIES
+from workbench.execution.learned import DEFAULT_HORIZON_S
+from workbench.execution.loop import LoopConfig
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="execute a scoop with the learned, planner or hybrid policy; print the outcome",
                        description="Sense -> predict -> act in real time; print success, grains, duration, ticks "
                                    "under each policy and the switches; write a JSON log.")
-    p.add_argument("--policy", choices=("learned", "planner", "hybrid"), required=True)
+    p.add_argument("--policy", choices=POLICIES, required=True)
     p.add_argument("--dcae", type=Path, help="DCAE checkpoint (default: the one the LSTM was trained with)")
     p.add_argument("--lstm", type=Path, help="LSTM checkpoint (learned and hybrid)")
     p.add_argument("--record", type=Path, metavar="RUN.mp4", help="write a video of the run")
     p.add_argument("--log", type=Path, metavar="RUN.json", help="JSON log (default: next to --record, or run.json)")
     p.add_argument("--gui", action="store_true", help="watch in the PyBullet window")
-    p.add_argument("--tick-hz", type=float, default=30.0, help="control loop rate (default 30 Hz)")
-    p.add_argument("--policy-hz", type=float, default=10.0, help="prediction rate (default 10 Hz, the data's)")
-    p.add_argument("--max-seconds", type=float, default=15.0, help="longest run (default 15 s)")
-    p.add_argument("--horizon", type=float, default=12.0, help="seconds the learned policy runs (default 12)")
+    p.add_argument("--tick-hz", type=float, default=LoopConfig.tick_hz,
+                   help="control loop rate (default %(default)g Hz)")
+    p.add_argument("--policy-hz", type=float, default=LoopConfig.policy_hz,
+                   help="prediction rate (default %(default)g Hz, the data's)")
+    p.add_argument("--max-seconds", type=float, default=LoopConfig.max_seconds,
+                   help="longest run (default %(default)g s)")
+    p.add_argument("--horizon", type=float, default=DEFAULT_HORIZON_S,
+                   help="seconds the learned policy runs (default %(default)g)")
     add_cell_options(p, free_placement=True)
     p.set_defaults(func=run)
 
@@ -37,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
         if path is not None and not path.is_file():
             raise MissingFileError(f"--{name} {path} does not exist: train it with `workbench train {name}`")
     from workbench.execution.build import make_policy
-    from workbench.execution.loop import LoopConfig, run_episode
+    from workbench.execution.loop import run_episode
     from workbench.sim.cell import ScoopCell
     from workbench.viz.cell_video import RunVideo
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from learners.episodes.spec import DEFAULT_RATE_HZ
 from workbench.cli.cell_options import add_cell_options, cell_config_from_args
 from workbench.errors import MissingFileError, UserError
 
@@ -24,7 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     view.add_argument("--gui", action="store_true", help="PyBullet window (the default for keyboard and spacemouse)")
     p.add_argument("--record", type=Path, metavar="VIDEO.mp4", help="write a video of each demonstration")
     p.add_argument("--device-log", type=Path, metavar="LOG.json", help="save the device commands for --replay")
-    p.add_argument("--rate", type=float, default=10.0, help="recording rate in Hz (default: 10)")
+    p.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ, help="recording rate in Hz (default: %(default)g)")
     p.add_argument("--max-seconds", type=float, default=60.0, help="longest demonstration (default: 60 s)")
     p.add_argument("--force", type=float, default=15.0, help="keyboard/SpaceMouse force per unit input, N")
     add_cell_options(p, free_placement=True)

@@ -18,6 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from learners.episodes.spec import DEFAULT_RATE_HZ
 from workbench.errors import MissingFileError, UserError
 from workbench.sim.layout import BOWL_NAMES, NAMED_POSITIONS, VOLUMES
 
@@ -99,7 +100,7 @@ class CollectionSummary:
         return "\n".join(lines)
 
 
-def collect(plan: list[EpisodePlan], out: Path, workers: int = 1, rate_hz: float = 10.0,
+def collect(plan: list[EpisodePlan], out: Path, workers: int = 1, rate_hz: float = DEFAULT_RATE_HZ,
             progress: Callable | None = None) -> CollectionSummary:
     """Record every planned episode not yet in `out`, with `workers` processes, then consolidate.
 

@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from workbench.errors import UserError
+from workbench.execution.learned import DEFAULT_HORIZON_S
+from workbench.execution.loop import LoopConfig
 from workbench.sim.layout import GRID_SIZE, NAMED_POSITIONS, grid_cell_xy
 
 COMBINATIONS = (("yellow", "high"), ("green", "low"), ("yellow", "low"), ("green", "high"))
@@ -113,7 +115,7 @@ def _run_star(args) -> dict:
 
 
 def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | None, workers: int = 1,
-              tick_hz: float = 30.0, horizon_s: float = 12.0, progress=None) -> list[dict]:
+              tick_hz: float = LoopConfig.tick_hz, horizon_s: float = DEFAULT_HORIZON_S, progress=None) -> list[dict]:
     """Run every case not yet in `out_dir/cases/`; returns all rows (old and new)."""
     if workers < 1:
         raise UserError(f"workers must be at least 1 (got {workers})")

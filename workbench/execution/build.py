@@ -5,12 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 from workbench.errors import UserError
+from workbench.execution.learned import DEFAULT_HORIZON_S
 
 POLICIES = ("learned", "planner", "hybrid")
 
 
-def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None = None, horizon_s: float = 12.0,
-                persistence: int = 3, margin: float | None = None, bowl: str | None = None):
+def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None = None,
+                horizon_s: float = DEFAULT_HORIZON_S, persistence: int = 3, margin: float | None = None,
+                bowl: str | None = None):
     """A policy by name. `learned` and `hybrid` need the LSTM checkpoint (`dcae` defaults to the one it records)."""
     from workbench.execution.hybrid import DEFAULT_MARGIN, HybridPolicy
     from workbench.execution.learned import LearnedPolicy

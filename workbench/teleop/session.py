@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from learners.episodes.frames import FrameBuffer
+from learners.episodes.spec import DEFAULT_RATE_HZ
 from workbench.errors import UserError
 from workbench.sim.outcome import ScoopOutcome, scoop_outcome
 from workbench.teleop.bilateral import BilateralConfig, BilateralController
@@ -51,7 +52,7 @@ def operator_view(cell, controller: BilateralController, t: float) -> OperatorVi
                         reflected_wrench=controller.reflected_wrench, bowl_xy=cell.bowl_xy)
 
 
-def record_demonstration(cell, device: Device, record_hz: float = 10.0, max_seconds: float = 30.0,
+def record_demonstration(cell, device: Device, record_hz: float = DEFAULT_RATE_HZ, max_seconds: float = 30.0,
                          controller_config: BilateralConfig | None = None,
                          hooks: Sequence[Callable[[object, BilateralController, float], None]] = (),
                          device_log: DeviceLog | None = None) -> Demonstration:
