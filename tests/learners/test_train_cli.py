@@ -66,7 +66,7 @@ def test_train_dcae_then_lstm_end_to_end(tiny, tmp_path, capsys):
 
 @pytest.mark.parametrize(("extra", "message"), [
     (["--positions", "s9"], "no episodes in .* match positions=s9"),
-    (["--modality", "depth"], "has no 'depth'.*--modality rgb"),
+    (["--modality", "depth"], "has no 'depth'.*use modality 'rgb'"),
     (["--experiment", "A1_s1", "--positions", "s1"], "drop --positions or --experiment"),
     (["--experiment", "Z9"], "experiment name 'Z9'"),
     (["--device", "tpu"], "use auto, cpu, cuda"),
