@@ -30,11 +30,9 @@ from planners import JointLimits, Trajectory, densify
 from workbench.errors import UserError
 from workbench.sim.arm import READY_Q
 from workbench.sim.assets import asset_path
-from workbench.sim.geometry import BOWLS, TABLE_CENTER_XY
+from workbench.sim.geometry import BOWLS, TABLE_CENTER_XY, UR5_JOINT_NAMES
 from workbench.sim.layout import MASTER_BASE_XY, SLAVE_BASE_XY, WORKSPACE_CENTER_XY
 from workbench.sim.quiet import connect, quiet_c_output
-
-JOINT_NAMES = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
 
 
 @dataclass(frozen=True)
@@ -76,7 +74,7 @@ def _load_arm(client, role: str, base_xy: tuple[float, float],
     body = client.loadURDF(asset_path(f"ur5_{role}.urdf"), basePosition=(*base_xy, 0.0), useFixedBase=True,
                            flags=flags)
     names = {client.getJointInfo(body, j)[12].decode(): j for j in range(client.getNumJoints(body))}
-    joints = [names[f"{n}_link"] for n in JOINT_NAMES]
+    joints = [names[f"{n}_link"] for n in UR5_JOINT_NAMES]
     return body, joints, names
 
 

@@ -17,6 +17,7 @@ from workbench.sim.geometry import (
     UR5_DH_ALPHA,
     UR5_DH_D,
     UR5_EFFORT,
+    UR5_JOINT_NAMES,
     UR5_LIMIT_LOWER,
     UR5_LIMIT_UPPER,
     UR5_MAX_VELOCITY,
@@ -69,8 +70,7 @@ class UR5Arm:
         self.body = client.loadURDF(asset_path(f"ur5_{role}.urdf"), basePosition=self.base_position.tolist(),
                                     useFixedBase=True, flags=flags)
         names = {client.getJointInfo(self.body, j)[1].decode(): j for j in range(client.getNumJoints(self.body))}
-        self.joint_indices = [names[f"{n}_joint"] for n in
-                              ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")]
+        self.joint_indices = [names[f"{n}_joint"] for n in UR5_JOINT_NAMES]
         self.ft_joint = names["ft_joint"]
         self.tool_link = names["tool_joint"]
         self.tcp_link = names["tcp_joint"]
