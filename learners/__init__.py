@@ -3,6 +3,7 @@
 Depends on numpy, h5py and torch only (matplotlib and tqdm for figures and progress); it never
 imports the workbench, the planners or a simulator. Modules, one concept each:
 
+    configs      the frozen training, LSTM and calibration configs (torch-free: the CLI reads its defaults)
     experiments  parse the paper's experiment names (``A1-A7r_s1s4``) into data selections
     data         read episodes from HDF5 files in the documented layout; image and sequence sets
     layers       a fast, exact sub-pixel implementation of ConvTranspose2d

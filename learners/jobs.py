@@ -23,6 +23,7 @@ import torch
 
 from learners.checkpoint import load_dcae, save_dcae, save_lstm
 from learners.confidence import Calibration, calibrate, feature_surprise
+from learners.configs import CalibrationConfig
 from learners.data import (
     EpisodeFilter,
     list_episodes,
@@ -46,34 +47,6 @@ from learners.train import (
     seed_everything,
     thread_limit,
 )
-
-
-@dataclass(frozen=True)
-class CalibrationConfig:
-    """How data is held out and thresholds are set.
-
-    Attributes:
-        holdout: fraction of the selected episodes held out (at least one when two or more).
-        quantile: the high threshold's quantile of held-out values (hand over above it).
-        low_quantile: the low threshold's quantile (hand back below it).
-        mc_samples: MC-dropout draws for the ``mc_variance`` signal (0 = not calibrated).
-        figure_images: crops per row in the reconstruction figure.
-    """
-
-    holdout: float = 0.1
-    quantile: float = 0.99
-    low_quantile: float = 0.90
-    mc_samples: int = 8
-    figure_images: int = 8
-
-    def __post_init__(self) -> None:
-        if not 0.0 <= self.holdout < 1.0:
-            raise UserError(f"CalibrationConfig.holdout={self.holdout}: must be in [0, 1), e.g. 0.1")
-        if not 0.0 < self.low_quantile <= self.quantile < 1.0:
-            raise UserError(f"CalibrationConfig: need 0 < low_quantile <= quantile < 1, got "
-                             f"{self.low_quantile}, {self.quantile}")
-        if self.mc_samples == 1 or self.mc_samples < 0:
-            raise UserError(f"CalibrationConfig.mc_samples={self.mc_samples}: use 0 (off) or >= 2")
 
 
 @dataclass

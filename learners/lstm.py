@@ -13,68 +13,14 @@ Shapes: ``(B, T, D)`` with ``D = F + 6``.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 from torch import nn
 
+from learners.configs import LSTMConfig  # noqa: F401 - re-exported: it lived here
 from learners.episodes.errors import UserError
-
-
-@dataclass(frozen=True)
-class LSTMConfig:
-    """LSTM-RNN architecture and its input handling; the paper leaves all of these open.
-
-    Attributes:
-        feature_dim: DCAE features per step (10 in the paper); must match the DCAE.
-        joint_dim: joint angles per step (6).
-        hidden_size: LSTM units per layer.
-        num_layers: stacked LSTM layers ("the model may contain multiple LSTM layers").
-        dropout: dropout between stacked LSTM layers (0 with one layer).
-        window: the input queue's length, online and in training (steps of the 10 Hz recording).
-        input_noise_std: std of the Gaussian noise added to normalised inputs in training (0 = off).
-        norm_range: the interval min-max normalisation maps each input dimension into.
-    """
-
-    feature_dim: int = 10
-    joint_dim: int = 6
-    hidden_size: int = 100
-    num_layers: int = 2
-    dropout: float = 0.0
-    window: int = 30
-    input_noise_std: float = 0.02
-    norm_range: tuple[float, float] = (-0.9, 0.9)
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "norm_range", tuple(float(v) for v in self.norm_range))
-        for name in ("feature_dim", "hidden_size", "num_layers", "window"):
-            if int(getattr(self, name)) < 1:
-                raise UserError(f"LSTMConfig.{name}={getattr(self, name)}: must be at least 1")
-        if self.joint_dim < 0:
-            raise UserError(f"LSTMConfig.joint_dim={self.joint_dim}: must be >= 0 (6 for the UR5)")
-        if not 0.0 <= self.dropout < 1.0:
-            raise UserError(f"LSTMConfig.dropout={self.dropout}: must be in [0, 1)")
-        if self.input_noise_std < 0:
-            raise UserError(f"LSTMConfig.input_noise_std={self.input_noise_std}: must be >= 0 (0 turns noise off)")
-        lo, hi = self.norm_range
-        if not (len(self.norm_range) == 2 and hi > lo):
-            raise UserError(f"LSTMConfig.norm_range={self.norm_range}: give (low, high) with high > low, "
-                             f"e.g. (-0.9, 0.9)")
-
-    @property
-    def input_dim(self) -> int:
-        return self.feature_dim + self.joint_dim
-
-    def to_dict(self) -> dict:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> LSTMConfig:
-        unknown = sorted(set(d) - {f.name for f in fields(cls)})
-        if unknown:
-            raise UserError(f"LSTM config has unknown fields {unknown}; it was written by a newer version of learners")
-        return cls(**d)
 
 
 @dataclass(frozen=True)

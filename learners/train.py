@@ -19,7 +19,6 @@ import contextlib
 import random
 import time
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -28,69 +27,10 @@ import torch.nn.functional as F
 from tqdm.auto import tqdm
 
 from learners.confidence import mc_dropout_variance, reconstruction_error
+from learners.configs import DCAETrainConfig, LSTMTrainConfig  # noqa: F401 - re-exported: they lived here
 from learners.dcae import DCAE, to_float_images
 from learners.episodes.errors import UserError
 from learners.lstm import SequenceLSTM, make_windows, window_batch
-
-_PRECISIONS = ("auto", "fp32", "bf16")
-
-
-def _check_common(cls: str, batch_size: int, lr: float, device: str, threads: int | None) -> None:
-    if batch_size < 1:
-        raise UserError(f"{cls}.batch_size={batch_size}: must be >= 1 (the paper uses 32)")
-    if not lr > 0:
-        raise UserError(f"{cls}.lr={lr}: must be > 0, e.g. 1e-3")
-    if device not in ("auto", "cpu", "cuda") and not device.startswith("cuda:"):
-        raise UserError(f"{cls}.device={device!r}: use auto, cpu, cuda or cuda:N")
-    if threads is not None and threads < 1:
-        raise UserError(f"{cls}.threads={threads}: must be >= 1, or None for torch's default")
-
-
-@dataclass(frozen=True)
-class DCAETrainConfig:
-    """DCAE optimisation settings (paper: Adam, batch 32, 50 epochs)."""
-
-    epochs: int = 50
-    batch_size: int = 32
-    lr: float = 1e-3
-    weight_decay: float = 0.0
-    seed: int = 0
-    device: str = "auto"
-    precision: str = "auto"
-    threads: int | None = None
-    channels_last: bool = True
-    eval_batch_size: int = 256
-    progress: bool = True
-
-    def __post_init__(self) -> None:
-        if self.epochs < 1:
-            raise UserError(f"DCAETrainConfig.epochs={self.epochs}: must be >= 1 (the paper uses 50)")
-        _check_common("DCAETrainConfig", self.batch_size, self.lr, self.device, self.threads)
-        if self.precision not in _PRECISIONS:
-            raise UserError(f"DCAETrainConfig.precision={self.precision!r}: use one of {_PRECISIONS}")
-
-
-@dataclass(frozen=True)
-class LSTMTrainConfig:
-    """LSTM optimisation settings (paper: Adam, batch 32, 3000 iterations)."""
-
-    iterations: int = 3000
-    batch_size: int = 32
-    lr: float = 1e-3
-    weight_decay: float = 0.0
-    grad_clip: float = 1.0
-    seed: int = 0
-    device: str = "auto"
-    threads: int | None = None
-    eval_every: int = 100
-    progress: bool = True
-
-    def __post_init__(self) -> None:
-        if self.iterations < 1:
-            raise UserError(f"LSTMTrainConfig.iterations={self.iterations}: must be >= 1 (the paper uses 3000)")
-        _check_common("LSTMTrainConfig", self.batch_size, self.lr, self.device, self.threads)
-        if self.eval_every < 1:
-            raise UserError(f"LSTMTrainConfig.eval_every={self.eval_every}: must be >= 1")
 
 
 def resolve_device(name: str) -> torch.device:

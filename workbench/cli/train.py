@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 
+from learners.configs import CalibrationConfig, DCAETrainConfig, LSTMConfig, LSTMTrainConfig
 from workbench.errors import UserError
 
 
@@ -32,16 +33,19 @@ def _common(p: argparse.ArgumentParser) -> None:
     sel.add_argument("--sources", type=_csv, metavar="teleop,scripted,planner", help="episode sources to keep")
     sel.add_argument("--bowls", type=_csv, metavar="yellow,green", help="bowls to keep")
     sel.add_argument("--volumes", type=_csv, metavar="high,low", help="barley volumes to keep")
-    sel.add_argument("--holdout", type=float, default=0.1,
-                     help="fraction of episodes held out for validation and calibration (default 0.1)")
+    sel.add_argument("--holdout", type=float, default=CalibrationConfig.holdout,
+                     help="fraction of episodes held out for validation and calibration (default %(default)g)")
     run = p.add_argument_group("run")
     run.add_argument("--out", required=True, metavar="MODEL.pt", help="checkpoint to write (figures go next to it)")
-    run.add_argument("--batch-size", type=int, default=32, help="default 32 (the paper's)")
-    run.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (default 1e-3)")
-    run.add_argument("--device", default="auto", help="auto (cuda when available), cpu, cuda or cuda:N")
-    run.add_argument("--seed", type=int, default=0, help="seed for initialisation, batches and the split")
+    run.add_argument("--batch-size", type=int, default=DCAETrainConfig.batch_size,
+                     help="default %(default)s (the paper's)")
+    run.add_argument("--lr", type=float, default=DCAETrainConfig.lr, help="Adam learning rate (default %(default)g)")
+    run.add_argument("--device", default=DCAETrainConfig.device, help="auto (cuda when available), cpu, cuda or cuda:N")
+    run.add_argument("--seed", type=int, default=DCAETrainConfig.seed,
+                     help="seed for initialisation, batches and the split")
     run.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
-    run.add_argument("--quantile", type=float, default=0.99, help="confidence threshold quantile (default 0.99)")
+    run.add_argument("--quantile", type=float, default=CalibrationConfig.quantile,
+                     help="confidence threshold quantile (default %(default)g)")
     run.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -57,8 +61,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                          "(default: every episode; with --experiment: the DCAE part).")
     _common(dcae)
     dcae.add_argument("--modality", choices=("rgb", "depth"), default="rgb", help="which crops (default rgb)")
-    dcae.add_argument("--epochs", type=int, default=50, help="default 50 (the paper's)")
-    dcae.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto",
+    dcae.add_argument("--epochs", type=int, default=DCAETrainConfig.epochs, help="default %(default)s (the paper's)")
+    dcae.add_argument("--precision", choices=("auto", "fp32", "bf16"), default=DCAETrainConfig.precision,
                       help="auto: bf16 autocast on CUDA and on CPUs with native bf16, else fp32")
     dcae.set_defaults(func=run_dcae)
 
@@ -67,11 +71,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                          "teleop, scripted; with --experiment: the LSTM part).")
     _common(lstm)
     lstm.add_argument("--dcae", required=True, metavar="DCAE.pt", help="the trained DCAE checkpoint")
-    lstm.add_argument("--iterations", type=int, default=3000, help="default 3000 (the paper's)")
-    lstm.add_argument("--window", type=int, default=30, help="input queue length in steps (default 30)")
-    lstm.add_argument("--hidden-size", type=int, default=100, help="LSTM units per layer (default 100)")
-    lstm.add_argument("--layers", type=int, default=2, help="stacked LSTM layers (default 2)")
-    lstm.add_argument("--noise", type=float, default=0.02, help="input noise std, normalised units (default 0.02)")
+    lstm.add_argument("--iterations", type=int, default=LSTMTrainConfig.iterations,
+                      help="default %(default)s (the paper's)")
+    lstm.add_argument("--window", type=int, default=LSTMConfig.window,
+                      help="input queue length in steps (default %(default)s)")
+    lstm.add_argument("--hidden-size", type=int, default=LSTMConfig.hidden_size,
+                      help="LSTM units per layer (default %(default)s)")
+    lstm.add_argument("--layers", type=int, default=LSTMConfig.num_layers,
+                      help="stacked LSTM layers (default %(default)s)")
+    lstm.add_argument("--noise", type=float, default=LSTMConfig.input_noise_std,
+                      help="input noise std, normalised units (default %(default)g)")
     lstm.set_defaults(func=run_lstm)
 
 
@@ -120,10 +129,9 @@ def run_dcae(args: argparse.Namespace) -> int:
     return 0
 
 
-def _calibration(args: argparse.Namespace):
-    from learners.jobs import CalibrationConfig
-
-    return CalibrationConfig(holdout=args.holdout, quantile=args.quantile, low_quantile=min(0.9, args.quantile))
+def _calibration(args: argparse.Namespace) -> CalibrationConfig:
+    low = min(CalibrationConfig.low_quantile, args.quantile)  # the low threshold may not exceed the high one
+    return CalibrationConfig(holdout=args.holdout, quantile=args.quantile, low_quantile=low)
 
 
 def run_lstm(args: argparse.Namespace) -> int:

@@ -1,0 +1,161 @@
+"""The learners' training and model configurations: frozen dataclasses, numpy-free and torch-free.
+
+They live apart from the models and loops so that a command line (`workbench train`) reads its defaults
+from them without importing torch. `learners.train`, `learners.lstm` and `learners.jobs` re-export them:
+
+    DCAETrainConfig, LSTMTrainConfig   optimisation settings (paper: Adam, batch 32, 50 epochs / 3000 iterations)
+    LSTMConfig                         the LSTM-RNN's architecture and input handling
+    CalibrationConfig                  hold-out fraction and confidence-threshold quantiles
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+from learners.episodes.errors import UserError
+
+_PRECISIONS = ("auto", "fp32", "bf16")
+
+
+def _check_common(cls: str, batch_size: int, lr: float, device: str, threads: int | None) -> None:
+    if batch_size < 1:
+        raise UserError(f"{cls}.batch_size={batch_size}: must be >= 1 (the paper uses 32)")
+    if not lr > 0:
+        raise UserError(f"{cls}.lr={lr}: must be > 0, e.g. 1e-3")
+    if device not in ("auto", "cpu", "cuda") and not device.startswith("cuda:"):
+        raise UserError(f"{cls}.device={device!r}: use auto, cpu, cuda or cuda:N")
+    if threads is not None and threads < 1:
+        raise UserError(f"{cls}.threads={threads}: must be >= 1, or None for torch's default")
+
+
+@dataclass(frozen=True)
+class DCAETrainConfig:
+    """DCAE optimisation settings (paper: Adam, batch 32, 50 epochs)."""
+
+    epochs: int = 50
+    batch_size: int = 32
+    lr: float = 1e-3
+    weight_decay: float = 0.0
+    seed: int = 0
+    device: str = "auto"
+    precision: str = "auto"
+    threads: int | None = None
+    channels_last: bool = True
+    eval_batch_size: int = 256
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if self.epochs < 1:
+            raise UserError(f"DCAETrainConfig.epochs={self.epochs}: must be >= 1 (the paper uses 50)")
+        _check_common("DCAETrainConfig", self.batch_size, self.lr, self.device, self.threads)
+        if self.precision not in _PRECISIONS:
+            raise UserError(f"DCAETrainConfig.precision={self.precision!r}: use one of {_PRECISIONS}")
+
+
+@dataclass(frozen=True)
+class LSTMTrainConfig:
+    """LSTM optimisation settings (paper: Adam, batch 32, 3000 iterations)."""
+
+    iterations: int = 3000
+    batch_size: int = 32
+    lr: float = 1e-3
+    weight_decay: float = 0.0
+    grad_clip: float = 1.0
+    seed: int = 0
+    device: str = "auto"
+    threads: int | None = None
+    eval_every: int = 100
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if self.iterations < 1:
+            raise UserError(f"LSTMTrainConfig.iterations={self.iterations}: must be >= 1 (the paper uses 3000)")
+        _check_common("LSTMTrainConfig", self.batch_size, self.lr, self.device, self.threads)
+        if self.eval_every < 1:
+            raise UserError(f"LSTMTrainConfig.eval_every={self.eval_every}: must be >= 1")
+
+
+@dataclass(frozen=True)
+class LSTMConfig:
+    """LSTM-RNN architecture and its input handling; the paper leaves all of these open.
+
+    Attributes:
+        feature_dim: DCAE features per step (10 in the paper); must match the DCAE.
+        joint_dim: joint angles per step (6).
+        hidden_size: LSTM units per layer.
+        num_layers: stacked LSTM layers ("the model may contain multiple LSTM layers").
+        dropout: dropout between stacked LSTM layers (0 with one layer).
+        window: the input queue's length, online and in training (steps of the 10 Hz recording).
+        input_noise_std: std of the Gaussian noise added to normalised inputs in training (0 = off).
+        norm_range: the interval min-max normalisation maps each input dimension into.
+    """
+
+    feature_dim: int = 10
+    joint_dim: int = 6
+    hidden_size: int = 100
+    num_layers: int = 2
+    dropout: float = 0.0
+    window: int = 30
+    input_noise_std: float = 0.02
+    norm_range: tuple[float, float] = (-0.9, 0.9)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "norm_range", tuple(float(v) for v in self.norm_range))
+        for name in ("feature_dim", "hidden_size", "num_layers", "window"):
+            if int(getattr(self, name)) < 1:
+                raise UserError(f"LSTMConfig.{name}={getattr(self, name)}: must be at least 1")
+        if self.joint_dim < 0:
+            raise UserError(f"LSTMConfig.joint_dim={self.joint_dim}: must be >= 0 (6 for the UR5)")
+        if not 0.0 <= self.dropout < 1.0:
+            raise UserError(f"LSTMConfig.dropout={self.dropout}: must be in [0, 1)")
+        if self.input_noise_std < 0:
+            raise UserError(f"LSTMConfig.input_noise_std={self.input_noise_std}: must be >= 0 (0 turns noise off)")
+        lo, hi = self.norm_range
+        if not (len(self.norm_range) == 2 and hi > lo):
+            raise UserError(f"LSTMConfig.norm_range={self.norm_range}: give (low, high) with high > low, "
+                             f"e.g. (-0.9, 0.9)")
+
+    @property
+    def input_dim(self) -> int:
+        return self.feature_dim + self.joint_dim
+
+    def to_dict(self) -> dict:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> LSTMConfig:
+        unknown = sorted(set(d) - {f.name for f in fields(cls)})
+        if unknown:
+            raise UserError(f"LSTM config has unknown fields {unknown}; it was written by a newer version of learners")
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class CalibrationConfig:
+    """How data is held out and thresholds are set.
+
+    Attributes:
+        holdout: fraction of the selected episodes held out (at least one when two or more).
+        quantile: the high threshold's quantile of held-out values (hand over above it).
+        low_quantile: the low threshold's quantile (hand back below it).
+        mc_samples: MC-dropout draws for the ``mc_variance`` signal (0 = not calibrated).
+        figure_images: crops per row in the reconstruction figure.
+    """
+
+    holdout: float = 0.1
+    quantile: float = 0.99
+    low_quantile: float = 0.90
+    mc_samples: int = 8
+    figure_images: int = 8
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.holdout < 1.0:
+            raise UserError(f"CalibrationConfig.holdout={self.holdout}: must be in [0, 1), e.g. 0.1")
+        if not 0.0 < self.low_quantile <= self.quantile < 1.0:
+            raise UserError(f"CalibrationConfig: need 0 < low_quantile <= quantile < 1, got "
+                             f"{self.low_quantile}, {self.quantile}")
+        if self.mc_samples == 1 or self.mc_samples < 0:
+            raise UserError(f"CalibrationConfig.mc_samples={self.mc_samples}: use 0 (off) or >= 2")
+
+
+__all__ = ["CalibrationConfig", "DCAETrainConfig", "LSTMConfig", "LSTMTrainConfig"]
