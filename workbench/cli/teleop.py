@@ -27,7 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--device-log", type=Path, metavar="LOG.json", help="save the device commands for --replay")
     p.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ, help="recording rate in Hz (default: %(default)g)")
     p.add_argument("--max-seconds", type=float, default=60.0, help="longest demonstration (default: 60 s)")
-    p.add_argument("--force", type=float, default=15.0, help="keyboard/SpaceMouse force per unit input, N")
+    p.add_argument("--force", type=float,
+                   help="keyboard/SpaceMouse force per unit input, N (default: the device's own)")
     add_cell_options(p, free_placement=True)
     p.set_defaults(func=run)
 
@@ -36,12 +37,13 @@ def _device(args, cell):
     from workbench.teleop.devices import KeyboardDevice, ReplayDevice
     from workbench.teleop.scripted import ScriptedOperator
 
+    force = {} if args.force is None else {"force": args.force}  # each device has its own default
     if args.device == "keyboard":
-        return KeyboardDevice(event_source=cell.keyboard_events, force=args.force)
+        return KeyboardDevice(event_source=cell.keyboard_events, **force)
     if args.device == "spacemouse":
         from workbench.teleop.spacemouse import SpaceMouseDevice
 
-        return SpaceMouseDevice(force=args.force)
+        return SpaceMouseDevice(**force)
     if args.device == "replay":
         return ReplayDevice(args.replay)
     return ScriptedOperator.for_cell(cell, cell.config.seed)
