@@ -26,7 +26,8 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from workbench.sim.camera import CROP_SIZE
+from learners.episodes.spec import CROP_SIZE
+from workbench.errors import UserError
 from workbench.sim.geometry import UR5_LIMIT_LOWER, UR5_LIMIT_UPPER
 from workbench.sim.registration import ENV_ID
 
@@ -66,11 +67,11 @@ class ScoopEnv(gymnasium.Env):
         from workbench.sim.cell import CellConfig
 
         if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ValueError(f"render_mode {render_mode!r} is unknown: use None or 'rgb_array'")
+            raise UserError(f"render_mode {render_mode!r} is unknown: use None or 'rgb_array'")
         self.loop = loop or LoopConfig()
         self.max_seconds = float(self.loop.max_seconds if max_seconds is None else max_seconds)
         if self.max_seconds <= 0:
-            raise ValueError(f"max_seconds must be positive (got {self.max_seconds})")
+            raise UserError(f"max_seconds must be positive (got {self.max_seconds})")
         self.cell_config = cell_config or CellConfig(bowl=bowl, volume=volume, position=position,
                                                      grid_cell=grid_cell, bowl_xy=bowl_xy, seed=seed,
                                                      renderer=renderer)
