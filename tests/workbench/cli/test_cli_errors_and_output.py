@@ -92,9 +92,10 @@ def test_a_plain_value_error_is_a_bug_and_keeps_its_traceback(monkeypatch):
 
 
 def test_verbose_goes_before_or_after_the_command(monkeypatch):
+    # setenv first: monkeypatch then restores the variable's original state, whatever main() wrote
     for argv in (["--verbose", "scene"], ["scene", "--verbose"]):
-        monkeypatch.delenv(VERBOSE_ENV, raising=False)
+        monkeypatch.setenv(VERBOSE_ENV, "0")
         assert main(argv) == 2  # still refused (no --out), but the flag was read and exported
-        assert os.environ.get(VERBOSE_ENV) == "1", argv
-    monkeypatch.delenv(VERBOSE_ENV, raising=False)
-    assert main(["scene"]) == 2 and VERBOSE_ENV not in os.environ
+        assert os.environ[VERBOSE_ENV] == "1", argv
+    monkeypatch.setenv(VERBOSE_ENV, "0")
+    assert main(["scene"]) == 2 and os.environ[VERBOSE_ENV] == "0"
