@@ -41,11 +41,18 @@ def build_parser() -> argparse.ArgumentParser:
     for name in COMMAND_MODULES:
         module = importlib.import_module(f"workbench.cli.{name}")
         module.register(sub)
-    for command in sub.choices.values():
-        # Also after the command (`workbench scene --verbose`); SUPPRESS keeps a global --verbose from
-        # being overwritten by the subcommand's default.
-        command.add_argument("--verbose", action="store_true", default=argparse.SUPPRESS, help=VERBOSE_HELP)
+    _add_verbose_to_commands(parser)
     return parser
+
+
+def _add_verbose_to_commands(parser: argparse.ArgumentParser) -> None:
+    """--verbose also after a command (`workbench scene --verbose`, `workbench train dcae --verbose`).
+    SUPPRESS keeps a command's default from overwriting a global `workbench --verbose`."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for command in action.choices.values():
+                command.add_argument("--verbose", action="store_true", default=argparse.SUPPRESS, help=VERBOSE_HELP)
+                _add_verbose_to_commands(command)
 
 
 def main(argv: list[str] | None = None) -> int:

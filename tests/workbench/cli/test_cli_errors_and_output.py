@@ -10,7 +10,7 @@ import sys
 import pytest
 
 import workbench.cli.scene
-from workbench.cli import main
+from workbench.cli import build_parser, main
 from workbench.errors import MissingFileError, UserError
 from workbench.sim.quiet import VERBOSE_ENV, connect, quiet_c_output
 
@@ -99,3 +99,5 @@ def test_verbose_goes_before_or_after_the_command(monkeypatch):
         assert os.environ[VERBOSE_ENV] == "1", argv
     monkeypatch.setenv(VERBOSE_ENV, "0")
     assert main(["scene"]) == 2 and os.environ[VERBOSE_ENV] == "0"
+    nested = build_parser().parse_args(["train", "dcae", "--data", "a.h5", "--out", "d.pt", "--verbose"])
+    assert nested.verbose
