@@ -103,9 +103,9 @@ class EpisodeStore:
     Args:
         path: the consolidated episode file, e.g. "demos.h5". Its parent folder must exist. Shards go to
             the sibling folder `<path>.parts/`.
-        env_args: the collection's settings (JSON-serialisable; see `make_env_args`), stored as
-            `data.attrs["env_args"]`. None: take them from an existing `<path>` or shard (needed before
-            `put` or `consolidate`).
+        env_args: the collection's settings (JSON-serialisable; see `spec.make_env_args` and, for a cell,
+            `workbench.data.env_args.env_args_from_cell`), stored as `data.attrs["env_args"]`. None: take
+            them from an existing `<path>` or shard (needed before `put` or `consolidate`).
 
     Raises:
         FileNotFoundError: the parent folder does not exist.
