@@ -6,8 +6,7 @@ shards are named after the episode's unique `key`, so worker processes `put` int
 concurrently without locks. `consolidate()` (re)builds the single robomimic-layout file `<path>`
 (episodes sorted by key) the same way: a temporary file, then `os.replace`. A collection resumes from
 either the shards or the consolidated file: `has(key)` is true for an episode in either.
-The frames of one episode are collected by `learners.episodes.frames.FrameBuffer`; the datasets of one
-episode are written by `learners.episodes.writer.write_episode`.
+Frames are collected by `frames.FrameBuffer`; one episode's datasets are written by `writer.write_episode`.
 
     store = EpisodeStore("demos.h5", env_args)     # env_args: workbench.data.env_args.env_args_from_cell
     for key, plan in todo:
@@ -395,7 +394,6 @@ class EpisodeStore:
                              f"delete it to record that episode again") from None
 
 
-# FrameBuffer, write_episode, GZIP_LEVEL and actions_from_joint_pos are re-exported: `from
-# learners.episodes.store import ...` is the one import a recorder needs.
+# Re-exported (FrameBuffer, write_episode, ...): `learners.episodes.store` is the one import a recorder needs.
 __all__ = ["GZIP_LEVEL", "EpisodeStore", "FrameBuffer", "actions_from_joint_pos", "normalize_env_args",
            "write_episode"]
