@@ -21,7 +21,7 @@ def tiny_models(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("tiny")
     plan = [p for p in experiment_plan(1) if p.volume == "low" and p.bowl == "yellow"][:2]
-    collect(plan, root / "demos.h5")
+    collect(plan, root / "demos.h5", workers=2)  # two cores: the fixture is the slowest setup in the suite
     everything = [EpisodeFilter()]
     train_dcae_job([root / "demos.h5"], everything, "rgb", root / "dcae.pt",
                    train_config=DCAETrainConfig(epochs=3, seed=0, progress=False, device="cpu"))
