@@ -64,7 +64,7 @@ def test_a_killed_collection_resumes_with_nothing_lost(tmp_path):
 def test_teleop_command_records_a_scripted_demo_with_video(tmp_path, capsys):
     out, video = tmp_path / "demos.h5", tmp_path / "demo.mp4"
     code = main(["teleop", "--device", "scripted", "--out", str(out), "--record", str(video), "--volume", "low",
-                 "--position", "s3", "--seed", "4"])
+                 "--position", "s3", "--seed", "4", "--max-seconds", "5"])  # 5 s reach the barley: half the cost
     assert code == 0
     text = capsys.readouterr().out
     assert "wrote video" in text and "grains in the spoon" in text
