@@ -5,6 +5,11 @@ answers; every prediction tick (default 10 Hz, the rate the demonstrations were 
 senses (Kinect crop, joint angles, wrist wrench) and asks the policy. Targets are clipped to the joint
 limits and to 180 deg/s before they reach the arm. After the policy is done (or the time is up) the
 scoop is scored by lifting, holding and counting (workbench.sim.outcome).
+
+A protective stop (`workbench.sim.safety`, run by the servo) watches the slave's filtered wrist force
+at every physics step: above `LoopConfig.safety.force_limit` (150 N) the arm holds within the tick,
+backs off 3 cm along the contact force and the policy resumes from there; a second stop within
+`recovery_s` (2 s) of the back-off ends the run as a failure (docs/execution.md).
 """
 
 from __future__ import annotations
@@ -13,7 +18,7 @@ import json
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -21,15 +26,17 @@ import numpy as np
 from workbench.errors import UserError
 from workbench.execution.policy import Observation, Policy
 from workbench.sim.outcome import ScoopOutcome, scoop_outcome
+from workbench.sim.safety import SafetyConfig
 
 
 @dataclass(frozen=True)
 class LoopConfig:
-    """Rates (Hz) and limits of the loop."""
+    """Rates (Hz) and limits of the loop; `safety`: the protective stop (force limit, N, and its reaction)."""
 
     tick_hz: float = 30.0
     policy_hz: float = 10.0
     max_seconds: float = 15.0
+    safety: SafetyConfig = SafetyConfig()
 
     def __post_init__(self):
         if self.tick_hz <= 0 or self.policy_hz <= 0 or self.policy_hz > self.tick_hz:
@@ -55,6 +62,9 @@ class RunResult:
         max_target_step: largest commanded joint change per tick (rad), <= 180 deg/s x tick.
         log: per prediction tick: t, source, target, confidence ratio, phase.
         info: anything else (perception error, planner failure).
+        safety: the protective stop's record (`ForceGuard.summary`): force_limit and peak_force (N, the
+            slave's filtered wrist force), time_above_limit (s), protective_stops (t, force_n, force,
+            tcp each), stopped (a stop ended the run: scored a failure).
     """
 
     outcome: ScoopOutcome
@@ -66,6 +76,7 @@ class RunResult:
     max_target_step: float
     log: list[dict] = field(default_factory=list)
     info: dict = field(default_factory=dict)
+    safety: dict = field(default_factory=dict)
 
     @property
     def learned_share(self) -> float:
@@ -101,7 +112,7 @@ def run_episode(cell, policy: Policy, config: LoopConfig | None = None,
     from workbench.sim.servo import JointServo
 
     config = config or LoopConfig()
-    servo = JointServo(cell, config.tick_hz, config.policy_hz)
+    servo = JointServo(cell, config.tick_hz, config.policy_hz, safety=config.safety)
     policy.reset()
     ticks_by_policy: Counter = Counter()
     latencies, log = [], []
@@ -127,10 +138,14 @@ def run_episode(cell, policy: Policy, config: LoopConfig | None = None,
             done = True
             break
         servo.run_period(max_ticks=n_ticks - servo.tick, on_tick=after_tick)
+        if servo.guard.failed:
+            break  # a second stop inside the recovery window: the run ends here, a failure
     # As before the servo existed: a policy that finishes at tick k reports k + 1 ticks.
     duration = (servo.tick + 1 if done else servo.tick) * servo.tick_dt
     wall = time.perf_counter() - wall_start
     outcome = scoop_outcome(cell)
+    if servo.guard.failed:
+        outcome = replace(outcome, success=False)
     lat = np.array(latencies) if latencies else np.zeros(1)
     info = policy.diagnostics()
     max_target_step = servo.max_target_step
@@ -138,4 +153,5 @@ def run_episode(cell, policy: Policy, config: LoopConfig | None = None,
                      switches=[asdict(s) for s in policy.switches],
                      latency_ms={"mean": float(lat.mean()), "p95": float(np.percentile(lat, 95)),
                                  "max": float(lat.max())},
-                     real_time_factor=duration / wall, max_target_step=max_target_step, log=log, info=info)
+                     real_time_factor=duration / wall, max_target_step=max_target_step, log=log, info=info,
+                     safety=servo.guard.summary())

@@ -1,0 +1,63 @@
+"""The protective stop: a policy that drives the spoon into the table is held within a tick, backed off,
+logged and scored a failure; the limit and its reaction are validated."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from workbench.errors import UserError
+from workbench.execution.loop import LoopConfig, run_episode
+from workbench.execution.policy import Action, Policy
+from workbench.sim.safety import SafetyConfig
+
+
+class DownIntoTheTable(Policy):
+    """Scripted: every prediction tick, a joint target 3 cm below the TCP (0.3 m/s down), via the Jacobian."""
+
+    name = "down"
+
+    def __init__(self, arm):
+        super().__init__()
+        self.arm = arm
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, observation) -> Action:
+        q = np.asarray(observation.joint_pos, dtype=float)
+        J = self.arm.tcp_jacobian(q)[:3]
+        dq = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(3), np.array([0.0, 0.0, -0.03]))
+        return Action(q + dq, "down", done=observation.t >= 3.0)
+
+
+@pytest.fixture
+def pressed(cell_factory):
+    # The bowl far from the ready spoon, so the spoon meets the table top under it.
+    cell = cell_factory(bowl="yellow", volume="low", position="s4", seed=0)
+    result = run_episode(cell, DownIntoTheTable(cell.slave), LoopConfig(max_seconds=3.0))
+    return result, cell
+
+
+def test_a_policy_driving_into_the_table_is_stopped_backed_off_and_failed(pressed):
+    result, cell = pressed
+    safety = result.safety
+    stops = safety["protective_stops"]
+    assert len(stops) >= 1 and stops[0]["force_n"] > 150.0
+    assert safety["stopped"] and not result.outcome.success  # the second stop came inside the recovery window
+    # Held within one tick of crossing the limit: the filtered force is above it for less than a tick per stop.
+    tick_s = 1 / 30
+    assert safety["time_above_limit"] <= len(stops) * tick_s
+    assert safety["peak_force"] < 2 * 150.0  # without the stop the arm pushes on to over a kilonewton
+    assert result.to_dict()["safety"]["protective_stops"] == stops  # in the run's JSON log
+    # Backed off: after the first stop the spoon rose (along the table's push) before the policy pressed again.
+    z_stop = stops[0]["tcp"][2]
+    assert len(stops) >= 2 and stops[1]["t"] - stops[0]["t"] >= SafetyConfig().backoff_s
+    assert abs(stops[1]["tcp"][2] - z_stop) < 0.02  # the second press is at the same table top
+
+
+def test_the_force_limit_is_validated():
+    with pytest.raises(UserError, match="force-limit"):
+        SafetyConfig(force_limit=0.0)
+    with pytest.raises(UserError, match="force_limit"):
+        LoopConfig(safety=SafetyConfig(force_limit=float("inf")))
