@@ -4,6 +4,13 @@ A *case* is one policy at one bowl placement with one seed (bowl and volume alte
 trial index). Every finished case is written to `DIR/cases/<name>.json`, so an interrupted
 comparison resumes with the cases it has not run; cases run in parallel worker processes, each
 loading the checkpoints once.
+
+Each case file holds the case's *stamp* (`case_stamp`): the case (policy, position, trial, bowl,
+volume, seed), the cell it ran in (bowl_xy in metres, physics, camera), the loop's configuration
+(rates, limits) and, for the learned and hybrid policies, the prediction horizon and the SHA-256
+weight fingerprints of the DCAE and LSTM. A case file is reused only when its stamp equals the
+current one; otherwise `run_cases` refuses, naming the first differences, unless `overwrite=True`
+(`compare --overwrite`), which reruns exactly the cases that differ.
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ import numpy as np
 from workbench.errors import UserError
 from workbench.execution.learned import DEFAULT_HORIZON_S
 from workbench.execution.loop import LoopConfig
+from workbench.resume import describe, differences, normalized
 from workbench.sim.layout import GRID_SIZE, NAMED_POSITIONS, grid_cell_xy
 
 COMBINATIONS = (("yellow", "high"), ("green", "low"), ("yellow", "low"), ("green", "high"))
@@ -70,9 +78,9 @@ def make_cases(policies: list[str], positions: list[str], trials: int, base_seed
 _WORKER: dict = {}
 
 
-def _init_worker(dcae: str | None, lstm: str | None, tick_hz: float, horizon_s: float) -> None:
+def _init_worker(dcae: str | None, lstm: str | None, loop: LoopConfig, horizon_s: float) -> None:
     os.environ["OMP_NUM_THREADS"] = "1"
-    _WORKER.update(dcae=dcae, lstm=lstm, tick_hz=tick_hz, horizon_s=horizon_s, policies={})
+    _WORKER.update(dcae=dcae, lstm=lstm, loop=loop, horizon_s=horizon_s, policies={})
 
 
 def _policy(name: str, calibration):
@@ -86,14 +94,14 @@ def _policy(name: str, calibration):
     return cache[key]
 
 
-def run_case(case: Case, out_dir: str) -> dict:
-    """Run one case (in a worker) and write its JSON; returns the summary row."""
-    from workbench.execution.loop import LoopConfig, run_episode
+def run_case(case: Case, out_dir: str, stamp: dict | None = None) -> dict:
+    """Run one case (in a worker) and write its JSON (with `stamp`, see `case_stamp`); returns the row."""
+    from workbench.execution.loop import run_episode
     from workbench.sim.cell import CellConfig, ScoopCell
 
     with ScoopCell(CellConfig(**case.cell_kwargs())) as cell:
         policy = _policy(case.policy, cell.camera.calibration)
-        result = run_episode(cell, policy, LoopConfig(tick_hz=_WORKER["tick_hz"]))
+        result = run_episode(cell, policy, _WORKER["loop"])
         truth = cell.bowl_xy
     row = {**asdict(case), "success": result.outcome.success, "grains": result.outcome.in_spoon,
            "spilled": result.outcome.spilled, "duration": result.duration, "learned_share": result.learned_share,
@@ -103,6 +111,8 @@ def run_case(case: Case, out_dir: str) -> dict:
     if "estimate" in result.info:
         est = result.info["estimate"]["xy"]
         row["perception_error_m"] = float(np.hypot(est[0] - truth[0], est[1] - truth[1]))
+    if stamp is not None:
+        row["stamp"] = stamp
     path = Path(out_dir) / "cases" / f"{case.name}.json"
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(row, indent=1))
@@ -114,18 +124,93 @@ def _run_star(args) -> dict:
     return run_case(*args)
 
 
+def checkpoint_fingerprints(dcae: Path | None, lstm: Path | None) -> dict[str, str]:
+    """The SHA-256 weight fingerprints {"lstm", "dcae"} the learned policies run with ({} without an LSTM).
+
+    Read and checked by `learners.checkpoint.read_checkpoint` (no model is built), so a file that is not
+    a checkpoint of the right kind, or a DCAE the LSTM was not trained on, is refused before any case
+    runs. Without `dcae` the DCAE is the one the LSTM records.
+
+    Raises:
+        MissingFileError, CheckpointError (a UserError).
+    """
+    if lstm is None:
+        return {}
+    from learners.checkpoint import CheckpointError, read_checkpoint
+
+    raw = read_checkpoint(lstm, "lstm")
+    trained_on = raw.get("dcae", {}).get("fingerprint") if isinstance(raw.get("dcae"), dict) else None
+    if not isinstance(trained_on, str):
+        raise CheckpointError(f"{lstm} does not record the DCAE it was trained on; retrain it")
+    if dcae is None:
+        return {"lstm": raw["fingerprint"], "dcae": trained_on}
+    dcae_fp = read_checkpoint(dcae, "dcae")["fingerprint"]
+    if dcae_fp != trained_on:
+        raise CheckpointError(f"LSTM {lstm} was trained on DCAE {trained_on[:12]}, but --dcae {dcae} is "
+                              f"{dcae_fp[:12]}; pass the DCAE it was trained with (or leave --dcae out)")
+    return {"lstm": raw["fingerprint"], "dcae": dcae_fp}
+
+
+def case_stamp(case: Case, loop: LoopConfig, horizon_s: float, fingerprints: dict[str, str]) -> dict:
+    """Everything that determines a case's result, JSON-normalised: the case, its cell (with the resolved
+    bowl_xy, m), the loop's configuration and, for learned / hybrid, the horizon (s) and the checkpoints'
+    fingerprints (a planner case does not depend on them, so a new LSTM keeps its results)."""
+    from workbench.sim.cell import CellConfig
+
+    cell = CellConfig(**case.cell_kwargs())
+    stamp = {"case": asdict(case), "cell": {**asdict(cell), "bowl_xy": list(cell.resolved_bowl_xy)},
+             "loop": asdict(loop)}
+    if case.policy != "planner":
+        stamp.update(horizon_s=horizon_s, checkpoints=fingerprints)
+    return normalized(stamp)
+
+
+def _stored_stamp(path: Path) -> dict | None:
+    try:
+        row = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return row.get("stamp") if isinstance(row, dict) else None
+
+
 def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | None, workers: int = 1,
-              tick_hz: float = LoopConfig.tick_hz, horizon_s: float = DEFAULT_HORIZON_S, progress=None) -> list[dict]:
-    """Run every case not yet in `out_dir/cases/`; returns all rows (old and new)."""
+              tick_hz: float = LoopConfig.tick_hz, horizon_s: float = DEFAULT_HORIZON_S, progress=None,
+              overwrite: bool = False) -> list[dict]:
+    """Run every case not yet in `out_dir/cases/`; returns the rows of `cases` (reused and new).
+
+    A case file is reused only when its stamp (`case_stamp`) equals this run's.
+
+    Raises:
+        UserError: a case file of `out_dir` was run with other inputs (naming the case and the fields
+            that differ) and `overwrite` is False; with `overwrite` those cases are run again.
+    """
     if workers < 1:
         raise UserError(f"workers must be at least 1 (got {workers})")
     out_dir = Path(out_dir)
+    # Checkpoints are read (and refused when bad) before anything is created or run.
+    fingerprints = checkpoint_fingerprints(dcae, lstm)
+    loop = LoopConfig(tick_hz=tick_hz)  # every loop parameter is in each case's stamp
+    stamps = {c.name: case_stamp(c, loop, horizon_s, fingerprints) for c in cases}
     (out_dir / "cases").mkdir(parents=True, exist_ok=True)
-    done = {p.stem for p in (out_dir / "cases").glob("*.json")}
-    todo = [c for c in cases if c.name not in done]
-    init = (None if dcae is None else str(dcae), None if lstm is None else str(lstm), tick_hz, horizon_s)
+    todo, stale = [], []
+    for c in cases:
+        path = out_dir / "cases" / f"{c.name}.json"
+        if not path.exists():
+            todo.append(c)
+            continue
+        stored = _stored_stamp(path)
+        diffs = (["no stamp: recorded by an older workbench or damaged"] if stored is None
+                 else differences(stored, stamps[c.name]))
+        if diffs:
+            stale.append((c, diffs))
+    if stale and not overwrite:
+        case, diffs = stale[0]
+        raise UserError(f"{out_dir} holds {len(stale)} case(s) run with other inputs, e.g. {case.name}: "
+                        f"{describe(diffs)}; use another --out, or --overwrite to rerun the cases that differ")
+    todo += [c for c, _ in stale]
+    init = (None if dcae is None else str(dcae), None if lstm is None else str(lstm), loop, horizon_s)
     bar = progress(total=len(cases), initial=len(cases) - len(todo), desc="scoops", unit="run") if progress else None
-    jobs = [(c, str(out_dir)) for c in todo]
+    jobs = [(c, str(out_dir), stamps[c.name]) for c in todo]
     pool = None
     try:
         if workers == 1 or len(todo) <= 1:
