@@ -12,7 +12,9 @@
 One `step` is one prediction period of the execution loop (`LoopConfig.policy_hz`, default 10 Hz): the
 joint target is clipped to the UR5's limits, and `LoopConfig.tick_hz / policy_hz` control ticks
 (default 3 at 30 Hz) interpolate towards it at no more than 180 deg/s (`workbench.sim.servo`), the
-same servo `run_episode` uses. At the horizon (`max_seconds`) the episode is truncated and the scoop
+same servo `run_episode` uses, with its protective stop (`workbench.sim.safety`: above
+`LoopConfig.safety.force_limit` the arm holds, backs off, and a second stop within the recovery window
+terminates the episode as a failure). At the horizon (`max_seconds`) the episode is truncated and the scoop
 is scored by lifting, holding and counting grains (`workbench.sim.outcome.scoop_outcome`); `finish()`
 scores it earlier.
 """
@@ -45,8 +47,8 @@ class ScoopEnv(gymnasium.Env):
         approached at no more than 180 deg/s).
     Reward: 1.0 on the step that ends the episode when the scoop succeeds (at least
         `SUCCESS_MIN_GRAINS` grains in the spoon after lift-and-hold), else 0.0: the paper's success.
-    Episode end: `truncated` at the horizon (`max_seconds`); `terminated` is always False (the task
-        has no terminal state before it is scored).
+    Episode end: `truncated` at the horizon (`max_seconds`); `terminated` when a protective stop ends
+        the run (a second stop inside the recovery window; scored, never a success).
 
     Args:
         bowl, volume, position, grid_cell, bowl_xy, seed, renderer: as in
@@ -123,22 +125,27 @@ class ScoopEnv(gymnasium.Env):
         Returns:
             observation: the Dict after the period (at the horizon: before the lift-and-hold).
             reward: 1.0 at the end of a successful scoop, else 0.0.
-            terminated: always False.
+            terminated: True when a protective stop ends the episode (then scored as a failure).
             truncated: True on the step that reaches `max_seconds`; the episode is then scored.
-            info: `t` (s since reset), `joint_target` (the clipped target, rad); on the last step also
+            info: `t` (s since reset), `joint_target` (the clipped target, rad), `peak_force` (N, the
+                filtered wrist force so far), `protective_stop` (the stop this step ran into, or None);
+                on the last step also
                 `is_success`, `grains_in_spoon`, `grains_in_bowl`, `grains_spilled`, `grains_total`.
         """
         self._require_running()
         goal = self._servo.set_goal(action)
         self._servo.run_period(max_ticks=self._n_ticks - self._servo.tick)
-        truncated = self._servo.tick >= self._n_ticks
+        terminated = self._servo.guard.failed
+        truncated = not terminated and self._servo.tick >= self._n_ticks
         observation, info = self._observe(), self._info()
         info["joint_target"] = goal.astype(np.float32)
+        info["peak_force"] = self._servo.guard.peak_force
+        info["protective_stop"] = self._servo.last_stop
         reward = 0.0
-        if truncated:
+        if terminated or truncated:
             info.update(self.finish())
             reward = 1.0 if info["is_success"] else 0.0
-        return observation, reward, False, truncated, info
+        return observation, reward, terminated, truncated, info
 
     def render(self) -> np.ndarray | None:
         """The third-person overview of the cell, (480,640,3) uint8, in render_mode "rgb_array"; else None."""
@@ -166,6 +173,8 @@ class ScoopEnv(gymnasium.Env):
 
         self._require_running()
         self._outcome = scoop_outcome(self.cell)
+        if self._servo.guard.failed:  # a protective stop ended the run
+            self._outcome = replace(self._outcome, success=False)
         o = self._outcome
         return {"is_success": bool(o.success), "grains_in_spoon": o.in_spoon, "grains_in_bowl": o.in_bowl,
                 "grains_spilled": o.spilled, "grains_total": o.total}
@@ -182,7 +191,7 @@ class ScoopEnv(gymnasium.Env):
 
         self.close()
         self.cell = ScoopCell(config)
-        self._servo = JointServo(self.cell, self.loop.tick_hz, self.loop.policy_hz)
+        self._servo = JointServo(self.cell, self.loop.tick_hz, self.loop.policy_hz, safety=self.loop.safety)
         self._n_ticks = max(1, int(self.max_seconds / self._servo.tick_dt))
         self._outcome = None
 

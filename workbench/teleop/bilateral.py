@@ -8,7 +8,10 @@ Per physics step (240 Hz):
    contact wrench (world frame, moved to the TCP point). The TCP twist v maps to joint velocities
    through the damped least-squares inverse of the master's Jacobian.
 4. Safety: joint velocities capped at 180 deg/s, targets inside the joint limits, the TCP kept in a
-   workspace box (velocity components leaving the box are removed), an e-stop that freezes both arms.
+   workspace box (velocity components leaving the box are removed), an e-stop that freezes both arms,
+   and the protective stop (`workbench.sim.safety`): the slave's filtered contact force above
+   `safety.force_limit` (150 N) holds both arms where the slave is, backs the spoon off along the
+   contact force over `backoff_s` (the operator's input ignored meanwhile), then hands control back.
 5. The master's admittance produces the reference joint trajectory; the master's servo and the
    slave's servo both track it (position control with velocity feed-forward), so in free motion the
    slave is where the master is, and in contact the slave is held back while the reflected force
@@ -25,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.errors import UserError
+from workbench.sim.safety import ForceGuard, SafetyConfig
 from workbench.teleop.devices import ESTOP, DeviceCommand
 
 
@@ -48,6 +52,7 @@ class BilateralConfig:
     max_joint_velocity: float = np.pi  # 180 deg/s
     workspace_min: tuple[float, float, float] = (0.15, -0.45, 0.005)  # slave base frame, TCP
     workspace_max: tuple[float, float, float] = (0.80, 0.45, 0.60)
+    safety: SafetyConfig = SafetyConfig()  # the protective stop (force limit, N)
 
     def __post_init__(self):
         for name in ("mass", "damping", "inertia", "angular_damping", "ft_cutoff_hz"):
@@ -74,7 +79,25 @@ class BilateralController:
         self.estopped = False
         self.last_qd_cmd = np.zeros(6)
         self._stiffen = 1.0
+        self.guard = ForceGuard(self.slave, self.dt, config.safety)
+        self._backoff: list[np.ndarray] = []  # reference joint angles still to go in a back-off
+        self._t = 0.0
         self.slave.reset_q(self.q_cmd)
+
+    @property
+    def protective_stopped(self) -> bool:
+        """True while a protective stop holds or backs the arms off."""
+        return bool(self._backoff)
+
+    def _protective_stop(self) -> None:
+        """Hold both arms where the slave is, and plan the back-off along the contact force."""
+        self.guard.record_stop(self._t)
+        self.twist[:] = 0.0
+        self._stiffen = 1.0
+        hold = self.slave.get_q()  # the reference ran ahead into the contact: stop where the spoon is
+        target = self.guard.backoff_target(hold)
+        n = max(1, int(round(self.guard.config.backoff_s / self.dt)))
+        self._backoff = [hold] * 2 + [hold + (k + 1) / n * (target - hold) for k in range(n)]
 
     # --- sensing -------------------------------------------------------------------------------------
     def _wrench_at_tcp(self, arm) -> np.ndarray:
@@ -117,6 +140,16 @@ class BilateralController:
         cfg = self.config
         fe = self.slave_wrench()
         self.filtered_fe += self._alpha * (fe - self.filtered_fe)
+        self._t += self.dt
+        if self.guard.update(fe[:3]) and not self._backoff:
+            self._protective_stop()
+        if self._backoff:  # held or backing off: the operator's input waits
+            q_next = self._backoff.pop(0)
+            self.last_qd_cmd = (q_next - self.q_cmd) / self.dt if len(self._backoff) else np.zeros(6)
+            self.q_cmd = q_next
+            self.master.command(q_next, self.last_qd_cmd)
+            self.slave.command(q_next, self.last_qd_cmd)
+            return
         if ESTOP in command.buttons:
             self.estopped = True
             self.twist[:] = 0.0

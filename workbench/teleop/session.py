@@ -29,6 +29,8 @@ class Demonstration:
         slave_force: (T,6) the slave's unfiltered contact wrench at each frame (world frame).
         tracking: (T,2) master-slave TCP error (m, deg) at each frame.
         estop_ticks: physics steps spent in emergency stop.
+        safety: the protective stop's record (`ForceGuard.summary`): force_limit, peak_force (N),
+            time_above_limit (s), protective_stops (t, force_n, force, tcp each).
     """
 
     obs: dict[str, np.ndarray]
@@ -40,6 +42,7 @@ class Demonstration:
     tracking: np.ndarray
     estop_ticks: int = 0
     notes: list[str] = field(default_factory=list)
+    safety: dict = field(default_factory=dict)
 
     @property
     def num_frames(self) -> int:
@@ -108,4 +111,5 @@ def record_demonstration(cell, device: Device, record_hz: float = DEFAULT_RATE_H
     notes = list(getattr(device, "log", []))
     return Demonstration(obs=obs, actions=actions, outcome=outcome, duration=duration,
                          reflected=np.array(reflected), slave_force=np.array(slave_force),
-                         tracking=np.array(tracking), estop_ticks=estop_ticks, notes=notes)
+                         tracking=np.array(tracking), estop_ticks=estop_ticks, notes=notes,
+                         safety=controller.guard.summary())

@@ -61,3 +61,45 @@ def test_the_force_limit_is_validated():
         SafetyConfig(force_limit=0.0)
     with pytest.raises(UserError, match="force_limit"):
         LoopConfig(safety=SafetyConfig(force_limit=float("inf")))
+
+
+def test_the_env_terminates_a_pressing_episode_as_a_failure():
+    from workbench.sim.env import ScoopEnv
+
+    env = ScoopEnv(bowl="yellow", volume="low", position="s4", max_seconds=3.0)
+    try:
+        obs, _ = env.reset(seed=0)
+        policy = DownIntoTheTable(env.cell.slave)
+        for k in range(30):
+            obs, reward, terminated, truncated, info = env.step(policy.act(_Obs(k / 10, obs["joint_pos"])).joint_target)
+            if terminated or truncated:
+                break
+        assert terminated and not truncated and reward == 0.0 and not info["is_success"]
+        assert info["protective_stop"]["force_n"] > 150.0 and info["peak_force"] < 300.0
+    finally:
+        env.close()
+
+
+class _Obs:
+    def __init__(self, t, joint_pos):
+        self.t, self.joint_pos = t, joint_pos
+
+
+def test_teleop_pushing_the_slave_into_the_table_is_stopped(cell_factory):
+    from workbench.teleop.bilateral import BilateralController
+    from workbench.teleop.devices import DeviceCommand
+
+    cell = cell_factory(volume="low", position="s4", settle=False)  # the table under the ready spoon
+    controller = BilateralController(cell)
+    z = []
+    for _ in range(int(1.5 / cell.config.physics.time_step)):
+        controller.step(DeviceCommand(np.array([0.0, 0.0, -250.0, 0, 0, 0])))  # far harder than a scoop's 40 N
+        cell.step()
+        z.append(cell.slave.tcp_pose()[0][2])
+    safety = controller.guard.summary()
+    stops = safety["protective_stops"]
+    assert len(stops) >= 1 and stops[0]["force_n"] > 150.0
+    assert safety["time_above_limit"] <= len(stops) / 30  # under a 30 Hz tick per stop
+    assert safety["peak_force"] < 2 * 150.0
+    k = int(round(stops[0]["t"] / cell.config.physics.time_step))
+    assert max(z[k:k + 100]) > z[k] + 0.02  # backed off (up, along the table's push)
