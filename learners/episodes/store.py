@@ -224,7 +224,8 @@ class EpisodeStore:
                 return read_episode(f["data"][self._consolidated[key][0]])
         raise KeyError(f"episode {key!r} is not in {self.path} or {self.parts_dir}")
 
-    def _stored_attrs(self, key: str) -> EpisodeAttrs | None:
+    def stored_attrs(self, key: str) -> EpisodeAttrs | None:
+        """The attributes episode `key` was recorded with (None if absent), without reading its arrays."""
         shard = self.shard_path(key)
         if shard.exists():
             try:
@@ -271,7 +272,7 @@ class EpisodeStore:
             problems += trajectory_problems({k: np.asarray(v) for k, v in trajectory.items()})
         if problems:
             raise ValueError(f"episode {key!r}: " + "; ".join(problems))
-        stored = self._stored_attrs(key)
+        stored = self.stored_attrs(key)
         if stored is not None:
             if stored == attrs:
                 return False

@@ -4,7 +4,9 @@ Experiment 1: 20 sequences at one position, 5 for each bowl x volume. Experiment
 20 at each of the 7 named positions (5 per bowl x volume). Each episode has a key
 ("exp2/s3/green/low/04") and a seed derived from it, so a collection is deterministic, its episodes
 can be recorded in any order by any worker, and a killed collection resumes with the episodes it
-has not finished (see `learners.episodes.store.EpisodeStore`).
+has not finished (see `learners.episodes.store.EpisodeStore`). An episode already in the file is
+reused only when it was recorded as planned now (seed, bowl, volume, position, bowl_xy): a file
+collected with another `--seed` is refused, naming the episode and the seed it was collected with.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ from workbench.sim.layout import BOWL_NAMES, NAMED_POSITIONS, VOLUMES
 
 EXPERIMENT_1_POSITION = "s1"
 REPETITIONS = 5
+_SEED_MODULUS = 2**31 - 1  # prime: an episode's seed gives back the collection's base seed
+_SEED_STEP = 7919
 
 
 @dataclass(frozen=True)
@@ -53,9 +57,35 @@ def experiment_plan(experiment: int, base_seed: int = 0, positions: list[str] | 
     for position, bowl, volume, rep in itertools.product(positions, BOWL_NAMES, VOLUMES, range(repetitions)):
         key = f"exp{experiment}/{position}/{bowl}/{volume}/{rep:02d}"
         # A stable seed per key (crc32 is the same in every process and Python version).
-        seed = (zlib.crc32(key.encode()) + 7919 * base_seed) % (2**31 - 1)
+        seed = (zlib.crc32(key.encode()) + _SEED_STEP * base_seed) % _SEED_MODULUS
         plan.append(EpisodePlan(key, bowl, volume, position, seed))
     return plan
+
+
+def _base_seed(key: str, seed: int) -> int | None:
+    """The `base_seed` whose plan gives episode `key` the seed `seed`, when it is a plausible one."""
+    base = (seed - zlib.crc32(key.encode())) * pow(_SEED_STEP, -1, _SEED_MODULUS) % _SEED_MODULUS
+    base = base - _SEED_MODULUS if base > _SEED_MODULUS // 2 else base
+    return base if abs(base) < 10**6 else None
+
+
+def check_recorded(plan: EpisodePlan, stored, out: Path) -> None:
+    """Raise UserError unless the episode `stored` (its `EpisodeAttrs`) was recorded as `plan` says."""
+    from workbench.sim.cell import CellConfig
+
+    planned = {"seed": plan.seed, "bowl": plan.bowl, "volume": plan.volume, "position": plan.position,
+               "bowl_xy": tuple(round(v, 9) for v in CellConfig(position=plan.position).resolved_bowl_xy),
+               "source": "scripted"}
+    recorded = {"seed": stored.seed, "bowl": stored.bowl, "volume": stored.volume, "position": stored.position,
+                "bowl_xy": tuple(round(float(v), 9) for v in stored.bowl_xy), "source": stored.source}
+    diffs = [f"{name} {recorded[name]!r} (this collection: {planned[name]!r})" for name in planned
+             if recorded[name] != planned[name]]
+    if not diffs:
+        return
+    base = _base_seed(plan.key, int(stored.seed)) if recorded["seed"] != planned["seed"] else None
+    hint = f"; it was collected with --seed {base}" if base is not None else ""
+    raise UserError(f"{out} already holds episode {plan.key} recorded with {', '.join(diffs)}{hint}: collect into "
+                    f"another --out, or use the settings it was recorded with to resume it")
 
 
 def record_one(plan: EpisodePlan, out: str, rate_hz: float) -> dict:
@@ -117,7 +147,13 @@ def collect(plan: list[EpisodePlan], out: Path, workers: int = 1, rate_hz: float
         raise MissingFileError(f"the folder {out.parent} for {out.name} does not exist: create it first")
     store = EpisodeStore(out, env_args_from_cell(CellConfig(), rate_hz=rate_hz))
     store.remove_stale_temporaries()
-    todo = [p for p in plan if not store.has(p.key)]
+    todo = []
+    for p in plan:  # refused before any work when an episode of this plan was recorded otherwise
+        stored = store.stored_attrs(p.key)
+        if stored is None:
+            todo.append(p)
+        else:
+            check_recorded(p, stored, out)
     skipped = len(plan) - len(todo)
     start = time.perf_counter()
     results = []
