@@ -30,7 +30,7 @@ if TYPE_CHECKING:  # torch only for the signals' type hints: the gate and calibr
 
     from learners.dcae import DCAE
 
-SIGNALS = ("novelty", "surprise", "mc_variance")
+SIGNALS = ("novelty", "surprise", "mc_variance", "force")
 
 
 def reconstruction_error(model: DCAE, images: torch.Tensor) -> torch.Tensor:
@@ -82,6 +82,17 @@ class Threshold:
 
     def to_dict(self) -> dict:
         return {k: (dict(v) if isinstance(v, dict) else v) for k, v in self.__dict__.items()}
+
+
+def force_magnitudes(ft: np.ndarray, rate_hz: float, cutoff_hz: float = 5.0) -> np.ndarray:
+    """The ``force`` signal: |F| of wrist wrenches ``ft`` ``(T, 6)`` (N, N m) sampled at ``rate_hz``,
+    low-passed at ``cutoff_hz`` (first order, the protective stop's filter), N ``(T,)``."""
+    alpha = (1.0 / rate_hz) / (1.0 / (2 * np.pi * cutoff_hz) + 1.0 / rate_hz)
+    out, filtered = np.zeros(len(ft)), np.zeros(3)
+    for k, wrench in enumerate(np.asarray(ft, dtype=np.float64)):
+        filtered += alpha * (wrench[:3] - filtered)
+        out[k] = np.linalg.norm(filtered)
+    return out
 
 
 def calibrate(signal: str, values: np.ndarray, quantile: float = 0.99, low_quantile: float = 0.90,

@@ -283,6 +283,11 @@ def read_joints(info: EpisodeInfo) -> np.ndarray:
     return _read(info, "joint_pos").astype(np.float32)
 
 
+def read_wrench(info: EpisodeInfo) -> np.ndarray:
+    """One episode's slave wrist wrench ``obs/ft``, float32 ``(T, 6)`` (N, N m, sensor frame)."""
+    return _read(info, "ft").astype(np.float32)
+
+
 @dataclass
 class ImageSet:
     """Preloaded crops of some episodes.

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from learners.checkpoint import load_dcae, save_dcae, save_lstm
-from learners.confidence import Calibration, calibrate, feature_surprise
+from learners.confidence import Calibration, calibrate, feature_surprise, force_magnitudes
 from learners.configs import CalibrationConfig
 from learners.data import (
     EpisodeFilter,
@@ -30,11 +30,13 @@ from learners.data import (
     load_images,
     load_sequences,
     provenance,
+    read_wrench,
     select_episodes,
     split_episodes,
 )
 from learners.dcae import DCAE, DCAEConfig
 from learners.episodes.errors import UserError
+from learners.episodes.spec import DEFAULT_RATE_HZ
 from learners.figures import plot_joint_predictions, plot_loss_curves, plot_reconstructions
 from learners.lstm import LSTMConfig, MinMaxNormaliser, SequenceLSTM, queue_predictions
 from learners.train import (
@@ -186,10 +188,13 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     threshold = calibrate("surprise", surprise, ccfg.quantile, ccfg.low_quantile, source)
     joint_err = np.concatenate([np.abs(normaliser.denormalise(p[:-1])[:, f:] - normaliser.denormalise(s[1:])[:, f:])
                                 for p, s in zip(preds, calib_seqs, strict=True)])
+    # The force signal: |filtered F| over every selected demonstration (the range the policy has felt).
+    forces = np.concatenate([force_magnitudes(read_wrench(e), DEFAULT_RATE_HZ) for e in chosen])
+    force_threshold = calibrate("force", forces, ccfg.quantile, ccfg.low_quantile, "training")
     prov = provenance(train_eps, held_eps, selection)
     training = {"config": asdict(tcfg), "calibration": asdict(ccfg), "history": history,
                 "one_step_joint_mae_rad": float(joint_err.mean()), "job_wall_s": time.perf_counter() - start}
-    save_lstm(out, model, normaliser, Calibration((threshold,)), prov, training, dcae)
+    save_lstm(out, model, normaliser, Calibration((threshold, force_threshold)), prov, training, dcae)
 
     figures = [plot_loss_curves(sibling(out, "loss"), {
         "training (noisy inputs)": (history["iteration"], history["train_loss"]),
@@ -203,5 +208,6 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
                "final_train_loss": history["train_loss"][-1],
                "final_held_out_loss": history["held_out_loss"][-1] if history["held_out_loss"] else None,
                "one_step_joint_mae_rad": training["one_step_joint_mae_rad"], "wall_s": training["job_wall_s"],
-               "device": history["device"], "thresholds": {"surprise": threshold.high}, "calibrated_on": source}
+               "device": history["device"], "thresholds": {"surprise": threshold.high, "force": force_threshold.high},
+               "calibrated_on": source}
     return JobResult(Path(out), figures, summary)

@@ -28,7 +28,8 @@ def test_step_contract(trained, episode):
     assert next_joints.shape == (6,) and next_features.shape == (10,)
     assert np.all(np.isfinite(next_joints)) and np.all(np.isfinite(next_features))
     assert set(confidence.signals) == {"novelty", "mc_variance"}  # no surprise before a prediction exists
-    assert set(confidence.thresholds) == {"novelty", "mc_variance", "surprise"}
+    # "force" is calibrated in the LSTM's checkpoint but measured by the hybrid (the predictor sees no wrench).
+    assert set(confidence.thresholds) == {"novelty", "mc_variance", "surprise", "force"}
     second = predictor.step({"rgb": rgb[1], "joint_pos": q[1]})
     assert set(second.confidence.signals) == {"novelty", "mc_variance", "surprise"}
     assert isinstance(second.confidence.is_confident, bool) and second.confidence.ratio >= 0

@@ -6,7 +6,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from learners.confidence import HandoverGate
+from learners.confidence import HandoverGate, force_magnitudes
+from learners.episodes.spec import DEFAULT_RATE_HZ
 from workbench.errors import UserError
 from workbench.execution.learned import LearnedPolicy
 from workbench.execution.planner import PlannerPolicy
@@ -18,6 +19,9 @@ from workbench.execution.policy import Action, Observation, Policy, Switch
 DEFAULT_MARGIN = 2.0
 # The placement check: a bowl farther than this from every demonstrated position goes to the planner.
 DEFAULT_MAX_OFFSET = 0.02
+# The force check: |filtered F| above this x the demonstrations' 0.99 quantile hands over at once (a
+# contact harder than any demonstrated one is unfamiliar, and the protective stop is not far off).
+DEFAULT_FORCE_MARGIN = 2.0
 
 
 class HybridPolicy(Policy):
@@ -31,6 +35,11 @@ class HybridPolicy(Policy):
     2. confidence, every tick, through a `learners.confidence.HandoverGate`: a signal (LSTM surprise,
        DCAE novelty) above `margin` x its calibrated threshold for `persistence` consecutive ticks (one
        noisy tick does not flip it).
+    3. force, every tick: the observation's wrist force, low-passed (`learners.confidence.force_magnitudes`),
+       above `force_margin` x the demonstrations' force threshold (the LSTM checkpoint's "force"
+       calibration) for one tick: the learned policy presses harder than it was shown, before the
+       protective stop (150 N) triggers. A checkpoint without it (trained before it existed) skips
+       this check and says so in `notes` and `diagnostics()`.
     The planner then takes over from the current state and completes the scoop; with `hand_back_patience`
     set, a confidence hand-over (never a placement one) is undone after that many calm ticks below the
     low thresholds (the learned policy keeps being fed while the planner acts). Every switch is logged
@@ -48,6 +57,7 @@ class HybridPolicy(Policy):
             once handed over, the planner finishes.
         locate: the placement check's bowl estimate, `locate(observation) -> (x, y) m or None` (not
             found); None: perception (`workbench.perception.bowl.locate_bowl`) through the planner's camera.
+        force_margin: the force check's multiple of the calibrated force threshold.
     """
 
     name = "hybrid"
@@ -55,7 +65,8 @@ class HybridPolicy(Policy):
     def __init__(self, learned: LearnedPolicy, planner: PlannerPolicy, persistence: int = 3,
                  margin: float = DEFAULT_MARGIN, demonstrated_xy: list[tuple[float, float]] | None = None,
                  max_offset: float = DEFAULT_MAX_OFFSET, hand_back_patience: int | None = None,
-                 locate: Callable[[Observation], tuple[float, float] | None] | None = None):
+                 locate: Callable[[Observation], tuple[float, float] | None] | None = None,
+                 force_margin: float = DEFAULT_FORCE_MARGIN):
         super().__init__()
         if max_offset <= 0:
             raise UserError(f"max_offset must be positive (got {max_offset} m); e.g. {DEFAULT_MAX_OFFSET}")
@@ -65,6 +76,11 @@ class HybridPolicy(Policy):
         self.demonstrated_xy = None if not demonstrated_xy else np.asarray(demonstrated_xy, dtype=float)
         self.max_offset = max_offset
         self.locate = locate or self._perceive_bowl
+        force = learned.predictor.calibration.get("force")
+        self.force_limit = None if force is None else force_margin * force.high  # N
+        self.notes = [] if force is not None else [
+            "the LSTM checkpoint has no force calibration (trained before it existed): the hybrid's force "
+            "hand-over is off; retrain it with `workbench train lstm` to turn it on"]
         self.reset()
 
     @property
@@ -104,6 +120,7 @@ class HybridPolicy(Policy):
         self.mode = "learned"
         self._final = False  # a placement hand-over is never undone
         self._checked_placement = False
+        self._wrenches: list[np.ndarray] = []
 
     def _hand_over(self, observation: Observation, reason: str) -> None:
         self.switches.append(Switch(observation.t, "learned", "planner", reason))
@@ -131,7 +148,11 @@ class HybridPolicy(Policy):
             prediction = self.learned.predict(observation)
             self.gate.update(prediction.confidence)
             switch = self.gate.switched
-            if switch is not None and not switch.to_learner:
+            force_reason = self._force_reason(observation) if self.mode == "learned" else None
+            if force_reason is not None:
+                self._final = True
+                self._hand_over(observation, force_reason)
+            elif switch is not None and not switch.to_learner:
                 self._hand_over(observation, switch.describe())
             elif switch is not None:
                 self.switches.append(Switch(observation.t, "planner", "learned", switch.describe()))
@@ -141,9 +162,20 @@ class HybridPolicy(Policy):
         action = self.planner.act(observation)
         return Action(action.joint_target, "planner", action.done, action.info)
 
+    def _force_reason(self, observation: Observation) -> str | None:
+        """Why the wrist force is outside the demonstrations' range (None: inside, or not calibrated)."""
+        if self.force_limit is None or observation.ft is None:
+            return None
+        self._wrenches.append(np.asarray(observation.ft, dtype=float))
+        force = float(force_magnitudes(np.array(self._wrenches), DEFAULT_RATE_HZ)[-1])
+        if force <= self.force_limit:
+            return None
+        return f"wrist force {force:.0f} N above {self.force_limit:.0f} N, the demonstrations' range"
+
     def diagnostics(self) -> dict:
-        """The planner's (its bowl estimate and failure, when it perceived or planned)."""
-        return self.planner.diagnostics()
+        """The planner's (its bowl estimate and failure, when it perceived or planned), and `notes`."""
+        info = self.planner.diagnostics()
+        return {**info, "notes": list(self.notes)} if self.notes else info
 
     def close(self) -> None:
         self.planner.close()

@@ -41,8 +41,10 @@ class SafetyConfig:
         for name in ("force_limit", "cutoff_hz", "backoff_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
-                raise UserError(f"SafetyConfig.{name} must be a positive finite number (got {value})"
-                                + ("; e.g. --force-limit 150 (N, UR's default)" if name == "force_limit" else ""))
+                if name == "force_limit":
+                    raise UserError(f"--force-limit must be a positive finite number of newtons (got {value}); "
+                                    "e.g. --force-limit 150 (UR's default)")
+                raise UserError(f"SafetyConfig.{name} must be a positive finite number (got {value})")
         for name in ("backoff_m", "recovery_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):

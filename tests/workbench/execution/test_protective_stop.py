@@ -59,7 +59,7 @@ def test_a_policy_driving_into_the_table_is_stopped_backed_off_and_failed(presse
 def test_the_force_limit_is_validated():
     with pytest.raises(UserError, match="force-limit"):
         SafetyConfig(force_limit=0.0)
-    with pytest.raises(UserError, match="force_limit"):
+    with pytest.raises(UserError, match="force-limit"):
         LoopConfig(safety=SafetyConfig(force_limit=float("inf")))
 
 
