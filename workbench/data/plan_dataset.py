@@ -10,6 +10,12 @@ concurrently, and a killed run resumes where it stopped; the planned trajectory 
 
 The per-cell work (build, plan, re-check, play, record, store) is `workbench.data.plan_cell.CellWorker`;
 this module holds the configuration, the runner (local processes or Ray) and the report.
+
+A resume reuses finished work only when it was done with the same configuration: the report
+`<out>.report.json` records it (everything but `out` and `cells`, which only picks the cells to do),
+and each stored episode records its bowl, volume, bowl_xy, cell seed and wrist rotation. Anything
+that differs (seed, grid, poses, rotations, bowl, volume, ...) is refused before any work, naming
+the field and its flag: use another `--out`, or the settings the file was built with.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from workbench.errors import UserError
+from workbench.resume import describe, differences, normalized
 from workbench.sim.layout import BOWL_NAMES, VOLUMES, grid_cell_name, grid_cell_xy
 
 REASONS = ("ik", "collision", "planner", "timing", "limits", "cell")
@@ -136,6 +143,49 @@ class CellResult:
     skipped: bool = False
 
 
+_FLAGS = {"grid": "--grid", "poses": "--poses", "rotations": "--rotations", "rotation_step": "--rotation-step",
+          "rotation_angles": "--rotation-step", "bowl": "--bowl", "volume": "--volume", "seed": "--seed",
+          "vary": "--no-vary"}
+
+
+def _resumable_config(config: PlanDatasetConfig) -> dict:
+    """What determines the dataset's episodes: the config without `out` and `cells`, JSON-normalised."""
+    fields = {k: v for k, v in asdict(config).items() if k not in ("out", "cells")}
+    return normalized({**fields, "rotation_angles": config.rotation_angles()})
+
+
+def check_resumable(config: PlanDatasetConfig, previous: dict, store=None) -> None:
+    """Raise UserError when `config.out` holds work done with another configuration: the previous
+    report's config (`previous`), or (given the `EpisodeStore`) a stored episode with another bowl,
+    volume, bowl_xy, seed or wrist rotation than `config` would give it."""
+    if "config" in previous:
+        diffs = differences({k: v for k, v in previous["config"].items() if k not in ("out", "cells")},
+                            _resumable_config(config))
+        if diffs:
+            flags = sorted({_FLAGS[d.split(":")[0]] for d in diffs if d.split(":")[0] in _FLAGS})
+            raise UserError(f"{config.out} was built with other settings ({describe(diffs)}"
+                            f"{'; flags ' + ', '.join(flags) if flags else ''}): use another --out, or the "
+                            f"settings it was built with to resume it")
+    if store is None:
+        return
+    angles = config.rotation_angles()
+    for position, x, y in config.tasks():
+        seed = config.cell_seed(position)
+        for r, angle in enumerate(angles):
+            stored = store.stored_attrs(config.episode_key(position, r))
+            if stored is None:
+                continue
+            now = {"bowl": config.bowl, "volume": config.volume, "bowl_xy": [round(x, 9), round(y, 9)],
+                   "seed": seed, "wrist_rotation": round(angle, 9)}
+            was = {"bowl": stored.bowl, "volume": stored.volume, "seed": stored.seed,
+                   "bowl_xy": [round(float(v), 9) for v in stored.bowl_xy],
+                   "wrist_rotation": round(float(stored.extra.get("wrist_rotation", angle)), 9)}
+            diffs = differences(was, now)
+            if diffs:
+                raise UserError(f"{config.out} holds episode {config.episode_key(position, r)} recorded with other "
+                                f"settings ({describe(diffs)}): use another --out, or the settings it was built with")
+
+
 def _env_args(config: PlanDatasetConfig) -> dict:
     from workbench.data.env_args import env_args_from_cell
     from workbench.sim.cell import CellConfig
@@ -180,10 +230,12 @@ def run_dataset(config: PlanDatasetConfig, workers: int = 1, backend: str = "loc
     if backend not in ("local", "ray"):
         raise UserError(f"unknown backend {backend!r}: use local or ray")
     tasks = config.tasks()
-    store = EpisodeStore(config.out, _env_args(config))  # validates the path and env_args up front
-    store.remove_stale_temporaries()
     report_path = config.out + ".report.json"
     previous = _load_report(report_path)
+    check_resumable(config, previous)  # before any work: never mix two configurations in one file
+    store = EpisodeStore(config.out, _env_args(config))  # validates the path and env_args up front
+    check_resumable(config, {}, store)
+    store.remove_stale_temporaries()
     failed_before = {p for p, r in previous.get("cells", {}).items() if r["status"] != "ok"}
     results: dict[str, CellResult] = {}
     todo = []

@@ -58,3 +58,45 @@ def test_collect_names_a_changed_bowl_or_position():
                           source="scripted", success=True, grains_scooped=3)
     with pytest.raises(ValueError, match=r"bowl '.*' \(this collection.*bowl_xy"):
         check_recorded(plan, stored, Path("demos.h5"))
+
+
+FAR = ("far", 0.35, -1.25)  # out of reach: a cell that fails
+
+
+def test_plan_dataset_does_not_reuse_failed_cells_of_another_configuration(tmp_path):
+    from workbench.data.plan_dataset import PlanDatasetConfig, run_dataset
+
+    out = tmp_path / "P.h5"
+    before = PlanDatasetConfig(out=str(out), grid=1, cells=(), poses=2, rotations=1, seed=0, extra_positions=(FAR,))
+    report = {"config": {**json.loads(json.dumps(before.__dict__)), "rotation_angles": before.rotation_angles()},
+              "cells": {"far": {"position": "far", "status": "ik", "reason": "out of reach", "kept": 0,
+                                "rejected": {"ik": 2}, "success": False, "grains_scooped": 0, "plan_seconds": 0.0,
+                                "seconds": 1.0, "skipped": False}}}
+    Path(str(out) + ".report.json").write_text(json.dumps(report))
+    again = run_dataset(before, progress=False)  # the same settings: the failed cell is reused, no work
+    assert again["cells"]["far"]["skipped"] and again["cells_failed"] == 1
+    for changed, field in ((dict(seed=5), "seed: was 0, now 5"), (dict(poses=3), "poses"),
+                           (dict(volume="low"), "volume"), (dict(extra_positions=(("far", 0.35, -1.2),)), "far")):
+        config = PlanDatasetConfig(**{**before.__dict__, **changed})
+        with pytest.raises(ValueError, match=field):
+            run_dataset(config, progress=False)
+
+
+def test_plan_dataset_refuses_episodes_recorded_with_another_bowl(tmp_path, capsys):
+    from learners.episodes.store import EpisodeStore
+    from workbench.data.plan_dataset import PlanDatasetConfig, _env_args
+
+    out = tmp_path / "P.h5"
+    yellow = PlanDatasetConfig(out=str(out), grid=1, poses=2, rotations=1)
+    (position, x, y), = yellow.tasks()
+    store = EpisodeStore(out, _env_args(yellow))
+    obs, actions = _tiny_episode()
+    store.put(yellow.episode_key(position, 0), obs, actions,
+              {"bowl": "yellow", "volume": "high", "position": position, "bowl_xy": (x, y),
+               "seed": yellow.cell_seed(position), "source": "planner", "success": True, "grains_scooped": 9,
+               "wrist_rotation": 0.0})
+    args = ["plan-dataset", "--out", str(out), "--grid", "1", "--poses", "2", "--rotations", "1", "--no-progress"]
+    assert main([*args, "--bowl", "green"]) == 2  # no report (deleted, or killed before it): the episode says
+    err = capsys.readouterr().err
+    assert "bowl: was \"yellow\", now \"green\"" in err and yellow.episode_key(position, 0) in err
+    assert main(args) == 0 and "this run: 0 images" in capsys.readouterr().out  # as recorded: reused
