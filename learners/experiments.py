@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from learners.data import EpisodeFilter
 from learners.episodes.errors import UserError
 
-DEMONSTRATION_SOURCES: tuple[str, ...] = ("teleop", "scripted")
+DEMONSTRATION_SOURCES: tuple[str, ...] = ("teleop", "scripted", "replay")
 PLANNER_SOURCE = "planner"
 
 _TOKEN = re.compile(r"(?P<a>{p}\d+)(?:-(?P<b>{p}\d+))?")

@@ -27,7 +27,7 @@ DEFAULT_RATE_HZ = 10.0
 CROP_SIZE = 130
 DOF = 6
 
-SOURCES = ("teleop", "scripted", "planner")
+SOURCES = ("teleop", "scripted", "planner", "replay")  # replay: a device log played back
 POSITION_RE = re.compile(r"^(s[1-7]|grid(\d+x\d+)?_\d+_\d+|xy)$")  # gridNxN_I_J: a cell of an N x N grid
 
 # name -> (dtype, per-frame shape); every array has a leading T axis.
@@ -118,7 +118,7 @@ class EpisodeAttrs:
         bowl_xy: bowl centre on the table, metres, world frame.
         seed: the cell / operator seed.
         key: the episode's unique name in its collection plan, e.g. "exp2/s3/yellow/high/03".
-        source: "teleop" | "scripted" | "planner".
+        source: "teleop" | "scripted" | "planner" | "replay" (a recorded device log played back).
         success: the scoop outcome (workbench.sim.outcome).
         grains_scooped: grains resting in the spoon after lift-and-hold.
     """

@@ -10,6 +10,7 @@ Devices: `KeyboardDevice` (PyBullet GUI keys), `SpaceMouseDevice` (workbench/tel
 
 from __future__ import annotations
 
+import hashlib
 import json
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -180,6 +181,10 @@ class ReplayDevice(Device):
         except (ValueError, KeyError, TypeError) as err:
             raise UserError(f"{path} is not a device log ({err}); logs are written by DeviceLog") from None
         self.tick = 0
+        # The log's content (not its file name or formatting): the same commands give the same digest, so a
+        # replayed log is recorded once (`workbench teleop --device replay` keys its episode by it).
+        canonical = json.dumps({"wrenches": self.wrenches.tolist(), "buttons": [sorted(b) for b in self.buttons]})
+        self.digest = hashlib.sha256(canonical.encode()).hexdigest()
 
     def read(self, view: OperatorView) -> DeviceCommand:
         if self.tick >= len(self.wrenches):

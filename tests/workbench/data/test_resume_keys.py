@@ -100,3 +100,31 @@ def test_plan_dataset_refuses_episodes_recorded_with_another_bowl(tmp_path, caps
     err = capsys.readouterr().err
     assert "bowl: was \"yellow\", now \"green\"" in err and yellow.episode_key(position, 0) in err
     assert main(args) == 0 and "this run: 0 images" in capsys.readouterr().out  # as recorded: reused
+
+
+def test_the_same_device_log_replayed_twice_is_stored_once_as_replay(tmp_path, capsys):
+    import h5py
+
+    from learners.episodes.inspect import validate
+    from workbench.teleop.devices import ReplayDevice
+
+    log = tmp_path / "log.json"
+    log.write_text(json.dumps({"device": "scripted", "wrenches": [[0, 0, -1.0, 0, 0, 0]] * 6, "buttons": [[]] * 6}))
+    out = tmp_path / "demos.h5"
+    args = ["teleop", "--device", "replay", "--replay", str(log), "--out", str(out), "--max-seconds", "1"]
+    assert main(args) == 0
+    capsys.readouterr()
+    assert main(args) == 0
+    assert "already recorded, skipped" in capsys.readouterr().out
+    assert validate(out).ok
+    with h5py.File(out) as f:
+        assert len(f["data"]) == 1
+        demo = f["data/demo_0"]
+        assert demo.attrs["source"] == "replay"
+        assert demo.attrs["key"].endswith("/log" + ReplayDevice(log).digest[:16])
+    # the digest is the log's content: reformatted, the same; one command changed, another
+    same = tmp_path / "same.json"
+    same.write_text(json.dumps(json.loads(log.read_text()), indent=2))
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({"device": "scripted", "wrenches": [[0, 0, -1.5, 0, 0, 0]] * 6, "buttons": [[]] * 6}))
+    assert ReplayDevice(same).digest == ReplayDevice(log).digest != ReplayDevice(other).digest
