@@ -8,6 +8,11 @@ Steps, each resumable (a finished step's outputs are reused when the command is 
 4. LSTMs for the six columns of Table I;
 5. trials of the learned and hybrid policies at s1 and s4 for each column the paper filled in.
 
+A folder holds one reproduction: `DIR/paper.json` records its scale (all but `workers`, which does not
+change a result) and seed, and a rerun with another `--scale` or `--seed` is refused naming the
+difference (the steps' own resumes check their inputs too: demonstrations by seed, planned images by
+configuration, trials by checkpoint fingerprints).
+
 A cell of the table is ○ when at least half of its trials succeed (at least 5 grains in the spoon
 after lift-and-hold), × otherwise, – where the paper did not test it.
 """
@@ -15,10 +20,12 @@ after lift-and-hold), × otherwise, – where the paper did not test it.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+import os
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from workbench.errors import UserError
+from workbench.resume import describe, differences, normalized
 
 COLUMNS = ("A1-A7r_s1", "A1-A7r_s1s4", "A1-A7r_s4", "A1_s1", "A4_s4", "A1A4_s1s4")
 ROWS = ("s1", "s4")
@@ -93,12 +100,42 @@ class PaperReproduction:
 
     def __init__(self, out_dir: Path, scale: Scale, seed: int = 0, device: str = "auto"):
         self.out = Path(out_dir)
-        self.out.mkdir(parents=True, exist_ok=True)
         self.scale, self.seed, self.device = scale, seed, device
+        self._check_settings()
+        self.out.mkdir(parents=True, exist_ok=True)
+        self._write_settings()
         self.demos = self.out / "demos.h5"
         self.planned = self.out / "planned.h5"
         self.models = self.out / "models"
         self.models.mkdir(exist_ok=True)
+
+    def settings(self) -> dict:
+        """What determines this reproduction's outputs (JSON-normalised): the scale but its workers, the seed."""
+        return normalized({"scale": {k: v for k, v in asdict(self.scale).items() if k != "workers"},
+                           "seed": self.seed})
+
+    def _check_settings(self) -> None:
+        """Refuse a folder made with other settings, or by an older workbench that did not record them."""
+        path = self.out / "paper.json"
+        if path.is_file():
+            try:
+                stored = json.loads(path.read_text())
+            except ValueError:
+                stored = None
+            diffs = (differences(stored, self.settings()) if isinstance(stored, dict)
+                     else ["paper.json is unreadable"])
+        elif any((self.out / name).exists() for name in ("demos.h5", "planned.h5", "models")):
+            diffs = ["no paper.json: made by an older workbench"]
+        else:
+            return
+        if diffs:
+            raise UserError(f"{self.out} holds a reproduction made with other settings ({describe(diffs)}): use "
+                            f"another --out, or the --scale and --seed it was made with")
+
+    def _write_settings(self) -> None:
+        tmp = self.out / f"paper.json.{os.getpid()}.tmp"
+        tmp.write_text(json.dumps(self.settings(), indent=1))
+        os.replace(tmp, self.out / "paper.json")
 
     def say(self, text: str) -> None:
         print(f"[paper/{self.scale.name}] {text}", flush=True)

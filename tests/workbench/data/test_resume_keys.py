@@ -128,3 +128,20 @@ def test_the_same_device_log_replayed_twice_is_stored_once_as_replay(tmp_path, c
     other = tmp_path / "other.json"
     other.write_text(json.dumps({"device": "scripted", "wrenches": [[0, 0, -1.5, 0, 0, 0]] * 6, "buttons": [[]] * 6}))
     assert ReplayDevice(same).digest == ReplayDevice(log).digest != ReplayDevice(other).digest
+
+
+def test_experiment_paper_refuses_a_folder_made_with_another_scale_or_seed(tmp_path):
+    from dataclasses import replace
+
+    from workbench.eval.paper import PaperReproduction, Scale
+
+    small = Scale.named("small")
+    PaperReproduction(tmp_path, small, seed=0)  # records DIR/paper.json
+    PaperReproduction(tmp_path, replace(small, workers=1), seed=0)  # workers change no result: accepted
+    with pytest.raises(ValueError, match="seed: was 0, now 3"):
+        PaperReproduction(tmp_path, small, seed=3)
+    with pytest.raises(ValueError, match="scale.lstm_iterations: was 600, now 3000"):
+        PaperReproduction(tmp_path, Scale.named("paper"), seed=0)
+    (tmp_path / "paper.json").unlink()  # a folder with models but no record of how they were made
+    with pytest.raises(ValueError, match="older workbench"):
+        PaperReproduction(tmp_path, small, seed=0)
