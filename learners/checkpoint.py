@@ -83,8 +83,12 @@ def _save(path: str | os.PathLike, payload: dict) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, path)  # a killed writer never leaves a half checkpoint under the real name
+    try:
+        torch.save(payload, tmp)
+        os.replace(tmp, path)  # a killed writer never leaves a half checkpoint under the real name
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # a failed save (the name is a folder, the disk is full) leaves no temporary
+        raise
 
 
 def _payload(kind: str, model: torch.nn.Module, config: dict, normalisation: dict, calibration: Calibration,
@@ -147,6 +151,8 @@ def save_lstm(path: str | os.PathLike, model: SequenceLSTM, normaliser: MinMaxNo
 def read_checkpoint(path: str | os.PathLike, kind: str) -> dict:
     """The raw checkpoint dict of ``kind`` (``"dcae"`` or ``"lstm"``), with its envelope checked."""
     p = Path(path)
+    if p.is_dir():
+        raise MissingFileError(f"{kind.upper()} checkpoint {p} is a folder, not a file: give the .pt file inside it")
     if not p.is_file():
         raise MissingFileError(f"{kind.upper()} checkpoint {p} does not exist; train one with "
                                 f"`workbench train {kind}` (or learners.jobs) and save it as {p}")

@@ -201,5 +201,6 @@ def load_predictor(lstm_path: str | os.PathLike, dcae_path: str | os.PathLike | 
         dcae_path = lstm.dcae.get("path", "")
         if not Path(dcae_path).is_file():
             raise MissingFileError(f"LSTM {lstm_path} was trained on DCAE {dcae_path}, which does not exist; "
-                                    f"pass the DCAE checkpoint explicitly (dcae_path=...)")
+                                    f"pass the DCAE checkpoint explicitly (--dcae DCAE.pt on the command line, "
+                                    f"dcae_path= in Python)")
     return OnlinePredictor(load_dcae(dcae_path), lstm, **kwargs)

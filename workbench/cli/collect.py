@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from learners.episodes.spec import DEFAULT_RATE_HZ
+from workbench.cli.paths import csv_list, number, output_file
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,7 +29,9 @@ def run(args: argparse.Namespace) -> int:
 
     from workbench.data.collection import collect, experiment_plan
 
-    positions = args.positions.split(",") if args.positions else None
+    positions = csv_list(args.positions, "--positions", "s1,s4") if args.positions is not None else None
+    number(args.rate, "--rate", above=0)
+    output_file(args.out, "--out", "DEMOS.h5")
     plan = experiment_plan(args.experiment, base_seed=args.seed, positions=positions, repetitions=args.repetitions)
     print(f"experiment {args.experiment}: {len(plan)} demonstrations -> {args.out} ({args.workers} workers)")
     summary = collect(plan, args.out, workers=args.workers, rate_hz=args.rate, progress=tqdm)

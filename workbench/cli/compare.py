@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from workbench.errors import MissingFileError, UserError
+from workbench.cli.paths import csv_list, input_file, output_dir
+from workbench.errors import UserError
 from workbench.execution.build import POLICIES
 from workbench.sim.layout import NAMED_POSITIONS
 
@@ -33,18 +34,21 @@ def run(args: argparse.Namespace) -> int:
 
     from workbench.eval.evaluation import grid_positions, make_cases, run_cases, write_report
 
-    policies = [p for p in args.policies.split(",") if p]
+    policies = csv_list(args.policies, "--policies", ",".join(POLICIES))
     for name in policies:
         if name not in POLICIES:
             raise UserError(f"unknown policy {name!r}: choose from {', '.join(POLICIES)}")
     if any(p != "planner" for p in policies) and args.lstm is None:
         raise UserError("learned and hybrid need --lstm LSTM.pt (train one with `workbench train lstm`)")
-    if args.lstm is not None and not args.lstm.is_file():
-        raise MissingFileError(f"--lstm {args.lstm} does not exist: train it with `workbench train lstm`")
-    positions = [p for p in args.positions.split(",") if p]
+    for name in ("dcae", "lstm"):
+        input_file(getattr(args, name), f"--{name}", f"train it with `workbench train {name}`")
+    # With --grid-step the named positions may be left out (--positions ''); otherwise none is no comparison.
+    positions = ([t.strip() for t in args.positions.split(",") if t.strip()] if args.grid_step
+                 else csv_list(args.positions, "--positions", "s1,s4,grid_3_7"))
     if args.grid_step:
         positions += grid_positions(args.grid_step)
     cases = make_cases(policies, positions, args.trials, base_seed=args.seed)
+    output_dir(args.out)
     print(f"{len(cases)} scoops: {', '.join(policies)} x {len(positions)} positions x {args.trials} trials "
           f"-> {args.out}")
     rows = run_cases(cases, args.out, args.dcae, args.lstm, workers=args.workers, progress=tqdm)

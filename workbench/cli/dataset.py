@@ -63,13 +63,30 @@ def run_validate(args: argparse.Namespace) -> int:
     return 0 if report.ok else 1
 
 
+PREVIEW_FORMATS = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
+
+
 def run_preview(args: argparse.Namespace) -> int:
+    from learners.episodes.read import first_line
+    from workbench.cli.paths import output_file
     from workbench.viz.preview import preview
 
+    out = args.out if args.out.suffix or args.out.is_dir() else args.out.with_suffix(".png")  # as matplotlib
+    if out.suffix.lower() not in PREVIEW_FORMATS and not out.is_dir():
+        raise UserError(f"--out {out}: write the contact sheet as {', '.join(PREVIEW_FORMATS)} (e.g. preview.png)")
+    output_file(out, "--out", "preview.png")
+    if args.frames < 1:
+        raise UserError(f"--frames must be at least 1 (got {args.frames})")
     try:
-        out = preview(args.path, args.episode, args.out, n_frames=args.frames)
+        out = preview(args.path, args.episode, out, n_frames=args.frames)
     except IndexError as err:
         raise UserError(str(err)) from None
+    except OSError as err:
+        if err.filename is not None:  # the file system naming a path (writing the PNG): not the episode's fault
+            raise
+        # h5py reading the episode: a failed checksum or a damaged chunk (it names no file).
+        raise UserError(f"{args.path}: episode {args.episode} cannot be read ({first_line(err)}): the file is "
+                        f"damaged; `workbench dataset validate {args.path}` names what") from None
     print(f"wrote {out}")
     return 0
 

@@ -19,8 +19,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from workbench.cli.paths import output_dir, torch_device
     from workbench.eval.demo import run_demo
 
+    torch_device(args.device)
+    output_dir(args.out)
     index = run_demo(args.out, seed=args.seed, workers=args.workers, device=args.device)
     print(index.read_text())
     return 0

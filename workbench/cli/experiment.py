@@ -24,8 +24,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
+    from workbench.cli.paths import output_dir, torch_device
     from workbench.eval.paper import PaperReproduction, Scale
 
+    torch_device(args.device)
+    output_dir(args.out)
     scale = replace(Scale.named(args.scale), workers=args.workers)
     table = PaperReproduction(args.out, scale, seed=args.seed, device=args.device).run()
     print(table.read_text())

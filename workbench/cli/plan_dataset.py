@@ -52,12 +52,15 @@ def run(args: argparse.Namespace) -> int:
 
     for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):  # before numpy is imported: one thread
         os.environ.setdefault(name, "1")
+    from workbench.cli.paths import number, output_file
     from workbench.data.plan_dataset import PlanDatasetConfig, run_dataset
 
+    number(args.rotation_step, "--rotation-step")
     config = PlanDatasetConfig(out=args.out, grid=args.grid, poses=args.poses, rotations=args.rotations,
                                rotation_step=math.radians(args.rotation_step), bowl=args.bowl, volume=args.volume,
                                seed=args.seed, vary=not args.no_vary,
                                cells=tuple(args.cells) if args.cells else None)
+    output_file(args.out, "--out", "PLANNED.h5")
     report = run_dataset(config, workers=args.workers, backend=args.backend, progress=not args.no_progress)
     rejected = ", ".join(f"{n} {reason}" for reason, n in sorted(report["rejected_images"].items())) or "none"
     print(f"{report.get('images_in_file', 0)} of {report['nominal_images']} nominal images kept in "

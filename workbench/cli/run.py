@@ -7,7 +7,8 @@ import json
 from pathlib import Path
 
 from workbench.cli.cell_options import add_cell_options, cell_config_from_args
-from workbench.errors import MissingFileError, UserError
+from workbench.cli.paths import input_file, number, output_file, require_display
+from workbench.errors import UserError
 from workbench.execution.build import POLICIES
 from workbench.execution.learned import DEFAULT_HORIZON_S
 from workbench.execution.loop import LoopConfig
@@ -37,19 +38,25 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     config = cell_config_from_args(args)
+    for flag in ("--tick-hz", "--policy-hz", "--max-seconds"):
+        number(getattr(args, flag[2:].replace("-", "_")), flag, above=0)
+    number(args.horizon, "--horizon", at_least=0)
     if args.policy != "planner" and args.lstm is None:
         raise UserError(f"the {args.policy} policy needs --lstm LSTM.pt (train one with `workbench train lstm`)")
     for name in ("dcae", "lstm"):
-        path = getattr(args, name)
-        if path is not None and not path.is_file():
-            raise MissingFileError(f"--{name} {path} does not exist: train it with `workbench train {name}`")
+        input_file(getattr(args, name), f"--{name}", f"train it with `workbench train {name}`")
+    if args.gui:
+        require_display("run --gui", "drop --gui (the run is headless by default; --record VIDEO.mp4 films it)")
+    if args.record is not None:
+        output_file(args.record, "--record", "run.mp4")
+    log_path = output_file(args.log or (args.record.with_suffix(".json") if args.record else Path("run.json")),
+                           "--log", "run.json")
     from workbench.execution.build import make_policy
     from workbench.execution.loop import run_episode
     from workbench.sim.cell import ScoopCell
     from workbench.viz.cell_video import RunVideo
 
     loop = LoopConfig(tick_hz=args.tick_hz, policy_hz=args.policy_hz, max_seconds=args.max_seconds)
-    log_path = args.log or (args.record.with_suffix(".json") if args.record else Path("run.json"))
     with ScoopCell(config, gui=args.gui) as cell:
         policy = make_policy(args.policy, cell.camera, args.dcae, args.lstm, horizon_s=args.horizon)
         video = RunVideo(args.record, caption=f"{args.policy} {config.position_name}") if args.record else None

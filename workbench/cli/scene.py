@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 from workbench.cli.cell_options import add_cell_options, cell_config_from_args
+from workbench.cli.paths import output_dir, require_display
 from workbench.errors import UserError
 
 
@@ -24,6 +25,10 @@ def run(args: argparse.Namespace) -> int:
     if not args.gui and args.out is None:
         raise UserError("give --out DIR to write the images, or --gui to open the cell in a window")
     config = cell_config_from_args(args)
+    if args.gui:
+        require_display("scene --gui", "drop --gui and give --out DIR to write the images instead")
+    else:
+        output_dir(args.out)
     from workbench.sim.cell import ScoopCell
     from workbench.sim.render import save_scene_images
 

@@ -7,7 +7,8 @@ from pathlib import Path
 
 from learners.episodes.spec import DEFAULT_RATE_HZ
 from workbench.cli.cell_options import add_cell_options, cell_config_from_args
-from workbench.errors import MissingFileError, UserError
+from workbench.cli.paths import input_file, number, output_file, require_display
+from workbench.errors import UserError
 
 DEVICES = ("keyboard", "spacemouse", "scripted", "replay")
 
@@ -64,11 +65,19 @@ def run(args: argparse.Namespace) -> int:
     gui = args.gui or (people and not args.headless)
     if args.device == "keyboard" and not gui:
         raise UserError("the keyboard is read from the PyBullet window: drop --headless, or use --device scripted")
-    if not args.out.parent.exists():
-        raise MissingFileError(f"the folder {args.out.parent} for {args.out.name} does not exist: create it first")
-    if args.record is not None and not args.record.parent.exists():
-        raise MissingFileError(f"the folder {args.record.parent} for the video does not exist: create it first")
+    number(args.rate, "--rate", above=0)
+    number(args.max_seconds, "--max-seconds", at_least=1.0 / args.rate)  # at least one recorded frame
+    number(args.force, "--force", above=0)
+    input_file(args.replay, "--replay", "record one with --device-log LOG.json")
     base = cell_config_from_args(args)
+    if gui:
+        instead = {"keyboard": "use --device scripted (headless)",
+                   "spacemouse": "add --headless, or use --device scripted"}.get(args.device, "drop --gui")
+        require_display(f"teleop {'--device ' + args.device if people else '--gui'}", instead)
+    output_file(args.out, "--out", "demos.h5")
+    for flag, path, example in (("--record", args.record, "demo.mp4"), ("--device-log", args.device_log, "log.json")):
+        if path is not None:
+            output_file(path, flag, example)
 
     from learners.episodes.store import EpisodeStore
     from workbench.data.env_args import env_args_from_cell

@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 
 from learners.configs import CalibrationConfig, DCAETrainConfig, LSTMConfig, LSTMTrainConfig
+from workbench.cli.paths import input_file, number, output_file, torch_device
 from workbench.errors import UserError
 
 
@@ -84,6 +85,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     lstm.set_defaults(func=run_lstm)
 
 
+def _check_before_training(args: argparse.Namespace) -> None:
+    """Everything that would otherwise fail after the training: numbers, inputs, the device, the output."""
+    number(args.lr, "--lr", above=0)
+    number(args.holdout, "--holdout", at_least=0, at_most=1)
+    number(args.quantile, "--quantile", at_least=0, at_most=1)
+    if getattr(args, "noise", None) is not None:
+        number(args.noise, "--noise", at_least=0)
+    for path in args.data:
+        input_file(path, "--data", "record episodes with `workbench collect` or `workbench teleop`")
+    if getattr(args, "dcae", None) is not None:
+        input_file(args.dcae, "--dcae", "train it with `workbench train dcae`")
+    torch_device(args.device)
+    output_file(args.out, "--out", "MODEL.pt")
+
+
 def _filters(args: argparse.Namespace, part: str):
     from learners.data import EpisodeFilter
     from learners.experiments import DEMONSTRATION_SOURCES, parse_experiment
@@ -112,6 +128,7 @@ def _report(kind: str, result) -> None:
 
 
 def run_dcae(args: argparse.Namespace) -> int:
+    _check_before_training(args)  # before torch is imported: a refusal is instant
     from learners.jobs import train_dcae_job
     from learners.train import DCAETrainConfig
 
@@ -135,6 +152,7 @@ def _calibration(args: argparse.Namespace) -> CalibrationConfig:
 
 
 def run_lstm(args: argparse.Namespace) -> int:
+    _check_before_training(args)  # before torch is imported: a refusal is instant
     from learners.jobs import train_lstm_job
     from learners.lstm import LSTMConfig
     from learners.train import LSTMTrainConfig

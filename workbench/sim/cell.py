@@ -95,10 +95,12 @@ class CellConfig:
             x, y = (float(v) for v in self.bowl_xy)
             object.__setattr__(self, "bowl_xy", (x, y))
             if not _on_table(x, y, margin=BOWLS[self.bowl].top_radius + 0.01):
-                raise UserError(f"bowl_xy {self.bowl_xy} is off the table: keep x in {_table_range(0)} "
+                raise UserError(f"the bowl at {x:g},{y:g} is off the table: keep x in {_table_range(0)} "
                                  f"and y in {_table_range(1)}")
-            if np.hypot(x - SLAVE_BASE_XY[0], y - SLAVE_BASE_XY[1]) < 0.2:
-                raise UserError(f"bowl_xy {self.bowl_xy} collides with the slave's base: keep it 0.2 m away")
+            for arm, base in (("slave", SLAVE_BASE_XY), ("master", MASTER_BASE_XY)):
+                if np.hypot(x - base[0], y - base[1]) < 0.2:
+                    raise UserError(f"the bowl at {x:g},{y:g} collides with the {arm}'s base at "
+                                    f"{base[0]:g},{base[1]:g}: keep it 0.2 m away")
 
     @property
     def resolved_bowl_xy(self) -> tuple[float, float]:

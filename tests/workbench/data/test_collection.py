@@ -82,8 +82,9 @@ def test_teleop_command_rejects_impossible_combinations(tmp_path, capsys):
     assert "PyBullet window" in capsys.readouterr().err
     assert main(["teleop", "--device", "replay", "--out", str(tmp_path / "x.h5")]) == 2
     assert "--replay LOG.json" in capsys.readouterr().err
-    assert main(["teleop", "--out", str(tmp_path / "missing" / "x.h5")]) == 2
-    assert "does not exist" in capsys.readouterr().err
+    (tmp_path / "a_file").write_text("")  # a missing folder is created (workbench/cli/paths.py); a file is no folder
+    assert main(["teleop", "--out", str(tmp_path / "a_file" / "x.h5")]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -166,7 +166,8 @@ def test_preview_writes_a_contact_sheet(dataset, tmp_path, capsys):
     assert image.ndim == 3 and image.shape[0] > 300 and image.shape[1] > 600
     assert main(["dataset", "preview", str(dataset), "--episode", "4", "--out", str(out)]) == 2
     assert "episode 4 is not in" in capsys.readouterr().err
-    assert main(["dataset", "preview", str(dataset), "--out", str(tmp_path / "no" / "x.png")]) == 2
+    assert main(["dataset", "preview", str(dataset), "--out", str(tmp_path / "sheet.png" / "x.png")]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
 
 
 def test_consolidate_builds_the_file_from_a_killed_collection_parts(tmp_path, capsys):
