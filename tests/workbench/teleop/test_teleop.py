@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from workbench.sim.safety import SafetyConfig
 from workbench.teleop.bilateral import BilateralConfig, BilateralController
 from workbench.teleop.devices import DONE, ESTOP, DeviceCommand, DeviceLog, KeyboardDevice, ReplayDevice
 from workbench.teleop.diagnostics import free_motion_tracking, press_into_bowl
@@ -29,8 +30,9 @@ def test_free_motion_tracking_is_within_2mm_and_1deg(cell_factory):
 def test_pressing_the_spoon_into_the_bowl_slows_and_stops_the_master(cell_factory):
     # The bowl right under the ready spoon; the operator pushes down with 12 N.
     with_reflection = press_into_bowl(cell_factory(volume="low", bowl_xy=(0.35, 0.11)))
+    # Without reflection the slave presses on past 150 N: the protective stop is lifted to show it.
     without = press_into_bowl(cell_factory(volume="low", bowl_xy=(0.35, 0.11)),
-                              config=BilateralConfig(force_reflection=0))
+                              config=BilateralConfig(force_reflection=0, safety=SafetyConfig(force_limit=1e6)))
     # With reflection the master stops where the spoon met the bowl; without, it keeps going down.
     assert with_reflection.master_speed < 0.01
     assert without.master_z < with_reflection.master_z - 0.02
