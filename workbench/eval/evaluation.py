@@ -29,6 +29,7 @@ from workbench.execution.learned import DEFAULT_HORIZON_S
 from workbench.execution.loop import LoopConfig
 from workbench.resume import describe, differences, normalized
 from workbench.sim.layout import GRID_SIZE, NAMED_POSITIONS, grid_cell_xy
+from workbench.sim.safety import SafetyConfig
 
 COMBINATIONS = (("yellow", "high"), ("green", "low"), ("yellow", "low"), ("green", "high"))
 
@@ -107,7 +108,9 @@ def run_case(case: Case, out_dir: str, stamp: dict | None = None) -> dict:
            "spilled": result.outcome.spilled, "duration": result.duration, "learned_share": result.learned_share,
            "fallbacks": sum(1 for s in result.switches if s["to_policy"] == "planner"),
            "switches": result.switches, "latency_ms": result.latency_ms["mean"],
-           "real_time_factor": result.real_time_factor, "bowl_xy": list(truth)}
+           "real_time_factor": result.real_time_factor, "bowl_xy": list(truth),
+           "peak_force": result.safety["peak_force"], "time_above_limit": result.safety["time_above_limit"],
+           "protective_stops": len(result.safety["protective_stops"])}
     if "estimate" in result.info:
         est = result.info["estimate"]["xy"]
         row["perception_error_m"] = float(np.hypot(est[0] - truth[0], est[1] - truth[1]))
@@ -175,8 +178,10 @@ def _stored_stamp(path: Path) -> dict | None:
 
 def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | None, workers: int = 1,
               tick_hz: float = LoopConfig.tick_hz, horizon_s: float = DEFAULT_HORIZON_S, progress=None,
-              overwrite: bool = False) -> list[dict]:
+              overwrite: bool = False, safety: SafetyConfig | None = None) -> list[dict]:
     """Run every case not yet in `out_dir/cases/`; returns the rows of `cases` (reused and new).
+
+    `safety`: the protective stop (default `SafetyConfig()`, 150 N); part of the loop, so of the stamp.
 
     A case file is reused only when its stamp (`case_stamp`) equals this run's.
 
@@ -189,7 +194,7 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
     out_dir = Path(out_dir)
     # Checkpoints are read (and refused when bad) before anything is created or run.
     fingerprints = checkpoint_fingerprints(dcae, lstm)
-    loop = LoopConfig(tick_hz=tick_hz)  # every loop parameter is in each case's stamp
+    loop = LoopConfig(tick_hz=tick_hz, safety=safety or SafetyConfig())  # every loop parameter is in the stamp
     stamps = {c.name: case_stamp(c, loop, horizon_s, fingerprints) for c in cases}
     (out_dir / "cases").mkdir(parents=True, exist_ok=True)
     todo, stale = [], []
@@ -250,6 +255,9 @@ def summarize(rows: list[dict]) -> dict:
                 "duration": float(np.mean([r["duration"] for r in rs])),
                 "learned_share": float(np.mean([r["learned_share"] for r in rs])),
                 "fallbacks": int(sum(r["fallbacks"] for r in rs)),
+                # rows written before the protective stop existed have no force figures
+                "peak_force": float(max(r.get("peak_force", 0.0) for r in rs)),
+                "protective_stops": int(sum(r.get("protective_stops", 0) for r in rs)),
             }
     return out
 
@@ -269,15 +277,19 @@ def write_report(rows: list[dict], out_dir: Path, title: str = "Learned vs hybri
     summary = summarize(rows)
     (out_dir / "results.json").write_text(json.dumps({"summary": summary, "cases": rows}, indent=1))
     lines = [f"# {title}", "", f"{len(rows)} scoops. Success: at least 5 grains in the spoon after lifting "
-             "5 cm and holding 1 s. Learned share: prediction ticks under the learned policy.", ""]
-    lines += ["| policy | position | trials | success | grains/scoop | duration s | learned share | fallbacks |",
-              "|---|---|---|---|---|---|---|---|"]
+             "5 cm and holding 1 s. Learned share: prediction ticks under the learned policy. Peak force: the "
+             "slave's filtered wrist force (N), the largest over the trials; protective stops: their total "
+             "(docs/execution.md).", ""]
+    lines += ["| policy | position | trials | success | grains/scoop | duration s | learned share | fallbacks |"
+              " peak force N / protective stops |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for policy in sorted(summary):
         for pos in sorted(summary[policy], key=_sort_key):
             s = summary[policy][pos]
             name = f"**{pos}**" if pos == "all" else pos
             lines.append(f"| {policy} | {name} | {s['trials']} | {100 * s['success_rate']:.0f} % | {s['grains']:.1f} |"
-                         f" {s['duration']:.1f} | {100 * s['learned_share']:.0f} % | {s['fallbacks']} |")
+                         f" {s['duration']:.1f} | {100 * s['learned_share']:.0f} % | {s['fallbacks']} |"
+                         f" {s['peak_force']:.0f} / {s['protective_stops']} |")
     errors = [r["perception_error_m"] for r in rows if "perception_error_m" in r]
     if errors:
         lines += ["", f"Perception (planner takes): mean bowl error {1000 * np.mean(errors):.1f} mm, "
