@@ -8,6 +8,7 @@ from pathlib import Path
 
 from workbench.cli.cell_options import add_cell_options, cell_config_from_args
 from workbench.cli.paths import input_file, number, output_file, require_display
+from workbench.cli.safety_options import add_force_limit, safety_from_args
 from workbench.errors import UserError
 from workbench.execution.build import POLICIES
 from workbench.execution.learned import DEFAULT_HORIZON_S
@@ -32,6 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="longest run (default %(default)g s)")
     p.add_argument("--horizon", type=float, default=DEFAULT_HORIZON_S,
                    help="seconds the learned policy runs (default %(default)g)")
+    add_force_limit(p)
     add_cell_options(p, free_placement=True)
     p.set_defaults(func=run)
 
@@ -41,6 +43,7 @@ def run(args: argparse.Namespace) -> int:
     for flag in ("--tick-hz", "--policy-hz", "--max-seconds"):
         number(getattr(args, flag[2:].replace("-", "_")), flag, above=0)
     number(args.horizon, "--horizon", at_least=0)
+    safety = safety_from_args(args)
     if args.policy != "planner" and args.lstm is None:
         raise UserError(f"the {args.policy} policy needs --lstm LSTM.pt (train one with `workbench train lstm`)")
     for name in ("dcae", "lstm"):
@@ -56,7 +59,8 @@ def run(args: argparse.Namespace) -> int:
     from workbench.sim.cell import ScoopCell
     from workbench.viz.cell_video import RunVideo
 
-    loop = LoopConfig(tick_hz=args.tick_hz, policy_hz=args.policy_hz, max_seconds=args.max_seconds)
+    loop = LoopConfig(tick_hz=args.tick_hz, policy_hz=args.policy_hz, max_seconds=args.max_seconds,
+                      safety=safety)
     with ScoopCell(config, gui=args.gui) as cell:
         policy = make_policy(args.policy, cell.camera, args.dcae, args.lstm, horizon_s=args.horizon)
         video = RunVideo(args.record, caption=f"{args.policy} {config.position_name}") if args.record else None
@@ -76,6 +80,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'success' if o.success else 'failure'}: {o.in_spoon} grains in the spoon, {o.spilled} spilled; "
           f"{result.duration:.1f} s; ticks {json.dumps(result.ticks_by_policy)}; "
           f"sense-predict-act {result.latency_ms['mean']:.1f} ms mean; real-time factor {result.real_time_factor:.2f}")
+    sf = result.safety
+    print(f"  wrist force: peak {sf['peak_force']:.0f} N, {sf['time_above_limit']:.3f} s above "
+          f"{sf['force_limit']:g} N, "
+          f"{len(sf['protective_stops'])} protective stop(s){' (ended the run: a failure)' if sf['stopped'] else ''}")
     for s in result.switches:
         print(f"  switch at t={s['t']:.1f} s: {s['from_policy']} -> {s['to_policy']}: {s['reason']}")
     if "perception_error_m" in result.info:
