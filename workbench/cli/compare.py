@@ -14,7 +14,9 @@ from workbench.sim.layout import NAMED_POSITIONS
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("compare", help="compare learned / hybrid / planner execution over positions and the grid",
                        description="Run each policy at each position (named and grid cells) for N trials; write "
-                                   "report.md, results.json and heatmap.png. Resumable: finished runs are kept.")
+                                   "report.md, results.json and heatmap.png. Resumable: a finished run is kept when "
+                                   "everything that determines it (policy, checkpoint fingerprints, seed, cell, "
+                                   "loop) is unchanged; one with other inputs is refused (or rerun: --overwrite).")
     p.add_argument("--policies", default=",".join(POLICIES), help="comma-separated (default: all three)")
     p.add_argument("--positions", default=",".join(NAMED_POSITIONS),
                    help="comma-separated named positions and/or grid_I_J cells (default: s1..s7)")
@@ -26,6 +28,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=2, help="parallel processes (default: 2)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--overwrite", action="store_true",
+                   help="rerun the cases of OUT that were run with other inputs (checkpoints, seed, cell, loop) "
+                        "instead of refusing")
     p.set_defaults(func=run)
 
 
@@ -51,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
     output_dir(args.out)
     print(f"{len(cases)} scoops: {', '.join(policies)} x {len(positions)} positions x {args.trials} trials "
           f"-> {args.out}")
-    rows = run_cases(cases, args.out, args.dcae, args.lstm, workers=args.workers, progress=tqdm)
+    rows = run_cases(cases, args.out, args.dcae, args.lstm, workers=args.workers, progress=tqdm,
+                     overwrite=args.overwrite)
     summary = write_report(rows, args.out)
     for policy, by_pos in sorted(summary.items()):
         s = by_pos["all"]

@@ -88,11 +88,17 @@ def run(args: argparse.Namespace) -> int:
     from workbench.viz.cell_video import DemoVideo
 
     store = EpisodeStore(args.out, env_args_from_cell(base, rate_hz=args.rate))
-    source = "teleop" if args.device in ("keyboard", "spacemouse", "replay") else "scripted"
+    source = {"keyboard": "teleop", "spacemouse": "teleop"}.get(args.device, args.device)  # scripted, replay
+    if source == "replay":  # keyed by the log's content: the same log replayed in the same cell is stored once
+        from workbench.teleop.devices import ReplayDevice
+
+        log_digest = ReplayDevice(args.replay).digest[:16]
     for k in range(args.episodes):
         config = replace(base, seed=base.seed + k)
         key = f"{source}/{config.position_name}/{config.bowl}/{config.volume}/seed{config.seed}"
-        if source == "scripted" and store.has(key):
+        if source == "replay":
+            key = f"{key}/log{log_digest}"
+        if source != "teleop" and store.has(key):
             print(f"[{k + 1}/{args.episodes}] {key}: already recorded, skipped")
             continue
         with ScoopCell(config, gui=gui) as cell:
@@ -112,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
             finally:
                 if video is not None:
                     video.close()
-        if source != "scripted":
+        if source == "teleop":
             key = f"{key}/{len(store)}"  # people repeat the same cell: keep every take
         attrs = {"bowl": config.bowl, "volume": config.volume, "position": config.position_name,
                  "bowl_xy": config.resolved_bowl_xy, "seed": config.seed, "source": source,
