@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from workbench.cli.paths import csv_list, input_file, output_dir
+from workbench.cli.safety_options import add_force_limit, safety_from_args
 from workbench.errors import UserError
 from workbench.execution.build import POLICIES
 from workbench.sim.layout import NAMED_POSITIONS
@@ -27,6 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lstm", type=Path, help="LSTM checkpoint (needed for learned and hybrid)")
     p.add_argument("--workers", type=int, default=2, help="parallel processes (default: 2)")
     p.add_argument("--seed", type=int, default=0)
+    add_force_limit(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--overwrite", action="store_true",
                    help="rerun the cases of OUT that were run with other inputs (checkpoints, seed, cell, loop) "
@@ -53,16 +55,18 @@ def run(args: argparse.Namespace) -> int:
     if args.grid_step:
         positions += grid_positions(args.grid_step)
     cases = make_cases(policies, positions, args.trials, base_seed=args.seed)
+    safety = safety_from_args(args)
     output_dir(args.out)
     print(f"{len(cases)} scoops: {', '.join(policies)} x {len(positions)} positions x {args.trials} trials "
           f"-> {args.out}")
     rows = run_cases(cases, args.out, args.dcae, args.lstm, workers=args.workers, progress=tqdm,
-                     overwrite=args.overwrite)
+                     overwrite=args.overwrite, safety=safety)
     summary = write_report(rows, args.out)
     for policy, by_pos in sorted(summary.items()):
         s = by_pos["all"]
         print(f"{policy:8s} success {100 * s['success_rate']:5.1f} %  grains {s['grains']:5.1f}  "
-              f"learned share {100 * s['learned_share']:5.1f} %  fallbacks {s['fallbacks']}")
+              f"learned share {100 * s['learned_share']:5.1f} %  fallbacks {s['fallbacks']}  "
+              f"peak force {s['peak_force']:.0f} N  protective stops {s['protective_stops']}")
     for name in ("report.md", "results.json", "heatmap.png"):
         print(f"wrote {args.out / name}")
     return 0

@@ -8,6 +8,7 @@ from pathlib import Path
 from learners.episodes.spec import DEFAULT_RATE_HZ
 from workbench.cli.cell_options import add_cell_options, cell_config_from_args
 from workbench.cli.paths import input_file, number, output_file, require_display
+from workbench.cli.safety_options import add_force_limit, safety_from_args
 from workbench.errors import UserError
 
 DEVICES = ("keyboard", "spacemouse", "scripted", "replay")
@@ -28,6 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--device-log", type=Path, metavar="LOG.json", help="save the device commands for --replay")
     p.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ, help="recording rate in Hz (default: %(default)g)")
     p.add_argument("--max-seconds", type=float, default=60.0, help="longest demonstration (default: 60 s)")
+    add_force_limit(p)
     p.add_argument("--force", type=float,
                    help="keyboard/SpaceMouse force per unit input, N (default: the device's own)")
     add_cell_options(p, free_placement=True)
@@ -67,6 +69,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("the keyboard is read from the PyBullet window: drop --headless, or use --device scripted")
     number(args.rate, "--rate", above=0)
     number(args.max_seconds, "--max-seconds", at_least=1.0 / args.rate)  # at least one recorded frame
+    safety = safety_from_args(args)
+    from workbench.teleop.bilateral import BilateralConfig  # imports the simulator: not at --help time
+
     number(args.force, "--force", above=0)
     input_file(args.replay, "--replay", "record one with --device-log LOG.json")
     base = cell_config_from_args(args)
@@ -114,7 +119,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"[{k + 1}/{args.episodes}] {key}: recording ...", flush=True)
             try:
                 demo = record_demonstration(cell, device, record_hz=args.rate, max_seconds=args.max_seconds,
-                                            hooks=hooks, device_log=log)
+                                            hooks=hooks, device_log=log,
+                                            controller_config=BilateralConfig(safety=safety))
             finally:
                 if video is not None:
                     video.close()
