@@ -291,6 +291,7 @@ def test_preview_of_an_episode_with_a_failed_checksum_is_one_line(capsys, monkey
     raw = bytearray(episode_file.read_bytes())
     raw[info.byte_offset + info.size // 2] ^= 0xFF
     episode_file.write_bytes(bytes(raw))
+    # The readers' own one line (a failed digest) or the CLI's (h5py's failed checksum): either names validate.
     refused(capsys, ["dataset", "preview", str(episode_file), "--out", str(tmp_path / "sheet.png")],
-            "episode 0 cannot be read", "dataset validate")
+            str(episode_file), "dataset validate")
     assert not (tmp_path / "sheet.png").exists()
