@@ -20,6 +20,7 @@ from typing import Any
 import h5py
 import numpy as np
 
+from learners.episodes.digest import seal
 from learners.episodes.spec import DEFAULT_RATE_HZ, actions_from_joint_pos, make_env_args
 from learners.episodes.store import EpisodeStore
 
@@ -115,6 +116,7 @@ def store_episodes(path: str | os.PathLike, episodes: Sequence[tuple[Mapping[str
             mask.create_dataset("valid", data=np.array([v.encode() for v in valid]))
             mask.create_dataset("train", data=np.array([f"demo_{n}".encode() for n in range(len(episodes))
                                                         if f"demo_{n}" not in valid]))
+        seal(path)  # the masks are part of the file now: seal it again (learners.episodes.digest)
     return path
 
 

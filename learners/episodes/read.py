@@ -20,6 +20,7 @@ from typing import Any
 import h5py
 import numpy as np
 
+from learners.episodes.digest import attrs_mismatches, check_seal
 from learners.episodes.errors import UserError
 from learners.episodes.spec import EpisodeAttrs
 
@@ -63,12 +64,14 @@ def demo_names(data: h5py.Group) -> list[str]:
     return sorted(names, key=lambda n: int(DEMO_RE.match(n)[1]))
 
 
-def open_episode_file(path: str | os.PathLike) -> h5py.File:
-    """Open an episode file read-only.
+def open_episode_file(path: str | os.PathLike, check_seal_first: bool = True) -> h5py.File:
+    """Open an episode file read-only (`check_seal_first=False`: let HDF5 parse a damaged file, as `validate`
+    does in a child process to name the damaged fields).
 
     Raises:
         DatasetError: missing (with a hint when only its `.parts/` shards exist), a folder, not HDF5,
-            truncated or corrupt, or without a `/data` group.
+            truncated or corrupt (a sealed file whose bytes differ from its seal: `learners.episodes.digest`),
+            or without a `/data` group.
     """
     path = Path(path)
     if not path.exists():
@@ -83,6 +86,11 @@ def open_episode_file(path: str | os.PathLike) -> h5py.File:
     if not h5py.is_hdf5(path):
         raise DatasetError(path, f"not an HDF5 file (no HDF5 signature in its {path.stat().st_size} bytes): move it "
                                  f"away or pick another path")
+    damage = check_seal(path) if check_seal_first else None
+    if damage not in (None, "unsealed"):  # before libhdf5 parses a damaged structure
+        raise DatasetError(path, f"{damage}; `workbench dataset validate {path}` names the episode and field, "
+                                 f"rebuild it with `workbench dataset consolidate` if its .parts/ folder is "
+                                 f"there, else record it again")
     try:
         f = h5py.File(path, "r")
     except OSError as err:
@@ -111,12 +119,22 @@ def read_attrs(group: h5py.Group, where: str = "") -> EpisodeAttrs:
         group: the `data/demo_N` group.
         where: how to name the episode in errors, e.g. "demos.h5:/data/demo_3" (default: the group's name).
     Raises:
-        UserError (a ValueError): "<where>: episode '<key>': attribute 'seed' is missing; ..." — every problem at once.
+        UserError (a ValueError): "<where>: episode '<key>': attribute 'seed' is missing; ..." — every problem at once;
+            or the attributes differ from the episode's `digest` (the file is corrupt).
     """
     try:
-        return EpisodeAttrs.from_mapping(group.attrs)
+        attrs = {k: group.attrs[k] for k in group.attrs}
+        episode = EpisodeAttrs.from_mapping(attrs)
+    except (OSError, KeyError, TypeError, UnicodeError) as err:
+        raise UserError(f"{where or group.name}: attributes unreadable, the file is corrupt "
+                        f"({first_line(err)})") from None
     except ValueError as err:
         raise UserError(f"{where or group.name}: {err} (docs/episode_format.md lists the attributes)") from None
+    bad = attrs_mismatches(attrs)
+    if bad:
+        raise UserError(f"{where or group.name}: episode {episode.key!r}: {', '.join(bad)} differ from the episode's "
+                        f"digest: the file is corrupt (check it with `workbench dataset validate`)")
+    return episode
 
 
 def num_samples(group: h5py.Group) -> int:

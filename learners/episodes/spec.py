@@ -153,8 +153,8 @@ class EpisodeAttrs:
     @classmethod
     def from_mapping(cls, attrs: Mapping[str, Any]) -> EpisodeAttrs:
         """From a dict or an h5py AttributeManager. Unknown scalar attributes go to `extra`;
-        `num_samples` is ignored. Raises ValueError listing every problem."""
-        values = {k: _text(v) for k, v in attrs.items() if k != "num_samples"}
+        `num_samples` and the integrity `digest` are ignored. Raises ValueError listing every problem."""
+        values = {k: _text(v) for k, v in attrs.items() if k not in ("num_samples", "digest")}
         problems = attr_problems(values)
         if problems:
             raise ValueError(f"episode {values.get('key', '?')!r}: " + "; ".join(problems))
@@ -172,7 +172,7 @@ class EpisodeAttrs:
 
 
 ATTR_NAMES = tuple(f.name for f in fields(EpisodeAttrs) if f.name != "extra")
-_RESERVED = set(ATTR_NAMES) | {"num_samples"}
+_RESERVED = set(ATTR_NAMES) | {"num_samples", "digest"}  # digest: learners.episodes.digest
 
 
 def array_problems(obs: Mapping[str, Any], actions: Any, check_values: bool = True) -> list[str]:
@@ -332,13 +332,26 @@ class Episode:
 
 
 def read_episode(group) -> Episode:
-    """Read an h5py group laid out as `data/demo_N` into memory (no validation beyond the attrs)."""
+    """Read an h5py group laid out as `data/demo_N` into memory (no validation beyond the attrs). An episode
+    with a `digest` attribute is checked against it: ValueError names the fields that differ."""
+    from learners.episodes.digest import DIGEST_ATTR, array_digest, attrs_digests, decode, mismatches
+
     obs = {name: group["obs"][name][()] for name in group["obs"]}
     trajectory = None
     if "trajectory" in group:
         trajectory = {name: group["trajectory"][name][()] for name in group["trajectory"]}
-    return Episode(obs=obs, actions=group["actions"][()], attrs=EpisodeAttrs.from_mapping(group.attrs),
-                   trajectory=trajectory)
+    attrs = {k: group.attrs[k] for k in group.attrs}
+    episode = Episode(obs=obs, actions=group["actions"][()], attrs=EpisodeAttrs.from_mapping(attrs),
+                      trajectory=trajectory)
+    if DIGEST_ATTR in attrs:
+        arrays = {**{f"obs/{k}": v for k, v in obs.items()}, "actions": episode.actions,
+                  **{f"trajectory/{k}": v for k, v in (trajectory or {}).items()}}
+        computed = {**attrs_digests(attrs), **{k: array_digest(v) for k, v in arrays.items()}}
+        bad = mismatches(decode(attrs[DIGEST_ATTR]), computed)
+        if bad:
+            raise ValueError(f"episode {episode.attrs.key!r}: {', '.join(bad)} differ{'s' * (len(bad) == 1)} from "
+                             f"the episode's digest: the file is corrupt")
+    return episode
 
 
 __all__ = [

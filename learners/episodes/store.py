@@ -3,9 +3,8 @@
 `EpisodeStore` writes each episode first as a small one-episode HDF5 file (a *shard*) in the sidecar
 folder `<path>.parts/`, to a temporary name and then `os.replace`d, so a shard is complete or absent;
 shards are named after the episode's unique `key`, so worker processes `put` into the same store
-concurrently without locks. `consolidate()` (re)builds the single robomimic-layout file `<path>`
-(episodes sorted by key) the same way: a temporary file, then `os.replace`. A collection resumes from
-either the shards or the consolidated file: `has(key)` is true for an episode in either.
+concurrently without locks. `consolidate()` (re)builds the single robomimic-layout file `<path>` (sorted by
+key) the same way. A collection resumes from either: `has(key)` is true for an episode in either.
 Frames are collected by `frames.FrameBuffer`; one episode's datasets are written by `writer.write_episode`.
 
     store = EpisodeStore("demos.h5", env_args)     # env_args: workbench.data.env_args.env_args_from_cell
@@ -35,6 +34,7 @@ from urllib.parse import quote, unquote
 import h5py
 import numpy as np
 
+from learners.episodes.digest import USERBLOCK, check_seal, seal
 from learners.episodes.errors import MissingFileError, UserError
 from learners.episodes.frames import FrameBuffer
 from learners.episodes.read import DatasetError, demo_names, first_line, natural_key, open_episode_file, text
@@ -83,8 +83,7 @@ def _pid_alive(pid: int) -> bool:
 
 
 def _open_episode_file(path: Path) -> h5py.File:
-    """Open an existing episode file read-only (`read.open_episode_file`), or raise UserError with a one-line
-    reason; a store also needs the collection's env_args on /data."""
+    """Open an episode file read-only (`read.open_episode_file`) or raise a one-line UserError; need env_args."""
     try:
         f = open_episode_file(path)
     except DatasetError as err:
@@ -201,7 +200,6 @@ class EpisodeStore:
 
     def __len__(self) -> int:
         return len(self.keys())
-
     def __contains__(self, key: str) -> bool:
         return self.has(key)
 
@@ -261,12 +259,9 @@ class EpisodeStore:
         if self._env_json is None:
             raise ValueError("this store has no env_args yet: pass env_args to EpisodeStore(...)")
         if not isinstance(attrs, EpisodeAttrs):
-            attrs = dict(attrs)
-            if attrs.setdefault("key", key) != key:
-                raise ValueError(f"attrs['key'] is {attrs['key']!r} but the episode is put as {key!r}")
-            attrs = EpisodeAttrs.from_mapping(attrs)
-        elif attrs.key != key:
-            raise ValueError(f"attrs.key is {attrs.key!r} but the episode is put as {key!r}")
+            attrs = EpisodeAttrs.from_mapping({"key": key, **attrs})
+        if attrs.key != key:
+            raise ValueError(f"attrs['key'] is {attrs.key!r} but the episode is put as {key!r}")
         problems = array_problems(obs, None if actions is None else np.asarray(actions))
         if trajectory is not None:
             problems += trajectory_problems({k: np.asarray(v) for k, v in trajectory.items()})
@@ -285,11 +280,12 @@ class EpisodeStore:
         self.parts_dir.mkdir(exist_ok=True)
         tmp = self.parts_dir / f".{final.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
         try:
-            with h5py.File(tmp, "w") as f:
+            with h5py.File(tmp, "w", userblock_size=USERBLOCK) as f:
                 data = f.create_group("data")
                 write_episode(data.create_group("demo_0"), obs, np.asarray(actions), attrs, trajectory)
                 data.attrs["total"] = np.int64(np.asarray(actions).shape[0])
                 data.attrs["env_args"] = self._env_json
+            seal(tmp)  # the whole file's SHA-256 in its user block (learners.episodes.digest)
             _fsync_file(tmp)
             os.replace(tmp, final)
         except BaseException:
@@ -345,7 +341,7 @@ class EpisodeStore:
         try:
             total = 0
             new_names: dict[str, str] = {}  # old demo name -> new demo name
-            with h5py.File(tmp, "w") as out:
+            with h5py.File(tmp, "w", userblock_size=USERBLOCK) as out:
                 data = out.create_group("data")
                 for i, key in enumerate(keys):
                     name = f"demo_{i}"
@@ -363,6 +359,7 @@ class EpisodeStore:
                         listed = [str(text(n)) for n in names[()]]
                         kept = [new_names[n] for n in listed if n in new_names]
                         out.create_dataset(f"mask/{mask_name}", data=np.array(kept, dtype="S"))
+            seal(tmp)
             _fsync_file(tmp)
             os.replace(tmp, self.path)
         except BaseException:
@@ -384,6 +381,8 @@ class EpisodeStore:
 
     def _copy_shard(self, key: str, data: h5py.Group, name: str) -> None:
         shard = self.shard_path(key)
+        if check_seal(shard) not in (None, "unsealed"):  # never seal a damaged shard into the new file
+            raise UserError(f"shard {shard} of episode {key!r} is damaged: delete it to record that episode again")
         try:
             with h5py.File(shard, "r") as f:
                 env = f["data"].attrs["env_args"]

@@ -11,6 +11,7 @@ import h5py
 import numpy as np
 import pytest
 
+from learners.episodes.digest import seal
 from learners.episodes.spec import EpisodeAttrs, make_env_args
 from learners.episodes.store import EpisodeStore, FrameBuffer, actions_from_joint_pos
 
@@ -266,6 +267,7 @@ def test_masks_survive_reconsolidation_with_the_new_demo_names(tmp_path):
     store.consolidate(remove_parts=True)
     with h5py.File(path, "a") as f:
         f["mask/valid"] = np.array([b"demo_1"])  # "c"
+    seal(path)  # edited on purpose: seal it again
     put_episode(store, "a", 0)  # sorts first: "c" becomes demo_2
     store.consolidate()
     with h5py.File(path, "r") as f:

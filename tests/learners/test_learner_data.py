@@ -16,6 +16,7 @@ from learners.data import (
     select_episodes,
     split_episodes,
 )
+from learners.episodes.digest import seal
 from learners.experiments import parse_experiment
 from learners.synthetic import STANDARD, disk_frames, write_episodes
 
@@ -94,6 +95,7 @@ def test_missing_modality_says_how_to_fix(tmp_path):
     path = write_episodes(tmp_path / "nodepth.h5", STANDARD[:1])
     with h5py.File(path, "a") as f:  # a file recorded without the depth camera
         del f["data/demo_0/obs/depth"]
+    seal(path)  # edited on purpose: seal it again
     with pytest.raises(ValueError, match="has no 'depth'.*modality 'rgb'"):
         load_images(list_episodes([path]), "depth")
     with pytest.raises(ValueError, match="use modality 'rgb' or 'depth'"):
@@ -159,6 +161,7 @@ def test_an_episode_without_a_documented_attribute_is_named(tmp_path):
     path = write_episodes(tmp_path / "noseed.h5", STANDARD[:3])
     with h5py.File(path, "a") as f:
         del f["data/demo_1"].attrs["seed"]
+    seal(path)  # edited on purpose: seal it again (the digest check comes after the attribute check)
     with pytest.raises(ValueError, match=r"noseed.h5:/data/demo_1: episode 'synthetic/1': attribute 'seed' is missing"):
         list_episodes([path])
 

@@ -140,10 +140,18 @@ def test_validate_names_the_field_whose_bytes_were_corrupted(dataset):
                                "corrupt (checksum or decompression failed)"]
 
 
-def test_validate_warns_when_actions_are_not_the_next_pose(dataset):
-    _edit(dataset, lambda f: f["data/demo_0/actions"].__setitem__((0, 0), 5.0))
-    report = validate(dataset)
+def test_validate_warns_when_actions_are_not_the_next_pose(tmp_path):
+    obs, actions = _episode(5, 0)
+    actions[0, 0] = 5.0  # recorded so: the episode's digest covers it, only the warning remains
+    store = EpisodeStore(tmp_path / "odd.h5", ENV)
+    store.put("odd", obs, actions, dict(bowl="green", volume="low", position="s1", bowl_xy=(0.5, 0.0), seed=0,
+                                        source="scripted", success=True, grains_scooped=1))
+    store.consolidate()
+    report = validate(tmp_path / "odd.h5")
     assert report.ok and report.warnings and "demo_0" in report.warnings[0]
+    _edit(tmp_path / "odd.h5", lambda f: f["data/demo_0/actions"].__setitem__((0, 0), 6.0))  # edited afterwards
+    assert "demo_0 [odd]: actions: differs from the episode's digest (the file is corrupt)" in validate(
+        tmp_path / "odd.h5").problems
 
 
 def test_validate_rejects_files_that_are_not_episode_files(tmp_path, capsys):
