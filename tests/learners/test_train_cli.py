@@ -8,6 +8,7 @@ import h5py
 import pytest
 
 from learners.checkpoint import load_dcae, load_lstm
+from learners.episodes.digest import seal
 from learners.synthetic import write_episodes
 from workbench import cli
 
@@ -21,6 +22,7 @@ def tiny(tmp_path_factory):
     with h5py.File(path, "a") as f:  # recorded without the depth camera: `--modality depth` must say so
         for name in f["data"]:
             del f["data"][name]["obs/depth"]
+    seal(path)  # edited on purpose: seal it again (learners.episodes.digest)
     return path
 
 
