@@ -10,8 +10,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from learners.episodes.inspect import format_summary, preview, summarize
+from learners.episodes.summary import format_summary, summarize
 from workbench.data.plan_dataset import PlanDatasetConfig, run_dataset
+from workbench.viz.preview import preview
 
 
 def main(out: Path) -> None:

@@ -6,7 +6,10 @@
     frames   `FrameBuffer`: one episode's frames at a fixed rate
     writer   `write_episode`: the datasets of one demo_N group
     store    the one writer of files: atomic shards, consolidation, resume (`EpisodeStore`)
-    inspect  the checker and the summary behind `workbench dataset validate|info`
+    digest   the whole-file seal (HDF5 user block) and the per-field episode digests
+    child    run a check in a forked child with a time limit (libhdf5 can hang on a damaged heap)
+    inspect  the checker behind `workbench dataset validate`
+    summary  the summary behind `workbench dataset info`
     errors   `UserError`, `MissingFileError`
 
 It imports only the standard library, numpy and h5py (tests/test_import_boundaries.py): the conversion

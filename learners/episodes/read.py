@@ -27,6 +27,9 @@ from learners.episodes.spec import EpisodeAttrs
 DEMO_RE = re.compile(r"^demo_(\d+)$")
 
 
+# What h5py raises on a damaged file (besides UserError): HDF5 errors, bad links, undecodable values.
+DAMAGE_ERRORS = (OSError, KeyError, TypeError, ValueError, RuntimeError, IndexError, AttributeError)
+
 class DatasetError(UserError):
     """The file cannot be read as an episode file at all. `str()` is one line: "PATH: reason"."""
 

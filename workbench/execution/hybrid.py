@@ -40,6 +40,8 @@ class HybridPolicy(Policy):
        calibration) for one tick: the learned policy presses harder than it was shown, before the
        protective stop (150 N) triggers. A checkpoint without it (trained before it existed) skips
        this check and says so in `notes` and `diagnostics()`.
+    4. protective stop: a stop tripped while the learned policy was in control (an impact, faster than
+       the 10 Hz signals) hands over at the next tick, from the backed-off pose.
     The planner then takes over from the current state and completes the scoop; with `hand_back_patience`
     set, a confidence hand-over (never a placement one) is undone after that many calm ticks below the
     low thresholds (the learned policy keeps being fed while the planner acts). Every switch is logged
@@ -149,6 +151,11 @@ class HybridPolicy(Policy):
             self.gate.update(prediction.confidence)
             switch = self.gate.switched
             force_reason = self._force_reason(observation) if self.mode == "learned" else None
+            if self.mode == "learned" and observation.protective_stops > 0:
+                # An impact trips the stop between two ticks, before any 10 Hz signal can see it: the planner
+                # takes over from the backed-off pose instead of letting the learned policy press again.
+                force_reason = (f"protective stop during the learned scoop ({observation.protective_stops} so far): "
+                                f"the planner takes over from the backed-off pose")
             if force_reason is not None:
                 self._final = True
                 self._hand_over(observation, force_reason)

@@ -23,6 +23,9 @@ class Observation:
         depth: (130,130) float32 Kinect depth crop, metres (0 = no reading).
         joint_pos: (6,) slave joint angles, rad.
         ft: (6,) slave wrist wrench, gravity-compensated, sensor frame (N, N m).
+        protective_stops: protective stops so far this episode (`workbench.sim.safety`): what a UR
+            controller reports to its program. A stop between two prediction ticks (an impact is over
+            within a tick, faster than any 10 Hz signal) shows here at the next tick.
     """
 
     t: float
@@ -30,6 +33,7 @@ class Observation:
     depth: np.ndarray
     joint_pos: np.ndarray
     ft: np.ndarray
+    protective_stops: int = 0
 
     def as_obs_dict(self) -> dict[str, np.ndarray]:
         """Keyed like the HDF5 episode's `obs` group (what the learners read)."""
