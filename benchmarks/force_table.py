@@ -1,6 +1,6 @@
 """Peak wrist force of executed scoops: learned, hybrid and planner at demonstrated and far bowl positions.
 
-    python benchmarks/bench_force.py --dcae DCAE.pt --lstm LSTM.pt [--policies learned,hybrid,planner]
+    python benchmarks/force_table.py --dcae DCAE.pt --lstm LSTM.pt [--policies learned,hybrid,planner]
         [--positions s1,xy_0.45_0,grid_9_0,s4] [--seed 0] [--max-seconds 13]
 
 The meter is independent of the loop's own protective stop: it wraps `cell.step` so that the slave's
