@@ -39,11 +39,15 @@ def _tracking(shared_reference: bool) -> tuple[float, float]:
 
 def _press(reflection: float):
     from workbench.sim.cell import CellConfig, ScoopCell
+    from workbench.sim.safety import SafetyConfig
     from workbench.teleop.bilateral import BilateralConfig
     from workbench.teleop.diagnostics import press_into_bowl
 
+    # The protective stop lifted (as in tests/workbench/teleop): without reflection the slave would otherwise
+    # stop at 150 N, and this figure is about what the reflected force does to the master.
+    config = BilateralConfig(force_reflection=reflection, safety=SafetyConfig(force_limit=1e6))
     with ScoopCell(CellConfig(volume="low", bowl_xy=(0.35, 0.11))) as cell:
-        return press_into_bowl(cell, push_n=12.0, config=BilateralConfig(force_reflection=reflection))
+        return press_into_bowl(cell, push_n=12.0, config=config)
 
 
 def _throughput(n: int, workers: int) -> float:
