@@ -75,17 +75,13 @@ class JointServo:
         tick's start time (s). Returns the ticks run. A protective stop ends the period early, after its
         hold and back-off (their ticks included; `last_stop` is the event)."""
         n = self.ticks_per_period if max_ticks is None else max(0, min(self.ticks_per_period, max_ticks))
-        arm = self.arm
         self.last_stop = None
         for phase_k in range(n):
             t = self.t
             # Linear interpolation to the goal over one prediction period, then the speed limit.
             alpha = (phase_k + 1) / self.ticks_per_period
-            desired = self.segment_start + alpha * (self.goal - self.segment_start)
-            step = np.clip(desired - self.command, -self.max_step, self.max_step)
+            step = self._command_toward(self.segment_start + alpha * (self.goal - self.segment_start))
             self.max_target_step = max(self.max_target_step, float(np.abs(step).max()))
-            self.command = np.clip(self.command + step, arm.LOWER, arm.UPPER)
-            arm.command(self.command, step / self.tick_dt)
             tripped = self._step_physics(t)
             self.tick += 1
             if on_tick is not None:
@@ -93,6 +89,14 @@ class JointServo:
             if tripped:
                 return phase_k + 1 + self._back_off(on_tick)
         return n
+
+    def _command_toward(self, desired: np.ndarray) -> np.ndarray:
+        """One tick's servo command towards `desired` (rad): at most 180 deg/s, inside the joint limits;
+        returns the step taken (rad)."""
+        step = np.clip(desired - self.command, -self.max_step, self.max_step)
+        self.command = np.clip(self.command + step, self.arm.LOWER, self.arm.UPPER)
+        self.arm.command(self.command, step / self.tick_dt)
+        return step
 
     def _step_physics(self, t: float) -> bool:
         """One tick's physics steps, the guard fed after each; on a trip the rest of the tick holds."""
@@ -119,10 +123,7 @@ class JointServo:
         ticks = max(1, int(round(cfg.backoff_s / self.tick_dt)))
         for k in range(ticks):
             t = self.t
-            desired = start + (k + 1) / ticks * (target - start)
-            step = np.clip(desired - self.command, -self.max_step, self.max_step)
-            self.command = np.clip(self.command + step, self.arm.LOWER, self.arm.UPPER)
-            self.arm.command(self.command, step / self.tick_dt)
+            self._command_toward(start + (k + 1) / ticks * (target - start))
             for _ in range(self.steps_per_tick):
                 self.cell.step(1)
                 self.guard.update()  # no second trip while backing off: the motion is already away
