@@ -10,6 +10,7 @@ from them without importing torch. `learners.train`, `learners.lstm` and `learne
 
 from __future__ import annotations
 
+import re
 from dataclasses import asdict, dataclass, fields
 
 from learners.episodes.errors import UserError
@@ -17,12 +18,16 @@ from learners.episodes.errors import UserError
 _PRECISIONS = ("auto", "fp32", "bf16")
 
 
+# The devices training accepts (the CLI checks --device against the same pattern before any work).
+TRAINING_DEVICES = re.compile(r"^(auto|cpu|cuda(:\d+)?)$")
+
+
 def _check_common(cls: str, batch_size: int, lr: float, device: str, threads: int | None) -> None:
     if batch_size < 1:
         raise UserError(f"{cls}.batch_size={batch_size}: must be >= 1 (the paper uses 32)")
     if not lr > 0:
         raise UserError(f"{cls}.lr={lr}: must be > 0, e.g. 1e-3")
-    if device not in ("auto", "cpu", "cuda") and not device.startswith("cuda:"):
+    if not TRAINING_DEVICES.match(device):
         raise UserError(f"{cls}.device={device!r}: use auto, cpu, cuda or cuda:N")
     if threads is not None and threads < 1:
         raise UserError(f"{cls}.threads={threads}: must be >= 1, or None for torch's default")

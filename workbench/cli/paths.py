@@ -19,7 +19,6 @@ from pathlib import Path
 
 from workbench.errors import MissingFileError, UserError
 
-TORCH_DEVICES = re.compile(r"^(auto|cpu|mps|cuda(:\d+)?)$")
 NO_DISPLAY_FIX = "run it under a virtual display (xvfb-run -a workbench ...)"
 X_CONNECT_TIMEOUT_S = 1.0  # a display that does not answer within this is treated as absent (no hang)
 
@@ -113,8 +112,10 @@ def csv_list(text: str, flag: str, example: str) -> list[str]:
 
 
 def torch_device(name: str, flag: str = "--device") -> str:
-    """A training device torch can use here: auto, cpu, cuda, cuda:N or mps (checked before any work)."""
-    if not TORCH_DEVICES.match(name):
+    """A training device torch can use here: auto, cpu, cuda or cuda:N (checked before any work)."""
+    from learners.configs import TRAINING_DEVICES  # torch-free: the pattern the training configs check
+
+    if not TRAINING_DEVICES.match(name):
         raise UserError(f"{flag} {name!r} is not a training device: use auto, cpu, cuda or cuda:N")
     if name.startswith("cuda"):
         import torch
@@ -125,11 +126,6 @@ def torch_device(name: str, flag: str = "--device") -> str:
         if index >= torch.cuda.device_count():
             raise UserError(f"{flag} {name}: this machine has {torch.cuda.device_count()} CUDA device(s) "
                             f"(cuda:0..cuda:{torch.cuda.device_count() - 1})")
-    if name == "mps":
-        import torch
-
-        if not torch.backends.mps.is_available():
-            raise UserError(f"{flag} mps: torch sees no Apple GPU on this machine: use --device cpu (or auto)")
     return name
 
 
