@@ -23,6 +23,7 @@ COMMAND_MODULES = [
     "collect",
     "dataset",
     "train",
+    "eval",
     "plan_dataset",
     "run",
     "compare",

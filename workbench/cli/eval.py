@@ -1,0 +1,21 @@
+"""`workbench eval dcae|confidence`: measure what the learned half learned.
+
+Each evaluation lives in its own module (`workbench/cli/eval_<name>.py`) exposing `register(actions)`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+EVALUATIONS = ["eval_dcae", "eval_confidence"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("eval", help="evaluate trained models: DCAE features, confidence signals",
+                       description="Measure what the learners learned: `eval dcae` (reconstructions and linear "
+                                   "probes of the features), `eval confidence` (how well each confidence signal "
+                                   "predicts that the learned policy fails).")
+    actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)
+    for name in EVALUATIONS:
+        importlib.import_module(f"workbench.cli.{name}").register(actions)

@@ -1,0 +1,9 @@
+"""`workbench eval dcae` (being built)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(actions: argparse._SubParsersAction) -> None:
+    pass
