@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass, fields
 from learners.episodes.errors import UserError
 
 _PRECISIONS = ("auto", "fp32", "bf16")
+_LR_SCHEDULES = ("constant", "cosine")
 
 
 # The devices training accepts (the CLI checks --device against the same pattern before any work).
@@ -48,8 +49,15 @@ class DCAETrainConfig:
     channels_last: bool = True
     eval_batch_size: int = 256
     progress: bool = True
+    foreground_weight: float = 0.0
+    lr_schedule: str = "constant"
 
     def __post_init__(self) -> None:
+        if self.foreground_weight < 0:
+            raise UserError(f"DCAETrainConfig.foreground_weight={self.foreground_weight}: must be >= 0 "
+                             f"(0 = plain MSE)")
+        if self.lr_schedule not in _LR_SCHEDULES:
+            raise UserError(f"DCAETrainConfig.lr_schedule={self.lr_schedule!r}: use one of {_LR_SCHEDULES}")
         if self.epochs < 1:
             raise UserError(f"DCAETrainConfig.epochs={self.epochs}: must be >= 1 (the paper uses 50)")
         _check_common("DCAETrainConfig", self.batch_size, self.lr, self.device, self.threads)

@@ -27,6 +27,7 @@ from learners.layers import SubPixelConvTranspose2d
 _NORMS = ("none", "batch")
 _OUTPUTS = ("leaky_relu", "sigmoid", "none")
 _DROPOUT_LAYERS = ("fc", "all")
+_CODE_ACTIVATIONS = ("leaky_relu", "linear")
 
 
 @dataclass(frozen=True)
@@ -45,6 +46,7 @@ class DCAEConfig:
     negative_slope: float = 0.01
     norm: str = "none"
     output_activation: str = "leaky_relu"
+    code_activation: str = "leaky_relu"
     fast_deconv: bool = True
 
     def __post_init__(self) -> None:
@@ -72,6 +74,8 @@ class DCAEConfig:
             raise UserError(f"DCAEConfig.dropout_layers={self.dropout_layers!r}: use one of {_DROPOUT_LAYERS}")
         if self.norm not in _NORMS:
             raise UserError(f"DCAEConfig.norm={self.norm!r}: use one of {_NORMS}")
+        if self.code_activation not in _CODE_ACTIVATIONS:
+            raise UserError(f"DCAEConfig.code_activation={self.code_activation!r}: use one of {_CODE_ACTIVATIONS}")
         if self.output_activation not in _OUTPUTS:
             raise UserError(f"DCAEConfig.output_activation={self.output_activation!r}: use one of {_OUTPUTS}")
         sizes = self.spatial_sizes
@@ -164,7 +168,8 @@ class DCAE(nn.Module):
             layers.append(nn.Linear(a, b))
             if cfg.norm == "batch" and not last:
                 layers.append(nn.BatchNorm1d(b))
-            layers.append(act())
+            if not (last and last_is_code and cfg.code_activation == "linear"):
+                layers.append(act())
             # Dropout after hidden FC layers; never on the features, nor on the decoder's map layer
             # unless dropout_layers == "all".
             hidden_fc = not last

@@ -16,6 +16,7 @@ whole uint8 set is moved to the GPU once.
 from __future__ import annotations
 
 import contextlib
+import math
 import random
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -23,7 +24,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from tqdm.auto import tqdm
 
 from learners.confidence import mc_dropout_variance, reconstruction_error
@@ -106,6 +106,36 @@ def evaluate_dcae(model: DCAE, images: np.ndarray, batch_size: int = 256, mc_sam
     return {k: torch.cat(v).numpy().astype(np.float64) for k, v in out.items() if v}
 
 
+def background_image(images: np.ndarray, max_images: int = 512) -> np.ndarray:
+    """The per-pixel median of up to ``max_images`` evenly spaced uint8 images ``(N, C, H, W)``: the scene
+    without what moves (table, and whatever stays put), float32 ``(C, H, W)`` in [0, 1]."""
+    pick = np.unique(np.linspace(0, len(images) - 1, num=min(max_images, len(images))).round().astype(int))
+    return (np.median(images[pick], axis=0) / 255.0).astype(np.float32)
+
+
+# A pixel is foreground where some channel differs from the background by more than this ([0, 1] units).
+FOREGROUND_TOLERANCE = 0.1
+
+
+def reconstruction_loss(recon: torch.Tensor, x: torch.Tensor, background: torch.Tensor | None,
+                        foreground_weight: float) -> torch.Tensor:
+    """MSE, with pixels that differ from ``background`` (the bowl, the barley, the spoon, the arm) counted
+    ``1 + foreground_weight`` times: on a 130x130 crop the table is most of the pixels, so plain MSE is
+    nearly satisfied by the mean image. The weights are normalised to mean 1 per batch."""
+    err = (recon.float() - x).pow(2)
+    if background is None or foreground_weight <= 0:
+        return err.mean()
+    fg = ((x - background).abs().amax(1, keepdim=True) > FOREGROUND_TOLERANCE).float()
+    weight = 1.0 + foreground_weight * fg
+    return (err * weight).mean() / weight.mean()
+
+
+def _lr_factor(schedule: str, total_steps: int) -> Callable[[int], float]:
+    if schedule == "cosine":  # decay to 0 over the run: large steps early, fine ones at the end
+        return lambda step: 0.5 * (1.0 + math.cos(math.pi * min(step, total_steps) / max(total_steps, 1)))
+    return lambda step: 1.0
+
+
 def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray | None = None,
              config: DCAETrainConfig | None = None,
              on_epoch: Callable[[int, float, float | None], None] | None = None) -> dict:
@@ -140,6 +170,10 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
         gen = torch.Generator().manual_seed(cfg.seed)
         n = len(data)
         steps_per_epoch = -(-n // cfg.batch_size)
+        schedule = torch.optim.lr_scheduler.LambdaLR(opt, _lr_factor(cfg.lr_schedule, cfg.epochs * steps_per_epoch))
+        background = None
+        if cfg.foreground_weight > 0:
+            background = torch.from_numpy(background_image(train_images)).to(device)[None]
         bar = tqdm(total=cfg.epochs * steps_per_epoch, desc="DCAE", unit="batch", disable=not cfg.progress,
                    dynamic_ncols=True)
         start = time.perf_counter()
@@ -152,10 +186,11 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
                 x = to_float_images(data.index_select(0, idx).to(device, non_blocking=True), cfg.channels_last)
                 with torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16"):
                     recon, _ = model(x)
-                loss = F.mse_loss(recon.float(), x)
+                loss = reconstruction_loss(recon, x, background, cfg.foreground_weight)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
+                schedule.step()
                 total += loss.detach() * len(idx)
                 bar.update()
             history["train_loss"].append(float(total) / n)

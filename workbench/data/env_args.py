@@ -20,7 +20,7 @@ from typing import Any
 
 from learners.episodes.spec import DEFAULT_RATE_HZ, EpisodeAttrs, env_args_problems, make_env_args
 from workbench.errors import UserError
-from workbench.sim.camera import KinectConfig
+from workbench.sim.camera import CameraCalibration, KinectConfig
 from workbench.sim.cell import CellConfig, PhysicsConfig
 
 
@@ -56,14 +56,25 @@ def cell_config_from_env_args(env_args: Mapping[str, Any], attrs: EpisodeAttrs) 
     problems = env_args_problems(json.dumps(dict(env_args), sort_keys=True))
     if problems:
         raise UserError("; ".join(problems))
-    kwargs: dict[str, Any] = {}
-    if "camera" in env_args:
-        kwargs["camera"] = _dataclass_from(KinectConfig, env_args["camera"], "camera")
+    kwargs: dict[str, Any] = _camera_kwargs(env_args)
     if "physics" in env_args:
         kwargs["physics"] = _dataclass_from(PhysicsConfig, env_args["physics"], "physics")
-    if "renderer" in env_args:
-        kwargs["renderer"] = str(env_args["renderer"])
     return CellConfig(bowl=attrs.bowl, volume=attrs.volume, bowl_xy=attrs.bowl_xy, seed=attrs.seed, **kwargs)
 
 
-__all__ = ["cell_config_from_env_args", "env_args_from_cell"]
+def _camera_kwargs(env_args: Mapping[str, Any]) -> dict[str, Any]:
+    kwargs: dict[str, Any] = {}
+    if "camera" in env_args:
+        kwargs["camera"] = _dataclass_from(KinectConfig, env_args["camera"], "camera")
+    if "renderer" in env_args:
+        kwargs["renderer"] = str(env_args["renderer"])
+    return kwargs
+
+
+def camera_calibration_from_env_args(env_args: Mapping[str, Any]) -> CameraCalibration:
+    """The calibration of the camera a collection was recorded with (the default Kinect where it recorded none)."""
+    kwargs = _camera_kwargs(env_args)
+    return CameraCalibration.build(kwargs.get("camera", KinectConfig()), kwargs.get("renderer", "auto"))
+
+
+__all__ = ["camera_calibration_from_env_args", "cell_config_from_env_args", "env_args_from_cell"]

@@ -1,0 +1,68 @@
+"""`workbench eval dcae` end to end on synthetic episodes: JSON, figures, probes and bad input."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from learners.synthetic import write_episodes
+from workbench.cli import main
+from workbench.errors import UserError
+
+POSITIONS = ("s1", "s2", "s3", "s4", "s5", "s6", "s7")
+
+
+@pytest.fixture(scope="module")
+def trained_dcae(tmp_path_factory):
+    import torch
+
+    from learners.data import EpisodeFilter
+    from learners.jobs import CalibrationConfig, train_dcae_job
+    from learners.train import DCAETrainConfig
+
+    torch.set_num_threads(1)
+    root = tmp_path_factory.mktemp("eval_dcae")
+    data = write_episodes(root / "eps.h5", [{"position": p, "bowl": "yellow", "frames": 10, "phase": k % 3}
+                                            for k, p in enumerate(POSITIONS)])
+    dcae = root / "DCAE.pt"
+    train_dcae_job([data], [EpisodeFilter(positions=("s1", "s2", "s3", "s4", "s5"))], "rgb", dcae,
+                   train_config=DCAETrainConfig(epochs=2, batch_size=16, progress=False),
+                   calibration=CalibrationConfig(holdout=0.0, mc_samples=0, figure_images=2))
+    return data, dcae, root
+
+
+def test_eval_dcae_writes_the_json_and_figures(trained_dcae, capsys):
+    data, dcae, root = trained_dcae
+    out = root / "eval"
+    assert main(["eval", "dcae", "--dcae", str(dcae), "--data", str(data), "--out", str(out)]) == 0
+    result = json.loads((out / "dcae_eval.json").read_text())
+    assert result["data"]["bowl_positions"] == 7
+    assert result["data"]["images_not_trained_on"] == 20  # s6 and s7 were left out of its training
+    assert result["psnr_db"]["not_trained_on"] > 5 and result["psnr_db"]["trained_on"] > 5
+    probe = result["bowl_probe_cm"]
+    assert probe["groups"] == 7 and probe["samples"] == 70 and probe["median"] > 0
+    assert (out / "reconstructions.png").stat().st_size > 0 and (out / "probe.png").stat().st_size > 0
+    assert "bowl position probe on unseen positions" in capsys.readouterr().out
+
+
+def test_one_bowl_position_is_refused_before_anything_is_written(trained_dcae, tmp_path):
+    from workbench.eval.dcae import evaluate_dcae_checkpoint
+
+    _, dcae, _ = trained_dcae
+    single = write_episodes(tmp_path / "one.h5", [{"position": "s1", "frames": 5}])
+    with pytest.raises(UserError, match="one bowl position.*plan-dataset"):
+        evaluate_dcae_checkpoint(dcae, [single], tmp_path / "out")
+    assert not (tmp_path / "out" / "dcae_eval.json").exists()
+
+
+def test_missing_and_wrong_checkpoints_are_one_line(trained_dcae, tmp_path, capsys):
+    data, _, _ = trained_dcae
+    assert main(["eval", "dcae", "--dcae", str(tmp_path / "none.pt"), "--data", str(data),
+                 "--out", str(tmp_path / "o")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    not_a_model = tmp_path / "bad.pt"
+    not_a_model.write_bytes(b"not a checkpoint")
+    assert main(["eval", "dcae", "--dcae", str(not_a_model), "--data", str(data), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "bad.pt" in err

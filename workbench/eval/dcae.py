@@ -1,0 +1,183 @@
+"""`workbench eval dcae`: does the DCAE see the scene? Reconstructions and linear probes of its features.
+
+For the crops of the given episode files, with a DCAE checkpoint:
+- reconstruction PSNR (dB, pixels in [0, 1]) on the crops of episodes the DCAE was not trained on
+  (its checkpoint lists the episodes it trained on), and on those it was;
+- a linear probe from the features to the bowl's position on the table (m), fit on some bowl positions
+  and tested on the others (grouped K-fold, `learners.probe`), against always guessing the mean;
+- the same to the spoon tip's pixel in the crop (forward kinematics of the recorded joint angles through
+  the camera calibration of the file's `env_args`), on the frames where the tip is inside the crop;
+- figures: a Fig.-7-style grid of originals against reconstructions at several bowl positions
+  (`reconstructions.png`) and the probes' predictions against the truth (`probe.png`).
+Everything lands in `DIR/dcae_eval.json` (written last, atomically: a folder without it is unfinished).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from workbench.errors import UserError
+
+FIGURE_COLUMNS = 8
+
+
+def psnr_db(mse: np.ndarray) -> float | None:
+    """PSNR (dB) of the mean of per-image MSEs of [0, 1] images; None for no images."""
+    return None if len(mse) == 0 else float(10 * np.log10(1.0 / max(float(np.mean(mse)), 1e-12)))
+
+
+def spoon_tip_pixels(joint_pos: np.ndarray, env_args: dict) -> np.ndarray:
+    """Crop pixel (u, v) of the spoon head (the slave's tool centre point) for each joint vector ``(N, 6)``.
+
+    Uses the slave UR5 of the cell in a PyBullet world of its own and the camera of the file's `env_args`.
+    """
+    from workbench.data.env_args import camera_calibration_from_env_args
+    from workbench.sim.arm import UR5Arm
+    from workbench.sim.layout import SLAVE_BASE_XY
+    from workbench.sim.quiet import connect
+
+    calibration = camera_calibration_from_env_args(env_args)
+    client = connect()
+    try:
+        arm = UR5Arm(client, "slave", SLAVE_BASE_XY)
+        tips = []
+        for q in np.asarray(joint_pos, dtype=np.float64):
+            arm.reset_q(q)
+            tips.append(arm.tcp_pose()[0])
+    finally:
+        client.disconnect()
+    return calibration.crop_pixel(np.asarray(tips))
+
+
+def _features_and_errors(model, images: np.ndarray, batch: int = 256) -> tuple[np.ndarray, np.ndarray]:
+    import torch
+
+    from learners.dcae import to_float_images
+
+    feats, errs = [], []
+    with torch.inference_mode():
+        for i in range(0, len(images), batch):
+            x = to_float_images(torch.from_numpy(images[i:i + batch]), channels_last=False)
+            recon, z = model(x)
+            feats.append(z.float().numpy())
+            errs.append((recon.float() - x).pow(2).flatten(1).mean(1).numpy())
+    return np.concatenate(feats).astype(np.float64), np.concatenate(errs).astype(np.float64)
+
+
+def _figure_picks(positions: np.ndarray, unseen: np.ndarray, count: int) -> np.ndarray:
+    """Frames for the reconstruction figure: unseen crops first, spread over bowl positions and time."""
+    pool = np.flatnonzero(unseen) if unseen.any() else np.arange(len(positions))
+    names = list(dict.fromkeys(positions[pool]))
+    step = max(1, len(names) // count)
+    picks = []
+    for name in names[::step][:count]:
+        frames = pool[positions[pool] == name]
+        picks.append(frames[len(picks) * 7 % len(frames)])  # a different phase of the scoop in each column
+    return np.asarray(picks[:count], dtype=int)
+
+
+def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | os.PathLike], out: Path,
+                             folds: int = 4, tip_probe: bool = True) -> dict:
+    """Measure a DCAE on episode files; write `out/dcae_eval.json` and its figures; return the JSON's content.
+
+    Raises:
+        UserError: a missing or unreadable checkpoint or file, crops of another modality or size than the
+            DCAE's, or episodes at fewer than two bowl positions.
+    """
+    import torch
+
+    from learners.checkpoint import load_dcae
+    from learners.data import file_env_args, list_episodes, load_images, read_joints
+    from learners.figures import plot_reconstructions
+    from learners.probe import linear_probe
+    from workbench.viz.probe import plot_probe
+
+    loaded = load_dcae(dcae_path)
+    infos = list_episodes(data)
+    if not infos:
+        raise UserError(f"no episodes in {', '.join(map(str, data))}; give episode files written by "
+                        f"collect, teleop or plan-dataset")
+    groups = {tuple(np.round(i.bowl_xy, 4)) for i in infos}
+    if len(groups) < 2:
+        raise UserError(f"the episodes are all at one bowl position {sorted(groups)[0]}; the probe needs at least "
+                        f"two: add a planned set (workbench plan-dataset --grid 3 --out PLANNED.h5)")
+    images = load_images(infos, loaded.config.modality, loaded.normaliser)
+    side = images.images.shape[-1]
+    if side != loaded.config.image_size:
+        raise UserError(f"the crops are {side}x{side} but the DCAE {dcae_path} expects "
+                        f"{loaded.config.image_size}x{loaded.config.image_size}; evaluate it on data from its camera")
+    torch.set_num_threads(1)
+    features, mse = _features_and_errors(loaded.model.eval(), images.images)
+
+    trained = {_uid_key(u) for u in loaded.meta.get("provenance", {}).get("train_episodes", [])}
+    episode_seen = np.array([_uid_key(i.uid) in trained for i in images.episodes])
+    seen = episode_seen[images.episode]
+    xy = np.array([images.episodes[k].bowl_xy for k in images.episode])
+    positions = np.array([f"{images.episodes[k].bowl_xy[0]:.4f},{images.episodes[k].bowl_xy[1]:.4f}"
+                          for k in images.episode])
+    bowl = linear_probe(features, xy, positions, folds=folds)
+    result = {
+        "dcae": {"path": str(dcae_path), "fingerprint": loaded.fingerprint, "config": loaded.config.to_dict()},
+        "data": {"files": [str(p) for p in data], "episodes": len(infos), "images": int(len(images)),
+                 "bowl_positions": len(set(positions)), "images_not_trained_on": int((~seen).sum())},
+        "psnr_db": {"not_trained_on": psnr_db(mse[~seen]), "trained_on": psnr_db(mse[seen]), "all": psnr_db(mse)},
+        "features": {"dim": int(features.shape[1]), "dead": int((features.std(0) < 1e-3).sum()),
+                     "std": [float(v) for v in features.std(0)]},
+        "bowl_probe_cm": bowl.summary(100.0, "cm"),
+    }
+    tip_probe_result = None
+    if tip_probe:
+        tips = np.concatenate([spoon_tip_pixels(read_joints(info), file_env_args(info.file))
+                               for info in images.episodes])
+        inside = np.all((tips >= 0) & (tips < side), axis=1)
+        if len(set(positions[inside])) >= 2:
+            tip_probe_result = linear_probe(features[inside], tips[inside], positions[inside], folds=folds)
+            result["spoon_tip_probe_px"] = {**tip_probe_result.summary(1.0, "px"),
+                                            "frames_with_tip_in_crop": int(inside.sum())}
+        else:
+            result["spoon_tip_probe_px"] = None
+            result["notes"] = ["the spoon tip is inside the crop at fewer than two bowl positions: no tip probe"]
+
+    out.mkdir(parents=True, exist_ok=True)
+    picks = _figure_picks(positions, ~seen, FIGURE_COLUMNS)
+    with torch.inference_mode():
+        x = torch.from_numpy(images.images[picks]).float() / 255.0
+        recon = loaded.model(x)[0].clamp(0, 1).numpy()
+    label = "not trained on" if (~seen[picks]).all() else "crops"
+    figures = [plot_reconstructions(out / "reconstructions.png", {label: (x.numpy(), recon)},
+                                    f"DCAE {Path(dcae_path).name}: originals (upper) and reconstructions (lower), "
+                                    f"PSNR {result['psnr_db']['not_trained_on'] or result['psnr_db']['all']:.1f} dB"),
+               plot_probe(out / "probe.png", xy, bowl.predictions,
+                          None if tip_probe_result is None else (tips[inside], tip_probe_result.predictions))]
+    result["figures"] = [str(f) for f in figures]
+    tmp = out / f"dcae_eval.json.{os.getpid()}.tmp"
+    tmp.write_text(json.dumps(result, indent=2))
+    os.replace(tmp, out / "dcae_eval.json")
+    return result
+
+
+def _uid_key(uid: str) -> str:
+    """``file:demo_N`` with the file resolved, so relative and absolute paths of one file compare equal."""
+    file, _, name = uid.rpartition(":")
+    return f"{Path(file).resolve()}:{name}"
+
+
+def format_result(result: dict) -> str:
+    """A few lines for the terminal."""
+    p, b = result["psnr_db"], result["bowl_probe_cm"]
+    lines = [f"{result['data']['images']} crops at {result['data']['bowl_positions']} bowl positions "
+             f"({result['data']['images_not_trained_on']} from episodes the DCAE did not train on)",
+             "PSNR: " + ", ".join(f"{k.replace('_', ' ')} {v:.1f} dB" for k, v in p.items() if v is not None),
+             f"dead features: {result['features']['dead']}/{result['features']['dim']}",
+             f"bowl position probe on unseen positions: median {b['median']:.2f} cm (p90 {b['p90']:.2f}; "
+             f"always guessing the mean: {b['baseline_median']:.2f} cm)"]
+    tip = result.get("spoon_tip_probe_px")
+    if tip:
+        lines.append(f"spoon tip probe: median {tip['median']:.1f} px (mean guess {tip['baseline_median']:.1f} px, "
+                     f"{tip['frames_with_tip_in_crop']} frames with the tip in the crop)")
+    return "\n".join(lines)
