@@ -124,7 +124,8 @@ def run_case(case: Case, out_dir: str, stamp: dict | None = None) -> dict:
 
 
 def _run_star(args) -> dict:
-    return run_case(*args)
+    runner, *rest = args
+    return runner(*rest)
 
 
 def checkpoint_fingerprints(dcae: Path | None, lstm: Path | None) -> dict[str, str]:
@@ -178,10 +179,15 @@ def _stored_stamp(path: Path) -> dict | None:
 
 def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | None, workers: int = 1,
               tick_hz: float = LoopConfig.tick_hz, horizon_s: float = DEFAULT_HORIZON_S, progress=None,
-              overwrite: bool = False, safety: SafetyConfig | None = None) -> list[dict]:
+              overwrite: bool = False, safety: SafetyConfig | None = None, runner=None,
+              stamp_extra: dict | None = None) -> list[dict]:
     """Run every case not yet in `out_dir/cases/`; returns the rows of `cases` (reused and new).
 
     `safety`: the protective stop (default `SafetyConfig()`, 150 N); part of the loop, so of the stamp.
+    `runner`: what runs one case, `runner(case, out_dir, stamp) -> row`, writing the case file as
+    `run_case` does (default `run_case`; a module-level function, so worker processes can import it);
+    `stamp_extra`: what else determines such a runner's rows, added to every stamp (another evaluation's
+    case files are then refused instead of reused).
 
     A case file is reused only when its stamp (`case_stamp`) equals this run's.
 
@@ -196,6 +202,8 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
     fingerprints = checkpoint_fingerprints(dcae, lstm)
     loop = LoopConfig(tick_hz=tick_hz, safety=safety or SafetyConfig())  # every loop parameter is in the stamp
     stamps = {c.name: case_stamp(c, loop, horizon_s, fingerprints) for c in cases}
+    if stamp_extra:
+        stamps = {name: {**stamp, **normalized(stamp_extra)} for name, stamp in stamps.items()}
     (out_dir / "cases").mkdir(parents=True, exist_ok=True)
     todo, stale = [], []
     for c in cases:
@@ -215,7 +223,7 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
     todo += [c for c, _ in stale]
     init = (None if dcae is None else str(dcae), None if lstm is None else str(lstm), loop, horizon_s)
     bar = progress(total=len(cases), initial=len(cases) - len(todo), desc="scoops", unit="run") if progress else None
-    jobs = [(c, str(out_dir), stamps[c.name]) for c in todo]
+    jobs = [(runner or run_case, c, str(out_dir), stamps[c.name]) for c in todo]
     pool = None
     try:
         if workers == 1 or len(todo) <= 1:
