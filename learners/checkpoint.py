@@ -14,6 +14,13 @@ A checkpoint is one ``torch.save``d dict of plain values and tensors (loaded wit
     training                 hyper-parameters, seed, device, precision, loss history, wall time
     versions                 python, torch, numpy, h5py, learners
     dcae                     LSTM only: the DCAE it was trained on (path, fingerprint, config, normalisation)
+    ensemble                 LSTM, optional: the extra members of the ``ensemble`` signal (stacked
+                             state_dict, its fingerprint, seeds, bootstrap resamples)
+    feature_bank             LSTM, optional: the ``feature_novelty`` signal's bank (inputs, steps,
+                             episodes as tensors, k, window, rows, fingerprint)
+
+The optional keys came after format version 1 and leave it unchanged: a checkpoint without them loads
+with no members and no bank (those two signals are then off), and an older reader ignores them.
 
 Loaders raise ``CheckpointError`` (a ValueError) naming what does not match and what to do.
 """
@@ -34,7 +41,9 @@ import torch
 from learners.confidence import Calibration
 from learners.data import ImageNormaliser
 from learners.dcae import DCAE, DCAEConfig
+from learners.ensemble import stack_states
 from learners.episodes.errors import MissingFileError, UserError
+from learners.feature_bank import FeatureBank
 from learners.lstm import LSTMConfig, MinMaxNormaliser, SequenceLSTM
 from learners.version import __version__
 
@@ -126,6 +135,8 @@ class LoadedLSTM:
     fingerprint: str
     dcae: dict
     meta: dict = field(default_factory=dict)
+    members: tuple[SequenceLSTM, ...] = ()  # the ensemble's extra members (eval mode); () without
+    bank: FeatureBank | None = None  # the feature_novelty bank; None without
 
 
 def save_dcae(path: str | os.PathLike, model: DCAE, normaliser: ImageNormaliser, calibration: Calibration,
@@ -138,12 +149,28 @@ def save_dcae(path: str | os.PathLike, model: DCAE, normaliser: ImageNormaliser,
 
 
 def save_lstm(path: str | os.PathLike, model: SequenceLSTM, normaliser: MinMaxNormaliser, calibration: Calibration,
-              provenance: dict, training: dict, dcae: LoadedDCAE) -> str:
-    """Write an LSTM checkpoint that records the DCAE whose features it was trained on."""
+              provenance: dict, training: dict, dcae: LoadedDCAE, members: list[SequenceLSTM] | tuple = (),
+              bank: FeatureBank | None = None, ensemble_info: dict | None = None) -> str:
+    """Write an LSTM checkpoint that records the DCAE whose features it was trained on.
+
+    Args:
+        members: the ensemble's extra members (same config as ``model``); none: no ``ensemble`` signal.
+        bank: the ``feature_novelty`` bank; None: no such signal.
+        ensemble_info: stored with the members (seeds, resamples).
+    """
     payload = _payload("lstm", model, model.config.to_dict(), normaliser.to_dict(), calibration, provenance,
                        training)
     payload["dcae"] = plain({"path": str(Path(dcae.path).resolve()), "fingerprint": dcae.fingerprint,
                              "config": dcae.config.to_dict(), "normalisation": dcae.normaliser.to_dict()})
+    if members:
+        if any(m.config != model.config for m in members):
+            raise UserError("every ensemble member must have the main LSTM's config; train them with it")
+        stacked = stack_states(members)
+        payload["ensemble"] = plain({**(ensemble_info or {}), "members": len(members), "state_dict": stacked,
+                                     "fingerprint": state_fingerprint(stacked)})
+    if bank is not None:
+        arrays = {k: torch.from_numpy(v.copy()) for k, v in bank.arrays().items()}
+        payload["feature_bank"] = plain({**arrays, **bank.params(), "fingerprint": state_fingerprint(arrays)})
     _save(path, payload)
     return payload["fingerprint"]
 
@@ -237,7 +264,45 @@ def load_lstm(path: str | os.PathLike, device: str | torch.device = "cpu") -> Lo
         raise CheckpointError(f"{p}: normalisation covers {normaliser.dim} inputs but the LSTM takes "
                               f"{config.input_dim}; the file is inconsistent, retrain it")
     return LoadedLSTM(p, model.to(device).eval(), config, normaliser, Calibration.from_dict(raw["calibration"]),
-                      raw["fingerprint"], dict(raw["dcae"]), _meta(raw))
+                      raw["fingerprint"], dict(raw["dcae"]), _meta(raw), _members(p, raw, config, device),
+                      _bank(p, raw, config))
+
+
+def _members(p: str, raw: dict, config: LSTMConfig, device) -> tuple[SequenceLSTM, ...]:
+    """The ensemble's extra members, checked like the main weights (absent in older checkpoints: none)."""
+    ens = raw.get("ensemble")
+    if not ens:
+        return ()
+    stacked = ens.get("state_dict", {})
+    if not stacked or state_fingerprint(stacked) != ens.get("fingerprint"):
+        raise CheckpointError(f"{p}: the ensemble members' weights do not match their recorded fingerprint; the "
+                              f"file was altered or damaged, retrain or copy it again")
+    count = {len(t) for t in stacked.values()}
+    if len(count) != 1:
+        raise CheckpointError(f"{p}: the ensemble members' tensors disagree on the member count; retrain it")
+    members = []
+    for k in range(count.pop()):
+        member = SequenceLSTM(config)
+        _load_state(f"{p} (ensemble member {k + 1})", member, {n: t[k] for n, t in stacked.items()})
+        members.append(member.to(device).eval())
+    return tuple(members)
+
+
+def _bank(p: str, raw: dict, config: LSTMConfig) -> FeatureBank | None:
+    """The feature_novelty bank (absent in older checkpoints: None)."""
+    bank = raw.get("feature_bank")
+    if not bank:
+        return None
+    arrays = {k: bank.get(k) for k in ("inputs", "steps", "episodes")}
+    if any(not isinstance(a, torch.Tensor) for a in arrays.values()) or \
+            state_fingerprint(arrays) != bank.get("fingerprint"):
+        raise CheckpointError(f"{p}: the feature bank does not match its recorded fingerprint; the file was "
+                              f"altered or damaged, retrain or copy it again")
+    out = FeatureBank.from_arrays({k: a.numpy() for k, a in arrays.items()}, bank)
+    if out.dim != config.input_dim:
+        raise CheckpointError(f"{p}: the feature bank holds {out.dim}-dimensional inputs but the LSTM takes "
+                              f"{config.input_dim}; the file is inconsistent, retrain it")
+    return out
 
 
 def check_pair(dcae: LoadedDCAE, lstm: LoadedLSTM) -> None:

@@ -9,10 +9,24 @@ Signals (higher = less familiar):
                     of the crop that actually arrived.
     ``mc_variance`` optional MC-dropout spread: the mean over features of the variance of the DCAE
                     features across dropout draws of its fully connected head.
+    ``feature_novelty`` how far the LSTM's current normalised input ``[features, joints]`` is from
+                    the training inputs at the same phase of the scoop: the mean RMS distance to the
+                    5 nearest training inputs within +-10 steps of the same step since the start
+                    (``learners.feature_bank``; the bank travels in the LSTM checkpoint). High when the
+                    DCAE reconstructs a crop well but the LSTM never saw its features with these joints.
+    ``ensemble``    the disagreement of K LSTMs (the main one and K - 1 trained on bootstrap resamples
+                    of the training episodes, ``learners.ensemble``): the mean over joints of the
+                    variance across members of the predicted next joints, normalised units. High
+                    where the demonstrations did not go and each member extrapolates its own way.
+    ``force``       the wrist force |F| (low-passed), calibrated on the demonstrations; measured by the
+                    hybrid executor, not by the predictor (which sees no wrench).
 
 Each is calibrated on held-out in-distribution data into a high threshold (quantile ``q``, 0.99 by
 default, as ThriftyDAgger) and a lower one (0.90) for switching back (hysteresis); both travel in
-the checkpoint as a ``Calibration``.
+the checkpoint as a ``Calibration``. ``novelty`` and ``mc_variance`` are the DCAE checkpoint's;
+``surprise``, ``feature_novelty``, ``ensemble`` and ``force`` the LSTM checkpoint's. An LSTM checkpoint
+from before ``feature_novelty`` and ``ensemble`` existed lacks their thresholds, bank and members; the
+predictor then leaves them out of its signals, and the hybrid notes it.
 """
 
 from __future__ import annotations
@@ -30,7 +44,7 @@ if TYPE_CHECKING:  # torch only for the signals' type hints: the gate and calibr
 
     from learners.dcae import DCAE
 
-SIGNALS = ("novelty", "surprise", "mc_variance", "force")
+SIGNALS = ("novelty", "surprise", "mc_variance", "force", "feature_novelty", "ensemble")
 
 
 def reconstruction_error(model: DCAE, images: torch.Tensor) -> torch.Tensor:
@@ -118,7 +132,8 @@ def calibrate(signal: str, values: np.ndarray, quantile: float = 0.99, low_quant
 @dataclass(frozen=True)
 class Confidence:
     """One step's signals against their high thresholds. Signals not available this step are absent
-    (``surprise`` on the first step after ``reset()``, ``mc_variance`` when MC-dropout is off)."""
+    (``surprise`` on the first step after ``reset()``, ``mc_variance`` when MC-dropout is off,
+    ``feature_novelty`` and ``ensemble`` with an LSTM checkpoint from before them or trained without)."""
 
     signals: dict[str, float]
     thresholds: dict[str, float]

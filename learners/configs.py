@@ -67,7 +67,12 @@ class DCAETrainConfig:
 
 @dataclass(frozen=True)
 class LSTMTrainConfig:
-    """LSTM optimisation settings (paper: Adam, batch 32, 3000 iterations)."""
+    """LSTM optimisation settings (paper: Adam, batch 32, 3000 iterations).
+
+    ``ensemble`` is K, the number of LSTMs trained for the ``ensemble`` confidence signal, the main one
+    included (1 = off): the main LSTM trains as without it, the K - 1 others on bootstrap resamples of
+    the training episodes under their own seeds (``learners.ensemble``), each with these settings.
+    """
 
     iterations: int = 3000
     batch_size: int = 32
@@ -79,6 +84,7 @@ class LSTMTrainConfig:
     threads: int | None = None
     eval_every: int = 100
     progress: bool = True
+    ensemble: int = 5
 
     def __post_init__(self) -> None:
         if self.iterations < 1:
@@ -86,6 +92,9 @@ class LSTMTrainConfig:
         _check_common("LSTMTrainConfig", self.batch_size, self.lr, self.device, self.threads)
         if self.eval_every < 1:
             raise UserError(f"LSTMTrainConfig.eval_every={self.eval_every}: must be >= 1")
+        if self.ensemble < 1:
+            raise UserError(f"LSTMTrainConfig.ensemble={self.ensemble}: must be >= 1 LSTMs (1 turns the ensemble "
+                             f"signal off, 5 is the default)")
 
 
 @dataclass(frozen=True)
@@ -153,6 +162,9 @@ class CalibrationConfig:
         low_quantile: the low threshold's quantile (hand back below it).
         mc_samples: MC-dropout draws for the ``mc_variance`` signal (0 = not calibrated).
         figure_images: crops per row in the reconstruction figure.
+        feature_k: neighbours averaged by the ``feature_novelty`` signal (``learners.feature_bank``).
+        feature_window: its phase window, +- steps since the start of the scoop.
+        feature_bank_size: the most training inputs its bank keeps (in the LSTM checkpoint; 0 = no bank).
     """
 
     holdout: float = 0.1
@@ -160,6 +172,9 @@ class CalibrationConfig:
     low_quantile: float = 0.90
     mc_samples: int = 8
     figure_images: int = 8
+    feature_k: int = 5
+    feature_window: int = 10
+    feature_bank_size: int = 4000
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.holdout < 1.0:
@@ -169,6 +184,12 @@ class CalibrationConfig:
                              f"{self.low_quantile}, {self.quantile}")
         if self.mc_samples == 1 or self.mc_samples < 0:
             raise UserError(f"CalibrationConfig.mc_samples={self.mc_samples}: use 0 (off) or >= 2")
+        if self.feature_k < 1 or self.feature_window < 0:
+            raise UserError(f"CalibrationConfig: feature_k={self.feature_k} must be >= 1 and feature_window="
+                             f"{self.feature_window} >= 0 steps, e.g. 5 and 10")
+        if 0 < self.feature_bank_size < self.feature_k or self.feature_bank_size < 0:
+            raise UserError(f"CalibrationConfig.feature_bank_size={self.feature_bank_size}: use 0 (no "
+                             f"feature_novelty) or at least feature_k={self.feature_k} rows, e.g. 4000")
 
 
 __all__ = ["CalibrationConfig", "DCAETrainConfig", "LSTMConfig", "LSTMTrainConfig"]

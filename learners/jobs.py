@@ -8,6 +8,10 @@ calibrates the confidence thresholds on the held-out episodes, and writes next t
     DCAE_loss.png            training / held-out loss per epoch
     DCAE_reconstruction.png  Fig. 7 style: originals over reconstructions, training and held-out crops
     LSTM.pt, LSTM_loss.png, LSTM_prediction.png (held-out joints against one-step predictions)
+
+The LSTM job also trains the ensemble's extra members (``LSTMTrainConfig.ensemble``, ``learners.ensemble``)
+and builds the feature bank (``learners.feature_bank``) from the training episodes, and calibrates their
+signals (``ensemble``, ``feature_novelty``) on the held-out episodes as it does ``surprise``.
 """
 
 from __future__ import annotations
@@ -35,8 +39,10 @@ from learners.data import (
     split_episodes,
 )
 from learners.dcae import DCAE, DCAEConfig
+from learners.ensemble import disagreement, ensemble_predictions, fit_ensemble_members
 from learners.episodes.errors import UserError
 from learners.episodes.spec import DEFAULT_RATE_HZ
+from learners.feature_bank import FeatureBank
 from learners.figures import plot_joint_predictions, plot_loss_curves, plot_reconstructions
 from learners.lstm import LSTMConfig, MinMaxNormaliser, SequenceLSTM, queue_predictions
 from learners.train import (
@@ -155,7 +161,8 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
                    out: str | os.PathLike, model_config: LSTMConfig | None = None,
                    train_config: LSTMTrainConfig | None = None, calibration: CalibrationConfig | None = None,
                    selection: str = "") -> JobResult:
-    """Train, calibrate (surprise) and save an LSTM-RNN on the DCAE features + joints of the selected episodes."""
+    """Train, calibrate (surprise, feature_novelty, ensemble, force) and save an LSTM-RNN on the DCAE features +
+    joints of the selected episodes, with its ensemble members and feature bank."""
     tcfg, ccfg = train_config or LSTMTrainConfig(), calibration or CalibrationConfig()
     start = time.perf_counter()
     dcae = load_dcae(dcae_path)
@@ -191,10 +198,21 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     # The force signal: |filtered F| over every selected demonstration (the range the policy has felt).
     forces = np.concatenate([force_magnitudes(read_wrench(e), DEFAULT_RATE_HZ) for e in chosen])
     force_threshold = calibrate("force", forces, ccfg.quantile, ccfg.low_quantile, "training")
+    # The ensemble and the feature bank come after the main LSTM, which trains exactly as without them.
+    members, ensemble_info = [], None
+    if tcfg.ensemble > 1:
+        members, ensemble_info = fit_ensemble_members(model_config, train_seqs, held_seqs, tcfg, tcfg.ensemble - 1)
+    bank = (FeatureBank.build(train_seqs, ccfg.feature_k, ccfg.feature_window, ccfg.feature_bank_size)
+            if ccfg.feature_bank_size else None)
+    with thread_limit(tcfg.threads):
+        learned = _learned_thresholds(members, bank, calib_seqs, preds, model_config, ccfg, source)
+    thresholds = (threshold, *learned, force_threshold)
     prov = provenance(train_eps, held_eps, selection)
     training = {"config": asdict(tcfg), "calibration": asdict(ccfg), "history": history,
-                "one_step_joint_mae_rad": float(joint_err.mean()), "job_wall_s": time.perf_counter() - start}
-    save_lstm(out, model, normaliser, Calibration((threshold, force_threshold)), prov, training, dcae)
+                "one_step_joint_mae_rad": float(joint_err.mean()), "ensemble": ensemble_info,
+                "job_wall_s": time.perf_counter() - start}
+    save_lstm(out, model, normaliser, Calibration(thresholds), prov, training, dcae, members, bank,
+              {k: ensemble_info[k] for k in ("seeds", "resamples")} if ensemble_info else None)
 
     figures = [plot_loss_curves(sibling(out, "loss"), {
         "training (noisy inputs)": (history["iteration"], history["train_loss"]),
@@ -208,6 +226,29 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
                "final_train_loss": history["train_loss"][-1],
                "final_held_out_loss": history["held_out_loss"][-1] if history["held_out_loss"] else None,
                "one_step_joint_mae_rad": training["one_step_joint_mae_rad"], "wall_s": training["job_wall_s"],
-               "device": history["device"], "thresholds": {"surprise": threshold.high, "force": force_threshold.high},
-               "calibrated_on": source}
+               "device": history["device"], "thresholds": {t.signal: t.high for t in thresholds},
+               "calibrated_on": source, "ensemble_members": len(members) + 1 if members else 0,
+               "ensemble_wall_s": ensemble_info["wall_s"] if ensemble_info else 0.0}
     return JobResult(Path(out), figures, summary)
+
+
+def _learned_thresholds(members, bank: FeatureBank | None, calib_seqs, preds, config: LSTMConfig,
+                        ccfg: CalibrationConfig, source: str) -> list:
+    """The ``feature_novelty`` and ``ensemble`` thresholds on the calibration episodes, computed as the predictor
+    does online (``preds``: the main LSTM's queue predictions of each episode)."""
+    out = []
+    if bank is not None:
+        # The bank holds the training episodes only: a held-out episode never finds itself, and on training
+        # data (no held-out episode) each episode is compared against the others.
+        values = np.concatenate([bank.distances(s, exclude=e if source == "training" else None)
+                                 for e, s in enumerate(calib_seqs)])
+        if np.isfinite(values).any():  # a single training episode, no held-out one: nothing to compare with
+            out.append(calibrate("feature_novelty", values, ccfg.quantile, ccfg.low_quantile, source, bank.params()))
+    if members:
+        joints = slice(config.feature_dim, None)
+        every = [np.concatenate([p[None], ensemble_predictions(members, s, config.window)])  # (K, T, D)
+                 for p, s in zip(preds, calib_seqs, strict=True)]
+        values = np.concatenate([disagreement(e, joints) for e in every])
+        out.append(calibrate("ensemble", values, ccfg.quantile, ccfg.low_quantile, source,
+                             {"members": len(members) + 1}))
+    return out

@@ -5,10 +5,12 @@
     next_joints, next_features, confidence = predictor.step({"rgb": crop, "joint_pos": q})
 
 Each ``step`` encodes the crop with the DCAE (features and reconstruction error), measures the
-LSTM's surprise (the features it predicted for this step against the ones that arrived), appends
-the normalised ``[features, joints]`` to the queue (``window`` long: the paper keeps "each input
-sequence in a queue with fixed length" for computational efficiency) and runs the LSTM over the
-queue from a zero state, exactly as it was trained. EIPL's closed-loop mixing is available:
+LSTM's surprise (the features it predicted for this step against the ones that arrived) and, with a
+checkpoint that has a feature bank, the sensed input's ``feature_novelty`` at this step since
+``reset()``; appends the normalised ``[features, joints]`` to the queue (``window`` long: the paper
+keeps "each input sequence in a queue with fixed length" for computational efficiency) and runs the
+LSTM over the queue from a zero state, exactly as it was trained; with ensemble members, runs each of
+them over the same queue for the ``ensemble`` disagreement. EIPL's closed-loop mixing is available:
 ``input_ratio`` r feeds ``r * sensed + (1 - r) * previous prediction``.
 
 Runs on one torch thread by default: on a 2-core machine two threads make a step far slower.
@@ -26,6 +28,7 @@ import torch
 
 from learners.checkpoint import LoadedDCAE, LoadedLSTM, check_pair, load_dcae, load_lstm
 from learners.confidence import Confidence
+from learners.ensemble import disagreement
 from learners.episodes.errors import MissingFileError, UserError
 from learners.lstm import MinMaxNormaliser, SequenceLSTM
 
@@ -64,6 +67,12 @@ class QueuedLSTM:
 
     def __len__(self) -> int:
         return self._count
+
+    def run(self, model: SequenceLSTM) -> np.ndarray:
+        """Another model's prediction ``(D,)`` over the current queue (an ensemble member; push first)."""
+        with torch.inference_mode():
+            out, _ = model.lstm(self._queue[:, : self._count])
+            return model.head(out[0, -1]).numpy().copy()
 
     def push(self, x: np.ndarray | torch.Tensor) -> np.ndarray:
         """Append normalised input ``(D,)``; return the normalised prediction ``(D,)`` for the next step."""
@@ -128,6 +137,8 @@ class OnlinePredictor:
         self._norm: MinMaxNormaliser = lstm.normaliser
         self._scale, self._offset = (t.numpy() for t in self._norm.tensors())
         self.queue = QueuedLSTM(lstm.model.cpu(), window or lstm.config.window)
+        self.members = tuple(m.cpu().eval() for m in lstm.members)  # the ensemble's extra members
+        self.bank = lstm.bank  # the feature_novelty bank
         self.dcae.model.cpu().eval()
         self.reset()
 
@@ -135,6 +146,7 @@ class OnlinePredictor:
         """Forget the past: empty the queue and the pending prediction (call at every scoop's start)."""
         self.queue.reset()
         self._predicted: np.ndarray | None = None
+        self._step = 0  # the scoop's phase for feature_novelty
 
     def encode(self, crop: np.ndarray) -> tuple[np.ndarray, float, float | None]:
         """One raw crop -> (features ``(F,)``, reconstruction error, MC variance or None)."""
@@ -160,8 +172,9 @@ class OnlinePredictor:
 
         Returns:
             ``Prediction(next_joints (6,) rad, next_features (F,), confidence)``. ``confidence.signals``
-            holds ``novelty`` always, ``surprise`` from the second step after ``reset()``, and
-            ``mc_variance`` when MC-dropout is on.
+            holds ``novelty`` always, ``surprise`` from the second step after ``reset()``,
+            ``mc_variance`` when MC-dropout is on, ``feature_novelty`` when the LSTM checkpoint has a
+            feature bank and ``ensemble`` when it has ensemble members.
         """
         if self.modality not in obs:
             raise UserError(f"obs has no {self.modality!r} crop (keys: {', '.join(sorted(obs))}); this DCAE "
@@ -182,7 +195,13 @@ class OnlinePredictor:
             x = sensed
         if mc is not None:
             signals["mc_variance"] = mc
+        if self.bank is not None:
+            signals["feature_novelty"] = self.bank.distance(sensed, self._step)
+        self._step += 1
         self._predicted = self.queue.push(x)
+        if self.members:
+            every = np.stack([self._predicted] + [self.queue.run(m) for m in self.members])
+            signals["ensemble"] = float(disagreement(every, slice(self.feature_dim, None)))
         raw = (self._predicted.astype(np.float64) - self._offset) / self._scale
         return Prediction(raw[self.feature_dim:], raw[: self.feature_dim], self.calibration.assess(signals))
 

@@ -58,7 +58,8 @@ def test_lstm_round_trip_records_its_dcae(trained):
     dcae = load_dcae(trained["dcae"].checkpoint)
     assert lstm.dcae["fingerprint"] == dcae.fingerprint
     assert lstm.config.window == 8 and lstm.normaliser.dim == 16
-    assert lstm.calibration.signals == ("surprise", "force")  # force: the demonstrations' wrist force
+    # force: the demonstrations' wrist force; feature_novelty and ensemble: tests/learners/test_learned_signals.py
+    assert lstm.calibration.signals == ("surprise", "feature_novelty", "ensemble", "force")
     check_pair(dcae, lstm)
 
 

@@ -27,11 +27,13 @@ def test_step_contract(trained, episode):
     next_joints, next_features, confidence = first
     assert next_joints.shape == (6,) and next_features.shape == (10,)
     assert np.all(np.isfinite(next_joints)) and np.all(np.isfinite(next_features))
-    assert set(confidence.signals) == {"novelty", "mc_variance"}  # no surprise before a prediction exists
+    # No surprise before a prediction exists; the LSTM's feature_novelty and ensemble from the first step.
+    assert set(confidence.signals) == {"novelty", "mc_variance", "feature_novelty", "ensemble"}
     # "force" is calibrated in the LSTM's checkpoint but measured by the hybrid (the predictor sees no wrench).
-    assert set(confidence.thresholds) == {"novelty", "mc_variance", "surprise", "force"}
+    assert set(confidence.thresholds) == {"novelty", "mc_variance", "surprise", "feature_novelty", "ensemble",
+                                          "force"}
     second = predictor.step({"rgb": rgb[1], "joint_pos": q[1]})
-    assert set(second.confidence.signals) == {"novelty", "mc_variance", "surprise"}
+    assert set(second.confidence.signals) == {"novelty", "mc_variance", "surprise", "feature_novelty", "ensemble"}
     assert isinstance(second.confidence.is_confident, bool) and second.confidence.ratio >= 0
     predictor.reset()
     again = predictor.step({"rgb": rgb[0], "joint_pos": q[0]})

@@ -54,7 +54,7 @@ def test_train_dcae_then_lstm_end_to_end(tiny, tmp_path, capsys):
 
     rc = cli.main(["train", "lstm", "--data", str(tiny), "--experiment", "A1-A7r_s1s4", "--dcae", str(dcae_out),
                    "--out", str(lstm_out), "--iterations", "10", "--window", "5", "--hidden-size", "16",
-                   "--layers", "1", "--quiet"])
+                   "--layers", "1", "--ensemble", "2", "--quiet"])
     assert rc == 0
     for name in ("LSTM.pt", "LSTM_loss.png", "LSTM_prediction.png"):
         assert (tmp_path / name).stat().st_size > 0
@@ -62,8 +62,10 @@ def test_train_dcae_then_lstm_end_to_end(tiny, tmp_path, capsys):
     assert {k.split(":")[1] for k in lstm.meta["provenance"]["train_episodes"] +
             lstm.meta["provenance"]["held_out_episodes"]} == {"demo_0", "demo_1", "demo_2", "demo_3"}  # s1 and s4
     assert lstm.config.window == 5 and lstm.dcae["fingerprint"] == dcae.fingerprint
+    assert len(lstm.members) == 1 and lstm.meta["training"]["config"]["ensemble"] == 2  # --ensemble 2: one extra
     out = capsys.readouterr().out
     assert "wrote" in out and "thresholds novelty" in out and "thresholds surprise" in out
+    assert "ensemble of 2 LSTMs" in out and "feature_novelty" in out
 
 
 @pytest.mark.parametrize(("extra", "message"), [
@@ -80,6 +82,13 @@ def test_train_dcae_bad_input_is_one_line(tiny, tmp_path, capsys, extra, message
     assert rc == 2 and len(err.splitlines()) == 1
     assert err.startswith("workbench train: error:")
     assert re.search(message, err), err
+
+
+def test_train_lstm_refuses_an_empty_ensemble_before_any_work(tiny, tmp_path, capsys):
+    rc = cli.main(["train", "lstm", "--data", str(tiny), "--dcae", str(tmp_path / "none.pt"),
+                   "--out", str(tmp_path / "l.pt"), "--ensemble", "0", "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "--ensemble must be at least 1 (got 0)" in err
 
 
 def test_train_lstm_missing_files_are_named(tiny, tmp_path, capsys):

@@ -82,6 +82,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                       help="stacked LSTM layers (default %(default)s)")
     lstm.add_argument("--noise", type=float, default=LSTMConfig.input_noise_std,
                       help="input noise std, normalised units (default %(default)g)")
+    lstm.add_argument("--ensemble", type=int, default=LSTMTrainConfig.ensemble, metavar="K",
+                      help="LSTMs for the ensemble confidence signal, the main one included; the K-1 others train "
+                           "on bootstrap resamples, each as long as the main one (default %(default)s; 1: off)")
     lstm.set_defaults(func=run_lstm)
 
 
@@ -92,6 +95,8 @@ def _check_before_training(args: argparse.Namespace) -> None:
     number(args.quantile, "--quantile", at_least=0, at_most=1)
     if getattr(args, "noise", None) is not None:
         number(args.noise, "--noise", at_least=0)
+    if getattr(args, "ensemble", None) is not None:
+        number(args.ensemble, "--ensemble", at_least=1)
     for path in args.data:
         input_file(path, "--data", "record episodes with `workbench collect` or `workbench teleop`")
     if getattr(args, "dcae", None) is not None:
@@ -167,10 +172,13 @@ def run_lstm(args: argparse.Namespace) -> int:
                                 num_layers=args.layers, window=args.window, input_noise_std=args.noise),
         train_config=LSTMTrainConfig(iterations=args.iterations, batch_size=args.batch_size, lr=args.lr,
                                      seed=args.seed, device=args.device, threads=args.threads,
-                                     progress=not args.quiet),
+                                     progress=not args.quiet, ensemble=args.ensemble),
         calibration=_calibration(args),
         selection=selection)
+    members = result.summary["ensemble_members"]
+    ensemble = f"; ensemble of {members} LSTMs ({result.summary['ensemble_wall_s']:.1f} s for the extra ones)" \
+        if members else ""
     print(f"LSTM: {result.summary['train_episodes']} training and {result.summary['held_out_episodes']} held-out "
-          f"episodes; one-step joint error {result.summary['one_step_joint_mae_rad']:.4f} rad")
+          f"episodes; one-step joint error {result.summary['one_step_joint_mae_rad']:.4f} rad{ensemble}")
     _report("LSTM", result)
     return 0

@@ -83,6 +83,12 @@ class HybridPolicy(Policy):
         self.notes = [] if force is not None else [
             "the LSTM checkpoint has no force calibration (trained before it existed): the hybrid's force "
             "hand-over is off; retrain it with `workbench train lstm` to turn it on"]
+        missing = [s for s in ("feature_novelty", "ensemble") if learned.predictor.calibration.get(s) is None]
+        if missing:
+            self.notes.append(
+                f"the LSTM checkpoint has no {' or '.join(missing)} calibration (trained before they existed, or "
+                f"with --ensemble 1): the hand-over does not watch {'them' if len(missing) > 1 else 'it'}; retrain "
+                f"it with `workbench train lstm` to turn {'them' if len(missing) > 1 else 'it'} on")
         self.reset()
 
     @property

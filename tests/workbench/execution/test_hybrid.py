@@ -144,3 +144,11 @@ def test_bad_settings_are_refused():
         _hybrid([1.0], persistence=0)
     with pytest.raises(ValueError, match="max_offset must be positive"):
         _hybrid([1.0], max_offset=0.0)
+
+
+def test_notes_name_the_learned_signals_an_old_checkpoint_lacks():
+    hybrid, _, predictor = _hybrid([0.5])  # the stub's calibration has surprise and novelty only
+    assert any("no feature_novelty or ensemble calibration" in n for n in hybrid.notes), hybrid.notes
+    predictor.calibration = CALIBRATION.merged(Calibration(tuple(
+        Threshold(s, 1.0, 0.5, 0.99, 0.9, 10) for s in ("feature_novelty", "ensemble", "force"))))
+    assert HybridPolicy(LearnedPolicy(predictor), StubPlanner()).notes == []
