@@ -17,7 +17,7 @@ what the policy acts on, and the features already have ``surprise``.
 Cost: the members train one after another with ``learners.train.fit_lstm``, so K - 1 members cost
 K - 1 trainings of the main LSTM. A batched pass (the K members' parameters stacked, one recurrence
 over a member axis, a hand-written backward pass) was built and checked against ``nn.LSTM``, and was
-1.7-2x slower on this project's CPU than the members one after another: ``nn.LSTM``'s CPU kernel runs
+1.5-1.7x slower on this project's CPU than the members one after another: ``nn.LSTM``'s CPU kernel runs
 near the matrix products' cost, which batching does not reduce. ``benchmarks/lstm_ensemble_cost.py``
 measures both; docs/learners.md has the figures.
 """
