@@ -153,13 +153,35 @@ def test_online_signals_match_the_offline_calibration(trained):
 def test_an_unseen_bowl_position_is_unfamiliar_to_the_lstm(trained):
     predictor = load_predictor(trained["lstm"].checkpoint, mc_samples=0)
 
-    def mean_signal(position):
+    def mean_signals(position):
         rgb, q = disk_frames(20, position, "yellow", phase=0.0)[0], sinusoid_joints(20, 0.0)
         predictor.reset()
-        return np.mean([predictor.step({"rgb": rgb[t], "joint_pos": q[t]}).confidence.signals["feature_novelty"]
-                        for t in range(20)])
+        steps = [predictor.step({"rgb": rgb[t], "joint_pos": q[t]}).confidence.signals for t in range(20)]
+        return {k: np.mean([s[k] for s in steps]) for k in ("novelty", "feature_novelty")}
 
-    assert mean_signal("s7") > 2 * mean_signal("s1")  # s1 was demonstrated, s7 never
+    seen, unseen = mean_signals("s1"), mean_signals("s7")  # s1 was demonstrated, s7 never (nor shown to the DCAE)
+    assert unseen["novelty"] < 1.2 * seen["novelty"]  # the DCAE reconstructs both about as well
+    assert unseen["feature_novelty"] > 2 * seen["feature_novelty"]  # the LSTM's inputs tell them apart
+
+
+def test_without_held_out_episodes_feature_novelty_leaves_each_episode_out(trained, tmp_path):
+    from learners.data import EpisodeFilter
+    from learners.jobs import train_lstm_job
+
+    result = train_lstm_job([trained["data"]], [EpisodeFilter(sources=("teleop",))], trained["dcae"].checkpoint,
+                            tmp_path / "LSTM.pt", model_config=LSTMConfig(hidden_size=8, num_layers=1, window=4),
+                            train_config=LSTMTrainConfig(iterations=10, batch_size=8, progress=False, ensemble=2),
+                            calibration=CalibrationConfig(holdout=0.0, figure_images=2))
+    lstm = load_lstm(result.checkpoint)
+    t = lstm.calibration.get("feature_novelty")
+    assert t.source == "training" and t.samples == lstm.meta["provenance"]["train_frames"] == 160
+    bank = lstm.bank  # every training row (160 < 4000), so each episode can be read back from it
+    episodes = [bank.inputs[bank.episodes == e][np.argsort(bank.steps[bank.episodes == e])] for e in range(8)]
+    left_out = np.concatenate([bank.distances(x, exclude=e) for e, x in enumerate(episodes)])
+    itself = np.concatenate([bank.distances(x) for x in episodes])
+    assert t.mean == pytest.approx(left_out.mean(), rel=1e-6)  # the threshold is the left-out values'
+    assert t.mean > 1.5 * itself.mean()  # an episode finding itself would make every input look familiar
+    assert lstm.calibration.get("ensemble").params == {"members": 2} and len(lstm.members) == 1
 
 
 def test_tampered_bank_or_members_are_refused(trained, tmp_path):
