@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
+from workbench.data.plan_combinations import BOTH
 from workbench.data.plan_dataset import PlanDatasetConfig
 from workbench.sim.layout import BOWL_NAMES, VOLUMES
 
@@ -34,8 +35,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="wrist rotation angles per pose (default: %(default)s)")
     p.add_argument("--rotation-step", type=float, default=math.degrees(D.rotation_step), metavar="DEG",
                    help="spacing of the wrist rotation angles in degrees: 0, +D, -D, ... (default: %(default)g)")
-    p.add_argument("--bowl", choices=BOWL_NAMES, default=D.bowl, help="bowl (default: %(default)s)")
-    p.add_argument("--volume", choices=VOLUMES, default=D.volume, help="barley volume (default: %(default)s)")
+    p.add_argument("--bowl", choices=(*BOWL_NAMES, BOTH), default=D.bowl,
+                   help="bowl; 'both': each cell gets one of the bowl/volume combinations, spread evenly over "
+                        "the grid (docs/planning.md; the total stays GRID² x POSES x ROTATIONS) "
+                        "(default: %(default)s)")
+    p.add_argument("--volume", choices=(*VOLUMES, BOTH), default=D.volume,
+                   help="barley volume; 'both' as for --bowl (default: %(default)s)")
     p.add_argument("--seed", type=int, default=D.seed, help="collection seed (default: %(default)s)")
     p.add_argument("--no-vary", action="store_true", help="the default scoop everywhere (no per-cell variation)")
     p.add_argument("--cells", type=_cell, nargs="+", metavar="I,J", help="only these grid cells")
@@ -68,6 +73,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"cells: {report['cells_ok']} ok, {report['cells_failed']} failed; "
           f"this run: {report['kept_images_this_run']} images in {report['seconds_this_run']:.1f} s; "
           f"report: {args.out}.report.json")
+    if len(config.combinations()) > 1:
+        print("cells by bowl/volume: " + ", ".join(f"{name} {row['cells_ok']}/{row['cells']} ok"
+                                                   for name, row in report["combinations"].items()))
     for position, cell in report["cells"].items():
         if cell["status"] != "ok":
             print(f"  {position}: {cell['status']}: {cell['reason']}")

@@ -30,18 +30,28 @@ GRAIN_GAP = 0.005  # m: physics starts when the spoon's bounding box comes this 
 
 
 class CellWorker:
-    """Does cells one after another in this process: one planner, a fresh cell per task."""
+    """Does cells one after another in this process: one planner per bowl (made when a cell first needs
+    it: its planning world has that bowl's shape), a fresh cell per task."""
 
     def __init__(self, config: PlanDatasetConfig):
         from learners.episodes.store import EpisodeStore
-        from workbench.planning.scoop import ScoopPlanner
 
         self.config = config
         self.store = EpisodeStore(config.out, _env_args(config))
-        self.planner = ScoopPlanner(bowl=config.bowl)
+        self.planners: dict = {}  # bowl name -> ScoopPlanner
+
+    def planner(self, bowl: str):
+        """The planner for `bowl` (made on first use)."""
+        if bowl not in self.planners:
+            from workbench.planning.scoop import ScoopPlanner
+
+            self.planners[bowl] = ScoopPlanner(bowl=bowl)
+        return self.planners[bowl]
 
     def close(self) -> None:
-        self.planner.close()
+        for planner in self.planners.values():
+            planner.close()
+        self.planners.clear()
 
     def done(self, position: str) -> bool:
         cfg = self.config
@@ -50,18 +60,20 @@ class CellWorker:
     def run(self, task: tuple[str, float, float]) -> CellResult:
         position, x, y = task
         start = time.perf_counter()
+        bowl, volume = self.config.combination(position)
         if self.done(position):
-            return CellResult(position, "ok", skipped=True)
+            return CellResult(position, "ok", skipped=True, bowl=bowl, volume=volume)
         try:
-            result = self._run(position, (x, y))
+            result = self._run(position, (x, y), bowl, volume)
         except Exception as err:  # a cell that cannot be built or played is reported, not fatal
             result = CellResult(position, "cell", f"{type(err).__name__}: {err}")
         if result.status != "ok":
             result.rejected = {result.status: self.config.poses * self.config.rotations}
         result.seconds = time.perf_counter() - start
+        result.bowl, result.volume = bowl, volume
         return result
 
-    def _run(self, position: str, bowl_xy: tuple[float, float]) -> CellResult:
+    def _run(self, position: str, bowl_xy: tuple[float, float], bowl: str, volume: str) -> CellResult:
         from workbench.planning.collision import check_trajectory
         from workbench.planning.scoop import ScoopParams, ScoopPlanningError, true_barley_surface_z
         from workbench.sim.cell import CellConfig, ScoopCell
@@ -70,12 +82,12 @@ class CellWorker:
         seed = cfg.cell_seed(position)
         rng = np.random.default_rng(seed)
         params = ScoopParams().varied(rng) if cfg.vary else ScoopParams()
-        planner = self.planner
+        planner = self.planner(bowl)
         planner.set_bowl(bowl_xy)
-        with ScoopCell(CellConfig(bowl=cfg.bowl, volume=cfg.volume, bowl_xy=bowl_xy, seed=seed)) as cell:
+        with ScoopCell(CellConfig(bowl=bowl, volume=volume, bowl_xy=bowl_xy, seed=seed)) as cell:
             if abs(cell.config.physics.time_step - planner.dt) > 1e-12:
                 planner.dt = cell.config.physics.time_step
-            surface = true_barley_surface_z(cell.grain_positions(), bowl_xy, cfg.bowl)
+            surface = true_barley_surface_z(cell.grain_positions(), bowl_xy, bowl)
             t0 = time.perf_counter()
             try:
                 plan = planner.plan(cell.slave.get_q(), params, surface_z=surface, seed=seed)
@@ -86,16 +98,16 @@ class CellWorker:
             if problems:
                 stage = "collision" if any("collision" in p for p in problems) else "limits"
                 return CellResult(position, stage, "; ".join(problems))
-            frames, rejected = self._play_and_record(cell, plan)
+            frames, rejected = self._play_and_record(cell, plan, planner)
             from workbench.sim.outcome import count_grains
 
             cell.step(int(round(cfg.hold_seconds / cell.config.physics.time_step)))
             outcome = count_grains(cell)
-        kept = self._store(position, bowl_xy, seed, plan, params, frames, outcome)
+        kept = self._store(position, (bowl, volume), bowl_xy, seed, plan, params, frames, outcome)
         return CellResult(position, "ok", kept=kept, rejected=rejected, success=outcome.success,
                           grains_scooped=outcome.in_spoon, plan_seconds=plan_seconds)
 
-    def _play_and_record(self, cell, plan) -> tuple[list[list[dict]], dict[str, int]]:
+    def _play_and_record(self, cell, plan, planner) -> tuple[list[list[dict]], dict[str, int]]:
         """Execute the plan; at each recorded instant capture every wrist rotation. Returns frames per
         rotation and the rejected-image counts."""
         cfg = self.config
@@ -109,7 +121,7 @@ class CellWorker:
         rejected: dict[str, int] = {}
         arm = cell.slave
         wrist = 5  # the last joint turns the spoon about its handle
-        world, limits = self.planner.world, self.planner.limits
+        world, limits = planner.world, planner.limits
         kinematic = True
         for k, q in enumerate(traj.q):
             if kinematic:
@@ -141,7 +153,7 @@ class CellWorker:
             arm.set_joint_state(wrist, wrist_angle, wrist_speed)
         return frames, rejected
 
-    def _store(self, position, bowl_xy, seed, plan, params, frames, outcome) -> int:
+    def _store(self, position, combination, bowl_xy, seed, plan, params, frames, outcome) -> int:
         from learners.episodes.store import actions_from_joint_pos
         from workbench.planning.scoop import params_to_dict
 
@@ -156,8 +168,9 @@ class CellWorker:
                    "depth": np.stack([f["depth"] for f in fs]).astype(np.float32),
                    "joint_pos": joint_pos, "master_joint_pos": joint_pos.copy(),
                    "ft": np.array([f["ft"] for f in fs], dtype=np.float32)}
-            attrs = {"bowl": cfg.bowl, "volume": cfg.volume, "position": "xy" if parse_grid_name(position) is None
-                     else position, "bowl_xy": bowl_xy, "seed": seed, "source": "planner",
+            attrs = {"bowl": combination[0], "volume": combination[1],
+                     "position": "xy" if parse_grid_name(position) is None else position,
+                     "bowl_xy": bowl_xy, "seed": seed, "source": "planner",
                      "success": bool(outcome.success), "grains_scooped": int(outcome.in_spoon),
                      "wrist_rotation": float(offset), "rotation_index": r, "place": position,
                      "scoop_params": json.dumps(params_to_dict(params), sort_keys=True),

@@ -8,6 +8,11 @@ angle (key `planner/<cell name>/rot_R`, `grid_I_J` on the 10x10 grid) goes throu
 `learners.episodes.store.EpisodeStore`, so every episode is written atomically, workers write
 concurrently, and a killed run resumes where it stopped; the planned trajectory is stored with each episode.
 
+Bowls and volumes: `bowl`/`volume` name one, or "both"; with several combinations each cell still plans
+ONE scoop, with the combination `workbench.data.plan_combinations` assigns it (a checkerboard for two,
+(i + floor(5 j / 2)) mod 4 for four; extra positions cycle), spread evenly over the grid, so the total
+stays the paper's grid² x poses x rotations instead of being multiplied by the number of combinations.
+
 The per-cell work (build, plan, re-check, play, record, store) is `workbench.data.plan_cell.CellWorker`;
 this module holds the configuration, the runner (local processes or Ray) and the report.
 
@@ -28,9 +33,10 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from workbench.data.plan_combinations import by_combination, combination_index, combinations
 from workbench.errors import UserError
 from workbench.resume import describe, differences, normalized
-from workbench.sim.layout import BOWL_NAMES, VOLUMES, grid_cell_name, grid_cell_xy
+from workbench.sim.layout import grid_cell_name, grid_cell_xy, parse_grid_name
 
 REASONS = ("ik", "collision", "planner", "timing", "limits", "cell")
 
@@ -45,7 +51,8 @@ class PlanDatasetConfig:
         poses: recorded instants per scoop.
         rotations: wrist rotation angles per instant (0, +step, -step, +2 step, ...).
         rotation_step: spacing of the wrist rotation angles, rad.
-        bowl, volume: the cell's bowl and barley volume.
+        bowl, volume: the bowl ("yellow", "green") and barley volume ("high", "low"), or "both": then each
+            cell gets one of the combinations (`combination`, `workbench.data.plan_combinations`).
         seed: the collection seed (each cell's seed derives from it and the cell).
         vary: vary the scoop parameters per cell (`ScoopParams.varied`).
         hold_seconds: hold after the scoop before counting grains, s.
@@ -83,8 +90,7 @@ class PlanDatasetConfig:
                 raise UserError(f"cells {bad} are outside the {self.grid}x{self.grid} grid")
         object.__setattr__(self, "extra_positions",
                            tuple((str(n), float(x), float(y)) for n, x, y in self.extra_positions))
-        if self.bowl not in BOWL_NAMES or self.volume not in VOLUMES:
-            raise UserError(f"bowl must be one of {BOWL_NAMES} and volume one of {VOLUMES}")
+        combinations(self.bowl, self.volume)  # raises for an unknown bowl or volume
         if self.hold_seconds < 0:
             raise UserError("hold_seconds must be >= 0")
 
@@ -106,6 +112,23 @@ class PlanDatasetConfig:
         out = [(grid_cell_name(i, j, self.grid), *grid_cell_xy(i, j, self.grid)) for i, j in cells]
         return out + [(str(n), float(x), float(y)) for n, x, y in self.extra_positions]
 
+    def combinations(self) -> list[tuple[str, str]]:
+        """The (bowl, volume) pairs this dataset plans, in assignment order."""
+        return combinations(self.bowl, self.volume)
+
+    def combination(self, position: str) -> tuple[str, str]:
+        """The (bowl, volume) of a grid cell or extra position (see `workbench.data.plan_combinations`)."""
+        combos = self.combinations()
+        if len(combos) == 1:
+            return combos[0]
+        extras = [name for name, _, _ in self.extra_positions]
+        if position in extras:
+            return combos[extras.index(position) % len(combos)]
+        cell = parse_grid_name(position)
+        if cell is None or cell[2] != self.grid:
+            raise UserError(f"{position!r} is neither a cell of the {self.grid}x{self.grid} grid nor an extra position")
+        return combos[combination_index(cell[0], cell[1], len(combos))]
+
     def episode_key(self, position: str, rotation: int) -> str:
         return f"planner/{position}/rot{rotation}"
 
@@ -122,6 +145,7 @@ class CellResult:
     Attributes:
         position: the cell's name, "grid_I_J" / "gridNxN_I_J" (`layout.grid_cell_name`), or an extra
             position's name.
+        bowl, volume: the cell's combination ("" in reports written before there could be several).
         status: "ok", or the failure stage (see REASONS) when the cell gave no episode.
         reason: the failure message ("" when ok).
         kept: images recorded (frames x rotations over its episodes).
@@ -141,6 +165,8 @@ class CellResult:
     plan_seconds: float = 0.0
     seconds: float = 0.0
     skipped: bool = False
+    bowl: str = ""
+    volume: str = ""
 
 
 _FLAGS = {"grid": "--grid", "poses": "--poses", "rotations": "--rotations", "rotation_step": "--rotation-step",
@@ -171,11 +197,12 @@ def check_resumable(config: PlanDatasetConfig, previous: dict, store=None) -> No
     angles = config.rotation_angles()
     for position, x, y in config.tasks():
         seed = config.cell_seed(position)
+        bowl, volume = config.combination(position)
         for r, angle in enumerate(angles):
             stored = store.stored_attrs(config.episode_key(position, r))
             if stored is None:
                 continue
-            now = {"bowl": config.bowl, "volume": config.volume, "bowl_xy": [round(x, 9), round(y, 9)],
+            now = {"bowl": bowl, "volume": volume, "bowl_xy": [round(x, 9), round(y, 9)],
                    "seed": seed, "wrist_rotation": round(angle, 9)}
             was = {"bowl": stored.bowl, "volume": stored.volume, "seed": stored.seed,
                    "bowl_xy": [round(float(v), 9) for v in stored.bowl_xy],
@@ -190,7 +217,8 @@ def _env_args(config: PlanDatasetConfig) -> dict:
     from workbench.data.env_args import env_args_from_cell
     from workbench.sim.cell import CellConfig
 
-    return env_args_from_cell(CellConfig(bowl=config.bowl, volume=config.volume), source="planner",
+    bowl, volume = config.combinations()[0]  # env_args hold no bowl or volume: those are per episode
+    return env_args_from_cell(CellConfig(bowl=bowl, volume=volume), source="planner",
                               frames="planner poses", poses=config.poses, rotations=config.rotation_angles(),
                               grid=config.grid, collection_seed=config.seed, vary=config.vary)
 
@@ -241,7 +269,9 @@ def run_dataset(config: PlanDatasetConfig, workers: int = 1, backend: str = "loc
     todo = []
     for task in tasks:
         if task[0] in failed_before:
-            results[task[0]] = CellResult(**{**previous["cells"][task[0]], "skipped": True})
+            bowl, volume = config.combination(task[0])  # as recorded: the report's config is this one
+            results[task[0]] = CellResult(**{**previous["cells"][task[0]], "skipped": True, "bowl": bowl,
+                                             "volume": volume})
         else:
             todo.append(task)
     start = time.perf_counter()
@@ -351,6 +381,7 @@ def _write_report(path: str, config: PlanDatasetConfig, results: dict[str, CellR
         "cells_ok": len(done),
         "cells_failed": len(results) - len(done),
         "scoop_success_this_run": sum(r.success for r in done if not r.skipped),
+        "combinations": by_combination(cells),
         "seconds_this_run": round(seconds, 2),
         "config": {**asdict(config), "rotation_angles": config.rotation_angles()},
     }
