@@ -1,97 +1,124 @@
-"""Why the DCAE's features die: a small ablation on a planned set (groundwork for issue 9).
+"""Why the DCAE's features die, and what brings them back: an ablation within the paper's structure (issue 9).
 
-For each variant, trains a paper-structure DCAE (2 conv 32/16, FC 100/10) on the RGB crops of the given
-episode files and reports the held-out PSNR, the number of dead features (std < 1e-3 over all crops)
-and a linear probe from the 10 features to the bowl's position: fit on 3/4 of the bowl positions,
-tested on the positions it never saw (4 folds), median error in cm, against always guessing the mean.
+For each variant, trains a paper-structure DCAE (2 conv 32/16, FC 100/10, LeakyReLU, dropout 0.4, Adam,
+batch 32) on the RGB crops of the training files and reports the held-out PSNR, the number of dead
+features (std < 1e-3) and, on each probe file, a linear probe from the 10 features to the bowl's position
+fit on some bowl positions and tested on the others (`learners.probe`, 4 grouped folds, median error in cm;
+"mean" is always guessing the mean of the fitted positions).
 
-    workbench plan-dataset --out runs/p5/planned.h5 --grid 5 --poses 12 --rotations 1 --workers 2
-    python benchmarks/dcae_ablation.py runs/p5/planned.h5
+    workbench demo --out runs/demo                                              # demonstrations at s1
+    workbench plan-dataset --out runs/p6b/planned.h5 --grid 6 --poses 10 --rotations 1 --bowl both --volume both
+    workbench plan-dataset --out runs/p4g/planned.h5 --grid 4 --poses 12 --rotations 1 --bowl green --volume low \\
+        --seed 1
+    python benchmarks/dcae_ablation.py --train runs/demo/demos.h5,runs/p6b/planned.h5 \\
+        --probe p6b=runs/p6b/planned.h5 --probe p4g=runs/p4g/planned.h5 --epochs 50 --variants paper,linear_sigmoid
 
-Variants: `paper` (the defaults: LeakyReLU on every layer, the features included, LeakyReLU output),
-`linear_code` (no activation on the 10 features), `sigmoid` (sigmoid output), `linear_sigmoid`
-(both), each at the demo's short budget and at 8x the epochs (`_x8`).
+A 4x4 grid's cells lie between a 6x6 grid's, so `p4g` holds bowl positions (and a bowl/volume) the DCAE
+never saw in training. Each variant changes one thing against `paper` or `linear_sigmoid`; see VARIANTS.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
 
 import numpy as np
 import torch
-from torch import nn
 
 from learners.configs import DCAETrainConfig
 from learners.data import list_episodes, load_images
 from learners.dcae import DCAE, DCAEConfig, to_float_images
+from learners.probe import linear_probe
 from learners.train import fit_dcae, seed_everything
 
-VARIANTS = {  # name -> (config, linear code layer)
-    "paper": (DCAEConfig(), False),
-    "linear_code": (DCAEConfig(), True),
-    "sigmoid": (DCAEConfig(output_activation="sigmoid"), False),
-    "linear_sigmoid": (DCAEConfig(output_activation="sigmoid"), True),
+LINEAR_SIGMOID = {"code_activation": "linear", "output_activation": "sigmoid"}  # the defaults now
+PAPER = {"code_activation": "leaky_relu", "output_activation": "leaky_relu"}  # "LeakyReLU ... for all layers"
+VARIANTS: dict[str, tuple[dict, dict]] = {  # name -> (DCAEConfig fields, DCAETrainConfig fields)
+    "paper": (PAPER, {}),
+    "linear_code": ({**PAPER, "code_activation": "linear"}, {}),
+    "sigmoid": ({**PAPER, "output_activation": "sigmoid"}, {}),
+    "linear_sigmoid": (LINEAR_SIGMOID, {}),
+    "linear_sigmoid_slope0.2": ({**LINEAR_SIGMOID, "negative_slope": 0.2}, {}),
+    "linear_sigmoid_wd1e-4": (LINEAR_SIGMOID, {"weight_decay": 1e-4}),
+    "linear_sigmoid_foreground10": (LINEAR_SIGMOID, {"foreground_weight": 10.0}),
+    "linear_sigmoid_cosine": (LINEAR_SIGMOID, {"lr_schedule": "cosine"}),
+    "linear_sigmoid_shift8": (LINEAR_SIGMOID, {"shift_px": 8}),
+    "linear_sigmoid_scene10": (LINEAR_SIGMOID, {"scene_weight": 10.0}),
+    "linear_sigmoid_scene30": (LINEAR_SIGMOID, {"scene_weight": 30.0}),
+    "paper_scene10": (PAPER, {"scene_weight": 10.0}),
+    "linear_sigmoid_dropout_all": ({**LINEAR_SIGMOID, "dropout_layers": "all"}, {}),
+    "linear_sigmoid_no_dropout": ({**LINEAR_SIGMOID, "dropout": 0.0}, {}),
 }
 
 
-def probe_cm(features: np.ndarray, xy: np.ndarray, positions: np.ndarray, folds: int = 4) -> float:
-    """Median error (cm) of a linear map features -> bowl xy on bowl positions left out of its fit."""
-    names = sorted(set(positions))
-    order = np.random.default_rng(1).permutation(len(names))
-    errors: list[float] = []
-    for fold in range(folds):
-        test = np.isin(positions, [names[i] for i in order[fold::folds]])
-        design = np.c_[features, np.ones(len(features))]
-        weights, *_ = np.linalg.lstsq(design[~test], xy[~test], rcond=None)
-        errors.extend(np.hypot(*(design[test] @ weights - xy[test]).T))
-    return 100 * float(np.median(errors))
+def _images(paths: list[str]):
+    infos = list_episodes(paths)
+    crops = load_images(infos, "rgb")
+    xy = np.array([infos[k].bowl_xy for k in crops.episode])
+    groups = np.array([f"{infos[k].bowl_xy[0]:.4f},{infos[k].bowl_xy[1]:.4f}" for k in crops.episode])
+    return crops.images, xy, groups, crops.episode
 
 
-def evaluate(model: DCAE, images: np.ndarray, held: np.ndarray) -> tuple[np.ndarray, float]:
-    """Features (N, 10) of every crop and the held-out PSNR (dB)."""
+def _encode(model: DCAE, images: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     model.eval()
     features, errors = [], []
-    with torch.no_grad():
+    with torch.inference_mode():
         for i in range(0, len(images), 256):
             x = to_float_images(torch.from_numpy(images[i:i + 256]), channels_last=False)
             recon, z = model(x)
-            features.append(z.numpy())
-            errors.append((recon - x).pow(2).flatten(1).mean(1).numpy())
-    mse = np.concatenate(errors)
-    return np.concatenate(features), float(10 * np.log10(1.0 / mse[held].mean()))
+            features.append(z.float().numpy())
+            errors.append((recon.float() - x).pow(2).flatten(1).mean(1).numpy())
+    return np.concatenate(features), np.concatenate(errors)
+
+
+def _psnr(mse: np.ndarray) -> float:
+    return float(10 * np.log10(1.0 / mse.mean()))
+
+
+def run_variant(name: str, train: np.ndarray, episode: np.ndarray, held: np.ndarray, probes: dict, epochs: int,
+                seed: int, threads: int) -> dict:
+    model_fields, train_fields = VARIANTS[name]
+    seed_everything(seed)
+    model = DCAE(DCAEConfig(**model_fields))
+    start = time.perf_counter()
+    fit_dcae(model, train[~held], train[held],
+             DCAETrainConfig(epochs=epochs, seed=seed, threads=threads, progress=False, device="cpu", **train_fields),
+             episode=episode[~held])
+    features, mse = _encode(model, train)
+    row = {"variant": name, "epochs": epochs, "seed": seed, "held_out_psnr_db": round(_psnr(mse[held]), 2),
+           "dead": int((features.std(0) < 1e-3).sum()), "train_s": round(time.perf_counter() - start)}
+    for probe_name, (images, xy, groups, _) in probes.items():
+        f, e = _encode(model, images)
+        result = linear_probe(f, xy, groups)
+        row[f"{probe_name}_psnr_db"] = round(_psnr(e), 2)
+        row[f"{probe_name}_probe_cm"] = round(100 * result.median_error, 2)
+        row[f"{probe_name}_mean_cm"] = round(100 * result.baseline_median_error, 2)
+    return row
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("data", help="comma-separated episode files")
-    parser.add_argument("--variants", default=",".join([*VARIANTS, *(f"{v}_x8" for v in VARIANTS)]))
-    parser.add_argument("--epochs", type=int, default=6, help="the short budget (the demo's); _x8 is 8 times it")
+    parser.add_argument("--train", required=True, help="comma-separated episode files to train on")
+    parser.add_argument("--probe", action="append", default=[], metavar="NAME=FILES",
+                        help="a probe set: name=comma-separated files (repeatable)")
+    parser.add_argument("--variants", default="paper,linear_sigmoid", help=f"comma-separated, of {', '.join(VARIANTS)}")
+    parser.add_argument("--epochs", type=int, default=50)
+    parser.add_argument("--seeds", default="0", help="comma-separated seeds (each variant runs once per seed)")
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--jsonl", help="append one JSON row per run to this file")
     args = parser.parse_args()
-    infos = list_episodes(args.data.split(","))
-    crops = load_images(infos, "rgb")
-    xy = np.array([infos[k].bowl_xy for k in crops.episode])
-    positions = np.array([infos[k].position for k in crops.episode])
-    held = np.random.default_rng(0).random(len(crops)) < 0.1
-    print(f"{len(crops)} crops at {len(set(positions))} bowl positions; always guessing the mean: "
-          f"{probe_cm(np.zeros((len(xy), 0)), xy, positions):.1f} cm")
-    print("| variant | epochs | held-out PSNR dB | dead features | probe on unseen positions cm | s |")
-    print("|---|---|---|---|---|---|")
+    torch.set_num_threads(args.threads)
+    train, _, _, episode = _images(args.train.split(","))
+    held = np.random.default_rng(0).random(len(train)) < 0.1
+    probes = {name: _images(files.split(",")) for name, files in (p.split("=", 1) for p in args.probe)}
     for name in args.variants.split(","):
-        base, x8 = name.removesuffix("_x8"), name.endswith("_x8")
-        config, linear_code = VARIANTS[base]
-        epochs = args.epochs * (8 if x8 else 1)
-        seed_everything(0)
-        model = DCAE(config)
-        if linear_code:  # the code layer's LeakyReLU (slope 0.01) flattens every negative feature
-            model.encoder_fc[-1] = nn.Identity()
-        start = time.perf_counter()
-        fit_dcae(model, crops.images[~held], crops.images[held],
-                 DCAETrainConfig(epochs=epochs, threads=2, progress=False, device="cpu"))
-        features, psnr = evaluate(model, crops.images, held)
-        dead = int((features.std(0) < 1e-3).sum())
-        print(f"| {name} | {epochs} | {psnr:.1f} | {dead}/10 | {probe_cm(features, xy, positions):.1f} | "
-              f"{time.perf_counter() - start:.0f} |", flush=True)
+        for seed in (int(s) for s in args.seeds.split(",")):
+            row = run_variant(name, train, episode, held, probes, args.epochs, seed, args.threads)
+            print(json.dumps(row), flush=True)
+            if args.jsonl:
+                with open(args.jsonl, "a") as f:
+                    f.write(json.dumps(row) + "\n")
 
 
 if __name__ == "__main__":

@@ -51,8 +51,14 @@ class DCAETrainConfig:
     progress: bool = True
     foreground_weight: float = 0.0
     lr_schedule: str = "constant"
+    shift_px: int = 0
+    scene_weight: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.scene_weight < 0:
+            raise UserError(f"DCAETrainConfig.scene_weight={self.scene_weight}: must be >= 0 (0 = off)")
+        if self.shift_px < 0:
+            raise UserError(f"DCAETrainConfig.shift_px={self.shift_px}: must be >= 0 (0 = no shifts)")
         if self.foreground_weight < 0:
             raise UserError(f"DCAETrainConfig.foreground_weight={self.foreground_weight}: must be >= 0 "
                              f"(0 = plain MSE)")

@@ -2,8 +2,15 @@
 
 Encoder: 2 convolutions of 32 and 16 filters, then fully connected layers of 100 and 10 units.
 Decoder: the same in reverse (fully connected 100 and 16*h*w units, transposed convolutions of 32
-filters and then the image channels). LeakyReLU follows every layer, the output included ("used for
-all layers"); dropout 0.4 follows the hidden fully connected layers.
+filters and then the image channels). LeakyReLU follows every hidden layer ("used for all layers");
+dropout 0.4 follows the hidden fully connected layers.
+
+The two interface layers are our reading (docs/learners.md, "What brings the features back", has the
+measured ablation): the 10 features are linear (``code_activation="linear"``: a LeakyReLU of slope 0.01
+there flattens every negative feature, and at short budgets 4 of 10 features died) and the output is a
+sigmoid (``output_activation="sigmoid"``: images live in [0, 1]; +1.5-2 dB PSNR). The paper's literal
+reading, LeakyReLU on those two as well, is ``DCAEConfig(code_activation="leaky_relu",
+output_activation="leaky_relu")``.
 
 Where the paper is silent (all configurable in ``DCAEConfig``):
     kernel 4, stride 2, padding 1 -> 130 -> 65 -> 32, so the code layer sees 16x32x32 values;
@@ -32,7 +39,10 @@ _CODE_ACTIVATIONS = ("leaky_relu", "linear")
 
 @dataclass(frozen=True)
 class DCAEConfig:
-    """DCAE architecture; the defaults are the paper's (section V) plus the documented choices above."""
+    """DCAE architecture; the defaults are the paper's (section V) plus the documented choices above.
+
+    ``DCAEConfig.literal_paper()`` is the paper read literally (LeakyReLU on the features and the output too).
+    """
 
     modality: str = "rgb"
     image_size: int = 130
@@ -45,8 +55,8 @@ class DCAEConfig:
     dropout_layers: str = "fc"
     negative_slope: float = 0.01
     norm: str = "none"
-    output_activation: str = "leaky_relu"
-    code_activation: str = "leaky_relu"
+    output_activation: str = "sigmoid"
+    code_activation: str = "linear"
     fast_deconv: bool = True
 
     def __post_init__(self) -> None:
@@ -82,6 +92,11 @@ class DCAEConfig:
         if sizes[-1] < 1:
             raise UserError(f"DCAEConfig: a {self.image_size}px image shrinks to {sizes} through kernels "
                              f"{self.kernel_sizes} / strides {self.strides}; use smaller strides or kernels")
+
+    @classmethod
+    def literal_paper(cls, **overrides) -> DCAEConfig:
+        """LeakyReLU on every layer, the features and the output included (the ablation's ``paper`` row)."""
+        return cls(**{"code_activation": "leaky_relu", "output_activation": "leaky_relu", **overrides})
 
     @property
     def channels(self) -> int:

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from tqdm.auto import tqdm
 
 from learners.confidence import mc_dropout_variance, reconstruction_error
@@ -117,17 +118,45 @@ def background_image(images: np.ndarray, max_images: int = 512) -> np.ndarray:
 FOREGROUND_TOLERANCE = 0.1
 
 
+def scene_masks(images: np.ndarray, episode: np.ndarray, background: np.ndarray) -> np.ndarray:
+    """Per episode, the pixels where its median frame differs from the table ``background``: what stays put
+    while the arm moves (the bowl and its barley), bool ``(E, 1, H, W)`` indexed like ``episode``'s values."""
+    masks = np.zeros((int(episode.max()) + 1, 1, *images.shape[-2:]), bool)
+    for e in np.unique(episode):
+        median = np.median(images[episode == e], axis=0) / 255.0
+        masks[e, 0] = np.abs(median - background).max(0) > FOREGROUND_TOLERANCE
+    return masks
+
+
 def reconstruction_loss(recon: torch.Tensor, x: torch.Tensor, background: torch.Tensor | None,
-                        foreground_weight: float) -> torch.Tensor:
+                        foreground_weight: float, scene: torch.Tensor | None = None,
+                        scene_weight: float = 0.0) -> torch.Tensor:
     """MSE, with pixels that differ from ``background`` (the bowl, the barley, the spoon, the arm) counted
-    ``1 + foreground_weight`` times: on a 130x130 crop the table is most of the pixels, so plain MSE is
-    nearly satisfied by the mean image. The weights are normalised to mean 1 per batch."""
+    ``1 + foreground_weight`` times, and the episode's static scene (``scene`` masks ``(B, 1, H, W)``: the
+    bowl and its barley) ``1 + scene_weight`` times: on a 130x130 crop the table is most of the pixels and
+    the arm most of the rest, so plain MSE is nearly satisfied without placing the bowl. The weights are
+    normalised to mean 1 per batch."""
     err = (recon.float() - x).pow(2)
-    if background is None or foreground_weight <= 0:
-        return err.mean()
-    fg = ((x - background).abs().amax(1, keepdim=True) > FOREGROUND_TOLERANCE).float()
-    weight = 1.0 + foreground_weight * fg
+    weight = torch.ones_like(err[:, :1])
+    if background is not None and foreground_weight > 0:
+        weight = weight + foreground_weight * ((x - background).abs().amax(1, keepdim=True) > FOREGROUND_TOLERANCE)
+    if scene is not None and scene_weight > 0:
+        weight = weight + scene_weight * scene
     return (err * weight).mean() / weight.mean()
+
+
+def random_shifts(x: torch.Tensor, max_px: int, gen: torch.Generator) -> torch.Tensor:
+    """Each image of ``x`` ``(B, C, H, W)`` translated by its own random whole-pixel offset in
+    [-max_px, max_px]^2, the border replicated (the crop's edge is table): the bowl and spoon appear at
+    positions between those recorded, so the features interpolate instead of memorising a few places."""
+    if max_px <= 0:
+        return x
+    b, _, h, w = x.shape
+    padded = F.pad(x, (max_px, max_px, max_px, max_px), mode="replicate")
+    offsets = torch.randint(0, 2 * max_px + 1, (b, 2), generator=gen).tolist()
+    out = torch.stack([padded[i, :, dy:dy + h, dx:dx + w] for i, (dy, dx) in enumerate(offsets)])
+    return out.contiguous(memory_format=torch.channels_last) if x.is_contiguous(
+        memory_format=torch.channels_last) else out
 
 
 def _lr_factor(schedule: str, total_steps: int) -> Callable[[int], float]:
@@ -138,8 +167,12 @@ def _lr_factor(schedule: str, total_steps: int) -> Callable[[int], float]:
 
 def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray | None = None,
              config: DCAETrainConfig | None = None,
-             on_epoch: Callable[[int, float, float | None], None] | None = None) -> dict:
+             on_epoch: Callable[[int, float, float | None], None] | None = None,
+             episode: np.ndarray | None = None) -> dict:
     """Train ``model`` in place to reconstruct ``train_images`` (uint8 ``(N, C, H, W)``) with MSE.
+
+    ``episode`` ``(N,)``: each image's episode index, needed by ``config.scene_weight`` (the static scene of
+    an episode is its median frame's difference from the table).
 
     Seed the model's initialisation yourself (``seed_everything``) before building it; this seeds
     the batch order from ``config.seed``.
@@ -171,9 +204,15 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
         n = len(data)
         steps_per_epoch = -(-n // cfg.batch_size)
         schedule = torch.optim.lr_scheduler.LambdaLR(opt, _lr_factor(cfg.lr_schedule, cfg.epochs * steps_per_epoch))
-        background = None
-        if cfg.foreground_weight > 0:
-            background = torch.from_numpy(background_image(train_images)).to(device)[None]
+        background = scene = None
+        if cfg.foreground_weight > 0 or cfg.scene_weight > 0:
+            table = background_image(train_images)
+            background = torch.from_numpy(table).to(device)[None]
+        if cfg.scene_weight > 0:
+            if episode is None or len(episode) != n:
+                raise UserError("scene_weight needs each training image's episode index (fit_dcae(..., episode=))")
+            scene = torch.from_numpy(scene_masks(train_images, np.asarray(episode), table)).to(device)
+            episode_index = torch.from_numpy(np.asarray(episode, dtype=np.int64)).to(device)
         bar = tqdm(total=cfg.epochs * steps_per_epoch, desc="DCAE", unit="batch", disable=not cfg.progress,
                    dynamic_ncols=True)
         start = time.perf_counter()
@@ -184,9 +223,13 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
             for b in range(steps_per_epoch):
                 idx = perm[b * cfg.batch_size:(b + 1) * cfg.batch_size]
                 x = to_float_images(data.index_select(0, idx).to(device, non_blocking=True), cfg.channels_last)
+                masks = None if scene is None else scene.index_select(0, episode_index.index_select(0, idx)).float()
+                if cfg.shift_px > 0:  # the masks move with their images
+                    both = random_shifts(x if masks is None else torch.cat([x, masks], 1), cfg.shift_px, gen)
+                    x, masks = (both, None) if masks is None else (both[:, :-1], both[:, -1:])
                 with torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16"):
                     recon, _ = model(x)
-                loss = reconstruction_loss(recon, x, background, cfg.foreground_weight)
+                loss = reconstruction_loss(recon, x, background, cfg.foreground_weight, masks, cfg.scene_weight)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()

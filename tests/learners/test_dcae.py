@@ -18,7 +18,7 @@ def _layers(module: nn.Module, kind) -> list:
 
 
 def test_layer_structure_is_the_papers():
-    model = DCAE()  # defaults = the paper
+    model = DCAE(DCAEConfig.literal_paper())  # the paper read literally: LeakyReLU on every layer
     cfg = model.config
     assert (cfg.image_size, cfg.channels, cfg.feature_dim, cfg.dropout) == (130, 3, 10, 0.4)
     convs = _layers(model.encoder_conv, nn.Conv2d)
@@ -39,6 +39,21 @@ def test_layer_structure_is_the_papers():
     shapes = dict((name, shape) for name, _, shape in rows)
     assert shapes["encoder_conv.0"] == (32, 65, 65) and shapes["encoder_conv.2"] == (16, 32, 32)
     assert shapes["encoder_fc.3"] == (10,) and rows[-1][2] == (3, 130, 130)
+
+
+def test_default_features_are_linear_and_the_output_a_sigmoid():
+    # Our reading of the interface layers (docs/learners.md): the paper's structure otherwise.
+    model = DCAE()
+    rows = model.layer_table()
+    code = next(k for k, (name, kind, shape) in enumerate(rows) if name.startswith("encoder_fc") and shape == (10,))
+    assert rows[code][1] == "Linear" and rows[code + 1][0].startswith("decoder_fc")
+    assert rows[-1][1] == "Sigmoid"
+    hidden = [k for k, (_, kind, _) in enumerate(rows[:-2]) if kind in ("Conv2d", "Linear", "SubPixelConvTranspose2d")
+              and k != code]
+    assert all(rows[k + 1][1] == "LeakyReLU" for k in hidden)
+    with torch.no_grad():
+        recon, _ = model.eval()(torch.rand(2, 3, 130, 130))
+    assert float(recon.min()) >= 0.0 and float(recon.max()) <= 1.0
 
 
 def test_depth_dcae_has_one_channel():
