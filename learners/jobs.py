@@ -16,6 +16,7 @@ signals (``ensemble``, ``feature_novelty``) on the held-out episodes as it does 
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Sequence
@@ -134,9 +135,15 @@ def train_dcae_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
             if images is None:
                 continue
             x = torch.from_numpy(images[_pick(len(images), ccfg.figure_images)]).float() / 255.0
-            panels[name] = (x.numpy(), model(x)[0].numpy())
+            recon = model(x)[0].clamp(0, 1)
+            psnr = 10 * math.log10(1.0 / max(float(((recon - x) ** 2).mean()), 1e-12))  # images in [0, 1]
+            panels[f"{name} ({psnr:.1f} dB)"] = (x.numpy(), recon.numpy())
+    # The figure says which model it is and how it was trained: a blurred row means little without that.
+    epochs = f"{tcfg.epochs} epoch{'' if tcfg.epochs == 1 else 's'}"
     figures.append(plot_reconstructions(sibling(out, "reconstruction"), panels,
-                                        f"DCAE ({modality}): originals (upper) and reconstructions (lower)"))
+                                        f"DCAE {Path(out).name} ({modality}, {epochs} on {len(train_set)} crops"
+                                        f"{', ' + selection if selection else ''})\n"
+                                        f"originals (upper), reconstructions (lower); dB: PSNR of the crops shown"))
     summary = {"train_images": len(train_set), "held_out_images": len(held_set) if held_set else 0,
                "final_train_loss": history["train_loss"][-1],
                "final_held_out_loss": history["held_out_loss"][-1] if history["held_out_loss"] else None,

@@ -36,7 +36,7 @@ def test_the_api_page_has_the_examples_the_issue_asks_for():
 def test_the_api_examples_run(tmp_path, monkeypatch, capsys):
     _run_blocks(api_blocks()[:-1], tmp_path, monkeypatch)
     out = capsys.readouterr().out
-    assert "valid (1 episodes" in out and "runs/api_lstm.pt" in out
+    assert "valid (1 episode," in out and "runs/api_lstm.pt" in out
 
 
 @pytest.mark.slow

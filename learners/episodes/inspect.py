@@ -69,7 +69,8 @@ class ValidationReport:
     def format(self, max_lines: int = 20) -> str:
         """One line when valid or unreadable; else a header and one line per problem."""
         if self.ok:
-            head = f"{self.path}: valid ({self.episodes} episodes, {self.frames} frames)"
+            episodes = f"{self.episodes} episode{'' if self.episodes == 1 else 's'}"
+            head = f"{self.path}: valid ({episodes}, {self.frames} frames)"
             extra = [f"  warning: {w}" for w in self.warnings[:max_lines]]
             return "\n".join([head, *extra])
         if self.episodes == 0 and len(self.problems) == 1:
@@ -298,8 +299,8 @@ def load_episode(path: str | os.PathLike, episode: int) -> tuple[Episode, dict[s
         try:
             names = demo_names(f["data"])
             if not 0 <= episode < len(names) or f"demo_{episode}" not in f["data"]:
-                raise IndexError(f"episode {episode} is not in {path}: it has {len(names)} episodes "
-                                 f"(0..{len(names) - 1})")
+                has = f"{len(names)} episode{'' if len(names) == 1 else 's'}"
+                raise IndexError(f"episode {episode} is not in {path}: it has {has} (0..{len(names) - 1})")
             return read_episode(f["data"][f"demo_{episode}"]), read_env_args(f["data"])
         except IndexError:
             raise

@@ -110,18 +110,31 @@ def _size(n: float) -> str:
     return f"{n:.1f} GB"
 
 
+def _frames(env: dict[str, Any]) -> str:
+    """How the frames were taken: a rate for recordings; for a planner file, poses sampled along each planned
+    scoop (its env_args say `frames: "planner poses"`): they are not a timed recording, whatever rate_hz says."""
+    if env.get("frames") == "planner poses":
+        poses, rotations = env.get("poses"), env.get("rotations")
+        n_rot = len(rotations) if isinstance(rotations, list) else rotations
+        if isinstance(poses, int) and isinstance(n_rot, int):
+            return (f", frames: {poses} poses x {n_rot} wrist rotation{'' if n_rot == 1 else 's'} sampled along "
+                    f"each planned scoop (not a timed recording)")
+        return ", frames: poses sampled along each planned scoop (not a timed recording)"
+    rate = env.get("rate_hz")
+    return f", recorded at {rate:g} Hz" if isinstance(rate, (int, float)) and not isinstance(rate, bool) else ""
+
+
 def format_summary(s: DatasetSummary) -> str:
     """The text `workbench dataset info` prints."""
     mean = s.frames / s.episodes if s.episodes else 0.0
     lines = [
-        f"{s.path}: {s.episodes} episodes, {s.frames} frames "
+        f"{s.path}: {s.episodes} episode{'' if s.episodes == 1 else 's'}, {s.frames} frames "
         f"({mean:.1f} per episode, min {s.frames_min}, max {s.frames_max})",
         f"file size: {_size(s.file_bytes)} ({_size(s.bytes_per_frame) if s.frames else '-'} per frame)",
     ]
     env = s.env_args
     if env:
-        rate = f", {env['rate_hz']:g} Hz" if isinstance(env.get("rate_hz"), (int, float)) else ""
-        lines.append(f"env: {env.get('env_name', '?')}, format {env.get('format_version', '?')}{rate}")
+        lines.append(f"env: {env.get('env_name', '?')}, format {env.get('format_version', '?')}{_frames(env)}")
     lines.append("sources: " + (", ".join(f"{k} {v}" for k, v in s.sources.items()) or "-"))
     lines.append("positions: " + (", ".join(f"{k} {v}" for k, v in s.positions.items()) or "-"))
     if s.episodes:

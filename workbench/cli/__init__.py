@@ -12,6 +12,7 @@ import importlib
 import os
 import sys
 
+from workbench.cli.help import examples
 from workbench.errors import UserError
 
 VERBOSE_HELP = "show PyBullet's own messages (build time, EGL device, ...), silenced by default"
@@ -35,8 +36,14 @@ COMMAND_MODULES = [
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="workbench",
-        description="Scoop Workbench: teach, plan, learn and execute robot scooping in PyBullet.",
+        description="Scoop Workbench: teach, plan, learn and execute robot scooping in PyBullet. "
+                    "`workbench COMMAND --help` shows a command's options and an example.",
+        **examples("workbench demo --out runs/demo",
+                   "# the whole story on a small default (a few minutes on 2 CPU cores)",
+                   "workbench scene --bowl green --position s4 --out runs/scene"),
     )
+    parser.add_argument("--version", action="version", version=version_line(),
+                        help="print the workbench's version and exit")
     parser.add_argument("--verbose", action="store_true", help=VERBOSE_HELP)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
@@ -44,6 +51,19 @@ def build_parser() -> argparse.ArgumentParser:
         module.register(sub)
     _add_verbose_to_commands(parser)
     return parser
+
+
+def version_line() -> str:
+    """`workbench --version`: the installed distribution's version (the package's own when not installed)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    from workbench import __version__
+
+    try:
+        installed = version("scoop-workbench")
+    except PackageNotFoundError:
+        installed = __version__
+    return f"workbench {installed} (scoop-workbench, Python {sys.version.split()[0]})"
 
 
 def _add_verbose_to_commands(parser: argparse.ArgumentParser) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from workbench.cli.help import examples
 from workbench.cli.paths import csv_list, input_file, output_dir
 from workbench.cli.safety_options import add_force_limit, safety_from_args
 from workbench.errors import UserError
@@ -17,7 +18,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Run each policy at each position (named and grid cells) for N trials; write "
                                    "report.md, results.json and heatmap.png. Resumable: a finished run is kept when "
                                    "everything that determines it (policy, checkpoint fingerprints, seed, cell, "
-                                   "loop) is unchanged; one with other inputs is refused (or rerun: --overwrite).")
+                                   "loop) is unchanged; one with other inputs is refused (or rerun: --overwrite).",
+                       **examples("workbench compare --policies learned,hybrid,planner --lstm runs/demo/lstm.pt "
+                                  "--positions s1,s2,s5 --grid-step 3 --trials 2 --out runs/compare",
+                                  "workbench compare --policies planner --positions s1,grid_3_7 --out runs/planner"))
     p.add_argument("--policies", default=",".join(POLICIES), help="comma-separated (default: all three)")
     p.add_argument("--positions", default=",".join(NAMED_POSITIONS),
                    help="comma-separated named positions and/or grid_I_J cells (default: s1..s7)")
@@ -27,7 +31,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dcae", type=Path, help="DCAE checkpoint (default: the LSTM's)")
     p.add_argument("--lstm", type=Path, help="LSTM checkpoint (needed for learned and hybrid)")
     p.add_argument("--workers", type=int, default=2, help="parallel processes (default: 2)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0,
+                   help="base seed: trial k at the i-th position runs with seed + 1000 k + i (default: 0)")
     add_force_limit(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--overwrite", action="store_true",
@@ -40,6 +45,7 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from workbench.eval.evaluation import grid_positions, make_cases, run_cases, write_report
+    from workbench.text import plural
 
     policies = csv_list(args.policies, "--policies", ",".join(POLICIES))
     for name in policies:
@@ -57,8 +63,8 @@ def run(args: argparse.Namespace) -> int:
     cases = make_cases(policies, positions, args.trials, base_seed=args.seed)
     safety = safety_from_args(args)
     output_dir(args.out)
-    print(f"{len(cases)} scoops: {', '.join(policies)} x {len(positions)} positions x {args.trials} trials "
-          f"-> {args.out}")
+    print(f"{len(cases)} scoops: {', '.join(policies)} x {plural(len(positions), 'position')} x "
+          f"{plural(args.trials, 'trial')} -> {args.out}")
     rows = run_cases(cases, args.out, args.dcae, args.lstm, workers=args.workers, progress=tqdm,
                      overwrite=args.overwrite, safety=safety)
     summary = write_report(rows, args.out)

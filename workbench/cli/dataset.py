@@ -7,41 +7,63 @@ import json
 import sys
 from pathlib import Path
 
+from workbench.cli.help import examples
 from workbench.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("dataset", help="summarise, validate, preview or consolidate an HDF5 episode file",
-                       description="Tools for the HDF5 episode files that teleop and collect write "
-                                   "(docs/episode_format.md).")
+    p = sub.add_parser("dataset", help="summarise, validate, preview, play or consolidate an HDF5 episode file",
+                       description="Tools for the HDF5 episode files that teleop, collect and plan-dataset write "
+                                   "(docs/episode_format.md).",
+                       **examples("workbench dataset info runs/demo/demos.h5",
+                                  "workbench dataset video runs/demo/demos.h5 --episode 0 --out runs/ep0.mp4"))
     actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)
 
     info = actions.add_parser("info", help="episodes, frames, sources, positions, success, file size",
-                              description="Summarise an episode file from its attributes (fast: images are not read).")
+                              description="Summarise an episode file from its attributes (fast: images are not read).",
+                              **examples("workbench dataset info runs/demo/demos.h5",
+                                         "workbench dataset info runs/demo/planned.h5 --json"))
     info.add_argument("path", type=Path, metavar="PATH", help="episode file (.h5)")
     info.add_argument("--json", action="store_true", help="print the summary as JSON")
     info.set_defaults(func=run_info)
 
     val = actions.add_parser("validate", help="check the layout; name the episode and field at fault",
                              description="Check every documented key, dtype, shape and attribute. Exit status 0 "
-                                         "when valid, 1 when not (including a truncated or corrupt file).")
+                                         "when valid, 1 when not (including a truncated or corrupt file).",
+                             **examples("workbench dataset validate runs/demo/demos.h5"))
     val.add_argument("path", type=Path, metavar="PATH", help="episode file (.h5)")
     val.add_argument("--max-problems", type=int, default=20, metavar="N", help="problems to list (default: 20)")
     val.set_defaults(func=run_validate)
 
     pre = actions.add_parser("preview", help="contact sheet of one episode (RGB, depth, joint angles) as PNG",
                              description="A row of RGB crops and a row of colour-mapped depth at evenly spaced "
-                                         "frames, and the 6 joint angles over time.")
+                                         "frames, and the 6 joint angles over time (a planner file's frames are "
+                                         "poses sampled along the planned scoop, labelled as poses).",
+                             **examples("workbench dataset preview runs/demo/demos.h5 --episode 2 --out runs/ep2.png"))
     pre.add_argument("path", type=Path, metavar="PATH", help="episode file (.h5)")
     pre.add_argument("--episode", type=int, default=0, metavar="N", help="episode demo_N (default: 0)")
     pre.add_argument("--out", type=Path, required=True, metavar="PNG", help="where to write the contact sheet")
     pre.add_argument("--frames", type=int, default=8, metavar="K", help="frames to show (default: 8)")
     pre.set_defaults(func=run_preview)
 
+    vid = actions.add_parser("video", help="play one recorded episode as an mp4 (Kinect crops and wrist force)",
+                             description="Write the RGB and depth crops of one episode side by side with its "
+                                         "wrist force (5 Hz low-pass, the protective stop's filter), frame by "
+                                         "frame, at the recording rate (a planner file's poses at 2 frames/s).",
+                             **examples("workbench dataset video runs/demo/demos.h5 --episode 0 --out runs/ep0.mp4"))
+    vid.add_argument("path", type=Path, metavar="PATH", help="episode file (.h5)")
+    vid.add_argument("--episode", type=int, default=0, metavar="N", help="episode demo_N (default: 0)")
+    vid.add_argument("--out", type=Path, required=True, metavar="EP.mp4", help="the video to write")
+    vid.add_argument("--fps", type=float, metavar="F",
+                     help="frames per second (default: the recording rate; 2 for a planner file's poses)")
+    vid.add_argument("--scale", type=int, default=2, metavar="K", help="crop enlargement (default: 2)")
+    vid.set_defaults(func=run_video)
+
     con = actions.add_parser("consolidate", help="(re)build PATH from its PATH.parts/ shards",
                              description="Rebuild the single episode file from the per-episode shards that a "
                                          "killed or parallel collection left in PATH.parts/ (and the episodes "
-                                         "already in PATH).")
+                                         "already in PATH).",
+                             **examples("workbench dataset consolidate runs/demo/demos.h5 --remove-parts"))
     con.add_argument("path", type=Path, metavar="PATH", help="episode file (.h5)")
     con.add_argument("--remove-parts", action="store_true", help="delete the shards once they are in PATH")
     con.set_defaults(func=run_consolidate)
@@ -91,11 +113,36 @@ def run_preview(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_video(args: argparse.Namespace) -> int:
+    from learners.episodes.read import first_line
+    from workbench.cli.paths import input_file, number, output_file
+    from workbench.viz.episode_video import episode_video
+
+    input_file(args.path, "PATH", "record episodes with `workbench collect` or `workbench teleop`")
+    if args.out.suffix.lower() != ".mp4":
+        raise UserError(f"--out {args.out}: write the video as .mp4 (e.g. {args.out.with_suffix('.mp4')})")
+    output_file(args.out, "--out", "episode.mp4")
+    number(args.fps, "--fps", above=0)
+    number(args.scale, "--scale", at_least=1, at_most=8)
+    try:
+        out, frames, fps = episode_video(args.path, args.episode, args.out, fps=args.fps, scale=args.scale)
+    except IndexError as err:
+        raise UserError(str(err)) from None
+    except OSError as err:
+        if err.filename is not None:
+            raise
+        raise UserError(f"{args.path}: episode {args.episode} cannot be read ({first_line(err)}): the file is "
+                        f"damaged; `workbench dataset validate {args.path}` names what") from None
+    print(f"wrote {out} ({frames} frames at {fps:g} frames/s, {frames / fps:.1f} s)")
+    return 0
+
+
 def run_consolidate(args: argparse.Namespace) -> int:
     from learners.episodes.store import EpisodeStore
+    from workbench.text import plural
 
     store = EpisodeStore(args.path)
     n = store.consolidate(remove_parts=args.remove_parts)
-    print(f"wrote {args.path}: {n} episodes" + (f" (removed {store.parts_dir})" if args.remove_parts
-                                               and not store.parts_dir.exists() else ""))
+    print(f"wrote {args.path}: {plural(n, 'episode')}" + (f" (removed {store.parts_dir})" if args.remove_parts
+                                                          and not store.parts_dir.exists() else ""))
     return 0

@@ -5,15 +5,21 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from workbench.cli.help import examples
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="end to end: demonstrate, plan, train, compare learned vs hybrid, videos",
                        description="Collect a few scripted demonstrations, plan a small augmentation set, train a "
                                    "small DCAE and LSTM, compare learned against hybrid execution, write the report, "
-                                   "figures and videos. Resumable.")
-    p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--workers", type=int, default=2)
+                                   "figures and videos. Resumable: a rerun reuses every finished step.",
+                       **examples("workbench demo --out runs/demo",
+                                  "workbench demo --out runs/demo_seed1 --seed 1 --workers 1"))
+    p.add_argument("--out", type=Path, required=True, help="output folder (its README.md indexes what it holds)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the demonstrations, the planned set, training and the runs (default: 0)")
+    p.add_argument("--workers", type=int, default=2,
+                   help="parallel processes for recording, planning and the runs (default: 2, one per core here)")
     p.add_argument("--device", default="auto", help="training device: auto, cpu, cuda")
     p.set_defaults(func=run)
 

@@ -5,18 +5,24 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from workbench.cli.help import examples
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("experiment", help="reproduce the paper's experiments 1-3 and Table I (+ a hybrid row set)",
                        description="Collect demonstrations, plan the augmentation images, train the DCAEs and "
                                    "LSTMs of Table I's columns, run trials at s1 and s4, write DIR/table.md. "
-                                   "Resumable: rerun the same command after an interruption.")
+                                   "Resumable: rerun the same command after an interruption.",
+                       **examples("workbench experiment paper --scale small --out runs/paper_small",
+                                  "workbench experiment paper --scale paper --out runs/paper --device cuda"))
     p.add_argument("which", choices=("paper",), help="the experiment set (the paper's)")
     p.add_argument("--scale", choices=("small", "paper"), default="small",
                    help="small: 28 demonstrations, 3x3 grid, short training; paper: the paper's sizes")
     p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of every collection, training and trial (default: 0; a rerun must use the same)")
+    p.add_argument("--workers", type=int, default=2,
+                   help="parallel processes for recording, planning and trials (default: 2)")
     p.add_argument("--device", default="auto", help="training device: auto (CUDA when present), cpu, cuda")
     p.set_defaults(func=run)
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import math
 
+from workbench.cli.help import examples
+from workbench.cli.parts import add_remove_parts, shards_line
 from workbench.data.plan_combinations import BOTH
 from workbench.data.plan_dataset import PlanDatasetConfig
 from workbench.sim.layout import BOWL_NAMES, VOLUMES
@@ -26,7 +28,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="For every grid cell: place the bowl, settle the barley, plan a scoop (OMPL + TOPP-RA), "
                     "play it and record Kinect crops with joint angles at POSES instants x ROTATIONS wrist "
                     "angles, in the episode format (source 'planner'), with the planned trajectories. "
-                    "Deterministic by --seed; rerun the same command to resume after a kill.")
+                    "Deterministic by --seed; rerun the same command to resume after a kill.",
+        **examples("workbench plan-dataset --grid 10 --poses 45 --rotations 3 --out runs/planned.h5 --workers 2",
+                   "workbench plan-dataset --grid 4 --poses 10 --bowl both --volume both --out runs/p4.h5",
+                   "workbench plan-dataset --grid 10 --cells 3,7 4,7 --out runs/planned.h5   # resume two cells"))
     p.add_argument("--out", required=True, help="episode file to write, e.g. PLANNED.h5 (shards in OUT.parts/)")
     p.add_argument("--grid", type=int, default=D.grid,
                    help="grid size: GRID x GRID bowl positions (default: %(default)s)")
@@ -49,6 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="local processes, or Ray (the optional extra scoop-workbench[ray]; RAY_ADDRESS picks "
                         "a cluster, whose nodes must share the output folder)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_remove_parts(p)
     p.set_defaults(func=run)
 
 
@@ -59,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
         os.environ.setdefault(name, "1")
     from workbench.cli.paths import number, output_file
     from workbench.data.plan_dataset import PlanDatasetConfig, run_dataset
+    from workbench.text import plural
 
     number(args.rotation_step, "--rotation-step")
     config = PlanDatasetConfig(out=args.out, grid=args.grid, poses=args.poses, rotations=args.rotations,
@@ -66,10 +73,11 @@ def run(args: argparse.Namespace) -> int:
                                seed=args.seed, vary=not args.no_vary,
                                cells=tuple(args.cells) if args.cells else None)
     output_file(args.out, "--out", "PLANNED.h5")
-    report = run_dataset(config, workers=args.workers, backend=args.backend, progress=not args.no_progress)
+    report = run_dataset(config, workers=args.workers, backend=args.backend, progress=not args.no_progress,
+                         remove_parts=args.remove_parts)
     rejected = ", ".join(f"{n} {reason}" for reason, n in sorted(report["rejected_images"].items())) or "none"
     print(f"{report.get('images_in_file', 0)} of {report['nominal_images']} nominal images kept in "
-          f"{report.get('episodes', 0)} episodes ({args.out}); rejected: {rejected}")
+          f"{plural(report.get('episodes', 0), 'episode')} ({args.out}); rejected: {rejected}")
     print(f"cells: {report['cells_ok']} ok, {report['cells_failed']} failed; "
           f"this run: {report['kept_images_this_run']} images in {report['seconds_this_run']:.1f} s; "
           f"report: {args.out}.report.json")
@@ -79,4 +87,7 @@ def run(args: argparse.Namespace) -> int:
     for position, cell in report["cells"].items():
         if cell["status"] != "ok":
             print(f"  {position}: {cell['status']}: {cell['reason']}")
+    note = shards_line(args.out, args.remove_parts)
+    if note:
+        print(note)
     return 0

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from workbench.cli.cell_options import add_cell_options, cell_config_from_args
+from workbench.cli.help import examples
 from workbench.cli.paths import input_file, number, output_file, require_display
 from workbench.cli.safety_options import add_force_limit, safety_from_args
 from workbench.errors import UserError
@@ -18,13 +19,20 @@ from workbench.execution.loop import LoopConfig
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="execute a scoop with the learned, planner or hybrid policy; print the outcome",
                        description="Sense -> predict -> act in real time; print success, grains, duration, ticks "
-                                   "under each policy and the switches; write a JSON log.")
-    p.add_argument("--policy", choices=POLICIES, required=True)
+                                   "under each policy and the switches; write a JSON log.",
+                       **examples("workbench run --policy planner --position s4 --record runs/run_p4/p4.mp4",
+                                  "workbench run --policy hybrid --lstm runs/demo/lstm.pt --position s4 "
+                                  "--log runs/h4.json",
+                                  "workbench run --policy learned --lstm runs/demo/lstm.pt --bowl-xy 0.52,0.03"))
+    p.add_argument("--policy", choices=POLICIES, required=True,
+                   help="learned (DCAE + LSTM), planner (perceive, plan, follow) or hybrid (learned while "
+                        "confident, then the planner)")
     p.add_argument("--dcae", type=Path, help="DCAE checkpoint (default: the one the LSTM was trained with)")
     p.add_argument("--lstm", type=Path, help="LSTM checkpoint (learned and hybrid)")
     p.add_argument("--record", type=Path, metavar="RUN.mp4", help="write a video of the run")
     p.add_argument("--log", type=Path, metavar="RUN.json", help="JSON log (default: next to --record, or run.json)")
     p.add_argument("--gui", action="store_true", help="watch in the PyBullet window")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (it goes to stderr)")
     p.add_argument("--tick-hz", type=float, default=LoopConfig.tick_hz,
                    help="control loop rate (default %(default)g Hz)")
     p.add_argument("--policy-hz", type=float, default=LoopConfig.policy_hz,
@@ -56,7 +64,9 @@ def run(args: argparse.Namespace) -> int:
                            "--log", "run.json")
     from workbench.execution.build import make_policy
     from workbench.execution.loop import run_episode
+    from workbench.progress import SimTimeBar
     from workbench.sim.cell import ScoopCell
+    from workbench.text import plural, xy_m
     from workbench.viz.cell_video import RunVideo
 
     loop = LoopConfig(tick_hz=args.tick_hz, policy_hz=args.policy_hz, max_seconds=args.max_seconds,
@@ -64,9 +74,13 @@ def run(args: argparse.Namespace) -> int:
     with ScoopCell(config, gui=args.gui) as cell:
         policy = make_policy(args.policy, cell.camera, args.dcae, args.lstm, horizon_s=args.horizon)
         video = RunVideo(args.record, caption=f"{args.policy} {config.position_name}") if args.record else None
+        bar = SimTimeBar(f"{args.policy} at {config.position_name}" + (" (recording)" if video else ""),
+                         args.max_seconds, disable=args.no_progress)
+        hooks = [lambda _cell, t, _action: bar.update_to(t)] + ([video.on_tick] if video else [])
         try:
-            result = run_episode(cell, policy, loop, hooks=[video.on_tick] if video else ())
+            result = run_episode(cell, policy, loop, hooks=hooks)
         finally:
+            bar.close()
             policy.close()
             if video is not None:
                 video.close()
@@ -83,11 +97,12 @@ def run(args: argparse.Namespace) -> int:
     sf = result.safety
     print(f"  wrist force: peak {sf['peak_force']:.0f} N, {sf['time_above_limit']:.3f} s above "
           f"{sf['force_limit']:g} N, "
-          f"{len(sf['protective_stops'])} protective stop(s){' (ended the run: a failure)' if sf['stopped'] else ''}")
+          f"{plural(len(sf['protective_stops']), 'protective stop')}"
+          f"{' (ended the run: a failure)' if sf['stopped'] else ''}")
     for s in result.switches:
         print(f"  switch at t={s['t']:.1f} s: {s['from_policy']} -> {s['to_policy']}: {s['reason']}")
     if "perception_error_m" in result.info:
-        print(f"  perceived bowl {result.info['estimate']['bowl']} at {result.info['estimate']['xy']}, "
+        print(f"  perceived bowl {result.info['estimate']['bowl']} at {xy_m(result.info['estimate']['xy'])}, "
               f"error {result.info['perception_error_m'] * 1000:.1f} mm")
     if "failure" in result.info:
         print(f"  planner: {result.info['failure']}")

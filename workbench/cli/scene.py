@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 from workbench.cli.cell_options import add_cell_options, cell_config_from_args
+from workbench.cli.help import examples
 from workbench.cli.paths import output_dir, require_display
 from workbench.errors import UserError
 
@@ -14,7 +15,10 @@ from workbench.errors import UserError
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("scene", help="build the cell; write the Kinect RGB/depth crops and a third-person view",
                        description="Build the scooping cell headless and write rgb.png, depth.png (colour-mapped), "
-                                   "rgbd.npz (raw arrays) and overview.png; or open it in PyBullet's GUI.")
+                                   "rgbd.npz (raw arrays) and overview.png; or open it in PyBullet's GUI.",
+                       **examples("workbench scene --bowl green --position s4 --out runs/scene",
+                                  "workbench scene --bowl-xy 0.45,-0.05 --volume low --out runs/scene_xy",
+                                  "workbench scene --gui   # needs a display"))
     add_cell_options(p, free_placement=True)
     p.add_argument("--out", type=Path, help="output folder (required unless --gui)")
     p.add_argument("--gui", action="store_true", help="open the PyBullet GUI on the same cell (needs a display)")

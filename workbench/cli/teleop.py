@@ -7,6 +7,8 @@ from pathlib import Path
 
 from learners.episodes.spec import DEFAULT_RATE_HZ
 from workbench.cli.cell_options import add_cell_options, cell_config_from_args
+from workbench.cli.help import examples
+from workbench.cli.parts import add_remove_parts, shards_line
 from workbench.cli.paths import input_file, number, output_file, require_display
 from workbench.cli.safety_options import add_force_limit, safety_from_args
 from workbench.errors import UserError
@@ -17,7 +19,11 @@ DEVICES = ("keyboard", "spacemouse", "scripted", "replay")
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("teleop", help="bilateral teleoperation: record demonstrations (keyboard, SpaceMouse, scripted)",
                        description="Teleoperate the slave through the master with force feedback and record "
-                                   "each demonstration (Kinect crops + joint angles) to HDF5.")
+                                   "each demonstration (Kinect crops + joint angles) to HDF5.",
+                       **examples("workbench teleop --device scripted --out runs/tele/demos.h5 --record "
+                                  "runs/tele/demo.mp4 --position s3",
+                                  "workbench teleop --device keyboard --out runs/tele/mine.h5   # needs a display",
+                                  "workbench teleop --device replay --replay runs/tele/log.json --out runs/tele/r.h5"))
     p.add_argument("--device", choices=DEVICES, default="scripted", help="master input (default: scripted)")
     p.add_argument("--replay", type=Path, metavar="LOG.json", help="device log to replay (--device replay)")
     p.add_argument("--out", type=Path, required=True, help="HDF5 episode file (appended to; resumable)")
@@ -29,6 +35,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--device-log", type=Path, metavar="LOG.json", help="save the device commands for --replay")
     p.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ, help="recording rate in Hz (default: %(default)g)")
     p.add_argument("--max-seconds", type=float, default=60.0, help="longest demonstration (default: 60 s)")
+    add_remove_parts(p)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar while recording (it goes to stderr)")
     add_force_limit(p)
     p.add_argument("--force", type=float,
                    help="keyboard/SpaceMouse force per unit input, N (default: the device's own)")
@@ -86,10 +94,12 @@ def run(args: argparse.Namespace) -> int:
 
     from learners.episodes.store import EpisodeStore
     from workbench.data.env_args import env_args_from_cell
+    from workbench.progress import SimTimeBar
     from workbench.sim.cell import ScoopCell
     from workbench.teleop.devices import DeviceLog
     from workbench.teleop.overlay import GuiForceDisplay
     from workbench.teleop.session import record_demonstration
+    from workbench.text import plural
     from workbench.viz.cell_video import DemoVideo
 
     store = EpisodeStore(args.out, env_args_from_cell(base, rate_hz=args.rate))
@@ -116,12 +126,16 @@ def run(args: argparse.Namespace) -> int:
             if gui:
                 hooks.append(GuiForceDisplay().on_step)
             log = DeviceLog(args.device) if args.device_log else None
-            print(f"[{k + 1}/{args.episodes}] {key}: recording ...", flush=True)
+            print(f"[{k + 1}/{args.episodes}] {key}: recording{' with video' if video else ''} ...", flush=True)
+            # A person at the keyboard sees the window; a scripted run (30 s with a video) gets a bar.
+            bar = SimTimeBar("    recording", args.max_seconds, disable=args.no_progress or people)
+            hooks.append(lambda _cell, _controller, t, bar=bar: bar.update_to(t))
             try:
                 demo = record_demonstration(cell, device, record_hz=args.rate, max_seconds=args.max_seconds,
                                             hooks=hooks, device_log=log,
                                             controller_config=BilateralConfig(safety=safety))
             finally:
+                bar.close()
                 if video is not None:
                     video.close()
         if source == "teleop":
@@ -140,6 +154,9 @@ def run(args: argparse.Namespace) -> int:
             log_path = _video_path(args.device_log, k, args.episodes)
             log.save(log_path)
             print(f"    wrote device log {log_path}")
-    store.consolidate()
-    print(f"wrote {args.out} ({len(store)} episodes)")
+    store.consolidate(remove_parts=args.remove_parts)
+    print(f"wrote {args.out} ({plural(len(store), 'episode')})")
+    note = shards_line(args.out, args.remove_parts)
+    if note:
+        print(note)
     return 0

@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 
 from learners.configs import CalibrationConfig, DCAETrainConfig, LSTMConfig, LSTMTrainConfig
+from workbench.cli.help import examples
 from workbench.cli.paths import input_file, number, output_file, torch_device
 from workbench.errors import UserError
 
@@ -44,7 +45,9 @@ def _common(p: argparse.ArgumentParser) -> None:
     run.add_argument("--device", default=DCAETrainConfig.device, help="auto (cuda when available), cpu, cuda or cuda:N")
     run.add_argument("--seed", type=int, default=DCAETrainConfig.seed,
                      help="seed for initialisation, batches and the split")
-    run.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    run.add_argument("--threads", type=int, default=None,
+                     help="torch CPU threads (default: the free cores: those this process may use less the "
+                          "1-minute load average, at least 1; torch's own default slows down when a core is busy)")
     run.add_argument("--quantile", type=float, default=CalibrationConfig.quantile,
                      help="confidence threshold quantile (default %(default)g)")
     run.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -54,12 +57,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "train", help="train the DCAE or the LSTM-RNN on recorded episodes",
         description="Train the paper's DCAE (images -> 10 features) or LSTM-RNN (features + joints at t -> t+1). "
-                    "Writes a self-describing checkpoint with calibrated confidence thresholds, and figures.")
+                    "Writes a self-describing checkpoint with calibrated confidence thresholds, and figures.",
+        **examples("workbench train dcae --data runs/dev/exp1.h5 --out runs/dev/dcae.pt --epochs 6",
+                   "workbench train lstm --data runs/dev/exp1.h5 --dcae runs/dev/dcae.pt --out runs/dev/lstm.pt"))
     models = parser.add_subparsers(dest="model", metavar="MODEL", required=True)
 
     dcae = models.add_parser("dcae", help="train the DCAE on image crops",
                              description="Train the DCAE on the crops of the selected episodes "
-                                         "(default: every episode; with --experiment: the DCAE part).")
+                                         "(default: every episode; with --experiment: the DCAE part).",
+                             **examples("workbench train dcae --data runs/dev/exp1.h5 --out runs/dev/dcae.pt "
+                                        "--epochs 6",
+                                        "workbench train dcae --data exp2.h5 planned.h5 --experiment A1-A7r_s1s4 "
+                                        "--out runs/A1-A7r.pt"))
     _common(dcae)
     dcae.add_argument("--modality", choices=("rgb", "depth"), default="rgb", help="which crops (default rgb)")
     dcae.add_argument("--epochs", type=int, default=DCAETrainConfig.epochs, help="default %(default)s (the paper's)")
@@ -69,7 +78,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     lstm = models.add_parser("lstm", help="train the LSTM-RNN on DCAE features + joint angles",
                              description="Train the LSTM-RNN on the selected demonstrations (default sources: "
-                                         "teleop, scripted; with --experiment: the LSTM part).")
+                                         "teleop, scripted; with --experiment: the LSTM part).",
+                             **examples("workbench train lstm --data runs/dev/exp1.h5 --dcae runs/dev/dcae.pt "
+                                        "--out runs/dev/lstm.pt --iterations 600"))
     _common(lstm)
     lstm.add_argument("--dcae", required=True, metavar="DCAE.pt", help="the trained DCAE checkpoint")
     lstm.add_argument("--iterations", type=int, default=LSTMTrainConfig.iterations,
@@ -102,7 +113,23 @@ def _check_before_training(args: argparse.Namespace) -> None:
     if getattr(args, "dcae", None) is not None:
         input_file(args.dcae, "--dcae", "train it with `workbench train dcae`")
     torch_device(args.device)
+    if args.threads is not None:
+        number(args.threads, "--threads", at_least=1)
     output_file(args.out, "--out", "MODEL.pt")
+
+
+def _threads(args: argparse.Namespace) -> int:
+    """The CPU threads to train with (--threads, else the free cores), said in the first line of output."""
+    from workbench.cores import free_cores, thread_line
+
+    threads = args.threads or free_cores()[1]
+    device = args.device
+    if device == "auto":
+        import torch
+
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    print(thread_line(device, threads, chosen=args.threads is None), flush=True)
+    return threads
 
 
 def _filters(args: argparse.Namespace, part: str):
@@ -141,7 +168,7 @@ def run_dcae(args: argparse.Namespace) -> int:
     result = train_dcae_job(
         args.data, filters, args.modality, args.out,
         train_config=DCAETrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed,
-                                     device=args.device, precision=args.precision, threads=args.threads,
+                                     device=args.device, precision=args.precision, threads=_threads(args),
                                      progress=not args.quiet),
         calibration=_calibration(args),
         selection=selection)
@@ -171,7 +198,7 @@ def run_lstm(args: argparse.Namespace) -> int:
         model_config=LSTMConfig(feature_dim=dcae.config.feature_dim, hidden_size=args.hidden_size,
                                 num_layers=args.layers, window=args.window, input_noise_std=args.noise),
         train_config=LSTMTrainConfig(iterations=args.iterations, batch_size=args.batch_size, lr=args.lr,
-                                     seed=args.seed, device=args.device, threads=args.threads,
+                                     seed=args.seed, device=args.device, threads=_threads(args),
                                      progress=not args.quiet, ensemble=args.ensemble),
         calibration=_calibration(args),
         selection=selection)

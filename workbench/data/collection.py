@@ -23,6 +23,7 @@ from pathlib import Path
 from learners.episodes.spec import DEFAULT_RATE_HZ
 from workbench.errors import MissingFileError, UserError
 from workbench.sim.layout import BOWL_NAMES, NAMED_POSITIONS, VOLUMES
+from workbench.text import plural
 
 EXPERIMENT_1_POSITION = "s1"
 REPETITIONS = 5
@@ -121,9 +122,14 @@ class CollectionSummary:
     frames: int
     seconds: float
     per_position: dict[str, tuple[int, int]]  # position -> (successes, recorded)
+    skipped_successes: int = 0  # of the episodes already there
 
     def format(self) -> str:
-        lines = [f"recorded {self.recorded} demonstrations ({self.skipped} already there), "
+        if not self.recorded:  # a rerun of a finished collection: say so, not "recorded 0, 0/0 successful"
+            return (f"nothing to record: all {plural(self.skipped, 'demonstration')} already there "
+                    f"({self.skipped_successes}/{self.skipped} successful)")
+        there = f" ({self.skipped} already there)" if self.skipped else ""
+        lines = [f"recorded {plural(self.recorded, 'demonstration')}{there}, "
                  f"{self.successes}/{self.recorded} successful, {self.frames} frames, {self.seconds:.0f} s"]
         for pos, (ok, n) in sorted(self.per_position.items()):
             lines.append(f"  {pos}: {ok}/{n} successful")
@@ -131,8 +137,9 @@ class CollectionSummary:
 
 
 def collect(plan: list[EpisodePlan], out: Path, workers: int = 1, rate_hz: float = DEFAULT_RATE_HZ,
-            progress: Callable | None = None) -> CollectionSummary:
-    """Record every planned episode not yet in `out`, with `workers` processes, then consolidate.
+            progress: Callable | None = None, remove_parts: bool = False) -> CollectionSummary:
+    """Record every planned episode not yet in `out`, with `workers` processes, then consolidate
+    (`remove_parts`: and delete the `out.parts/` shards that went into it).
 
     Interrupting loses at most the episodes in flight; rerunning the same command resumes.
     """
@@ -147,13 +154,14 @@ def collect(plan: list[EpisodePlan], out: Path, workers: int = 1, rate_hz: float
         raise MissingFileError(f"the folder {out.parent} for {out.name} does not exist: create it first")
     store = EpisodeStore(out, env_args_from_cell(CellConfig(), rate_hz=rate_hz))
     store.remove_stale_temporaries()
-    todo = []
+    todo, skipped_ok = [], 0
     for p in plan:  # refused before any work when an episode of this plan was recorded otherwise
         stored = store.stored_attrs(p.key)
         if stored is None:
             todo.append(p)
         else:
             check_recorded(p, stored, out)
+            skipped_ok += bool(stored.success)
     skipped = len(plan) - len(todo)
     start = time.perf_counter()
     results = []
@@ -169,8 +177,10 @@ def collect(plan: list[EpisodePlan], out: Path, workers: int = 1, rate_hz: float
         for result in iterator:
             results.append(result)
             if bar is not None:
+                # The same two fields as compare's bar: a running count over this run, and the last one.
                 ok = sum(r["success"] for r in results)
-                bar.set_postfix(success=f"{ok}/{len(results)}", last=result["key"])
+                bar.set_postfix(success=f"{ok}/{len(results)}",
+                                last=f"{result['key']} {'success' if result['success'] else 'failure'}")
                 bar.update(1)
     finally:
         if pool is not None:
@@ -178,7 +188,7 @@ def collect(plan: list[EpisodePlan], out: Path, workers: int = 1, rate_hz: float
             pool.join()
         if bar is not None:
             bar.close()
-    store.consolidate()
+    store.consolidate(remove_parts=remove_parts)
     per_position: Counter = Counter()
     per_position_ok: Counter = Counter()
     for r in results:
@@ -187,5 +197,5 @@ def collect(plan: list[EpisodePlan], out: Path, workers: int = 1, rate_hz: float
     return CollectionSummary(
         recorded=len(results), skipped=skipped, successes=sum(r["success"] for r in results),
         frames=sum(r["frames"] for r in results), seconds=time.perf_counter() - start,
-        per_position={p: (per_position_ok[p], per_position[p]) for p in per_position},
+        per_position={p: (per_position_ok[p], per_position[p]) for p in per_position}, skipped_successes=skipped_ok,
     )

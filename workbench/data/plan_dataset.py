@@ -240,7 +240,7 @@ def _run_task(task: tuple[str, float, float]) -> CellResult:
 
 
 def run_dataset(config: PlanDatasetConfig, workers: int = 1, backend: str = "local",
-                progress: bool = True) -> dict:
+                progress: bool = True, remove_parts: bool = False) -> dict:
     """Build (or resume) the dataset; returns the report (also written to `<out>.report.json`).
 
     Args:
@@ -248,6 +248,7 @@ def run_dataset(config: PlanDatasetConfig, workers: int = 1, backend: str = "loc
         workers: processes (local) or Ray tasks in flight (ray).
         backend: "local" (multiprocessing; 1 worker runs in this process) or "ray".
         progress: show a tqdm progress bar.
+        remove_parts: delete the `<out>.parts/` shards once they are in `<out>`.
     """
     from tqdm import tqdm
 
@@ -277,15 +278,18 @@ def run_dataset(config: PlanDatasetConfig, workers: int = 1, backend: str = "loc
     start = time.perf_counter()
     bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc="plan-dataset", unit="cell",
                disable=not progress)
+    done = ok = 0
     try:
         for result in _results(config, todo, workers, backend):
             results[result.position] = result
+            done, ok = done + 1, ok + (result.status == "ok")
+            # as collect's and compare's bars: a running count over this run, and the last cell
+            bar.set_postfix_str(f"ok={ok}/{done}, last={result.position} {result.status}")
             bar.update(1)
-            bar.set_postfix_str(f"{result.position} {result.status}")
             _write_report(report_path, config, results, time.perf_counter() - start)
     finally:
         bar.close()
-    episodes = store.consolidate() if store.keys() else 0
+    episodes = store.consolidate(remove_parts=remove_parts) if store.keys() else 0
     total = 0
     if episodes:
         import h5py

@@ -53,6 +53,8 @@ def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, 
         train_dcae_job([demos, planned], spec.dcae_filters(), "rgb", dcae,
                        train_config=DCAETrainConfig(epochs=dcae_epochs, seed=seed, device=device, threads=workers),
                        selection="A1r")
+    else:  # a rerun says what it reuses instead of skipping a step silently
+        say(f"3/5 DCAE: reusing {dcae} (delete it to train again)")
     dcae_eval = out / "dcae_eval"
     if not (dcae_eval / "dcae_eval.json").exists():
         say("   eval dcae: PSNR, bowl-position probe on unseen positions, reconstructions")
@@ -62,59 +64,142 @@ def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, 
         train_lstm_job([demos], spec.lstm_filters(), dcae, lstm,
                        train_config=LSTMTrainConfig(iterations=lstm_iterations, seed=seed, device=device),
                        selection="A1r_s1")
+    else:
+        say(f"4/5 LSTM-RNN: reusing {lstm} (delete it to train again)")
 
     say(f"5/5 learned vs hybrid at {', '.join(DEMO_POSITIONS)}")
     compare_dir = out / "compare"
     cases = make_cases(["learned", "hybrid"], list(DEMO_POSITIONS), trials=1, base_seed=seed)
     rows = run_cases(cases, compare_dir, None, lstm, workers=workers, progress=tqdm)
     summary = write_report(rows, compare_dir, title="Demo: learned vs hybrid execution")
-    videos = _videos(out, lstm, seed)
+    say(f"   wrote {compare_dir / 'report.md'}; videos of two of its runs next")
+    videos = _videos(out, lstm, cases, rows, say)
     index = _write_index(out, summary, videos, time.perf_counter() - start)
     say(f"done: {index}")
     return index
 
 
-def _videos(out: Path, lstm: Path, seed: int) -> list[Path]:
+VIDEO_CASES = (("learned", "s1"), ("hybrid", "grid_9_0"))  # the demonstrated position; the far corner
+
+
+def _videos(out: Path, lstm: Path, cases: list, rows: list[dict], say) -> list[tuple[Path, str]]:
+    """Videos of two of the report's own runs: the very case (policy, position, bowl, volume, seed, loop)
+    played again with a camera attached, so `learned_s1.mp4` is the report's learned s1 row. Returns
+    (video, what it shows) pairs; a replay whose outcome differs from the report's row says so."""
+    from dataclasses import asdict
+
     from workbench.execution.build import make_policy
-    from workbench.execution.loop import run_episode
+    from workbench.execution.learned import DEFAULT_HORIZON_S
+    from workbench.execution.loop import LoopConfig, run_episode
     from workbench.sim.cell import CellConfig, ScoopCell
+    from workbench.sim.safety import SafetyConfig
     from workbench.viz.cell_video import RunVideo
 
-    paths = []
-    runs = (("learned", {"position": "s1"}, "learned_s1.mp4"), ("hybrid", {"grid_cell": (9, 0)}, "hybrid_grid_9_0.mp4"))
-    for policy_name, where, filename in runs:
-        path = out / filename
-        if path.exists():
-            paths.append(path)
+    loop = LoopConfig(safety=SafetyConfig())  # as run_cases ran the report's cases
+    by_name = {r["policy"] + "@" + r["position"]: r for r in rows}
+    videos = []
+    for k, (policy_name, position) in enumerate(VIDEO_CASES):
+        case = next(c for c in cases if (c.policy, c.position) == (policy_name, position))
+        row = by_name[f"{policy_name}@{position}"]
+        path = out / f"{policy_name}_{position}.mp4"
+        log = path.with_suffix(".json")
+        what = f"{policy_name} at {position}, {case.bowl}/{case.volume}, seed {case.seed}"
+        if path.exists() and _logged_case(log) == asdict(case):  # an older demo filmed another cell
+            videos.append((path, _describe(what, _logged_outcome(log), row)))
             continue
-        with ScoopCell(CellConfig(bowl="green", volume="high", seed=seed, **where)) as cell:
-            policy = make_policy(policy_name, cell.camera, None, lstm)
-            video = RunVideo(path, caption=f"{policy_name} {cell.config.position_name}")
+        say(f"   video {k + 1}/{len(VIDEO_CASES)}: {path.name}, the report's {what} run again with a camera "
+            f"(~30 s; rendering the third-person view is most of it)")
+        with ScoopCell(CellConfig(**case.cell_kwargs())) as cell:
+            policy = make_policy(policy_name, cell.camera, None, lstm, horizon_s=DEFAULT_HORIZON_S)
+            video = RunVideo(path, caption=f"{policy_name} {position} {case.bowl}/{case.volume} seed {case.seed}",
+                             progress_s=loop.max_seconds)
             try:
-                result = run_episode(cell, policy, hooks=[video.on_tick])
+                result = run_episode(cell, policy, loop, hooks=[video.on_tick])
             finally:
                 policy.close()
                 video.close()
-        result.save_json(path.with_suffix(".json"))
-        paths.append(path)
-    return paths
+        result.info["case"] = asdict(case)
+        result.save_json(log)
+        outcome = {"success": result.outcome.success, "grains": result.outcome.in_spoon}
+        videos.append((path, _describe(what, outcome, row)))
+    return videos
 
 
-def _write_index(out: Path, summary: dict, videos: list[Path], seconds: float) -> Path:
-    lines = ["# Scoop Workbench demo", "", f"Finished in {seconds:.0f} s.", "",
+def _logged_case(log: Path) -> dict | None:
+    import json
+
+    try:
+        return json.loads(log.read_text()).get("info", {}).get("case")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def _logged_outcome(log: Path) -> dict:
+    import json
+
+    outcome = json.loads(log.read_text())["outcome"]
+    return {"success": outcome["success"], "grains": outcome["in_spoon"]}
+
+
+def _describe(what: str, outcome: dict, row: dict) -> str:
+    """A video's line in the index: the case, its outcome, and whether it is the report's."""
+    got = f"{'success' if outcome['success'] else 'failure'}, {outcome['grains']} grains"
+    if (outcome["success"], outcome["grains"]) == (row["success"], row["grains"]):
+        return f"{what}: the report's run ({got})"
+    report = f"{'success' if row['success'] else 'failure'}, {row['grains']} grains"
+    return f"{what}: the report's case run again, with another outcome ({got}; the report: {report})"
+
+
+PROVENANCE = "provenance.json"  # every session of this folder: command, seconds, commit (tools/readme.py reads it)
+
+
+def _sessions(out: Path, seconds: float) -> list[dict]:
+    """The earlier sessions of this folder plus this one, saved; a resumed run keeps the first one's time."""
+    import json
+
+    from workbench.provenance import session
+
+    path = out / PROVENANCE
+    try:
+        sessions = [s for s in json.loads(path.read_text())["sessions"] if isinstance(s.get("seconds"), (int, float))]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        sessions = []
+    sessions.append(session(seconds))
+    path.write_text(json.dumps({"sessions": sessions}, indent=1))
+    return sessions
+
+
+def _write_index(out: Path, summary: dict, videos: list[tuple[Path, str]], seconds: float) -> Path:
+    from workbench.data.shards import parts_note
+
+    sessions = _sessions(out, seconds)
+    if len(sessions) == 1:
+        finished = f"Finished in {seconds:.0f} s."
+    else:
+        total = sum(s["seconds"] for s in sessions)
+        finished = (f"Finished in {total:.0f} s over {len(sessions)} sessions: the first took "
+                    f"{sessions[0]['seconds']:.0f} s; this one resumed from the finished steps and took "
+                    f"{seconds:.0f} s.")
+    lines = ["# Scoop Workbench demo", "", finished, "",
              "| policy | success | grains/scoop | learned share | fallbacks |", "|---|---|---|---|---|"]
     for policy, by_pos in sorted(summary.items()):
         s = by_pos["all"]
         lines.append(f"| {policy} | {100 * s['success_rate']:.0f} % | {s['grains']:.1f} | "
                      f"{100 * s['learned_share']:.0f} % | {s['fallbacks']} |")
     lines += ["", "Files:", "- `compare/report.md`, `compare/results.json`, `compare/heatmap.png`: the comparison",
-              "- `dcae_reconstruction.png`: originals (top) and reconstructions (bottom), training and held-out",
+              "- `dcae_reconstruction.png`: originals (top) and reconstructions (bottom) of the demo's DCAE "
+              "(`dcae.pt`), training and held-out crops, each row labelled with its PSNR",
               "- `dcae_eval/`: `workbench eval dcae` on the planned set and demonstrations: `dcae_eval.json` (PSNR, "
               "linear probes of the bowl position and spoon tip on positions the probe was not fit on), "
               "`reconstructions.png`, `probe.png`",
               "- `dcae_loss.png`, `lstm_loss.png`, `lstm_prediction.png`: training curves",
-              "- `demos.h5`, `planned.h5`: the episodes (`workbench dataset info FILE`)",
-              *[f"- `{v.name}`: video" for v in videos], ""]
+              "- `demos.h5`, `planned.h5`: the episodes (`workbench dataset info FILE`, "
+              "`workbench dataset video FILE --episode N --out EP.mp4`)",
+              *[f"- `{path.name}`: video of {what}; the bar is the slave's contact force, low-passed as the "
+                f"protective stop sees it" for path, what in videos]]
+    notes = [note for note in (parts_note(out / "demos.h5", flag=False), parts_note(out / "planned.h5", flag=False))
+             if note]
+    lines += [f"- {note}" for note in notes] + [""]
     index = out / "README.md"
     index.write_text("\n".join(lines))
     return index

@@ -44,6 +44,9 @@ class JointServo:
         self.ticks_per_period = int(round(tick_hz / policy_hz))
         self.max_step = self.arm.MAX_VELOCITY * self.tick_dt  # rad per tick at 180 deg/s
         self.guard = ForceGuard(self.arm, dt, safety)
+        # Videos show this guard's filtered force, the one the protective stop acts on (the raw wrist
+        # reading holds the arm's inertia: hundreds of newtons in one tick of a fast move).
+        cell.force_guard = self.guard
         self.reset()
 
     def reset(self) -> None:

@@ -14,7 +14,8 @@ from workbench.errors import MissingFileError, UserError
 def preview(path: str | os.PathLike, episode: int, out: str | os.PathLike, n_frames: int = 8) -> Path:
     """Write a contact sheet of one episode as a PNG: a row of RGB crops and a row of colour-mapped
     depth at `n_frames` evenly spaced frames, and the 6 slave joint angles (degrees) over time
-    (seconds when env_args has `rate_hz`, else frames) with the shown frames marked.
+    (seconds when env_args has `rate_hz`; planner files' frames are sampled poses, labelled as such) with the
+    shown frames marked.
 
     Raises:
         FileNotFoundError: the output folder does not exist. ValueError: n_frames < 1.
@@ -36,9 +37,11 @@ def preview(path: str | os.PathLike, episode: int, out: str | os.PathLike, n_fra
     valid = depth[idx][depth[idx] > 0]
     lo, hi = (float(np.percentile(valid, 1)), float(np.percentile(valid, 99.5))) if valid.size else (None, None)
     rate = env.get("rate_hz")
-    has_rate = isinstance(rate, (int, float)) and not isinstance(rate, bool) and rate > 0
+    # A planner file's frames are poses sampled along the planned scoop, not a timed recording: never seconds.
+    poses = env.get("frames") == "planner poses"
+    has_rate = isinstance(rate, (int, float)) and not isinstance(rate, bool) and rate > 0 and not poses
     time = np.arange(T) / rate if has_rate else np.arange(T, dtype=float)
-    unit = "s" if has_rate else "frame"
+    unit = "s" if has_rate else ("recorded pose" if poses else "frame")
 
     n = len(idx)
     fig = Figure(figsize=(max(1.6 * n, 8.0), 6.4), dpi=100)  # no pyplot: no global backend or figure state
@@ -50,7 +53,7 @@ def preview(path: str | os.PathLike, episode: int, out: str | os.PathLike, n_fra
             ax.set_xticks([])
             ax.set_yticks([])
             if row == 0:
-                ax.set_title(f"{time[t]:.1f} s" if has_rate else f"frame {t}", fontsize=8)
+                ax.set_title(f"{time[t]:.1f} s" if has_rate else f"{'pose' if poses else 'frame'} {t}", fontsize=8)
         if col == 0:
             fig.axes[-2].set_ylabel("rgb", fontsize=9)
             fig.axes[-1].set_ylabel("depth", fontsize=9)
@@ -59,7 +62,7 @@ def preview(path: str | os.PathLike, episode: int, out: str | os.PathLike, n_fra
         ax.plot(time, np.degrees(ep.obs["joint_pos"][:, j]), label=f"q{j + 1}", lw=1.2)
     for t in idx:
         ax.axvline(time[t], color="0.8", lw=0.8, ls="--", zorder=0)
-    ax.set_xlabel(f"time ({unit})")
+    ax.set_xlabel(f"time ({unit})" if has_rate else f"{unit} (in recording order)")
     ax.set_ylabel("slave joint angle (deg)")
     ax.legend(ncol=6, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.22), frameon=False)
     ax.grid(alpha=0.3)

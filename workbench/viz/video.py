@@ -124,7 +124,7 @@ def force_color(fraction: float) -> tuple[int, int, int]:
 def draw_force_bar(frame: np.ndarray, force_n: float, force_max: float, x: int, y: int, height: int,
                    width: int = _BAR_WIDTH) -> None:
     """A vertical bar filled from the bottom in proportion to |force_n| / force_max (clipped), its value
-    in newtons above it and the scale's maximum beside its top; drawn in place."""
+    in newtons above it and the full scale ("max 30 N") below it; drawn in place."""
     value = abs(force_n) if math.isfinite(force_n) else 0.0
     fraction = min(value / force_max, 1.0)
     frame[y:y + height, x:x + width] = (frame[y:y + height, x:x + width] * 0.35).astype(np.uint8)
@@ -136,31 +136,39 @@ def draw_force_bar(frame: np.ndarray, force_n: float, force_max: float, x: int, 
     label = f"{force_n:.1f} N" if math.isfinite(force_n) else "-- N"
     mask_w = text_mask(label).shape[1]
     draw_text(frame, label, x + width - mask_w, y - 18)
-    draw_text(frame, "force", x + width - text_mask("force", 12).shape[1], y + height + 3, size_px=12)
+    scale = f"max {force_max:g} N"  # the bar clips there: a full bar is "at least this"
+    draw_text(frame, scale, x + width - text_mask(scale, 11).shape[1], y + height + 3, size_px=11)
 
 
-def compose_frame(overview: np.ndarray, rgb_crop: np.ndarray, depth_crop: np.ndarray, force_n: float,
+FORCE_LABEL_PX = 11
+
+
+def compose_frame(overview: np.ndarray | None, rgb_crop: np.ndarray, depth_crop: np.ndarray, force_n: float,
                   force_max: float, caption: str = "", inset_scale: int = INSET_SCALE,
-                  depth_range: tuple[float, float] | None = DEPTH_RANGE_M) -> np.ndarray:
+                  depth_range: tuple[float, float] | None = DEPTH_RANGE_M, force_label: str = "force") -> np.ndarray:
     """One video frame: the third-person view above a strip with the Kinect crops and the force bar.
 
     Layout: the overview on top, unchanged and uncovered; below it a dark strip holding the RGB crop and
     the colour-mapped depth crop side by side (each enlarged `inset_scale` times, nearest-neighbour,
-    labelled), the reflected-force bar with its value in newtons, and `caption` along the bottom. (Laid
+    labelled), the force bar with its value in newtons and `force_label` saying which force it is, and
+    `caption` along the bottom. (Laid
     over a 640x480 overview, two 2x crops would hide the arm: 536 of its 640 columns.) With 130x130 crops
     at 2x the strip is 316 px tall and 626 px wide, so a 640x480 overview gives a 640x796 frame; the
     strip widens the frame only when the overview is narrower than it.
 
     Args:
-        overview: (H,W,3) uint8 third-person image (`workbench.sim.render.overview_image`), e.g. 640x480.
+        overview: (H,W,3) uint8 third-person image (`workbench.sim.render.overview_image`), e.g. 640x480;
+            None for the strip alone (a recorded episode has no third-person view).
         rgb_crop: (h,w,3) uint8 Kinect RGB crop (130x130).
         depth_crop: (h,w) float depth in metres (0 = no reading), colour-mapped here.
-        force_n: reflected force magnitude in newtons (the bar shows |force_n|; NaN shows "-- N").
+        force_n: force magnitude in newtons (the bar shows |force_n|; NaN shows "-- N").
         force_max: the bar's full scale in newtons, > 0.
         caption: one line of text (printable ASCII; other characters show as '?').
         inset_scale: enlargement of the crops (>= 1).
         depth_range: (near, far) metres mapped to the colour scale, the same for every frame so colours
             do not flicker; None picks a robust range per frame.
+        force_label: what the bar shows, drawn left of its value (e.g. "contact force, 5 Hz filter"; about
+            26 characters fit).
     Returns:
         (H + strip, max(W, strip width), 3) uint8, a new array.
     Raises:
@@ -168,7 +176,7 @@ def compose_frame(overview: np.ndarray, rgb_crop: np.ndarray, depth_crop: np.nda
     """
     from workbench.viz.images import colorize_depth, upscale
 
-    overview = _check_image("overview", overview, 3)
+    overview = np.zeros((0, 0, 3), np.uint8) if overview is None else _check_image("overview", overview, 3)
     rgb_crop = _check_image("rgb_crop", rgb_crop, 3)
     depth_crop = _check_image("depth_crop", depth_crop, 2)
     if overview.dtype != np.uint8 or rgb_crop.dtype != np.uint8:
@@ -195,6 +203,9 @@ def compose_frame(overview: np.ndarray, rgb_crop: np.ndarray, depth_crop: np.nda
         draw_text(frame, name, x, top - label_h, size_px=13, shadow=False)
     bar_x = frame.shape[1] - _MARGIN - _BAR_WIDTH
     draw_force_bar(frame, float(force_n), float(force_max), bar_x, top, h * scale - 16)
+    if force_label:  # right-aligned where the widest value ("653.2 N") ends, so it never jumps
+        label_x = bar_x + _BAR_WIDTH - 78 - text_mask(force_label, FORCE_LABEL_PX).shape[1]
+        draw_text(frame, force_label, label_x, top - label_h + 2, size_px=FORCE_LABEL_PX, shadow=False)
     if caption:
         draw_text(frame, caption, _MARGIN, frame.shape[0] - caption_h + 2, size_px=14, shadow=False)
     return frame

@@ -122,7 +122,8 @@ def test_an_output_file_in_an_unwritable_place_is_refused(capsys, tmp_path, a_fi
     refused(capsys, [*command, str(a_file / name)], f"{a_file} is a file, not a folder")
 
 
-@pytest.mark.parametrize("which", ["teleop", "collect", "plan-dataset", "run-log", "run-record", "train-dcae"])
+@pytest.mark.parametrize("which", ["teleop", "collect", "plan-dataset", "run-log", "run-record", "train-dcae",
+                                   "teleop-record", "teleop-device-log"])
 def test_missing_parent_folders_are_created_before_the_work(tmp_path, which):
     # One rule everywhere: --out DIR/new/x creates DIR/new (scene, train and demo did; the rest said
     # "create it first", and run --log found out only after the whole scoop).

@@ -41,7 +41,7 @@ def test_collect_refuses_a_file_collected_with_another_seed(tmp_path, capsys):
     _store_plan(out, experiment_plan(1, base_seed=0, repetitions=1))
     base = ["collect", "--experiment", "1", "--repetitions", "1", "--out", str(out)]
     assert main(base) == 0  # the same plan: every episode is already there, nothing is recorded
-    assert "(4 already there)" in capsys.readouterr().out
+    assert "nothing to record: all 4 demonstrations already there (4/4 successful)" in capsys.readouterr().out
     assert main([*base, "--seed", "5"]) == 2
     err = capsys.readouterr().err
     assert "exp1/s1/yellow/high/00" in err and "seed" in err and "--seed 0" in err

@@ -1,0 +1,32 @@
+"""The demo's index: a resumed run says it resumed and keeps the first run's time; each video says which of
+the report's runs it is (issue 16, items 4 and 6). No simulation: the index and its wording only."""
+
+from __future__ import annotations
+
+import json
+
+from workbench.eval.demo import _describe, _write_index
+
+SUMMARY = {"learned": {"all": {"success_rate": 1.0, "grains": 34.0, "learned_share": 1.0, "fallbacks": 0}}}
+
+
+def test_a_rerun_keeps_the_first_runs_time_and_says_it_resumed(tmp_path):
+    index = _write_index(tmp_path, SUMMARY, [], 174.0)
+    assert "Finished in 174 s." in index.read_text()
+    _write_index(tmp_path, SUMMARY, [], 2.0)
+    text = index.read_text()
+    assert ("Finished in 176 s over 2 sessions: the first took 174 s; this one resumed from the finished steps "
+            "and took 2 s.") in text
+    sessions = json.loads((tmp_path / "provenance.json").read_text())["sessions"]
+    assert [s["seconds"] for s in sessions] == [174.0, 2.0] and all("commit" in s for s in sessions)
+
+
+def test_a_video_names_the_reports_case_and_says_when_its_outcome_differs(tmp_path):
+    row = {"success": True, "grains": 34}
+    what = "learned at s1, yellow/high, seed 0"
+    assert _describe(what, {"success": True, "grains": 34}, row) == f"{what}: the report's run (success, 34 grains)"
+    other = _describe(what, {"success": False, "grains": 2}, row)
+    assert other == (f"{what}: the report's case run again, with another outcome (failure, 2 grains; the report: "
+                     f"success, 34 grains)")
+    index = _write_index(tmp_path, SUMMARY, [(tmp_path / "learned_s1.mp4", other)], 10.0).read_text()
+    assert f"- `learned_s1.mp4`: video of {other}; the bar is the slave's contact force" in index

@@ -1,0 +1,48 @@
+"""Where a result came from: the command line and the git commit of the code that produced it.
+
+The demo writes `DIR/provenance.json` with it, and `python tools/readme.py --from DIR` copies that into
+`docs/results/`, from which the README's result sections are regenerated (never typed by hand).
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+CHECKOUT = Path(__file__).resolve().parents[1]  # the repository root when installed editable
+
+
+def git_state(root: Path = CHECKOUT) -> dict:
+    """{"commit": full SHA or None, "dirty": whether tracked files differ from it, or None outside git}."""
+    try:
+        commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                                timeout=10, check=True).stdout.strip()
+        status = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                                capture_output=True, text=True, timeout=10, check=True).stdout
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None}
+    return {"commit": commit, "dirty": bool(status.strip())}
+
+
+def command_line(argv: list[str] | None = None) -> str:
+    """The command as a user would type it again: `workbench demo --out runs/demo`."""
+    argv = list(sys.argv if argv is None else argv)
+    if argv and Path(argv[0]).name in ("workbench", "__main__.py"):
+        argv[0] = "workbench"
+    return shlex.join(argv)
+
+
+def session(seconds: float) -> dict:
+    """One run of a command: when, how long, on what, with which code."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:
+        cores = os.cpu_count()
+    return {"command": command_line(), "seconds": round(float(seconds), 1),
+            "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "cpu_cores": cores, "machine": platform.machine(),
+            "python": platform.python_version(), **git_state()}
