@@ -66,3 +66,19 @@ def test_missing_and_wrong_checkpoints_are_one_line(trained_dcae, tmp_path, caps
     assert main(["eval", "dcae", "--dcae", str(not_a_model), "--data", str(data), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "bad.pt" in err
+
+
+def test_an_episode_without_bowl_xy_is_one_line_naming_the_attribute(trained_dcae, tmp_path, capsys):
+    import h5py
+
+    from learners.episodes.digest import seal
+
+    _, dcae, _ = trained_dcae
+    data = write_episodes(tmp_path / "eps.h5", [{"position": "s1", "frames": 5}, {"position": "s2", "frames": 5}])
+    with h5py.File(data, "r+") as f:
+        del f["data/demo_0"].attrs["bowl_xy"]
+    seal(data)
+    assert main(["eval", "dcae", "--dcae", str(dcae), "--data", str(data), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "bowl_xy" in err and "missing" in err
+    assert not (tmp_path / "o" / "dcae_eval.json").exists()
