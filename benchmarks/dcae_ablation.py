@@ -97,9 +97,34 @@ def run_variant(name: str, train: np.ndarray, episode: np.ndarray, held: np.ndar
     return row
 
 
+def markdown_table(rows: list[dict]) -> str:
+    """One line per variant (seeds averaged), the probe sets as columns, in the order first seen."""
+    probes = [k.removesuffix("_probe_cm") for k in rows[0] if k.endswith("_probe_cm")]
+    by_variant: dict[str, list[dict]] = {}
+    for row in rows:
+        by_variant.setdefault(row["variant"], []).append(row)
+    head = ["variant", "what changes", "seeds", "held-out PSNR dB", "dead features",
+            *[f"probe {p} cm (mean guess)" for p in probes], "train s"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, runs in by_variant.items():
+        def mean(key: str, runs: list[dict] = runs) -> float:
+            return float(np.mean([r[key] for r in runs]))
+
+        model_fields, train_fields = VARIANTS[name]
+        change = ", ".join(f"{k}={v}" for k, v in {**model_fields, **train_fields}.items()
+                           if not (k in LINEAR_SIGMOID and v == LINEAR_SIGMOID[k])) or "the defaults"
+        cells = [name, change, ",".join(str(r["seed"]) for r in runs), f"{mean('held_out_psnr_db'):.1f}",
+                 f"{mean('dead'):.0f}/10",
+                 *[f"{mean(p + '_probe_cm'):.2f} ({mean(p + '_mean_cm'):.1f})" for p in probes],
+                 f"{mean('train_s'):.0f}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--train", required=True, help="comma-separated episode files to train on")
+    parser.add_argument("--table", metavar="RUNS.jsonl", help="print the markdown table of a --jsonl log and exit")
+    parser.add_argument("--train", help="comma-separated episode files to train on")
     parser.add_argument("--probe", action="append", default=[], metavar="NAME=FILES",
                         help="a probe set: name=comma-separated files (repeatable)")
     parser.add_argument("--variants", default="paper,linear_sigmoid", help=f"comma-separated, of {', '.join(VARIANTS)}")
@@ -108,6 +133,12 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--jsonl", help="append one JSON row per run to this file")
     args = parser.parse_args()
+    if args.table:
+        with open(args.table) as f:
+            print(markdown_table([json.loads(line) for line in f if line.strip()]))
+        return
+    if not args.train:
+        parser.error("--train is required (or --table RUNS.jsonl)")
     torch.set_num_threads(args.threads)
     train, _, _, episode = _images(args.train.split(","))
     held = np.random.default_rng(0).random(len(train)) < 0.1
