@@ -19,13 +19,18 @@ from workbench.teleop.scripted import ScriptedOperator
 from workbench.teleop.session import record_demonstration
 from workbench.viz.cell_video import DemoVideo
 
+MAX_SECONDS = 30.0  # record_demonstration's default: the operator finishes a scoop in about 10 s
+
 
 def main(out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     config = CellConfig(bowl="green", volume="high", position="s4", seed=11)
+    print("recording a scripted demonstration with video (under a minute: rendering the frames is most of it)")
     with ScoopCell(config) as cell:
-        video = DemoVideo(out / "teleop.mp4", caption="scripted operator, green/high at s4")
-        demo = record_demonstration(cell, ScriptedOperator.for_cell(cell, seed=11), hooks=[video.on_step])
+        # progress_s: a bar over simulated seconds, so the 40 s are not silent
+        video = DemoVideo(out / "teleop.mp4", caption="scripted operator, green/high at s4", progress_s=MAX_SECONDS)
+        demo = record_demonstration(cell, ScriptedOperator.for_cell(cell, seed=11), hooks=[video.on_step],
+                                    max_seconds=MAX_SECONDS)
         video.close()
     store = EpisodeStore(out / "demos.h5", env_args_from_cell(config))
     store.put("example/s4/green/high", demo.obs, demo.actions,

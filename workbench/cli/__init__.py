@@ -54,7 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def version_line() -> str:
-    """`workbench --version`: the installed distribution's version (the package's own when not installed)."""
+    """`workbench --version`: the installed distribution's version (the package's own when not installed),
+    the same on every machine (the README shows it)."""
     from importlib.metadata import PackageNotFoundError, version
 
     from workbench import __version__
@@ -63,7 +64,7 @@ def version_line() -> str:
         installed = version("scoop-workbench")
     except PackageNotFoundError:
         installed = __version__
-    return f"workbench {installed} (scoop-workbench, Python {sys.version.split()[0]})"
+    return f"workbench {installed}"
 
 
 def _add_verbose_to_commands(parser: argparse.ArgumentParser) -> None:
@@ -95,6 +96,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"workbench {args.command}: interrupted; rerun the same command to resume.", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `workbench dataset info F | head` closed the pipe: no traceback for that
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # so the exit's flush finds no pipe
+        return 1
     return int(result or 0)
 
 

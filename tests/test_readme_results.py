@@ -1,0 +1,106 @@
+"""The README's result sections are what `python tools/readme.py` writes from docs/results/ (issue 16, item 2).
+
+Results are never typed into the README: the marked sections are regenerated from committed result files, and
+this test fails when they differ. The copying half (`--from DIR`) is checked on a small stand-in demo folder.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def tool():
+    spec = importlib.util.spec_from_file_location("readme_tool", ROOT / "tools" / "readme.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_readme_result_sections_are_regenerated_not_typed(tool):
+    text = (ROOT / "README.md").read_text()
+    assert {"demo", "paper-small"} <= {m["name"] for m in tool.MARK.finditer(text)}
+    stale = tool.stale_sections(text)
+    assert not stale, f"README.md sections {stale} differ from docs/results/: run `python tools/readme.py`"
+
+
+def test_the_stale_typed_demo_figures_are_gone(tool):
+    text = (ROOT / "README.md").read_text()
+    for typed in ("516 s", "about 9 minutes", "| hybrid | s2, grid_9_0 | 100 % | 9, 5 |", "took 37 min"):
+        assert typed not in text
+
+
+def _demo_folder(run: Path) -> Path:
+    """A finished demo's layout with small stand-in files, a big figure, a checkpoint and a video."""
+    (run / "compare").mkdir(parents=True)
+    (run / "dcae_eval").mkdir()
+    (run / "README.md").write_text("# Scoop Workbench demo\n\nFinished in 174 s.\n")
+    (run / "compare" / "report.md").write_text("# Demo: learned vs hybrid execution\n")
+    rows = [{"policy": p, "position": pos, "trial": 0, "bowl": "yellow", "volume": "high", "seed": k,
+             "success": ok, "grains": g, "learned_share": share, "fallbacks": fb, "peak_force": 12.0}
+            for k, (p, pos, ok, g, share, fb) in enumerate([("learned", "s1", True, 34, 1.0, 0),
+                                                            ("hybrid", "grid_9_0", True, 9, 0.0, 1)])]
+    summary = {r["policy"]: {"all": {"success_rate": 1.0, "grains": float(r["grains"]), "learned_share":
+                                     r["learned_share"], "fallbacks": r["fallbacks"], "peak_force": 12.0}}
+               for r in rows}
+    (run / "compare" / "results.json").write_text(json.dumps({"summary": summary, "cases": rows}))
+    (run / "dcae_eval" / "dcae_eval.json").write_text("{}")
+    (run / "dcae_loss.png").write_bytes(b"\x89PNG small")
+    (run / "dcae_reconstruction.png").write_bytes(b"\x89PNG" + bytes(400_000))
+    (run / "dcae.pt").write_bytes(b"checkpoint")
+    (run / "demos.h5").write_bytes(b"episodes")
+    (run / "learned_s1.mp4").write_bytes(b"video")
+    (run / "provenance.json").write_text(json.dumps({"sessions": [
+        {"command": "workbench demo --out runs/demo", "seconds": 174.2, "finished": "2026-12-15T09:14:00+0000",
+         "cpu_cores": 2, "commit": "d94aebdf070cd26df6afee8f698c2ec402fca5b2", "dirty": False},
+        {"command": "workbench demo --out runs/demo", "seconds": 2.0, "commit": "d94aebd", "dirty": False}]}))
+    return run
+
+
+def test_from_copies_the_small_files_with_provenance_and_the_section_shows_them(tool, tmp_path):
+    run = _demo_folder(tmp_path / "runs" / "demo")
+    dest = tool.copy_run(run, results=tmp_path / "docs" / "results")
+    files = sorted(p.relative_to(dest).as_posix() for p in dest.rglob("*") if p.is_file())
+    assert files == ["README.md", "compare/report.md", "compare/results.json", "dcae_eval/dcae_eval.json",
+                     "dcae_loss.png", "provenance.json"]  # no checkpoint, episodes, video or big figure
+    prov = json.loads((dest / "provenance.json").read_text())
+    assert prov["copied_from"] == str(run) and prov["skipped"][0].startswith("dcae_reconstruction.png")
+    section = tool.demo_section(dest, root=tmp_path)
+    prose = " ".join(section.split("\n\n")[0].split())  # the paragraph is wrapped
+    assert "`workbench demo --out runs/demo` at commit d94aebd (2026-12-15), 176 s over 2 sessions" in prose
+    assert "| learned | s1 | yellow/high, 0 | yes | 34 | 100 % | 0 | 12 |" in section
+    assert "| hybrid | **all** | | 100 % | 9.0 | 0 % | 1 | 12 |" in section
+
+
+def test_without_results_the_section_says_not_yet_regenerated(tool, tmp_path):
+    assert tool.demo_section(tmp_path / "none").startswith("*Not yet regenerated*")
+    assert tool.paper_small_section(tmp_path / "none").startswith("*Not yet regenerated*")
+
+
+def test_check_names_a_stale_section_and_from_refuses_an_unfinished_run(tool, tmp_path, capsys):
+    readme = tmp_path / "README.md"
+    readme.write_text("intro\n<!-- results:demo -->\n| typed | by hand |\n<!-- /results:demo -->\n")
+    assert tool.main(["--check", "--readme", str(readme)]) == 1
+    assert "sections demo differ" in capsys.readouterr().err
+    (tmp_path / "half").mkdir()
+    assert tool.main(["--from", str(tmp_path / "half"), "--readme", str(readme)]) == 2
+    assert "neither a finished demo" in capsys.readouterr().err
+
+
+def test_from_takes_a_small_paper_reproduction_and_refuses_another_scale(tool, tmp_path):
+    run = tmp_path / "runs" / "paper_small"
+    run.mkdir(parents=True)
+    (run / "table.md").write_text("| learned | A1_s1 |\n|---|---|\n| position s1 | ○ (50 %) |\n")
+    (run / "paper.json").write_text(json.dumps({"scale": {"name": "small"}, "seed": 0}))
+    dest = tool.copy_run(run, results=tmp_path / "docs" / "results")
+    section = tool.paper_small_section(dest, root=tmp_path)
+    assert "| position s1 | ○ (50 %) |" in section and "predates provenance.json" in " ".join(section.split())
+    (run / "paper.json").write_text(json.dumps({"scale": {"name": "paper"}, "seed": 0}))
+    with pytest.raises(tool.ReadmeError, match="small"):
+        tool.copy_run(run, results=tmp_path / "docs" / "results")

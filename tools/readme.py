@@ -1,0 +1,234 @@
+"""Regenerate the README's result sections from committed result files; never type results by hand.
+
+    python tools/readme.py                        # rewrite README.md's marked sections from docs/results/
+    python tools/readme.py --check                # exit 1, naming the section, when README.md is stale
+    python tools/readme.py --from runs/demo       # copy a finished demo's small files into docs/results/demo/
+    python tools/readme.py --from runs/paper_small   # ... or a finished `experiment paper` folder
+
+A marked section is everything between `<!-- results:NAME -->` and `<!-- /results:NAME -->`:
+
+    demo         docs/results/demo/         `workbench demo`: its time, and learned vs hybrid per position
+    paper-small  docs/results/paper_small/  `workbench experiment paper --scale small`: Table I
+
+Each folder holds what `--from` copied (the run's own report files and figures under 300 kB; never
+checkpoints, episode files or videos) and `provenance.json`: the command, its commit, its time, and where
+and when it was copied. Without the folder a section says "not yet regenerated". The default test suite
+(tests/test_readme_results.py) fails when the README differs from what this script writes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import shutil
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+RESULTS = ROOT / "docs" / "results"
+MAX_FIGURE_BYTES = 300_000  # figures are committed: small ones only
+MARK = re.compile(r"(<!-- results:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- /results:(?P=name) -->)", re.S)
+
+# What --from copies, by kind of run folder: (relative paths of report files, globs of figures).
+KINDS = {
+    "demo": (("README.md", "compare/report.md", "compare/results.json", "dcae_eval/dcae_eval.json"),
+             ("*.png", "compare/*.png", "dcae_eval/*.png")),
+    "paper_small": (("table.md", "paper.json"), ("*.png", "*/*.png")),
+}
+
+
+class ReadmeError(Exception):
+    """A problem the user fixes: one line naming it and the fix."""
+
+
+# --- reading a results folder ---------------------------------------------------------------------------
+def _provenance(folder: Path) -> dict:
+    return json.loads((folder / "provenance.json").read_text())
+
+
+def _origin(prov: dict) -> str:
+    """"`workbench demo --out runs/demo` at commit d94aebd (2026-12-15), 174 s on 2 CPU cores"."""
+    runs = prov.get("sessions") or []
+    if not runs:
+        seconds = prov.get("seconds")
+        took = f", {seconds:.0f} s" if isinstance(seconds, (int, float)) else ""
+        return f"an older run whose command and commit are unknown (it predates provenance.json){took}"
+    first = runs[0]
+    command = first.get("command") or "?"
+    commit = first.get("commit")
+    commit = (commit[:7] + (" with uncommitted changes" if first.get("dirty") else "")) if commit else "unknown"
+    when = (first.get("finished") or "")[:10] or "date unknown"
+    seconds = sum(s.get("seconds", 0) for s in runs) or prov.get("seconds")
+    took = f", {seconds:.0f} s" if isinstance(seconds, (int, float)) else ""
+    if len(runs) > 1:
+        took += f" over {len(runs)} sessions (the first {first['seconds']:.0f} s)"
+    cores = first.get("cpu_cores")
+    on = f" on {cores} CPU cores" if cores else ""
+    return f"`{command}` at commit {commit} ({when}){took}{on}"
+
+
+def _prose(text: str) -> str:
+    """A paragraph wrapped as the README's are (tables are not)."""
+    return textwrap.fill(text, width=105, break_long_words=False, break_on_hyphens=False) + "\n"
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.0f} %"
+
+
+def demo_section(folder: Path, root: Path = ROOT) -> str:
+    """The README's demo section from a copied demo folder (or the line saying it is not there yet)."""
+    if not (folder / "provenance.json").is_file():
+        return _prose("*Not yet regenerated*: no demo results are committed (`docs/results/demo/` is missing). "
+                      "After a demo run, `python tools/readme.py --from runs/demo` copies its report, figures and "
+                      "provenance there and writes its time and table here.")
+    prov = _provenance(folder)
+    results = json.loads((folder / "compare" / "results.json").read_text())
+    rel = folder.relative_to(root).as_posix()
+    lines = [_prose(f"Regenerated from [`{rel}/`]({rel}/README.md), the output of {_origin(prov)}; copied by "
+                    f"`python tools/readme.py --from {prov.get('copied_from', '?')}`."),
+             "| policy | position | bowl/volume, seed | success | grains/scoop | learned share | fallbacks | "
+             "peak force N |", "|---|---|---|---|---|---|---|---|"]
+    order = {name: k for k, name in enumerate(("s1", "s2", "s3", "s4", "s5", "s6", "s7"))}
+    cases = sorted(results["cases"], key=lambda r: (r["policy"], order.get(r["position"], 99), r["position"],
+                                                     r["trial"]))
+    for r in cases:
+        lines.append(f"| {r['policy']} | {r['position']} | {r['bowl']}/{r['volume']}, {r['seed']} | "
+                     f"{'yes' if r['success'] else 'no'} | {r['grains']} | {_pct(r['learned_share'])} | "
+                     f"{r['fallbacks']} | {r.get('peak_force', 0):.0f} |")
+    for policy, by_pos in sorted(results["summary"].items()):
+        s = by_pos["all"]
+        lines.append(f"| {policy} | **all** | | {_pct(s['success_rate'])} | {s['grains']:.1f} | "
+                     f"{_pct(s['learned_share'])} | {s['fallbacks']} | {s['peak_force']:.0f} |")
+    lines += ["", f"The hand-overs and the heatmap: [`{rel}/compare/report.md`]({rel}/compare/report.md)."]
+    return "\n".join(lines) + "\n"
+
+
+def paper_small_section(folder: Path, root: Path = ROOT) -> str:
+    if not (folder / "provenance.json").is_file():
+        return _prose("*Not yet regenerated*: no `experiment paper --scale small` results are committed "
+                      "(`docs/results/paper_small/` is missing). After such a run, `python tools/readme.py --from "
+                      "runs/paper_small` copies its table and provenance there and writes them here.")
+    prov = _provenance(folder)
+    rel = folder.relative_to(root).as_posix()
+    table = (folder / "table.md").read_text().strip()
+    origin = _prose(f"Regenerated from [`{rel}/table.md`]({rel}/table.md), the output of {_origin(prov)}.")
+    return f"{origin}\n{table}\n"
+
+
+SECTIONS = {"demo": lambda: demo_section(RESULTS / "demo"),
+            "paper-small": lambda: paper_small_section(RESULTS / "paper_small")}
+
+
+# --- the README ---------------------------------------------------------------------------------------
+def render(text: str) -> str:
+    """`text` with every marked section rewritten from docs/results/ (ReadmeError: an unknown section)."""
+    def replace(m: re.Match) -> str:
+        name = m["name"]
+        if name not in SECTIONS:
+            raise ReadmeError(f"README.md marks an unknown section results:{name}: use one of {', '.join(SECTIONS)}")
+        return m.group(1) + SECTIONS[name]() + m.group(4)
+    return MARK.sub(replace, text)
+
+
+def stale_sections(text: str) -> list[str]:
+    """The names of the marked sections whose text differs from what `render` writes."""
+    now = {m["name"]: m["body"] for m in MARK.finditer(text)}
+    new = {m["name"]: m["body"] for m in MARK.finditer(render(text))}
+    return [name for name in now if now[name] != new[name]]
+
+
+# --- copying a finished run -----------------------------------------------------------------------------
+def _kind(run: Path) -> str:
+    if (run / "compare" / "results.json").is_file() and (run / "README.md").is_file():
+        return "demo"
+    if (run / "table.md").is_file() and (run / "paper.json").is_file():
+        return "paper_small"
+    raise ReadmeError(f"--from {run}: neither a finished demo (README.md, compare/results.json) nor a finished "
+                      f"`experiment paper` folder (table.md, paper.json): let the run finish, or give its folder")
+
+
+def copy_run(run: Path, results: Path = RESULTS) -> Path:
+    """Copy a finished run folder's small files into `results/<kind>/` (replacing what was there), with
+    provenance.json; returns that folder."""
+    sys.path.insert(0, str(ROOT))  # workbench.provenance, when run from a checkout that is not installed
+    from workbench.provenance import git_state
+
+    run = Path(run)
+    kind = _kind(run)
+    scale = json.loads((run / "paper.json").read_text()).get("scale") if kind == "paper_small" else None
+    if kind == "paper_small" and not (isinstance(scale, dict) and scale.get("name") == "small"):
+        raise ReadmeError(f"--from {run}: the README's table is the small scale's; this run's paper.json says "
+                          f"another scale")
+    reports, figure_globs = KINDS[kind]
+    dest = results / kind
+    if dest.exists():
+        shutil.rmtree(dest)
+    copied, skipped = [], []
+    for name in reports:
+        if (run / name).is_file():
+            (dest / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(run / name, dest / name)
+            copied.append(name)
+    for pattern in figure_globs:
+        for fig in sorted(run.glob(pattern)):
+            name = fig.relative_to(run).as_posix()
+            if fig.stat().st_size > MAX_FIGURE_BYTES:
+                skipped.append(f"{name} ({fig.stat().st_size / 1000:.0f} kB > {MAX_FIGURE_BYTES / 1000:.0f} kB)")
+                continue
+            (dest / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(fig, dest / name)
+            copied.append(name)
+    try:
+        prov = json.loads((run / "provenance.json").read_text())
+    except (OSError, ValueError):
+        prov = {"sessions": [], "note": "the run folder has no provenance.json (an older workbench): its command "
+                                        "and commit are unknown"}
+        finished = re.search(r"Finished in (\d+) s", (run / "README.md").read_text()) if kind == "demo" else None
+        if finished:
+            prov["seconds"] = float(finished[1])
+    prov.update(copied_from=str(run), copied=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                copied_at_commit=git_state(ROOT)["commit"], files=copied, skipped=skipped)
+    dest.mkdir(parents=True, exist_ok=True)
+    (dest / "provenance.json").write_text(json.dumps(prov, indent=1) + "\n")
+    return dest
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python tools/readme.py", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--check", action="store_true", help="only check: exit 1 when a section is stale")
+    parser.add_argument("--from", dest="run", type=Path, metavar="DIR",
+                        help="first copy a finished run folder (runs/demo, runs/paper_small) into docs/results/")
+    parser.add_argument("--readme", type=Path, default=README, help="the README to rewrite (default: README.md)")
+    args = parser.parse_args(argv)
+    try:
+        if args.run is not None:
+            dest = copy_run(args.run)
+            print(f"copied {args.run} -> {dest.relative_to(ROOT)}")
+        text = args.readme.read_text()
+        if args.check:
+            stale = stale_sections(text)
+            if stale:
+                print(f"{args.readme}: sections {', '.join(stale)} differ from docs/results/: run "
+                      f"`python tools/readme.py`", file=sys.stderr)
+                return 1
+            print(f"{args.readme}: every result section is as docs/results/ gives it")
+            return 0
+        new = render(text)
+        if new != text:
+            args.readme.write_text(new)
+            print(f"rewrote {args.readme}: {', '.join(stale_sections(text))}")
+        else:
+            print(f"{args.readme}: already up to date")
+    except ReadmeError as err:
+        print(f"python tools/readme.py: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
