@@ -8,6 +8,9 @@ Each fold fits ridge-regularised least squares on standardised features (statist
 training part only) and predicts the held-out groups; every sample is predicted exactly once, by the
 fold that did not see its group. The baseline predicts each held-out sample with the mean target of
 the fold's training part: a probe that does not beat it has learned nothing about the target.
+
+The headline errors count each group once (the median over groups of each group's median error): a
+position with 400 demonstration frames would otherwise outweigh 36 planned positions of 10 frames.
 """
 
 from __future__ import annotations
@@ -35,19 +38,27 @@ class ProbeResult:
     baseline_errors: np.ndarray
     folds: int
     groups: int
+    labels: np.ndarray
+
+    def per_group(self, errors: np.ndarray) -> np.ndarray:
+        """Each group's median of ``errors``, in the order of ``np.unique(labels)``."""
+        return np.array([np.median(errors[self.labels == g]) for g in np.unique(self.labels)])
 
     @property
     def median_error(self) -> float:
-        return float(np.median(self.errors))
+        """Median over groups of the group's median error."""
+        return float(np.median(self.per_group(self.errors)))
 
     @property
     def baseline_median_error(self) -> float:
-        return float(np.median(self.baseline_errors))
+        return float(np.median(self.per_group(self.baseline_errors)))
 
     def summary(self, scale: float = 1.0, unit: str = "") -> dict:
-        """Median, mean and 90th-percentile errors (times ``scale``) against the baseline's median."""
-        return {"unit": unit, "median": scale * self.median_error, "mean": scale * float(self.errors.mean()),
-                "p90": scale * float(np.quantile(self.errors, 0.9)),
+        """Errors times ``scale``: the median over groups (``median``, against the baseline's ``baseline_median``),
+        the 90th percentile of the groups' medians, and over samples the median and mean."""
+        groups = self.per_group(self.errors)
+        return {"unit": unit, "median": scale * self.median_error, "p90": scale * float(np.quantile(groups, 0.9)),
+                "sample_median": scale * float(np.median(self.errors)), "mean": scale * float(self.errors.mean()),
                 "baseline_median": scale * self.baseline_median_error, "samples": int(len(self.errors)),
                 "groups": self.groups, "folds": self.folds}
 
@@ -94,7 +105,7 @@ def linear_probe(features: np.ndarray, targets: np.ndarray, groups: np.ndarray, 
         baseline[test] = y[~test].mean(0)
     errors = np.linalg.norm(predictions - y, axis=1)
     baseline_errors = np.linalg.norm(baseline - y, axis=1)
-    return ProbeResult(predictions, errors, baseline_errors, folds, len(names))
+    return ProbeResult(predictions, errors, baseline_errors, folds, len(names), g)
 
 
 __all__ = ["ProbeResult", "linear_probe"]

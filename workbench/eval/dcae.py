@@ -174,8 +174,8 @@ def format_result(result: dict) -> str:
              f"({result['data']['images_not_trained_on']} from episodes the DCAE did not train on)",
              "PSNR: " + ", ".join(f"{k.replace('_', ' ')} {v:.1f} dB" for k, v in p.items() if v is not None),
              f"dead features: {result['features']['dead']}/{result['features']['dim']}",
-             f"bowl position probe on unseen positions: median {b['median']:.2f} cm (p90 {b['p90']:.2f}; "
-             f"always guessing the mean: {b['baseline_median']:.2f} cm)"]
+             f"bowl position probe on unseen positions: median {b['median']:.2f} cm over positions (p90 "
+             f"{b['p90']:.2f}; always guessing the mean: {b['baseline_median']:.2f} cm)"]
     tip = result.get("spoon_tip_probe_px")
     if tip:
         lines.append(f"spoon tip probe: median {tip['median']:.1f} px (mean guess {tip['baseline_median']:.1f} px, "
