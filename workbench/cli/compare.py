@@ -9,28 +9,34 @@ from workbench.cli.help import examples
 from workbench.cli.paths import csv_list, input_file, output_dir
 from workbench.cli.safety_options import add_force_limit, safety_from_args
 from workbench.errors import UserError
-from workbench.execution.build import POLICIES
+from workbench.execution.build import policy_names
 from workbench.sim.layout import NAMED_POSITIONS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("compare", help="compare learned / hybrid / planner execution over positions and the grid",
-                       description="Run each policy at each position (named and grid cells) for N trials; write "
+                       description="Run each policy at each position (named and grid cells) for N seeds; write "
                                    "report.md, results.json and heatmap.png. Resumable: a finished run is kept when "
                                    "everything that determines it (policy, checkpoint fingerprints, seed, cell, "
                                    "loop) is unchanged; one with other inputs is refused (or rerun: --overwrite).",
                        **examples("workbench compare --policies learned,hybrid,planner --lstm runs/demo/lstm.pt "
                                   "--positions s1,s2,s5 --grid-step 3 --trials 2 --out runs/compare",
                                   "workbench compare --policies planner --positions s1,grid_3_7 --out runs/planner"))
-    p.add_argument("--policies", default=",".join(POLICIES), help="comma-separated (default: all three)")
+    p.add_argument("--policies", default=",".join(policy_names()),
+                   help=f"comma-separated, of {', '.join(policy_names())} (hybrid: the confidence gate; "
+                        f"hybrid-placement, hybrid-both: the other gates; default: all)")
     p.add_argument("--positions", default=",".join(NAMED_POSITIONS),
                    help="comma-separated named positions and/or grid_I_J cells (default: s1..s7)")
     p.add_argument("--grid-step", type=int, default=0, metavar="K",
                    help="add every K-th grid cell in each direction (1 = all 100 cells; default: none)")
-    p.add_argument("--trials", type=int, default=2, help="trials per policy and position (default: 2)")
+    p.add_argument("--seeds", "--trials", dest="seeds", type=int, default=2, metavar="N",
+                   help="independent seeds per policy and position, the same for every policy (default: 2; "
+                        "--trials is the old name)")
     p.add_argument("--dcae", type=Path, help="DCAE checkpoint (default: the LSTM's)")
     p.add_argument("--lstm", type=Path, help="LSTM checkpoint (needed for learned and hybrid)")
     p.add_argument("--workers", type=int, default=2, help="parallel processes (default: 2)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local processes, or Ray actors (an optional extra; RAY_ADDRESS for a cluster; default: local)")
     p.add_argument("--seed", type=int, default=0,
                    help="base seed: trial k at the i-th position runs with seed + 1000 k + i (default: 0)")
     add_force_limit(p)
@@ -45,12 +51,14 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from workbench.eval.evaluation import grid_positions, make_cases, run_cases, write_report
+    from workbench.execution.gate import split_policy
     from workbench.text import plural
 
-    policies = csv_list(args.policies, "--policies", ",".join(POLICIES))
+    names = policy_names()
+    policies = csv_list(args.policies, "--policies", ",".join(names))
     for name in policies:
-        if name not in POLICIES:
-            raise UserError(f"unknown policy {name!r}: choose from {', '.join(POLICIES)}")
+        if name not in names:
+            raise UserError(f"unknown policy {name!r}: choose from {', '.join(names)}")
     if any(p != "planner" for p in policies) and args.lstm is None:
         raise UserError("learned and hybrid need --lstm LSTM.pt (train one with `workbench train lstm`)")
     for name in ("dcae", "lstm"):
@@ -59,20 +67,41 @@ def run(args: argparse.Namespace) -> int:
     positions = ([t.strip() for t in args.positions.split(",") if t.strip()] if args.grid_step
                  else csv_list(args.positions, "--positions", "s1,s4,grid_3_7"))
     if args.grid_step:
-        positions += grid_positions(args.grid_step)
-    cases = make_cases(policies, positions, args.trials, base_seed=args.seed)
+        positions += [p for p in grid_positions(args.grid_step) if p not in positions]
+    cases = make_cases(policies, positions, args.seeds, base_seed=args.seed)
     safety = safety_from_args(args)
+    notes = _validation_overlap(args.lstm, positions) if any(split_policy(p)[1] for p in policies) else []
     output_dir(args.out)
     print(f"{len(cases)} scoops: {', '.join(policies)} x {plural(len(positions), 'position')} x "
-          f"{plural(args.trials, 'trial')} -> {args.out}")
+          f"{plural(args.seeds, 'seed')} -> {args.out}")
+    for note in notes:
+        print(f"note: {note}")
     rows = run_cases(cases, args.out, args.dcae, args.lstm, workers=args.workers, progress=tqdm,
-                     overwrite=args.overwrite, safety=safety)
-    summary = write_report(rows, args.out)
+                     overwrite=args.overwrite, safety=safety, backend=args.backend)
+    summary = write_report(rows, args.out, notes=notes)
+    width = max(len(p) for p in summary)
     for policy, by_pos in sorted(summary.items()):
         s = by_pos["all"]
-        print(f"{policy:8s} success {100 * s['success_rate']:5.1f} %  grains {s['grains']:5.1f}  "
-              f"learned share {100 * s['learned_share']:5.1f} %  fallbacks {s['fallbacks']}  "
-              f"peak force {s['peak_force']:.0f} N  protective stops {s['protective_stops']}")
+        lo, hi = s["success_ci95"]
+        reasons = ", ".join(f"{r} {n}" for r, n in s["fallback_reasons"].items()) or "none"
+        print(f"{policy:{width}s} success {s['successes']}/{s['trials']} = {100 * s['success_rate']:.0f} % "
+              f"(95 % {100 * lo:.0f}-{100 * hi:.0f} %)  grains {s['grains']:.1f}  learned share "
+              f"{100 * s['learned_share']:.0f} %  fallbacks: {reasons}  peak force {s['peak_force']:.0f} N  "
+              f"protective stops {s['protective_stops']}")
     for name in ("report.md", "results.json", "heatmap.png"):
         print(f"wrote {args.out / name}")
     return 0
+
+
+def _validation_overlap(lstm: Path | None, positions: list[str]) -> list[str]:
+    """A note when the hybrid's gate file was selected on positions this comparison runs too (then those
+    rows are not an independent test of the gate), and which gate settings run."""
+    from workbench.execution.gate import load_settings
+
+    settings = load_settings(lstm)
+    lines = [f"hybrid confidence gate: {settings.describe()}"]
+    shared = [p for p in positions if p in settings.selected_on]
+    if shared:
+        lines.append(f"the gate was selected on {', '.join(shared)}, which this comparison runs too: there the "
+                     f"hybrid rows are not an independent test (select on other positions: `workbench eval gate`)")
+    return lines

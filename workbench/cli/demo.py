@@ -21,6 +21,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=2,
                    help="parallel processes for recording, planning and the runs (default: 2, one per core here)")
     p.add_argument("--device", default="auto", help="training device: auto, cpu, cuda")
+    p.add_argument("--gate", choices=("confidence", "placement", "both"), default="confidence",
+                   help="the hybrid's hand-over: the learned signals (default), the placement rule, or both")
     p.set_defaults(func=run)
 
 
@@ -30,6 +32,6 @@ def run(args: argparse.Namespace) -> int:
 
     torch_device(args.device)
     output_dir(args.out)
-    index = run_demo(args.out, seed=args.seed, workers=args.workers, device=args.device)
+    index = run_demo(args.out, seed=args.seed, workers=args.workers, device=args.device, gate=args.gate)
     print(index.read_text())
     return 0

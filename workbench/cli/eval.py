@@ -1,4 +1,4 @@
-"""`workbench eval dcae|confidence`: measure what the learned half learned.
+"""`workbench eval dcae|confidence|gate`: measure what the learned half learned.
 
 Each evaluation lives in its own module (`workbench/cli/eval_<name>.py`) exposing `register(actions)`.
 """
@@ -8,14 +8,15 @@ from __future__ import annotations
 import argparse
 import importlib
 
-EVALUATIONS = ["eval_dcae", "eval_confidence"]
+EVALUATIONS = ["eval_dcae", "eval_confidence", "eval_gate"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="evaluate trained models: DCAE features, confidence signals",
                        description="Measure what the learners learned: `eval dcae` (reconstructions and linear "
                                    "probes of the features), `eval confidence` (how well each confidence signal "
-                                   "predicts that the learned policy fails).")
+                                   "predicts that the learned policy fails), `eval gate` (the hybrid's margin, "
+                                   "persistence and signals, chosen on validation positions).")
     actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)
     for name in EVALUATIONS:
         importlib.import_module(f"workbench.cli.{name}").register(actions)

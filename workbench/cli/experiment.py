@@ -24,6 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=2,
                    help="parallel processes for recording, planning and trials (default: 2)")
     p.add_argument("--device", default="auto", help="training device: auto (CUDA when present), cpu, cuda")
+    p.add_argument("--gate", choices=("confidence", "placement", "both"), default="confidence",
+                   help="the hybrid rows' hand-over: the learned signals (default), the placement rule, or both")
     p.set_defaults(func=run)
 
 
@@ -36,6 +38,6 @@ def run(args: argparse.Namespace) -> int:
     torch_device(args.device)
     output_dir(args.out)
     scale = replace(Scale.named(args.scale), workers=args.workers)
-    table = PaperReproduction(args.out, scale, seed=args.seed, device=args.device).run()
+    table = PaperReproduction(args.out, scale, seed=args.seed, device=args.device, gate=args.gate).run()
     print(table.read_text())
     return 0

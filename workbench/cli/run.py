@@ -12,6 +12,7 @@ from workbench.cli.paths import input_file, number, output_file, require_display
 from workbench.cli.safety_options import add_force_limit, safety_from_args
 from workbench.errors import UserError
 from workbench.execution.build import POLICIES
+from workbench.execution.gate import GATED_POLICIES, GATES
 from workbench.execution.learned import DEFAULT_HORIZON_S
 from workbench.execution.loop import LoopConfig
 
@@ -27,6 +28,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--policy", choices=POLICIES, required=True,
                    help="learned (DCAE + LSTM), planner (perceive, plan, follow) or hybrid (learned while "
                         "confident, then the planner)")
+    p.add_argument("--gate", choices=GATES, default=None,
+                   help="what hands the hybrid over to the planner: confidence (the learned signals; the default), "
+                        "placement (the bowl > 2 cm from every demonstration) or both; force and protective stops "
+                        "hand over in every mode")
     p.add_argument("--dcae", type=Path, help="DCAE checkpoint (default: the one the LSTM was trained with)")
     p.add_argument("--lstm", type=Path, help="LSTM checkpoint (learned and hybrid)")
     p.add_argument("--record", type=Path, metavar="RUN.mp4", help="write a video of the run")
@@ -52,6 +57,8 @@ def run(args: argparse.Namespace) -> int:
         number(getattr(args, flag[2:].replace("-", "_")), flag, above=0)
     number(args.horizon, "--horizon", at_least=0)
     safety = safety_from_args(args)
+    if args.gate is not None and args.policy not in GATED_POLICIES:
+        raise UserError(f"--gate applies to the hybrid policy, not to {args.policy}: leave it out")
     if args.policy != "planner" and args.lstm is None:
         raise UserError(f"the {args.policy} policy needs --lstm LSTM.pt (train one with `workbench train lstm`)")
     for name in ("dcae", "lstm"):
@@ -72,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     loop = LoopConfig(tick_hz=args.tick_hz, policy_hz=args.policy_hz, max_seconds=args.max_seconds,
                       safety=safety)
     with ScoopCell(config, gui=args.gui) as cell:
-        policy = make_policy(args.policy, cell.camera, args.dcae, args.lstm, horizon_s=args.horizon)
+        policy = make_policy(args.policy, cell.camera, args.dcae, args.lstm, horizon_s=args.horizon, gate=args.gate)
         video = RunVideo(args.record, caption=f"{args.policy} {config.position_name}") if args.record else None
         bar = SimTimeBar(f"{args.policy} at {config.position_name}" + (" (recording)" if video else ""),
                          args.max_seconds, disable=args.no_progress)
@@ -99,6 +106,11 @@ def run(args: argparse.Namespace) -> int:
           f"{sf['force_limit']:g} N, "
           f"{plural(len(sf['protective_stops']), 'protective stop')}"
           f"{' (ended the run: a failure)' if sf['stopped'] else ''}")
+    if "gate" in result.info:
+        g = result.info["gate"]
+        print(f"  gate: {g['mode']}" + ("" if g["mode"] == "placement" else
+              f", margin {g['margin']:g}x, persistence {g['persistence']}, "
+              f"signals {'all' if g['signals'] is None else '+'.join(g['signals'])} (from {g['source']})"))
     for s in result.switches:
         print(f"  switch at t={s['t']:.1f} s: {s['from_policy']} -> {s['to_policy']}: {s['reason']}")
     if "perception_error_m" in result.info:

@@ -20,7 +20,7 @@ DEMO_POSITIONS = ("s1", "s2", "grid_9_0")  # demonstrated, never demonstrated, f
 
 
 def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, lstm_iterations: int = 400,
-             device: str = "auto") -> Path:
+             device: str = "auto", gate: str | None = None) -> Path:
     from tqdm import tqdm
 
     from learners.experiments import parse_experiment
@@ -30,6 +30,7 @@ def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, 
     from workbench.data.plan_dataset import PlanDatasetConfig, run_dataset
     from workbench.eval.dcae import evaluate_dcae_checkpoint, format_result
     from workbench.eval.evaluation import make_cases, run_cases, write_report
+    from workbench.execution.gate import gated_name
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -69,11 +70,12 @@ def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, 
 
     say(f"5/5 learned vs hybrid at {', '.join(DEMO_POSITIONS)}")
     compare_dir = out / "compare"
-    cases = make_cases(["learned", "hybrid"], list(DEMO_POSITIONS), trials=1, base_seed=seed)
+    hybrid = gated_name("hybrid", gate)  # "hybrid" with the default (confidence) gate
+    cases = make_cases(["learned", hybrid], list(DEMO_POSITIONS), trials=1, base_seed=seed)
     rows = run_cases(cases, compare_dir, None, lstm, workers=workers, progress=tqdm)
     summary = write_report(rows, compare_dir, title="Demo: learned vs hybrid execution")
     say(f"   wrote {compare_dir / 'report.md'}; videos of two of its runs next")
-    videos = _videos(out, lstm, cases, rows, say)
+    videos = _videos(out, lstm, cases, rows, say, hybrid)
     index = _write_index(out, summary, videos, time.perf_counter() - start)
     say(f"done: {index}")
     return index
@@ -82,7 +84,8 @@ def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, 
 VIDEO_CASES = (("learned", "s1"), ("hybrid", "grid_9_0"))  # the demonstrated position; the far corner
 
 
-def _videos(out: Path, lstm: Path, cases: list, rows: list[dict], say) -> list[tuple[Path, str]]:
+def _videos(out: Path, lstm: Path, cases: list, rows: list[dict], say,
+            hybrid: str = "hybrid") -> list[tuple[Path, str]]:
     """Videos of two of the report's own runs: the very case (policy, position, bowl, volume, seed, loop)
     played again with a camera attached, so `learned_s1.mp4` is the report's learned s1 row. Returns
     (video, what it shows) pairs; a replay whose outcome differs from the report's row says so."""
@@ -99,6 +102,7 @@ def _videos(out: Path, lstm: Path, cases: list, rows: list[dict], say) -> list[t
     by_name = {r["policy"] + "@" + r["position"]: r for r in rows}
     videos = []
     for k, (policy_name, position) in enumerate(VIDEO_CASES):
+        policy_name = hybrid if policy_name == "hybrid" else policy_name
         case = next(c for c in cases if (c.policy, c.position) == (policy_name, position))
         row = by_name[f"{policy_name}@{position}"]
         path = out / f"{policy_name}_{position}.mp4"

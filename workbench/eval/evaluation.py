@@ -1,16 +1,18 @@
-"""Comparing policies over bowl positions: trials, per-position figures, report, results, heatmap.
+"""Comparing policies over bowl positions: the cases and running them (the report: `workbench.eval.report`).
 
 A *case* is one policy at one bowl placement with one seed (bowl and volume alternate with the
-trial index). Every finished case is written to `DIR/cases/<name>.json`, so an interrupted
+trial index; every policy gets the same seed at a position and trial, so the policies are compared
+on the same cells). Every finished case is written to `DIR/cases/<name>.json`, so an interrupted
 comparison resumes with the cases it has not run; cases run in parallel worker processes, each
 loading the checkpoints once.
 
 Each case file holds the case's *stamp* (`case_stamp`): the case (policy, position, trial, bowl,
 volume, seed), the cell it ran in (bowl_xy in metres, physics, camera), the loop's configuration
 (rates, limits) and, for the learned and hybrid policies, the prediction horizon and the SHA-256
-weight fingerprints of the DCAE and LSTM. A case file is reused only when its stamp equals the
-current one; otherwise `run_cases` refuses, naming the first differences, unless `overwrite=True`
-(`compare --overwrite`), which reruns exactly the cases that differ.
+weight fingerprints of the DCAE and LSTM; for a hybrid, its gate (mode, margin, persistence, signals).
+A case file is reused only when its stamp equals the current one; otherwise `run_cases` refuses, naming
+the first differences, unless `overwrite=True` (`compare --overwrite`), which reruns exactly the cases
+that differ.
 """
 
 from __future__ import annotations
@@ -18,20 +20,42 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import os
-from collections import defaultdict
+import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from workbench.errors import UserError
+from workbench.eval.report import summarize, write_report  # noqa: F401 - their home before the split
+from workbench.execution.gate import GateSettings, load_settings, split_policy
 from workbench.execution.learned import DEFAULT_HORIZON_S
 from workbench.execution.loop import LoopConfig
 from workbench.resume import describe, differences, normalized
-from workbench.sim.layout import GRID_SIZE, NAMED_POSITIONS, grid_cell_xy
+from workbench.sim.layout import GRID_SIZE, NAMED_POSITIONS, parse_grid_name, position_xy
 from workbench.sim.safety import SafetyConfig
+from workbench.viz.heatmap import write_heatmap  # noqa: F401 - its home before the split
 
 COMBINATIONS = (("yellow", "high"), ("green", "low"), ("yellow", "low"), ("green", "high"))
+BACKENDS = ("local", "ray")
+# A free placement, "xy_X_Y" in metres (e.g. xy_0.515_-0.02): validation positions off every grid.
+_FREE = re.compile(r"^xy_(-?\d+(?:\.\d+)?)_(-?\d+(?:\.\d+)?)$")
+POSITION_FORMS = "s1..s7, grid_I_J (the 10x10 grid), gridNxN_I_J (an N x N grid over it) or xy_X_Y (metres)"
+
+
+def position_cell(position: str) -> dict:
+    """The `CellConfig` placement of a position name: {"position": "s3"}, {"grid_cell": (i, j)} for the 10x10
+    grid, {"bowl_xy": (x, y)} for another grid's cell or a free placement. UserError for any other name."""
+    if position in NAMED_POSITIONS:
+        return {"position": position}
+    cell = parse_grid_name(position)
+    if cell is not None:
+        i, j, size = cell
+        return {"grid_cell": (i, j)} if size == GRID_SIZE else {"bowl_xy": position_xy(position)}
+    free = _FREE.match(position)
+    if free:
+        return {"bowl_xy": (float(free[1]), float(free[2]))}
+    raise UserError(f"unknown position {position!r}: use {POSITION_FORMS}")
 
 
 @dataclass(frozen=True)
@@ -48,9 +72,7 @@ class Case:
         return f"{self.policy}__{self.position}__{self.trial:02d}"
 
     def cell_kwargs(self) -> dict:
-        where = ({"position": self.position} if self.position in NAMED_POSITIONS
-                 else {"grid_cell": tuple(int(v) for v in self.position.split("_")[1:])})
-        return {"bowl": self.bowl, "volume": self.volume, "seed": self.seed, **where}
+        return {"bowl": self.bowl, "volume": self.volume, "seed": self.seed, **position_cell(self.position)}
 
 
 def grid_positions(step: int = 1) -> list[str]:
@@ -61,11 +83,15 @@ def grid_positions(step: int = 1) -> list[str]:
 
 
 def make_cases(policies: list[str], positions: list[str], trials: int, base_seed: int = 0) -> list[Case]:
+    """Every policy at every position for `trials` seeds: trial k at the i-th position runs with seed
+    base_seed + 1000 k + i (the same for every policy) and the k + i-th bowl / volume of COMBINATIONS."""
     if trials < 1:
-        raise UserError(f"trials must be at least 1 (got {trials})")
+        raise UserError(f"trials (seeds) must be at least 1 (got {trials})")
+    if len(set(positions)) != len(positions):
+        raise UserError(f"positions repeat ({', '.join(sorted({p for p in positions if positions.count(p) > 1}))}): "
+                        "name each once (more seeds: --seeds)")
     for p in positions:
-        if p not in NAMED_POSITIONS and not p.startswith("grid_"):
-            raise UserError(f"unknown position {p!r}: use s1..s7 or grid_I_J")
+        position_cell(p)
     cases = []
     for policy in policies:
         for k, position in enumerate(positions):
@@ -111,6 +137,10 @@ def run_case(case: Case, out_dir: str, stamp: dict | None = None) -> dict:
            "real_time_factor": result.real_time_factor, "bowl_xy": list(truth),
            "peak_force": result.safety["peak_force"], "time_above_limit": result.safety["time_above_limit"],
            "protective_stops": len(result.safety["protective_stops"])}
+    if "gate" in result.info:
+        row["gate"] = result.info["gate"]
+    if result.info.get("failure"):
+        row["planner_failure"] = result.info["failure"]
     if "estimate" in result.info:
         est = result.info["estimate"]["xy"]
         row["perception_error_m"] = float(np.hypot(est[0] - truth[0], est[1] - truth[1]))
@@ -155,10 +185,12 @@ def checkpoint_fingerprints(dcae: Path | None, lstm: Path | None) -> dict[str, s
     return {"lstm": raw["fingerprint"], "dcae": dcae_fp}
 
 
-def case_stamp(case: Case, loop: LoopConfig, horizon_s: float, fingerprints: dict[str, str]) -> dict:
+def case_stamp(case: Case, loop: LoopConfig, horizon_s: float, fingerprints: dict[str, str],
+               gate: GateSettings | None = None) -> dict:
     """Everything that determines a case's result, JSON-normalised: the case, its cell (with the resolved
     bowl_xy, m), the loop's configuration and, for learned / hybrid, the horizon (s) and the checkpoints'
-    fingerprints (a planner case does not depend on them, so a new LSTM keeps its results)."""
+    fingerprints (a planner case does not depend on them, so a new LSTM keeps its results); for a gated
+    policy its gate (`GateSettings.stamp`: a new selection reruns the confidence gate, not the placement one)."""
     from workbench.sim.cell import CellConfig
 
     cell = CellConfig(**case.cell_kwargs())
@@ -166,6 +198,9 @@ def case_stamp(case: Case, loop: LoopConfig, horizon_s: float, fingerprints: dic
              "loop": asdict(loop)}
     if case.policy != "planner":
         stamp.update(horizon_s=horizon_s, checkpoints=fingerprints)
+    mode = split_policy(case.policy)[1]
+    if mode is not None:
+        stamp["gate"] = (gate or GateSettings()).stamp(mode)
     return normalized(stamp)
 
 
@@ -180,16 +215,19 @@ def _stored_stamp(path: Path) -> dict | None:
 def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | None, workers: int = 1,
               tick_hz: float = LoopConfig.tick_hz, horizon_s: float = DEFAULT_HORIZON_S, progress=None,
               overwrite: bool = False, safety: SafetyConfig | None = None, runner=None,
-              stamp_extra: dict | None = None) -> list[dict]:
+              stamp_extra: dict | None = None, backend: str = "local") -> list[dict]:
     """Run every case not yet in `out_dir/cases/`; returns the rows of `cases` (reused and new).
 
     `safety`: the protective stop (default `SafetyConfig()`, 150 N); part of the loop, so of the stamp.
     `runner`: what runs one case, `runner(case, out_dir, stamp) -> row`, writing the case file as
     `run_case` does (default `run_case`; a module-level function, so worker processes can import it);
     `stamp_extra`: what else determines such a runner's rows, added to every stamp (another evaluation's
-    case files are then refused instead of reused).
+    case files are then refused instead of reused). `backend`: "local" (`workers` processes; 1 runs here)
+    or "ray" (`workers` Ray actors, each loading the checkpoints once; the cluster of RAY_ADDRESS when set,
+    whose nodes must then share `out_dir`).
 
-    A case file is reused only when its stamp (`case_stamp`) equals this run's.
+    A case file is reused only when its stamp (`case_stamp`) equals this run's; the gate settings are the
+    LSTM's gate file's (`workbench.execution.gate.load_settings`).
 
     Raises:
         UserError: a case file of `out_dir` was run with other inputs (naming the case and the fields
@@ -197,11 +235,16 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
     """
     if workers < 1:
         raise UserError(f"workers must be at least 1 (got {workers})")
+    if backend not in BACKENDS:
+        raise UserError(f"unknown backend {backend!r}: use local or ray")
+    if backend == "ray":
+        _import_ray()  # before any work: an absent Ray is one line
     out_dir = Path(out_dir)
     # Checkpoints are read (and refused when bad) before anything is created or run.
     fingerprints = checkpoint_fingerprints(dcae, lstm)
+    gate = load_settings(lstm, fingerprints.get("lstm")) if any(split_policy(c.policy)[1] for c in cases) else None
     loop = LoopConfig(tick_hz=tick_hz, safety=safety or SafetyConfig())  # every loop parameter is in the stamp
-    stamps = {c.name: case_stamp(c, loop, horizon_s, fingerprints) for c in cases}
+    stamps = {c.name: case_stamp(c, loop, horizon_s, fingerprints, gate) for c in cases}
     if stamp_extra:
         stamps = {name: {**stamp, **normalized(stamp_extra)} for name, stamp in stamps.items()}
     (out_dir / "cases").mkdir(parents=True, exist_ok=True)
@@ -226,7 +269,9 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
     jobs = [(runner or run_case, c, str(out_dir), stamps[c.name]) for c in todo]
     pool = None
     try:
-        if workers == 1 or len(todo) <= 1:
+        if backend == "ray" and todo:
+            iterator = _ray_rows(jobs, init, workers)
+        elif workers == 1 or len(todo) <= 1:
             _init_worker(*init)
             iterator = map(_run_star, jobs)
         else:
@@ -246,107 +291,45 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
     return [json.loads(p.read_text()) for p in sorted((out_dir / "cases").glob("*.json")) if p.stem in wanted]
 
 
-# --- summarising -----------------------------------------------------------------------------------
-def summarize(rows: list[dict]) -> dict:
-    """{policy: {position: figures}} plus an "all" entry per policy."""
-    groups: dict = defaultdict(lambda: defaultdict(list))
-    for r in rows:
-        groups[r["policy"]][r["position"]].append(r)
-        groups[r["policy"]]["all"].append(r)
-    out: dict = {}
-    for policy, by_pos in groups.items():
-        out[policy] = {}
-        for pos, rs in by_pos.items():
-            out[policy][pos] = {
-                "trials": len(rs), "success_rate": float(np.mean([r["success"] for r in rs])),
-                "grains": float(np.mean([r["grains"] for r in rs])),
-                "duration": float(np.mean([r["duration"] for r in rs])),
-                "learned_share": float(np.mean([r["learned_share"] for r in rs])),
-                "fallbacks": int(sum(r["fallbacks"] for r in rs)),
-                # rows written before the protective stop existed have no force figures
-                "peak_force": float(max(r.get("peak_force", 0.0) for r in rs)),
-                "protective_stops": int(sum(r.get("protective_stops", 0) for r in rs)),
-            }
-    return out
+# --- Ray ------------------------------------------------------------------------------------------
+def _import_ray():
+    try:
+        import ray
+    except ImportError:
+        raise UserError("--backend ray needs Ray, an optional extra: pip install 'scoop-workbench[ray]' "
+                        "(or use --backend local)") from None
+    return ray
 
 
-def _sort_key(position: str):
-    if position == "all":
-        return (2, 0, 0)
-    if position.startswith("grid_"):
-        _, i, j = position.split("_")
-        return (1, int(i), int(j))
-    return (0, int(position[1:]), 0)
+class _CaseWorker:
+    """A Ray actor: one worker's settings and policy cache (`_init_worker`), its cases one after another."""
+
+    def __init__(self, *init) -> None:
+        _init_worker(*init)
+
+    def run(self, job) -> dict:
+        return _run_star(job)
 
 
-def write_report(rows: list[dict], out_dir: Path, title: str = "Learned vs hybrid execution") -> dict:
-    """Write report.md, results.json and heatmap.png; returns the summary."""
-    out_dir = Path(out_dir)
-    summary = summarize(rows)
-    (out_dir / "results.json").write_text(json.dumps({"summary": summary, "cases": rows}, indent=1))
-    lines = [f"# {title}", "", f"{len(rows)} scoops. Success: at least 5 grains in the spoon after lifting "
-             "5 cm and holding 1 s. Learned share: prediction ticks under the learned policy. Peak force: the "
-             "slave's filtered wrist force (N), the largest over the trials; protective stops: their total "
-             "(docs/execution.md).", ""]
-    lines += ["| policy | position | trials | success | grains/scoop | duration s | learned share | fallbacks |"
-              " peak force N / protective stops |",
-              "|---|---|---|---|---|---|---|---|---|"]
-    for policy in sorted(summary):
-        for pos in sorted(summary[policy], key=_sort_key):
-            s = summary[policy][pos]
-            name = f"**{pos}**" if pos == "all" else pos
-            lines.append(f"| {policy} | {name} | {s['trials']} | {100 * s['success_rate']:.0f} % | {s['grains']:.1f} |"
-                         f" {s['duration']:.1f} | {100 * s['learned_share']:.0f} % | {s['fallbacks']} |"
-                         f" {s['peak_force']:.0f} / {s['protective_stops']} |")
-    errors = [r["perception_error_m"] for r in rows if "perception_error_m" in r]
-    if errors:
-        lines += ["", f"Perception (planner takes): mean bowl error {1000 * np.mean(errors):.1f} mm, "
-                      f"max {1000 * np.max(errors):.1f} mm over {len(errors)} estimates."]
-    switches = [(r["policy"], r["position"], s) for r in rows for s in r.get("switches", [])]
-    if switches:
-        lines += ["", "## Switches", ""]
-        lines += [f"- {p} at {pos}: t={s['t']:.1f} s {s['from_policy']} -> {s['to_policy']}: {s['reason']}"
-                  for p, pos, s in switches[:50]]
-    if write_heatmap(rows, out_dir / "heatmap.png"):
-        lines += ["", "![success over the grid](heatmap.png)"]
-    (out_dir / "report.md").write_text("\n".join(lines) + "\n")
-    return summary
-
-
-def write_heatmap(rows: list[dict], path: Path) -> bool:
-    """Success rate over the 10x10 grid (and the named positions as markers), one panel per policy."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    policies = sorted({r["policy"] for r in rows})
-    if not policies:
-        return False
-    fig, axes = plt.subplots(1, len(policies), figsize=(4.8 * len(policies), 4), squeeze=False, layout="constrained")
-    for ax, policy in zip(axes[0], policies, strict=True):
-        grid = np.full((GRID_SIZE, GRID_SIZE), np.nan)
-        counts = defaultdict(list)
-        for r in rows:
-            if r["policy"] == policy and r["position"].startswith("grid_"):
-                counts[r["position"]].append(r["success"])
-        for pos, ok in counts.items():
-            _, i, j = pos.split("_")
-            grid[int(i), int(j)] = np.mean(ok)
-        x0, y0 = grid_cell_xy(0, 0)
-        x1, y1 = grid_cell_xy(GRID_SIZE - 1, GRID_SIZE - 1)
-        half = (x1 - x0) / (GRID_SIZE - 1) / 2
-        im = ax.imshow(grid.T, origin="lower", vmin=0, vmax=1, cmap="RdYlGn",
-                       extent=(x0 - half, x1 + half, y0 - half, y1 + half))
-        for name, (x, y) in NAMED_POSITIONS.items():
-            ok = [r["success"] for r in rows if r["policy"] == policy and r["position"] == name]
-            color = "white" if not ok else ("green" if np.mean(ok) >= 0.5 else "red")
-            ax.scatter([x], [y], s=90, c=color, edgecolors="black")
-            ax.annotate(name, (x, y), textcoords="offset points", xytext=(6, 4), fontsize=8)
-        ax.set_title(f"{policy}: success rate")
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-    fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return True
+def _ray_rows(jobs: list, init: tuple, workers: int):
+    """The rows of `jobs`, run on `workers` Ray actors, as they finish (as plan-dataset's `_ray_results`)."""
+    ray = _import_ray()
+    started = not ray.is_initialized()
+    if started:
+        ray.init(num_cpus=None if os.environ.get("RAY_ADDRESS") else workers, include_dashboard=False,
+                 log_to_driver=False, configure_logging=False)
+    try:
+        actor_class = ray.remote(num_cpus=1)(_CaseWorker)
+        actors = [actor_class.remote(*init) for _ in range(min(workers, len(jobs)))]
+        queue, pending = list(jobs), {}
+        for actor in actors:
+            pending[actor.run.remote(queue.pop(0))] = actor
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            actor = pending.pop(ready[0])
+            yield ray.get(ready[0])
+            if queue:
+                pending[actor.run.remote(queue.pop(0))] = actor
+    finally:
+        if started:
+            ray.shutdown()

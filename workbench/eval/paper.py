@@ -98,9 +98,12 @@ def write_table(learned: dict, hybrid: dict, out: Path, notes: list[str]) -> Pat
 class PaperReproduction:
     """Runs the steps into `out_dir` (see the module docstring)."""
 
-    def __init__(self, out_dir: Path, scale: Scale, seed: int = 0, device: str = "auto"):
+    def __init__(self, out_dir: Path, scale: Scale, seed: int = 0, device: str = "auto", gate: str | None = None):
+        from workbench.execution.gate import DEFAULT_GATE, check_gate
+
         self.out = Path(out_dir)
         self.scale, self.seed, self.device = scale, seed, device
+        self.gate = check_gate(gate or DEFAULT_GATE)  # the hybrid rows' gate (their case stamps record it)
         self._check_settings()
         self.out.mkdir(parents=True, exist_ok=True)
         self._write_settings()
@@ -208,6 +211,8 @@ class PaperReproduction:
         return {row: summary[row]["success_rate"] for row in rows}
 
     def run(self) -> Path:
+        from workbench.execution.gate import gated_name
+
         self.collect()
         self.plan_images()
         learned, hybrid = {}, {}
@@ -215,14 +220,14 @@ class PaperReproduction:
             self.say(f"5/5 trials for {column}")
             for row, rate in self.trials(column, "learned").items():
                 learned[(row, column)] = rate
-            for row, rate in self.trials(column, "hybrid").items():
+            for row, rate in self.trials(column, gated_name("hybrid", self.gate)).items():
                 hybrid[(row, column)] = rate
         # Experiment 1: RGB- against depth-DCAE at one position.
         depth = self.trials("A1_s1", "learned", modality="depth")
         notes = [f"scale {self.scale.name}: {self.scale.repetitions * 28} demonstrations, planned grid "
                  f"{self.scale.grid}x{self.scale.grid} x {self.scale.poses} poses x {self.scale.rotations} rotations, "
                  f"DCAE {self.scale.dcae_epochs} epochs, LSTM {self.scale.lstm_iterations} iterations, "
-                 f"{self.scale.trials} trials per cell",
+                 f"{self.scale.trials} trials per cell; the hybrid rows with the {self.gate} gate",
                  f"experiment 1, A1_s1 at s1: RGB-DCAE {100 * learned[('s1', 'A1_s1')]:.0f} % against "
                  f"depth-DCAE {100 * depth['s1']:.0f} % success",
                  "reconstruction figures (Fig. 7 layout): models/*_reconstruction.png"]

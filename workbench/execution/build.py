@@ -10,17 +10,37 @@ from workbench.execution.learned import DEFAULT_HORIZON_S
 POLICIES = ("learned", "planner", "hybrid")
 
 
+def policy_names() -> tuple[str, ...]:
+    """Every policy name `make_policy` builds: POLICIES, then each gated one with its other gates
+    ("hybrid-placement", "hybrid-both"; `workbench.execution.gate`)."""
+    from workbench.execution.gate import DEFAULT_GATE, GATED_POLICIES, GATES, gated_name
+
+    return POLICIES + tuple(gated_name(p, g) for p in POLICIES if p in GATED_POLICIES for g in GATES
+                            if g != DEFAULT_GATE)
+
+
 def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None = None,
-                horizon_s: float = DEFAULT_HORIZON_S, persistence: int = 3, margin: float | None = None,
-                bowl: str | None = None):
-    """A policy by name. `learned` and `hybrid` need the LSTM checkpoint (`dcae` defaults to the one it records)."""
-    from workbench.execution.hybrid import DEFAULT_MARGIN, HybridPolicy
+                horizon_s: float = DEFAULT_HORIZON_S, persistence: int | None = None, margin: float | None = None,
+                bowl: str | None = None, gate: str | None = None):
+    """A policy by name. `learned` and `hybrid` need the LSTM checkpoint (`dcae` defaults to the one it records).
+
+    The hybrid's gate (`workbench.execution.gate`): `gate=` or the name's suffix ("hybrid-placement"; plain
+    "hybrid": confidence); margin, persistence and the watched signals come from the gate file next to the
+    LSTM (`workbench eval gate --save`), else the defaults; `margin=` / `persistence=` override them.
+    """
+    from workbench.execution.gate import check_gate, load_settings, split_policy
+    from workbench.execution.hybrid import HybridPolicy
     from workbench.execution.learned import LearnedPolicy
     from workbench.execution.planner import PlannerPolicy
 
-    if name not in POLICIES:
-        raise UserError(f"unknown policy {name!r}: choose one of {', '.join(POLICIES)}")
-    if name == "planner":
+    base, named_gate = split_policy(name)
+    if base not in POLICIES:
+        raise UserError(f"unknown policy {name!r}: choose one of {', '.join(policy_names())}")
+    if gate is not None and named_gate is None:
+        raise UserError(f"a gate ({gate}) applies to the hybrid policy, not to {name}: leave --gate out")
+    if gate is not None and name != base and check_gate(gate) != named_gate:
+        raise UserError(f"policy {name} has the {named_gate} gate, not {gate}: give one of them")
+    if base == "planner":
         return PlannerPolicy(camera, bowl=bowl)
     if lstm is None:
         raise UserError(f"the {name} policy needs an LSTM checkpoint, lstm= (train one with `workbench train lstm`)")
@@ -29,11 +49,14 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
     # MC-dropout off in the loop: novelty and surprise suffice, and 8 extra decoder passes cost ~3 ms a tick.
     predictor = load_predictor(lstm, dcae, threads=1, mc_samples=0)
     learned = LearnedPolicy(predictor, horizon_s=horizon_s)
-    if name == "learned":
+    if base == "learned":
         return learned
-    return HybridPolicy(learned, PlannerPolicy(camera, bowl=bowl), persistence=persistence,
-                        margin=DEFAULT_MARGIN if margin is None else margin,
-                        demonstrated_xy=demonstrated_positions(predictor.lstm.meta))
+    settings = load_settings(lstm, predictor.lstm.fingerprint)
+    return HybridPolicy(learned, PlannerPolicy(camera, bowl=bowl),
+                        persistence=settings.persistence if persistence is None else persistence,
+                        margin=settings.margin if margin is None else margin,
+                        demonstrated_xy=demonstrated_positions(predictor.lstm.meta),
+                        gate=gate or named_gate, signals=settings.signals, gate_source=settings.source)
 
 
 def demonstrated_positions(meta: dict) -> list[tuple[float, float]]:

@@ -2,21 +2,20 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from learners.confidence import HandoverGate, force_magnitudes
+from learners.confidence import SIGNALS, Confidence, HandoverGate, force_magnitudes
 from learners.episodes.spec import DEFAULT_RATE_HZ
 from workbench.errors import UserError
+from workbench.execution.gate import DEFAULT_GATE, DEFAULT_MARGIN, DEFAULT_PERSISTENCE, check_gate
 from workbench.execution.learned import LearnedPolicy
 from workbench.execution.planner import PlannerPolicy
 from workbench.execution.policy import Action, Observation, Policy, Switch
 
-# Thresholds are high quantiles of the signals on held-out demonstrations, fed the true inputs. In
-# closed loop the signals run higher even where the policy works: measured 1.0-1.5x at a demonstrated
-# position, 3-4x at a bowl far from every demonstration. The hand-over needs 2x for 3 ticks.
-DEFAULT_MARGIN = 2.0
+__all__ = ["DEFAULT_MARGIN", "DEFAULT_MAX_OFFSET", "DEFAULT_FORCE_MARGIN", "HybridPolicy"]
+
 # The placement check: a bowl farther than this from every demonstrated position goes to the planner.
 DEFAULT_MAX_OFFSET = 0.02
 # The force check: |filtered F| above this x the demonstrations' 0.99 quantile hands over at once (a
@@ -25,16 +24,18 @@ DEFAULT_FORCE_MARGIN = 2.0
 
 
 class HybridPolicy(Policy):
-    """Learned while confident, the planner otherwise. Two checks hand the scoop to the planner:
+    """Learned while confident, the planner otherwise. Four checks hand the scoop to the planner; `gate`
+    picks which of the first two run (`workbench.execution.gate`: "confidence", the default, runs 2 only;
+    "placement" 1 only; "both" 1 and 2); 3 and 4 are safety and run in every mode:
 
     1. placement, at the first tick: the bowl, perceived in the crop, is farther than `max_offset`
        from every bowl position the LSTM was trained on (`demonstrated_xy`). The learned signals alone
        miss this case when the DCAE has seen bowls there (planned images) and the LSTM's replay of the
        demonstrated motion stays self-consistent while missing the bowl (measured at s4 and grid
        cell (0, 0) with an LSTM taught at s1).
-    2. confidence, every tick, through a `learners.confidence.HandoverGate`: a signal (LSTM surprise,
-       DCAE novelty) above `margin` x its calibrated threshold for `persistence` consecutive ticks (one
-       noisy tick does not flip it).
+    2. confidence, every tick, through a `learners.confidence.HandoverGate`: a watched signal (`signals`:
+       novelty, surprise, feature_novelty, ensemble; all the predictor emits by default) above `margin` x
+       its calibrated threshold for `persistence` consecutive ticks (one noisy tick does not flip it).
     3. force, every tick: the observation's wrist force, low-passed (`learners.confidence.force_magnitudes`),
        above `force_margin` x the demonstrations' force threshold (the LSTM checkpoint's "force"
        calibration) for one tick: the learned policy presses harder than it was shown, before the
@@ -60,36 +61,76 @@ class HybridPolicy(Policy):
         locate: the placement check's bowl estimate, `locate(observation) -> (x, y) m or None` (not
             found); None: perception (`workbench.perception.bowl.locate_bowl`) through the planner's camera.
         force_margin: the force check's multiple of the calibrated force threshold.
+        gate: "confidence", "placement" or "both" (see above).
+        signals: the signals check 2 watches; None: every calibrated one the predictor emits.
+        gate_source: where margin, persistence and signals came from (a gate file, "default"), for the log.
     """
 
     name = "hybrid"
 
-    def __init__(self, learned: LearnedPolicy, planner: PlannerPolicy, persistence: int = 3,
+    def __init__(self, learned: LearnedPolicy, planner: PlannerPolicy, persistence: int = DEFAULT_PERSISTENCE,
                  margin: float = DEFAULT_MARGIN, demonstrated_xy: list[tuple[float, float]] | None = None,
                  max_offset: float = DEFAULT_MAX_OFFSET, hand_back_patience: int | None = None,
                  locate: Callable[[Observation], tuple[float, float] | None] | None = None,
-                 force_margin: float = DEFAULT_FORCE_MARGIN):
+                 force_margin: float = DEFAULT_FORCE_MARGIN, gate: str = DEFAULT_GATE,
+                 signals: Sequence[str] | None = None, gate_source: str = "arguments"):
         super().__init__()
         if max_offset <= 0:
             raise UserError(f"max_offset must be positive (got {max_offset} m); e.g. {DEFAULT_MAX_OFFSET}")
-        calibration = learned.predictor.calibration if hand_back_patience is not None else None
-        self.gate = HandoverGate(calibration, patience=hand_back_patience, margin=margin, persistence=persistence)
+        self.gate_mode = check_gate(gate)
+        calibration = learned.predictor.calibration
+        self.signals = None if signals is None else tuple(signals)
+        self._check_signals(learned.predictor)
+        self.gate = HandoverGate(calibration if hand_back_patience is not None else None, patience=hand_back_patience,
+                                 margin=margin, persistence=persistence)
+        self.gate_source = gate_source
         self.learned, self.planner = learned, planner
         self.demonstrated_xy = None if not demonstrated_xy else np.asarray(demonstrated_xy, dtype=float)
         self.max_offset = max_offset
         self.locate = locate or self._perceive_bowl
-        force = learned.predictor.calibration.get("force")
+        force = calibration.get("force")
         self.force_limit = None if force is None else force_margin * force.high  # N
         self.notes = [] if force is not None else [
             "the LSTM checkpoint has no force calibration (trained before it existed): the hybrid's force "
             "hand-over is off; retrain it with `workbench train lstm` to turn it on"]
-        missing = [s for s in ("feature_novelty", "ensemble") if learned.predictor.calibration.get(s) is None]
-        if missing:
+        if self.watches_placement and self.demonstrated_xy is None:
+            self.notes.append("the LSTM checkpoint records no demonstrated bowl position: the placement check is off")
+        missing = [s for s in ("feature_novelty", "ensemble") if calibration.get(s) is None]
+        if missing and self.watches_signals and self.signals is None:
             self.notes.append(
                 f"the LSTM checkpoint has no {' or '.join(missing)} calibration (trained before they existed, or "
                 f"with --ensemble 1): the hand-over does not watch {'them' if len(missing) > 1 else 'it'}; retrain "
                 f"it with `workbench train lstm` to turn {'them' if len(missing) > 1 else 'it'} on")
         self.reset()
+
+    @property
+    def watches_placement(self) -> bool:
+        return self.gate_mode in ("placement", "both")
+
+    @property
+    def watches_signals(self) -> bool:
+        return self.gate_mode in ("confidence", "both")
+
+    def _check_signals(self, predictor) -> None:
+        """Every watched signal is one the predictor emits and the checkpoints calibrate (else it would never
+        hand over, silently)."""
+        for name in self.signals or ():
+            if name not in SIGNALS or name == "force":
+                raise UserError(f"the gate cannot watch {name!r}: use novelty, surprise, feature_novelty, ensemble "
+                                f"or mc_variance (the force check runs on its own)")
+            if predictor.calibration.get(name) is None:
+                raise UserError(f"the gate watches {name}, but the checkpoints have no {name} calibration: retrain "
+                                f"the LSTM (`workbench train lstm`), or select the gate again (`workbench eval gate`)")
+            if name == "mc_variance" and not getattr(predictor, "mc_samples", 0):
+                raise UserError("the gate watches mc_variance, but MC dropout is off in this predictor: build it "
+                                "with mc_samples > 0, or leave mc_variance out of the signals")
+
+    def _watched(self, confidence: Confidence) -> Confidence:
+        """The signals of `confidence` the gate watches."""
+        if self.signals is None:
+            return confidence
+        return Confidence({k: v for k, v in confidence.signals.items() if k in self.signals},
+                          {k: v for k, v in confidence.thresholds.items() if k in self.signals})
 
     @property
     def persistence(self) -> int:
@@ -130,13 +171,13 @@ class HybridPolicy(Policy):
         self._checked_placement = False
         self._wrenches: list[np.ndarray] = []
 
-    def _hand_over(self, observation: Observation, reason: str) -> None:
-        self.switches.append(Switch(observation.t, "learned", "planner", reason))
+    def _hand_over(self, observation: Observation, reason: str, kind: str, signal: str = "") -> None:
+        self.switches.append(Switch(observation.t, "learned", "planner", reason, kind, signal))
         self.mode = "planner"
         self.planner.reset()
         self.planner.start(observation)
         if self.planner.failure:
-            self.switches.append(Switch(observation.t, "planner", "none", self.planner.failure))
+            self.switches.append(Switch(observation.t, "planner", "none", self.planner.failure, "planner_failure"))
 
     def _learned_action(self, observation: Observation, prediction) -> Action:
         info = {"confidence_ratio": prediction.confidence.ratio, "signals": dict(prediction.confidence.signals)}
@@ -146,29 +187,34 @@ class HybridPolicy(Policy):
     def act(self, observation: Observation) -> Action:
         if self.mode == "learned" and not self._checked_placement:
             self._checked_placement = True
-            reason = self._placement_reason(observation)
+            reason = self._placement_reason(observation) if self.watches_placement else None
             if reason is not None:
                 self._final = True
-                self._hand_over(observation, reason)
+                self._hand_over(observation, reason, "placement")
         # With hand-back on, the learned policy keeps being fed while the planner acts, so its queue and
         # signals stay current; a placement hand-over is final.
         if self.mode == "learned" or (self.gate.patience is not None and not self._final):
             prediction = self.learned.predict(observation)
-            self.gate.update(prediction.confidence)
-            switch = self.gate.switched
+            switch = None
+            if self.watches_signals:  # the placement mode never lets the learned signals decide
+                self.gate.update(self._watched(prediction.confidence))
+                switch = self.gate.switched
             force_reason = self._force_reason(observation) if self.mode == "learned" else None
+            kind = "force"
             if self.mode == "learned" and observation.protective_stops > 0:
                 # An impact trips the stop between two ticks, before any 10 Hz signal can see it: the planner
                 # takes over from the backed-off pose instead of letting the learned policy press again.
                 force_reason = (f"protective stop during the learned scoop ({observation.protective_stops} so far): "
                                 f"the planner takes over from the backed-off pose")
+                kind = "protective_stop"
             if force_reason is not None:
                 self._final = True
-                self._hand_over(observation, force_reason)
+                self._hand_over(observation, force_reason, kind)
             elif switch is not None and not switch.to_learner:
-                self._hand_over(observation, switch.describe())
+                self._hand_over(observation, switch.describe(), "confidence", switch.signal)
             elif switch is not None:
-                self.switches.append(Switch(observation.t, "planner", "learned", switch.describe()))
+                self.switches.append(Switch(observation.t, "planner", "learned", switch.describe(), "hand_back",
+                                            switch.signal))
                 self.mode = "learned"
             if self.mode == "learned":
                 return self._learned_action(observation, prediction)
@@ -185,9 +231,14 @@ class HybridPolicy(Policy):
             return None
         return f"wrist force {force:.0f} N above {self.force_limit:.0f} N, the demonstrations' range"
 
+    def gate_info(self) -> dict:
+        """The gate's mode and parameters, as logged."""
+        return {"mode": self.gate_mode, "margin": self.margin, "persistence": self.persistence,
+                "signals": None if self.signals is None else list(self.signals), "source": self.gate_source}
+
     def diagnostics(self) -> dict:
-        """The planner's (its bowl estimate and failure, when it perceived or planned), and `notes`."""
-        info = self.planner.diagnostics()
+        """The planner's (its bowl estimate and failure, when it perceived or planned), the `gate` and `notes`."""
+        info = {**self.planner.diagnostics(), "gate": self.gate_info()}
         return {**info, "notes": list(self.notes)} if self.notes else info
 
     def close(self) -> None:

@@ -59,12 +59,18 @@ class Action:
 
 @dataclass(frozen=True)
 class Switch:
-    """A hand-over between policies, logged with its reason."""
+    """A hand-over between policies, logged with its reason.
+
+    `kind` classifies it for reports ("" when a policy does not say): the hybrid's are "placement",
+    "confidence" (with the deciding `signal`), "force", "protective_stop", "planner_failure" and "hand_back".
+    """
 
     t: float
     from_policy: str
     to_policy: str
     reason: str
+    kind: str = ""
+    signal: str = ""
 
 
 class Policy(ABC):

@@ -31,14 +31,12 @@ def tiny_models(tmp_path_factory):
     return root, plan
 
 
-def _run(policy_name, lstm, placement_check=True, **cell):
+def _run(policy_name, lstm, gate=None, **cell):
     from workbench.execution.build import make_policy
     from workbench.sim.cell import CellConfig, ScoopCell
 
     with ScoopCell(CellConfig(**cell)) as c:
-        policy = make_policy(policy_name, c.camera, None, lstm)
-        if not placement_check:
-            policy.demonstrated_xy = None
+        policy = make_policy(policy_name, c.camera, None, lstm, gate=gate)
         try:
             return run_episode(c, policy, LoopConfig(max_seconds=13.0)), c.slave
         finally:
@@ -71,15 +69,16 @@ def test_hybrid_keeps_the_learned_policy_at_a_demonstrated_position(tiny_models)
     assert result.outcome.success
 
 
-# Without the placement check the learned replay misses the bowl: the learned signals, the force check or a
-# protective stop (an impact on the rim, between two ticks) hand over, whichever comes first.
-@pytest.mark.parametrize("placement_check,reason", [
-    (True, "from the nearest demonstrated position"),
-    (False, "x its threshold for 3 ticks|wrist force|protective stop")])
-def test_hybrid_falls_back_to_the_planner_far_from_every_demonstration(tiny_models, placement_check, reason):
+# With the confidence gate (the default: no placement check) the learned replay misses the bowl: the learned
+# signals, the force check or a protective stop (an impact on the rim, between two ticks) hand over, whichever
+# comes first. The placement and both gates hand over at the first tick.
+@pytest.mark.parametrize("gate,reason", [
+    ("placement", "from the nearest demonstrated position"),
+    ("both", "from the nearest demonstrated position"),
+    (None, "x its threshold for 3 ticks|wrist force|protective stop")])
+def test_hybrid_falls_back_to_the_planner_far_from_every_demonstration(tiny_models, gate, reason):
     root, _ = tiny_models
-    result, _ = _run("hybrid", root / "lstm.pt", placement_check=placement_check, bowl="green", volume="high",
-                     grid_cell=(9, 0), seed=5)
+    result, _ = _run("hybrid", root / "lstm.pt", gate=gate, bowl="green", volume="high", grid_cell=(9, 0), seed=5)
     assert len(result.switches) == 1
     switch = result.switches[0]
     assert switch["from_policy"] == "learned" and switch["to_policy"] == "planner"
@@ -130,7 +129,7 @@ def test_report_and_heatmap_from_results(tmp_path):
     assert summary["hybrid"]["all"]["success_rate"] == 1.0
     assert summary["learned"]["all"]["success_rate"] == 0.5
     _assert_heatmap_cell_colours(tmp_path / "heatmap.png")
-    assert "| hybrid | **all** | 2 | 100 %" in (tmp_path / "report.md").read_text()
+    assert "| hybrid | **all** | 2 | 2/2 = 100 % | 34–100 % |" in (tmp_path / "report.md").read_text()
 
 
 def _assert_heatmap_cell_colours(path):

@@ -1,7 +1,9 @@
-"""The hybrid's hand-over logic on a stub predictor and a stub planner (no simulator, no training)."""
+"""The hybrid's hand-over logic and its gate modes on a stub predictor and a stub planner (no simulator, no
+training), and the gate settings file make_policy reads."""
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,12 +27,14 @@ class StubPrediction:
 
 
 class StubPredictor:
-    """Replays a scripted surprise ratio per tick (novelty stays at a quarter of its threshold)."""
+    """Replays a scripted surprise ratio per tick (novelty stays at a quarter of its threshold unless
+    `novelty_ratios` scripts it too)."""
 
     calibration = CALIBRATION
 
-    def __init__(self, surprise_ratios: list[float]):
+    def __init__(self, surprise_ratios: list[float], novelty_ratios: list[float] | None = None):
         self.ratios, self.calls = list(surprise_ratios), 0
+        self.novelty = list(novelty_ratios or [0.25])
 
     def reset(self) -> None:
         self.calls = 0
@@ -38,8 +42,9 @@ class StubPredictor:
     def step(self, obs: dict) -> StubPrediction:
         assert obs["joint_pos"].shape == (6,)
         ratio = self.ratios[min(self.calls, len(self.ratios) - 1)]
+        novelty = self.novelty[min(self.calls, len(self.novelty) - 1)]
         self.calls += 1
-        return StubPrediction(LEARNED_Q, CALIBRATION.assess({"surprise": 0.5 * ratio, "novelty": 0.5}))
+        return StubPrediction(LEARNED_Q, CALIBRATION.assess({"surprise": 0.5 * ratio, "novelty": 2.0 * novelty}))
 
 
 class StubPlanner(Policy):
@@ -65,9 +70,9 @@ class StubPlanner(Policy):
         return Action(PLANNER_Q, self.name, done=False, info={"phase": "transit"})
 
 
-def _obs(k: int) -> Observation:
+def _obs(k: int, stops: int = 0) -> Observation:
     return Observation(k / RATE_HZ, np.zeros((130, 130, 3), np.uint8), np.zeros((130, 130), np.float32),
-                       np.zeros(6), np.zeros(6))
+                       np.zeros(6), np.zeros(6), protective_stops=stops)
 
 
 def _run(policy: HybridPolicy, ticks: int) -> list[Action]:
@@ -76,13 +81,20 @@ def _run(policy: HybridPolicy, ticks: int) -> list[Action]:
 
 
 def _hybrid(ratios, **kw) -> tuple[HybridPolicy, StubPlanner, StubPredictor]:
-    predictor, planner = StubPredictor(ratios), StubPlanner(kw.pop("failure", None))
+    predictor = StubPredictor(ratios, kw.pop("novelty", None))
+    planner = StubPlanner(kw.pop("failure", None))
     return HybridPolicy(LearnedPolicy(predictor), planner, **kw), planner, predictor
 
 
-def test_defaults_are_two_times_for_three_ticks_and_no_hand_back():
+FAR = {"demonstrated_xy": [(0.5, 0.0)], "locate": lambda observation: (0.59, -0.09)}  # 9.5 cm from the demonstration
+
+
+def test_defaults_are_the_confidence_gate_two_times_for_three_ticks_and_no_hand_back():
     hybrid, _, _ = _hybrid([1.0])
     assert (hybrid.margin, hybrid.persistence, hybrid.gate.patience) == (2.0, 3, None)
+    assert hybrid.gate_mode == "confidence" and hybrid.signals is None
+    assert hybrid.diagnostics()["gate"] == {"mode": "confidence", "margin": 2.0, "persistence": 3, "signals": None,
+                                            "source": "arguments"}
 
 
 def test_a_single_spike_or_a_signal_below_the_margin_never_hands_over():
@@ -102,6 +114,7 @@ def test_persistent_low_confidence_hands_over_at_the_third_tick_and_the_planner_
     (switch,) = hybrid.switches
     assert (switch.t, switch.from_policy, switch.to_policy) == (pytest.approx(4 / RATE_HZ), "learned", "planner")
     assert switch.reason == "surprise above 2x its threshold for 3 ticks (now 2.20x: 1.1 vs threshold 0.5)"
+    assert (switch.kind, switch.signal) == ("confidence", "surprise")
     np.testing.assert_array_equal(actions[-1].joint_target, PLANNER_Q)
     assert actions[-1].info == {"phase": "transit"}
     assert predictor.calls == 5  # no hand-back: the learned policy is not run once the planner has it
@@ -113,6 +126,7 @@ def test_a_planner_that_cannot_plan_is_logged_as_a_second_switch():
     hybrid, _, _ = _hybrid([3.0], persistence=1, failure="no bowl found")
     _run(hybrid, 2)
     assert [(s.from_policy, s.to_policy, s.reason) for s in hybrid.switches][1] == ("planner", "none", "no bowl found")
+    assert [s.kind for s in hybrid.switches] == ["confidence", "planner_failure"]
 
 
 def test_hand_back_after_calm_ticks_when_enabled():
@@ -121,13 +135,15 @@ def test_hand_back_after_calm_ticks_when_enabled():
     assert [a.source for a in actions] == ["learned", "planner", "planner", "learned", "learned"]
     assert [(s.from_policy, s.to_policy) for s in hybrid.switches] == [("learned", "planner"), ("planner", "learned")]
     assert hybrid.switches[1].reason.startswith("every signal below its low threshold for 2 ticks")
+    assert [s.kind for s in hybrid.switches] == ["confidence", "hand_back"]
     assert predictor.calls == 5 and planner.starts == [pytest.approx(1 / RATE_HZ)]
 
 
 @pytest.mark.parametrize(("perceived", "hands_over"), [((0.59, -0.09), True), ((0.51, 0.005), False), (None, False)])
-def test_placement_check_hands_over_at_the_first_tick(perceived, hands_over):
+@pytest.mark.parametrize("gate", ["placement", "both"])
+def test_placement_check_hands_over_at_the_first_tick(perceived, hands_over, gate):
     hybrid, planner, predictor = _hybrid([0.5], demonstrated_xy=[(0.5, 0.0), (0.56, 0.0)], hand_back_patience=1,
-                                         locate=lambda observation: perceived)
+                                         locate=lambda observation: perceived, gate=gate)
     actions = _run(hybrid, 4)
     if not hands_over:  # near a demonstration, or the bowl not found (the planner would not find it either)
         assert hybrid.switches == [] and {a.source for a in actions} == {"learned"}
@@ -136,7 +152,61 @@ def test_placement_check_hands_over_at_the_first_tick(perceived, hands_over):
     assert switch.t == 0.0 and planner.starts == [0.0] and predictor.calls == 0
     assert switch.reason == ("bowl perceived at (0.590, -0.090) m, 9.5 cm from the nearest demonstrated position "
                              "(limit 2 cm)")
+    assert switch.kind == "placement"
     assert {a.source for a in actions} == {"planner"}
+
+
+def test_the_confidence_gate_ignores_the_placement_rule():
+    # The bowl is 9.5 cm from the demonstration, but the signals stay calm: the learned policy keeps the scoop.
+    hybrid, planner, _ = _hybrid([0.5], gate="confidence", **FAR)
+    assert {a.source for a in _run(hybrid, 6)} == {"learned"} and hybrid.switches == [] and planner.starts == []
+    # ... and it is the signals that hand over, at the third tick above the margin.
+    hybrid, _, _ = _hybrid([0.5, 3.0, 3.0, 3.0, 0.5], gate="confidence", **FAR)
+    _run(hybrid, 6)
+    assert [(s.t, s.kind) for s in hybrid.switches] == [(pytest.approx(3 / RATE_HZ), "confidence")]
+
+
+def test_the_placement_gate_ignores_the_learned_signals():
+    # Surprise 9x its threshold for every tick: the confidence gate would hand over at the third; here it never does.
+    hybrid, planner, predictor = _hybrid([9.0], gate="placement", demonstrated_xy=[(0.5, 0.0)],
+                                         locate=lambda observation: (0.505, 0.0))
+    actions = _run(hybrid, 8)
+    assert {a.source for a in actions} == {"learned"} and hybrid.switches == [] and predictor.calls == 8
+    assert hybrid.gate.switches == []  # the gate was never fed
+
+
+def test_both_runs_placement_then_the_signals():
+    hybrid, _, _ = _hybrid([9.0], gate="both", demonstrated_xy=[(0.5, 0.0)], locate=lambda observation: (0.505, 0.0))
+    _run(hybrid, 4)
+    assert [s.kind for s in hybrid.switches] == ["confidence"]
+    hybrid, _, _ = _hybrid([9.0], gate="both", **FAR)
+    _run(hybrid, 4)
+    assert [s.kind for s in hybrid.switches] == ["placement"]
+
+
+@pytest.mark.parametrize("gate", ["confidence", "placement", "both"])
+def test_a_protective_stop_hands_over_in_every_mode(gate):
+    hybrid, _, _ = _hybrid([0.5], gate=gate, demonstrated_xy=[(0.5, 0.0)], locate=lambda observation: (0.5, 0.0))
+    hybrid.reset()
+    sources = [hybrid.act(_obs(k, stops=int(k >= 2))).source for k in range(4)]
+    assert sources == ["learned", "learned", "planner", "planner"]
+    assert [s.kind for s in hybrid.switches] == ["protective_stop"]
+
+
+def test_the_gate_watches_only_the_selected_signals():
+    # Novelty is 5x its threshold throughout, surprise calm: watching surprise alone, nothing hands over.
+    hybrid, _, _ = _hybrid([0.5], novelty=[5.0], signals=["surprise"])
+    assert {a.source for a in _run(hybrid, 6)} == {"learned"}
+    hybrid, _, _ = _hybrid([0.5], novelty=[5.0], signals=["novelty", "surprise"])
+    _run(hybrid, 6)
+    assert [(s.kind, s.signal) for s in hybrid.switches] == [("confidence", "novelty")]
+    assert hybrid.switches[0].reason.startswith("novelty above 2x its threshold for 3 ticks")
+    with pytest.raises(ValueError, match="no ensemble calibration"):
+        _hybrid([0.5], signals=["ensemble"])
+    with pytest.raises(ValueError, match="cannot watch 'force'"):
+        _hybrid([0.5], signals=["force"])
+    with pytest.raises(ValueError, match="unknown gate"):
+        _hybrid([0.5], gate="sometimes")
 
 
 def test_bad_settings_are_refused():
@@ -146,9 +216,44 @@ def test_bad_settings_are_refused():
         _hybrid([1.0], max_offset=0.0)
 
 
+def test_gate_names_and_settings_files(tmp_path):
+    from workbench.execution.build import policy_names
+    from workbench.execution.gate import GateSettings, gated_name, load_settings, settings_path, split_policy
+
+    assert split_policy("hybrid") == ("hybrid", "confidence") and split_policy("hybrid-both") == ("hybrid", "both")
+    assert split_policy("learned") == ("learned", None) and gated_name("hybrid", "placement") == "hybrid-placement"
+    assert {"hybrid", "hybrid-placement", "hybrid-both", "learned", "planner"} <= set(policy_names())
+    with pytest.raises(ValueError, match="unknown gate 'x'"):
+        split_policy("hybrid-x")
+    lstm = tmp_path / "lstm.pt"
+    assert load_settings(lstm, "f" * 64) == GateSettings()  # no gate file: the defaults
+    path = settings_path(lstm)
+    assert path == tmp_path / "lstm.gate.json"
+    path.write_text(json.dumps({"format": "scoop-workbench/gate", "lstm_fingerprint": "a" * 64, "margin": 2.5,
+                                "persistence": 2, "signals": ["novelty"],
+                                "validation": {"positions": ["grid4x4_0_0", "xy_0.51_0"]}}))
+    settings = load_settings(lstm, "a" * 64)
+    assert (settings.margin, settings.persistence, settings.signals) == (2.5, 2, ("novelty",))
+    assert settings.selected_on == ("grid4x4_0_0", "xy_0.51_0") and settings.source == str(path)
+    assert settings.stamp("placement") == {"mode": "placement"}
+    assert settings.stamp("both") == {"mode": "both", "margin": 2.5, "persistence": 2, "signals": ["novelty"]}
+    with pytest.raises(ValueError, match="selected for other LSTM weights"):
+        load_settings(lstm, "b" * 64)
+    path.write_text("{")
+    with pytest.raises(ValueError, match="not a readable gate file"):
+        load_settings(lstm)
+
+
 def test_notes_name_the_learned_signals_an_old_checkpoint_lacks():
     hybrid, _, predictor = _hybrid([0.5])  # the stub's calibration has surprise and novelty only
     assert any("no feature_novelty or ensemble calibration" in n for n in hybrid.notes), hybrid.notes
     predictor.calibration = CALIBRATION.merged(Calibration(tuple(
         Threshold(s, 1.0, 0.5, 0.99, 0.9, 10) for s in ("feature_novelty", "ensemble", "force"))))
     assert HybridPolicy(LearnedPolicy(predictor), StubPlanner()).notes == []
+
+
+def test_run_refuses_a_gate_for_a_policy_without_one(capsys):
+    from workbench.cli import main
+
+    assert main(["run", "--policy", "learned", "--gate", "both", "--lstm", "x.pt"]) == 2
+    assert "--gate applies to the hybrid policy, not to learned" in capsys.readouterr().err

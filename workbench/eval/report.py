@@ -1,0 +1,185 @@
+"""The comparison's figures and files: summary, report.md, results.json (the heatmap: `workbench.viz.heatmap`).
+
+Per policy and position (and over all positions, "all"):
+
+- success rate with its Wilson 95 % interval (`wilson_interval`): with 2-20 runs a cell, a rate alone
+  says little; the interval says how little;
+- grains per scoop: the mean over every run (a failure counts its grains, often 0) and, over the
+  successful scoops only, the median and the interquartile range (the spread of what a success scoops);
+- learned share (prediction ticks under the learned policy), duration;
+- fallbacks: hand-overs to the planner, by reason (`fallback_reasons`: placement, confidence: SIGNAL,
+  force, protective stop, other) and the planner's failures to plan;
+- peak force (N, the largest over the runs) and protective stops (their total).
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter, defaultdict
+from pathlib import Path
+
+import numpy as np
+
+Z95 = 1.959963984540054  # the standard normal's 97.5 % quantile
+REASON_LABELS = {"placement": "placement", "force": "force", "protective_stop": "protective stop",
+                 "planner_failure": "planner failure"}
+
+
+def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a success rate k / n (95 % by default); (0, 1) when n is 0.
+
+    Unlike the normal approximation p +- z sqrt(p (1 - p) / n) it stays inside [0, 1] and is not
+    zero-width at 0 / n or n / n: 10 / 10 gives (0.72, 1.0), not (1, 1).
+    """
+    if n < 0 or not 0 <= k <= n:
+        raise ValueError(f"need 0 <= k <= n, got k={k}, n={n}")
+    if n == 0:
+        return 0.0, 1.0
+    p, z2 = k / n, z * z
+    denominator = 1.0 + z2 / n
+    centre = (p + z2 / (2 * n)) / denominator
+    half = z * np.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / denominator
+    # At k = 0 (k = n) the lower (upper) bound is exactly 0 (1); rounding would leave 1e-17 off it.
+    lo = 0.0 if k == 0 else max(0.0, centre - half)
+    hi = 1.0 if k == n else min(1.0, centre + half)
+    return float(lo), float(hi)
+
+
+def switch_reason(switch: dict) -> str:
+    """A switch's reason for the report: "placement", "confidence: novelty", "force", "protective stop",
+    "planner failure", "hand back", or "other" (a policy that does not classify its switches)."""
+    kind = switch.get("kind") or ""
+    if kind == "confidence":
+        return f"confidence: {switch.get('signal') or '?'}"
+    if kind == "hand_back":
+        return "hand back"
+    return REASON_LABELS.get(kind, "other")
+
+
+def fallback_reasons(rows: list[dict]) -> dict[str, int]:
+    """Hand-overs to the planner by reason (`switch_reason`) over `rows`, and "planner failure": the runs
+    whose planner found no plan (the planner policy's own, or the hybrid's after a hand-over)."""
+    counts: Counter = Counter()
+    for r in rows:
+        counts.update(switch_reason(s) for s in r.get("switches", []) if s["to_policy"] == "planner")
+        if r.get("planner_failure") or any(s["to_policy"] == "none" for s in r.get("switches", [])):
+            counts["planner failure"] += 1
+    return dict(sorted(counts.items()))
+
+
+def _figures(rs: list[dict]) -> dict:
+    ok = [bool(r["success"]) for r in rs]
+    k, n = sum(ok), len(rs)
+    won = np.array([r["grains"] for r in rs if r["success"]], dtype=float)
+    return {
+        "trials": n, "successes": k, "success_rate": k / n, "success_ci95": list(wilson_interval(k, n)),
+        "grains": float(np.mean([r["grains"] for r in rs])),  # every run, failures included
+        "grains_success_median": float(np.median(won)) if won.size else None,
+        "grains_success_iqr": [float(v) for v in np.percentile(won, [25, 75])] if won.size else None,
+        "duration": float(np.mean([r["duration"] for r in rs])),
+        "learned_share": float(np.mean([r["learned_share"] for r in rs])),
+        "fallbacks": int(sum(r["fallbacks"] for r in rs)),
+        "fallback_reasons": fallback_reasons(rs),
+        # rows written before the protective stop existed have no force figures
+        "peak_force": float(max(r.get("peak_force", 0.0) for r in rs)),
+        "protective_stops": int(sum(r.get("protective_stops", 0) for r in rs)),
+    }
+
+
+def summarize(rows: list[dict]) -> dict:
+    """{policy: {position: figures}} plus an "all" entry per policy (the figures: this module's docstring)."""
+    groups: dict = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        groups[r["policy"]][r["position"]].append(r)
+        groups[r["policy"]]["all"].append(r)
+    return {policy: {pos: _figures(rs) for pos, rs in by_pos.items()} for policy, by_pos in groups.items()}
+
+
+def sort_key(position: str):
+    """Named positions, then the 10x10 grid's cells by (i, j), then other positions by name, then "all"."""
+    if position == "all":
+        return (3, 0, 0, "")
+    if position.startswith("grid_"):
+        _, i, j = position.split("_")
+        return (1, int(i), int(j), "")
+    if position[1:].isdigit():
+        return (0, int(position[1:]), 0, "")
+    return (2, 0, 0, position)
+
+
+def _grains(s: dict) -> str:
+    if s["grains_success_median"] is None:
+        return f"{s['grains']:.1f} / –"
+    q1, q3 = s["grains_success_iqr"]
+    return f"{s['grains']:.1f} / {s['grains_success_median']:g} [{q1:g}–{q3:g}]"
+
+
+def _reasons(s: dict) -> str:
+    return ", ".join(f"{reason} {n}" for reason, n in s["fallback_reasons"].items()) or "–"
+
+
+def _row(policy: str, pos: str, s: dict) -> str:
+    lo, hi = s["success_ci95"]
+    name = f"**{pos}**" if pos == "all" else pos
+    return (f"| {policy} | {name} | {s['trials']} | {s['successes']}/{s['trials']} = "
+            f"{100 * s['success_rate']:.0f} % | {100 * lo:.0f}–{100 * hi:.0f} % | {_grains(s)} | {s['duration']:.1f} "
+            f"| {100 * s['learned_share']:.0f} % | {_reasons(s)} | {s['peak_force']:.0f} / {s['protective_stops']} |")
+
+
+HEADER = ["| policy | position | runs | success | Wilson 95 % | grains: mean (all) / median [IQR] (successes) "
+          "| duration s | learned share | fallbacks by reason | peak force N / protective stops |",
+          "|---|---|---|---|---|---|---|---|---|---|"]
+
+
+def gates_used(rows: list[dict]) -> dict[str, dict]:
+    """{policy: the gate its runs logged} for the gated policies (one LSTM: the same in every run)."""
+    return {r["policy"]: r["gate"] for r in sorted(rows, key=lambda r: r["policy"]) if r.get("gate")}
+
+
+def write_report(rows: list[dict], out_dir: Path, title: str = "Learned vs hybrid execution",
+                 notes: list[str] | tuple[str, ...] = ()) -> dict:
+    """Write report.md, results.json and heatmap.png; returns the summary. `notes`: lines for the report's top."""
+    from workbench.viz.heatmap import write_heatmap
+
+    out_dir = Path(out_dir)
+    summary = summarize(rows)
+    gates = gates_used(rows)
+    (out_dir / "results.json").write_text(json.dumps({"summary": summary, "gates": gates, "notes": list(notes),
+                                                      "cases": rows}, indent=1))
+    lines = [f"# {title}", "", f"{len(rows)} scoops. Success: at least 5 grains in the spoon after lifting "
+             "5 cm and holding 1 s; its Wilson 95 % interval beside it. Grains: the mean over every run, then the "
+             "median and interquartile range over the successful ones. Learned share: prediction ticks under the "
+             "learned policy. Fallbacks: hand-overs to the planner by reason, and plans that failed. Peak force: "
+             "the slave's filtered wrist force (N), the largest over the runs; protective stops: their total "
+             "(docs/execution.md).", ""]
+    lines += [f"- {note}" for note in notes] + ([""] if notes else [])
+    if gates:
+        lines += ["Gates (`workbench.execution.gate`):", ""]
+        for policy, g in gates.items():
+            watched = "every learned signal" if g.get("signals") is None else " + ".join(g["signals"])
+            detail = ("placement rule only" if g["mode"] == "placement" else
+                      f"margin {g['margin']:g}x, persistence {g['persistence']}, watching {watched} "
+                      f"(from {g['source']})" + ("; and the placement rule" if g["mode"] == "both" else ""))
+            lines.append(f"- {policy}: {g['mode']}: {detail}; force and protective-stop hand-overs in every mode")
+        lines.append("")
+    lines += ["## All positions", "", *HEADER]
+    lines += [_row(policy, "all", summary[policy]["all"]) for policy in sorted(summary)]
+    lines += ["", "## Per position", "", *HEADER]
+    for policy in sorted(summary):
+        lines += [_row(policy, pos, summary[policy][pos]) for pos in sorted(summary[policy], key=sort_key)
+                  if pos != "all"]
+    errors = [r["perception_error_m"] for r in rows if "perception_error_m" in r]
+    if errors:
+        lines += ["", f"Perception (planner takes): mean bowl error {1000 * np.mean(errors):.1f} mm, "
+                      f"max {1000 * np.max(errors):.1f} mm over {len(errors)} estimates."]
+    switches = [(r["policy"], r["position"], r["trial"], s) for r in rows for s in r.get("switches", [])]
+    if switches:
+        lines += ["", "## Switches", ""]
+        lines += [f"- {p} at {pos} (trial {k}): t={s['t']:.1f} s {s['from_policy']} -> {s['to_policy']}: {s['reason']}"
+                  for p, pos, k, s in switches[:50]]
+        if len(switches) > 50:
+            lines.append(f"- … and {len(switches) - 50} more (results.json has every one)")
+    if write_heatmap(rows, out_dir / "heatmap.png"):
+        lines += ["", "![success over the grid, one panel per policy](heatmap.png)"]
+    (out_dir / "report.md").write_text("\n".join(lines) + "\n")
+    return summary

@@ -1,0 +1,97 @@
+"""The comparison's heatmap: success rate over the 10x10 grid and at the named positions, one panel per
+policy (a gated policy's name carries its gate: `hybrid`, `hybrid-placement`, `hybrid-both`)."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from workbench.sim.layout import GRID_SIZE, NAMED_POSITIONS, grid_cell_xy
+
+PANELS_PER_ROW = 3
+UNTESTED = "0.92"  # a grid cell that was not run stays this grey, not a colour of the scale
+
+
+def _title(policy: str) -> str:
+    from workbench.execution.gate import split_policy
+
+    base, gate = split_policy(policy)
+    return f"{base} ({gate} gate)" if gate else policy
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only: no window, whatever the display
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def write_heatmap(rows: list[dict], path: Path) -> bool:
+    """`heatmap_figure(rows)` written to `path`; False (no file) when there are no rows."""
+    plt = _pyplot()
+    fig = heatmap_figure(rows)
+    if fig is None:
+        return False
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def heatmap_figure(rows: list[dict]):
+    """Success rate over the 10x10 grid (and the named positions as markers), one panel per policy, in
+    name order, up to `PANELS_PER_ROW` a row (None when there are no rows).
+
+    Every mark is explained on the figure: a legend for the named positions' circles (filled green: success
+    in at least half the trials, red: less, hollow: not run) and for the grey grid cells (not run), and a
+    labelled colour bar. Other positions (another grid's cells, free placements) are in the report only."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    plt = _pyplot()
+    policies = sorted({r["policy"] for r in rows})
+    if not policies:
+        return None
+    ncols = min(PANELS_PER_ROW, len(policies))
+    nrows = -(-len(policies) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.8 * ncols, 4 * nrows + 0.6), squeeze=False,
+                             layout="constrained")
+    x0, y0 = grid_cell_xy(0, 0)
+    x1, y1 = grid_cell_xy(GRID_SIZE - 1, GRID_SIZE - 1)
+    half = (x1 - x0) / (GRID_SIZE - 1) / 2
+    for ax, policy in zip(axes.ravel(), policies, strict=False):
+        mine = [r for r in rows if r["policy"] == policy]
+        grid = np.full((GRID_SIZE, GRID_SIZE), np.nan)
+        counts = defaultdict(list)
+        for r in mine:
+            if r["position"].startswith("grid_"):
+                counts[r["position"]].append(r["success"])
+        for pos, ok in counts.items():
+            _, i, j = pos.split("_")
+            grid[int(i), int(j)] = np.mean(ok)
+        im = ax.imshow(grid.T, origin="lower", vmin=0, vmax=1, cmap="RdYlGn",
+                       extent=(x0 - half, x1 + half, y0 - half, y1 + half))
+        for name, (x, y) in NAMED_POSITIONS.items():
+            ok = [r["success"] for r in mine if r["position"] == name]
+            color = "none" if not ok else ("green" if np.mean(ok) >= 0.5 else "red")
+            ax.scatter([x], [y], s=90, c=color, edgecolors="black")
+            ax.annotate(name, (x, y), textcoords="offset points", xytext=(6, 4), fontsize=8)
+        ax.set_facecolor(UNTESTED)
+        wins = sum(bool(r["success"]) for r in mine)
+        ax.set_title(f"{_title(policy)}: {wins}/{len(mine)} succeeded", fontsize=10)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+    for ax in axes.ravel()[len(policies):]:
+        ax.set_visible(False)
+    cbar = fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.8)
+    cbar.set_label("grid cell: share of its runs that succeeded")
+    legend = [Line2D([], [], marker="o", ls="", ms=9, mfc=c, mec="black", label=label)
+              for c, label in (("green", "named position: success in >= half its runs"),
+                               ("red", "named position: success in < half"),
+                               ("none", "named position: not run"))]
+    legend.append(Patch(facecolor=UNTESTED, edgecolor="0.6", label="grey grid cell: not run"))
+    fig.legend(handles=legend, loc="outside lower center", ncol=2, fontsize=8, frameon=False)
+    return fig
