@@ -127,6 +127,8 @@ class DCAEConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> DCAEConfig:
+        # Checkpoints written before `code_activation` existed had a LeakyReLU on the features.
+        d = {"code_activation": "leaky_relu", **d}
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:

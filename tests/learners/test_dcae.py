@@ -157,3 +157,10 @@ def test_mc_features_vary_only_with_dropout():
     assert not model.training and all(not m.training for m in model.modules())
     deterministic = DCAE(DCAEConfig(dropout=0.0)).eval().mc_features(x, 3)
     assert torch.allclose(deterministic[0], deterministic[1])
+
+
+def test_a_config_saved_before_code_activation_existed_loads_with_its_leaky_relu_features():
+    saved = DCAEConfig.literal_paper().to_dict()
+    del saved["code_activation"]  # what checkpoints written before the field existed hold
+    assert DCAEConfig.from_dict(saved).code_activation == "leaky_relu"
+    assert DCAEConfig.from_dict(DCAEConfig().to_dict()) == DCAEConfig()
