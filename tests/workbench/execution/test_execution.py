@@ -60,13 +60,26 @@ def test_tiny_end_to_end_learned_run_respects_the_limits(tiny_models):
 
 def test_hybrid_keeps_the_learned_policy_at_a_demonstrated_position(tiny_models):
     root, plan = tiny_models
-    result, _ = _run("hybrid", root / "lstm.pt", bowl="yellow", volume="low", position="s1", seed=plan[0].seed)
-    # Neither placement nor the learned signals hand over here. The tiny LSTM's dip presses harder than its two
-    # demonstrations did (94 N against their 46 N range, an impact that trips the stop at ~5 s): only the force
-    # check or that stop may hand over, late in the scoop.
+    result, _ = _run("hybrid", root / "lstm.pt", gate="placement", bowl="yellow", volume="low", position="s1",
+                     seed=plan[0].seed)
+    # The placement check keeps the learned policy at its own position. The tiny LSTM's dip presses harder than
+    # its two demonstrations did (an impact that trips the stop at ~5 s): only the force check or that stop may
+    # hand over, late in the scoop.
     assert all(re.search("wrist force|protective stop", s["reason"]) for s in result.switches), result.switches
     assert result.learned_share >= 0.4
     assert result.outcome.success
+
+
+def test_hybrid_with_the_confidence_gate_completes_the_scoop_at_a_demonstrated_position(tiny_models):
+    # Known limit of tiny data: with one demonstration in the LSTM's feature bank and one held out to calibrate
+    # it, feature_novelty runs above 2x its threshold from the first ticks (measured: a hand-over at 0.3 s), so
+    # the planner scoops. Whatever hands over, the scoop must succeed and the hand-over be logged with its signal.
+    root, plan = tiny_models
+    result, _ = _run("hybrid", root / "lstm.pt", bowl="yellow", volume="low", position="s1", seed=plan[0].seed)
+    assert result.outcome.success
+    for switch in result.switches:
+        assert switch["kind"] in ("confidence", "force", "protective_stop"), switch
+        assert switch["kind"] != "confidence" or switch["signal"] in switch["reason"]
 
 
 # With the confidence gate (the default: no placement check) the learned replay misses the bowl: the learned
