@@ -98,7 +98,7 @@ def run_variant(name: str, train: np.ndarray, episode: np.ndarray, held: np.ndar
 
 
 def markdown_table(rows: list[dict]) -> str:
-    """One line per variant (seeds averaged), the probe sets as columns, in the order first seen."""
+    """One line per variant (seeds averaged), the probe sets as columns, in VARIANTS' order."""
     probes = [k.removesuffix("_probe_cm") for k in rows[0] if k.endswith("_probe_cm")]
     by_variant: dict[str, list[dict]] = {}
     for row in rows:
@@ -106,7 +106,7 @@ def markdown_table(rows: list[dict]) -> str:
     head = ["variant", "what changes", "seeds", "held-out PSNR dB", "dead features",
             *[f"probe {p} cm (mean guess)" for p in probes], "train s"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for name, runs in by_variant.items():
+    for name, runs in sorted(by_variant.items(), key=lambda item: list(VARIANTS).index(item[0])):
         def mean(key: str, runs: list[dict] = runs) -> float:
             return float(np.mean([r[key] for r in runs]))
 

@@ -26,6 +26,7 @@ def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, 
     from learners.experiments import parse_experiment
     from learners.jobs import train_dcae_job, train_lstm_job
     from learners.train import DCAETrainConfig, LSTMTrainConfig
+    from workbench.cores import free_cores
     from workbench.data.collection import collect, experiment_plan
     from workbench.data.plan_dataset import PlanDatasetConfig, run_dataset
     from workbench.eval.dcae import evaluate_dcae_checkpoint, format_result
@@ -52,7 +53,8 @@ def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, 
     if not dcae.exists():
         say(f"3/5 DCAE on the demonstrations + planned images ({dcae_epochs} epochs)")
         train_dcae_job([demos, planned], spec.dcae_filters(), "rgb", dcae,
-                       train_config=DCAETrainConfig(epochs=dcae_epochs, seed=seed, device=device, threads=workers),
+                       train_config=DCAETrainConfig(epochs=dcae_epochs, seed=seed, device=device,
+                                                    threads=free_cores()[1]),
                        selection="A1r")
     else:  # a rerun says what it reuses instead of skipping a step silently
         say(f"3/5 DCAE: reusing {dcae} (delete it to train again)")

@@ -277,9 +277,12 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
         else:
             pool = mp.get_context("spawn").Pool(min(workers, len(todo)), initializer=_init_worker, initargs=init)
             iterator = pool.imap_unordered(_run_star, jobs)
+        done = succeeded = 0
         for row in iterator:
-            if bar is not None:
-                bar.set_postfix(last=f"{row['policy']}@{row['position']}", ok=row["success"])
+            done, succeeded = done + 1, succeeded + bool(row["success"])
+            if bar is not None:  # as collect's bar: a running count over this run, and the last run
+                bar.set_postfix(success=f"{succeeded}/{done}",
+                                last=f"{row['policy']}@{row['position']} {'success' if row['success'] else 'failure'}")
                 bar.update(1)
     finally:
         if bar is not None:
