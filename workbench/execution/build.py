@@ -7,7 +7,7 @@ from pathlib import Path
 from workbench.errors import UserError
 from workbench.execution.learned import DEFAULT_HORIZON_S
 
-POLICIES = ("learned", "planner", "hybrid")
+POLICIES = ("learned", "planner", "hybrid", "mixed")
 
 
 def policy_names() -> tuple[str, ...]:
@@ -49,6 +49,10 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
     # MC-dropout off in the loop: novelty and surprise suffice, and 8 extra decoder passes cost ~3 ms a tick.
     predictor = load_predictor(lstm, dcae, threads=1, mc_samples=0)
     learned = LearnedPolicy(predictor, horizon_s=horizon_s)
+    if name == "mixed":  # the demonstrated scoop retargeted to the bowl (workbench.execution.mixed)
+        from workbench.execution.mixed import mixed_policy
+
+        return mixed_policy(learned, PlannerPolicy(camera, bowl=bowl), lstm)
     if base == "learned":
         return learned
     settings = load_settings(lstm, predictor.lstm.fingerprint)
