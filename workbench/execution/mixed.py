@@ -208,16 +208,17 @@ class MixedPolicy(Policy):
             return 0.0
         return float(np.clip(now - demo.surface_z, -MAX_SHIFT, MAX_SHIFT))
 
-    def _fall_back(self, observation: Observation, reason: str, switch: bool = True) -> None:
-        """The planner from the current state; `switch`: log it as a hand-over (not when nothing else ran)."""
+    def _fall_back(self, observation: Observation, reason: str, switch: bool = True, kind: str = "") -> None:
+        """The planner from the current state; `switch`: log it as a hand-over (not when nothing else ran);
+        `kind`: the switch's class for reports (`Switch.kind`; "" is an infeasible retargeting: "other")."""
         if switch:
-            self.switches.append(Switch(observation.t, self.mode or "retargeted", "planner", reason))
+            self.switches.append(Switch(observation.t, self.mode or "retargeted", "planner", reason, kind))
         self.failure = reason
         self.mode = "planner"
         self.planner.reset()
         self.planner.start(observation)
         if self.planner.failure:
-            self.switches.append(Switch(observation.t, "planner", "none", self.planner.failure))
+            self.switches.append(Switch(observation.t, "planner", "none", self.planner.failure, "planner_failure"))
 
     def act(self, observation: Observation) -> Action:
         if self.mode is None:
@@ -225,7 +226,7 @@ class MixedPolicy(Policy):
         if self.mode in ("learned", "retargeted") and observation.protective_stops > 0:
             # A replay (learned or open loop) would press again into the second, failing stop.
             self._fall_back(observation, f"protective stop during the {self.mode} scoop: the planner takes over "
-                                         f"from the backed-off pose")
+                                         f"from the backed-off pose", kind="protective_stop")
         if self.mode == "learned":
             return self.learned.act(observation)
         if self.mode == "planner":

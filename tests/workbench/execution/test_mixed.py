@@ -177,6 +177,7 @@ def test_infeasible_retargeting_falls_back_to_the_planner_and_says_so(planned_de
         assert policy.act(observation).source == "retargeted"
         assert policy.act(replace(observation, t=0.1, protective_stops=1)).source == "planner"
         assert policy.switches[0].reason.startswith("protective stop during the retargeted scoop")
+        assert policy.switches[0].kind == "protective_stop"
     finally:
         policy.close()
     # With learned_within, a bowl that near a demonstrated position is the learned policy's.
