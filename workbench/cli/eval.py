@@ -8,6 +8,8 @@ from __future__ import annotations
 import argparse
 import importlib
 
+from workbench.cli.help import examples
+
 EVALUATIONS = ["eval_dcae", "eval_confidence", "eval_gate"]
 
 
@@ -16,7 +18,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Measure what the learners learned: `eval dcae` (reconstructions and linear "
                                    "probes of the features), `eval confidence` (how well each confidence signal "
                                    "predicts that the learned policy fails), `eval gate` (the hybrid's margin, "
-                                   "persistence and signals, chosen on validation positions).")
+                                   "persistence and signals, chosen on validation positions).",
+                       **examples("workbench eval dcae --dcae runs/demo/dcae.pt --data runs/demo/planned.h5 --out "
+                                  "runs/demo/eval",
+                                  "workbench eval confidence --lstm runs/demo/lstm.pt --out runs/confidence"))
     actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)
     for name in EVALUATIONS:
         importlib.import_module(f"workbench.cli.{name}").register(actions)

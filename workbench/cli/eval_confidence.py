@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from workbench.cli.help import examples
 from workbench.cli.paths import csv_list, input_file, number, output_dir
 from workbench.cli.safety_options import add_force_limit, safety_from_args
 from workbench.sim.layout import NAMED_POSITIONS
@@ -20,7 +21,10 @@ def register(actions: argparse._SubParsersAction) -> None:
                     "signal: the AUROC of its maximum over the first T s for predicting failure, and the median "
                     "lead time from its threshold crossing to the moment the spoon first misses the bowl), "
                     "DIR/confidence.md and DIR/roc.png. The hybrid's placement rule is scored the same way. "
-                    "Resumable: finished runs are kept in DIR/cases/ (stamped like compare's).")
+                    "Resumable: finished runs are kept in DIR/cases/ (stamped like compare's).",
+        **examples("workbench eval confidence --lstm runs/demo/lstm.pt --trials 2 --workers 2 --out runs/confidence",
+                   "# rescore the same runs over the first 3 s only (nothing reruns):",
+                   "workbench eval confidence --lstm runs/demo/lstm.pt --trials 2 --horizon-s 3 --out runs/confidence"))
     p.add_argument("--lstm", type=Path, required=True, help="LSTM checkpoint")
     p.add_argument("--dcae", type=Path, help="DCAE checkpoint (default: the one the LSTM records)")
     p.add_argument("--positions", default=",".join(NAMED_POSITIONS),
@@ -30,7 +34,7 @@ def register(actions: argparse._SubParsersAction) -> None:
                         f"default: {DEFAULT_GRID_STEP})")
     p.add_argument("--trials", type=int, default=1, help="trials per position (default: 1; bowl and volume "
                                                          "alternate with the trial and the position)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="base seed of the runs (default: 0)")
     p.add_argument("--horizon-s", type=float, metavar="T",
                    help="score each signal by its maximum over the first T seconds (default: the whole run, 12 s)")
     p.add_argument("--workers", type=int, default=1, help="parallel processes (default: 1)")

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from workbench.cli.help import examples
+
 
 def register(actions: argparse._SubParsersAction) -> None:
     p = actions.add_parser(
@@ -14,7 +16,12 @@ def register(actions: argparse._SubParsersAction) -> None:
                     "positions and tested on the others, the same to the spoon tip's pixel in the crop, and a "
                     "Fig.-7-style figure of originals against reconstructions. Writes DIR/dcae_eval.json, "
                     "DIR/reconstructions.png and DIR/probe.png.",
-        epilog="example: workbench eval dcae --dcae runs/demo/dcae.pt --data runs/demo/planned.h5 --out runs/demo/eval")
+        **examples("workbench eval dcae --dcae runs/demo/dcae.pt --data runs/demo/planned.h5 runs/demo/demos.h5 "
+                   "--out runs/demo/eval",
+                   "# bowl positions the DCAE never saw: a 4x4 grid lies between the demo's 6x6",
+                   "workbench plan-dataset --out runs/p4/planned.h5 --grid 4 --poses 12 --rotations 1 --bowl both "
+                   "--volume both",
+                   "workbench eval dcae --dcae runs/demo/dcae.pt --data runs/p4/planned.h5 --out runs/demo/eval_p4"))
     p.add_argument("--dcae", type=Path, required=True, metavar="MODEL.pt",
                    help="DCAE checkpoint (workbench train dcae)")
     p.add_argument("--data", type=Path, nargs="+", required=True, metavar="FILE.h5",

@@ -11,10 +11,6 @@ import pytest
 from workbench.cli import build_parser, main
 from workbench.text import fixed, plural, xy_m
 
-# `workbench eval ...` (workbench/cli/eval*.py) is being changed by another engineer right now: its commands
-# are left out here until they have examples (eval dcae has one); remove this when they do.
-NOT_YET_PREFIX = "workbench eval"
-
 
 def _commands(parser: argparse.ArgumentParser, name: str = "workbench"):
     yield name, parser
@@ -27,8 +23,6 @@ def _commands(parser: argparse.ArgumentParser, name: str = "workbench"):
 def test_every_option_has_help_and_every_command_an_example():
     missing_help, missing_example = [], []
     for name, parser in _commands(build_parser()):
-        if name.startswith(NOT_YET_PREFIX):
-            continue
         missing_help += [f"{name} {a.option_strings or a.dest}" for a in parser._actions
                          if not a.help and not isinstance(a, (argparse._HelpAction, argparse._SubParsersAction))]
         if not (parser.epilog and "workbench " in parser.epilog):
