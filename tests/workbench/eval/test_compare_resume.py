@@ -17,22 +17,6 @@ from workbench.eval import evaluation
 from workbench.eval.evaluation import make_cases, run_cases
 
 
-def _checkpoint(path: Path, kind: str, value: float, dcae_fingerprint: str = "0" * 64) -> str:
-    """A minimal valid checkpoint envelope (no model: the stub never builds one); returns its fingerprint."""
-    import torch
-
-    from learners.checkpoint import FORMAT, state_fingerprint
-
-    state = {"w": torch.full((3,), value)}
-    payload = {"format": FORMAT, "format_version": 1, "kind": kind, "config": {}, "state_dict": state,
-               "fingerprint": state_fingerprint(state), "normalisation": {}, "calibration": {}, "provenance": {},
-               "training": {}, "versions": {}}
-    if kind == "lstm":
-        payload["dcae"] = {"path": "DCAE.pt", "fingerprint": dcae_fingerprint}
-    torch.save(payload, path)
-    return payload["fingerprint"]
-
-
 @pytest.fixture
 def stub_runs(monkeypatch):
     """Replace the scoop by a row written like run_case's; returns the list of cases run."""
@@ -52,12 +36,12 @@ def stub_runs(monkeypatch):
 
 
 @pytest.fixture
-def models(tmp_path):
+def models(tmp_path, stub_checkpoint):
     dcae = tmp_path / "DCAE.pt"
-    fp = _checkpoint(dcae, "dcae", 1.0)
+    fp = stub_checkpoint(dcae, "dcae", 1.0)
     lstm_a, lstm_b = tmp_path / "A.pt", tmp_path / "B.pt"
-    _checkpoint(lstm_a, "lstm", 2.0, fp)
-    _checkpoint(lstm_b, "lstm", 3.0, fp)
+    stub_checkpoint(lstm_a, "lstm", 2.0, fp)
+    stub_checkpoint(lstm_b, "lstm", 3.0, fp)
     return {"dcae": dcae, "a": lstm_a, "b": lstm_b}
 
 

@@ -66,26 +66,10 @@ def test_miss_moment_on_a_scripted_spoon():
 
 
 # --- the command, on stub runs ----------------------------------------------------------------------
-def _checkpoint(path: Path, kind: str, value: float, dcae_fingerprint: str = "0" * 64) -> str:
-    """A minimal valid checkpoint envelope (no model: the stub never builds one); returns its fingerprint."""
-    import torch
-
-    from learners.checkpoint import FORMAT, state_fingerprint
-
-    state = {"w": torch.full((3,), value)}
-    payload = {"format": FORMAT, "format_version": 1, "kind": kind, "config": {}, "state_dict": state,
-               "fingerprint": state_fingerprint(state), "normalisation": {}, "calibration": {}, "provenance": {},
-               "training": {}, "versions": {}}
-    if kind == "lstm":
-        payload["dcae"] = {"path": "DCAE.pt", "fingerprint": dcae_fingerprint}
-    torch.save(payload, path)
-    return payload["fingerprint"]
-
-
 @pytest.fixture
-def lstm(tmp_path) -> Path:
-    fp = _checkpoint(tmp_path / "DCAE.pt", "dcae", 1.0)
-    _checkpoint(tmp_path / "LSTM.pt", "lstm", 2.0, fp)
+def lstm(tmp_path, stub_checkpoint) -> Path:
+    fp = stub_checkpoint(tmp_path / "DCAE.pt", "dcae", 1.0)
+    stub_checkpoint(tmp_path / "LSTM.pt", "lstm", 2.0, fp)
     return tmp_path / "LSTM.pt"
 
 
@@ -180,11 +164,11 @@ def test_case_files_of_another_evaluation_are_refused(tmp_path, lstm, monkeypatc
     assert "evaluation: was absent" in _error(capsys.readouterr())
 
 
-def test_a_missing_or_mismatched_checkpoint_is_one_line(tmp_path, lstm, capsys):
+def test_a_missing_or_mismatched_checkpoint_is_one_line(tmp_path, lstm, capsys, stub_checkpoint):
     assert _eval(tmp_path / "a", tmp_path / "nope.pt", "s1") == 2
     assert "--lstm" in _error(capsys.readouterr())
     other = tmp_path / "OTHER.pt"
-    _checkpoint(other, "dcae", 5.0)
+    stub_checkpoint(other, "dcae", 5.0)
     assert _eval(tmp_path / "b", lstm, "s1", "--dcae", str(other)) == 2
     assert "pass the DCAE it was trained with" in _error(capsys.readouterr())
     assert not (tmp_path / "b" / "cases").exists()

@@ -80,25 +80,11 @@ def test_default_validation_positions_avoid_the_comparisons():
 
 
 # --- the command, on stub runs ----------------------------------------------------------------------
-def _checkpoint(path: Path, kind: str, value: float, dcae_fingerprint: str = "0" * 64) -> str:
-    import torch
-
-    from learners.checkpoint import FORMAT, state_fingerprint
-
-    state = {"w": torch.full((3,), value)}
-    payload = {"format": FORMAT, "format_version": 1, "kind": kind, "config": {}, "state_dict": state,
-               "fingerprint": state_fingerprint(state), "normalisation": {}, "calibration": {},
-               "provenance": {"bowl_xy": [[0.5, 0.0]]}, "training": {}, "versions": {}}
-    if kind == "lstm":
-        payload["dcae"] = {"path": "DCAE.pt", "fingerprint": dcae_fingerprint}
-    torch.save(payload, path)
-    return payload["fingerprint"]
-
-
 @pytest.fixture
-def lstm(tmp_path) -> Path:
-    fp = _checkpoint(tmp_path / "DCAE.pt", "dcae", 1.0)
-    _checkpoint(tmp_path / "LSTM.pt", "lstm", 2.0, fp)
+def lstm(tmp_path, stub_checkpoint) -> Path:
+    demonstrated = {"bowl_xy": [[0.5, 0.0]]}  # the hybrid's demonstrated positions come from the provenance
+    fp = stub_checkpoint(tmp_path / "DCAE.pt", "dcae", 1.0, provenance=demonstrated)
+    stub_checkpoint(tmp_path / "LSTM.pt", "lstm", 2.0, fp, provenance=demonstrated)
     return tmp_path / "LSTM.pt"
 
 
