@@ -330,33 +330,9 @@ def _ray_results(config: PlanDatasetConfig, todo: list, workers: int):
     """Cells as Ray tasks on `workers` actors (each its own planner and cells). Uses the cluster named by
     RAY_ADDRESS when set (the output folder must then be shared by every node), else a local instance."""
     from workbench.data.plan_cell import CellWorker
+    from workbench.raypool import actor_results
 
-    try:
-        import ray
-    except ImportError:
-        raise UserError("backend 'ray' needs Ray, an optional extra: pip install 'scoop-workbench[ray]'") from None
-    started = not ray.is_initialized()
-    if started:
-        ray.init(num_cpus=None if os.environ.get("RAY_ADDRESS") else workers, include_dashboard=False,
-                 log_to_driver=False, configure_logging=False)
-    try:
-        actor_class = ray.remote(num_cpus=1)(CellWorker)
-        actors = [actor_class.remote(config) for _ in range(min(workers, len(todo)))]
-        queue = list(todo)
-        pending = {}
-        for actor in actors:
-            pending[actor.run.remote(queue.pop(0))] = actor
-        while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1)
-            actor = pending.pop(ready[0])
-            yield ray.get(ready[0])
-            if queue:
-                pending[actor.run.remote(queue.pop(0))] = actor
-        for actor in actors:
-            ray.get(actor.close.remote())
-    finally:
-        if started:
-            ray.shutdown()
+    yield from actor_results(CellWorker, (config,), todo, workers, close=True)
 
 
 def _load_report(path: str) -> dict:

@@ -31,6 +31,7 @@ from workbench.eval.report import summarize, write_report  # noqa: F401 - their 
 from workbench.execution.gate import GateSettings, load_settings, split_policy
 from workbench.execution.learned import DEFAULT_HORIZON_S
 from workbench.execution.loop import LoopConfig
+from workbench.raypool import actor_results, import_ray
 from workbench.resume import describe, differences, normalized
 from workbench.sim.layout import GRID_SIZE, NAMED_POSITIONS, parse_grid_name, position_xy
 from workbench.sim.safety import SafetyConfig
@@ -238,7 +239,7 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
     if backend not in BACKENDS:
         raise UserError(f"unknown backend {backend!r}: use local or ray")
     if backend == "ray":
-        _import_ray()  # before any work: an absent Ray is one line
+        import_ray()  # before any work: an absent Ray is one line
     out_dir = Path(out_dir)
     # Checkpoints are read (and refused when bad) before anything is created or run.
     fingerprints = checkpoint_fingerprints(dcae, lstm)
@@ -270,7 +271,7 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
     pool = None
     try:
         if backend == "ray" and todo:
-            iterator = _ray_rows(jobs, init, workers)
+            iterator = actor_results(_CaseWorker, init, jobs, workers)
         elif workers == 1 or len(todo) <= 1:
             _init_worker(*init)
             iterator = map(_run_star, jobs)
@@ -295,15 +296,6 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
 
 
 # --- Ray ------------------------------------------------------------------------------------------
-def _import_ray():
-    try:
-        import ray
-    except ImportError:
-        raise UserError("--backend ray needs Ray, an optional extra: pip install 'scoop-workbench[ray]' "
-                        "(or use --backend local)") from None
-    return ray
-
-
 class _CaseWorker:
     """A Ray actor: one worker's settings and policy cache (`_init_worker`), its cases one after another."""
 
@@ -314,25 +306,3 @@ class _CaseWorker:
         return _run_star(job)
 
 
-def _ray_rows(jobs: list, init: tuple, workers: int):
-    """The rows of `jobs`, run on `workers` Ray actors, as they finish (as plan-dataset's `_ray_results`)."""
-    ray = _import_ray()
-    started = not ray.is_initialized()
-    if started:
-        ray.init(num_cpus=None if os.environ.get("RAY_ADDRESS") else workers, include_dashboard=False,
-                 log_to_driver=False, configure_logging=False)
-    try:
-        actor_class = ray.remote(num_cpus=1)(_CaseWorker)
-        actors = [actor_class.remote(*init) for _ in range(min(workers, len(jobs)))]
-        queue, pending = list(jobs), {}
-        for actor in actors:
-            pending[actor.run.remote(queue.pop(0))] = actor
-        while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1)
-            actor = pending.pop(ready[0])
-            yield ray.get(ready[0])
-            if queue:
-                pending[actor.run.remote(queue.pop(0))] = actor
-    finally:
-        if started:
-            ray.shutdown()
