@@ -28,9 +28,9 @@ import torch
 
 from learners.configs import DCAETrainConfig
 from learners.data import list_episodes, load_images
-from learners.dcae import DCAE, DCAEConfig, to_float_images
+from learners.dcae import DCAE, DCAEConfig
 from learners.probe import linear_probe
-from learners.train import fit_dcae, seed_everything
+from learners.train import evaluate_dcae, fit_dcae, seed_everything
 
 LINEAR_SIGMOID = {"code_activation": "linear", "output_activation": "sigmoid"}  # the defaults now
 PAPER = {"code_activation": "leaky_relu", "output_activation": "leaky_relu"}  # "LeakyReLU ... for all layers"
@@ -61,15 +61,9 @@ def _images(paths: list[str]):
 
 
 def _encode(model: DCAE, images: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    model.eval()
-    features, errors = [], []
-    with torch.inference_mode():
-        for i in range(0, len(images), 256):
-            x = to_float_images(torch.from_numpy(images[i:i + 256]), channels_last=False)
-            recon, z = model(x)
-            features.append(z.float().numpy())
-            errors.append((recon.float() - x).pow(2).flatten(1).mean(1).numpy())
-    return np.concatenate(features), np.concatenate(errors)
+    """Features (N, 10) and per-crop reconstruction MSE (N,), in eval mode."""
+    signals = evaluate_dcae(model, images)
+    return signals["features"], signals["novelty"]
 
 
 def _psnr(mse: np.ndarray) -> float:

@@ -54,21 +54,6 @@ def spoon_tip_pixels(joint_pos: np.ndarray, env_args: dict) -> np.ndarray:
     return calibration.crop_pixel(np.asarray(tips))
 
 
-def _features_and_errors(model, images: np.ndarray, batch: int = 256) -> tuple[np.ndarray, np.ndarray]:
-    import torch
-
-    from learners.dcae import to_float_images
-
-    feats, errs = [], []
-    with torch.inference_mode():
-        for i in range(0, len(images), batch):
-            x = to_float_images(torch.from_numpy(images[i:i + batch]), channels_last=False)
-            recon, z = model(x)
-            feats.append(z.float().numpy())
-            errs.append((recon.float() - x).pow(2).flatten(1).mean(1).numpy())
-    return np.concatenate(feats).astype(np.float64), np.concatenate(errs).astype(np.float64)
-
-
 def _figure_picks(positions: np.ndarray, unseen: np.ndarray, count: int) -> np.ndarray:
     """Frames for the reconstruction figure: unseen crops first, spread over bowl positions and time."""
     pool = np.flatnonzero(unseen) if unseen.any() else np.arange(len(positions))
@@ -95,6 +80,7 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
     from learners.data import file_env_args, list_episodes, load_images, read_joints
     from learners.figures import plot_reconstructions
     from learners.probe import linear_probe
+    from learners.train import evaluate_dcae
     from workbench.viz.probe import plot_probe
 
     loaded = load_dcae(dcae_path)
@@ -112,7 +98,8 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
         raise UserError(f"the crops are {side}x{side} but the DCAE {dcae_path} expects "
                         f"{loaded.config.image_size}x{loaded.config.image_size}; evaluate it on data from its camera")
     torch.set_num_threads(1)
-    features, mse = _features_and_errors(loaded.model.eval(), images.images)
+    signals = evaluate_dcae(loaded.model, images.images)
+    features, mse = signals["features"], signals["novelty"]
 
     trained = {_uid_key(u) for u in loaded.meta.get("provenance", {}).get("train_episodes", [])}
     episode_seen = np.array([_uid_key(i.uid) in trained for i in images.episodes])
