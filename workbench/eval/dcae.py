@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Sequence
+from itertools import groupby
 from pathlib import Path
 
 import numpy as np
@@ -119,8 +120,10 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
     }
     tip_probe_result = None
     if tip_probe:
-        tips = np.concatenate([spoon_tip_pixels(read_joints(info), file_env_args(info.file))
-                               for info in images.episodes])
+        # One PyBullet world per file (its camera), not per episode; episodes of a file are contiguous.
+        tips = np.concatenate([
+            spoon_tip_pixels(np.concatenate([read_joints(info) for info in group]), file_env_args(file))
+            for file, group in groupby(images.episodes, key=lambda info: info.file)])
         inside = np.all((tips >= 0) & (tips < side), axis=1)
         if len(set(positions[inside])) >= 2:
             tip_probe_result = linear_probe(features[inside], tips[inside], positions[inside], folds=folds)
