@@ -142,8 +142,9 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
     figures = [plot_reconstructions(out / "reconstructions.png", {label: (x.numpy(), recon)},
                                     f"DCAE {Path(dcae_path).name}: originals (upper) and reconstructions (lower), "
                                     f"PSNR {result['psnr_db']['not_trained_on'] or result['psnr_db']['all']:.1f} dB"),
-               plot_probe(out / "probe.png", xy, bowl.predictions,
-                          None if tip_probe_result is None else (tips[inside], tip_probe_result.predictions))]
+               plot_probe(out / "probe.png", xy, bowl.predictions, 100 * bowl.median_error,
+                          None if tip_probe_result is None else (tips[inside], tip_probe_result.predictions),
+                          None if tip_probe_result is None else tip_probe_result.median_error)]
     result["figures"] = [str(f) for f in figures]
     tmp = out / f"dcae_eval.json.{os.getpid()}.tmp"
     tmp.write_text(json.dumps(result, indent=2))

@@ -11,22 +11,23 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-def plot_probe(path: Path, bowl_true: np.ndarray, bowl_pred: np.ndarray,
-               tip: tuple[np.ndarray, np.ndarray] | None = None) -> Path:
+def plot_probe(path: Path, bowl_true: np.ndarray, bowl_pred: np.ndarray, bowl_median_cm: float,
+               tip: tuple[np.ndarray, np.ndarray] | None = None, tip_median_px: float | None = None) -> Path:
     """Left: bowl positions (cm) on the table, truth (circles) and the probe's out-of-group predictions
-    (dots, joined to their truth). Right, when `tip` = (true, predicted) pixels is given: the same in the crop."""
+    (dots, joined to their truth). Right, when `tip` = (true, predicted) pixels is given: the same in the crop.
+    The titles show the medians given (the probe's headline, over positions), so figure and JSON agree."""
     panels = 1 if tip is None else 2
     fig, axes = plt.subplots(1, panels, figsize=(5.2 * panels, 4.8), squeeze=False)
     ax = axes[0, 0]
     _arrows(ax, 100 * np.asarray(bowl_true), 100 * np.asarray(bowl_pred))
-    err = 100 * np.median(np.linalg.norm(np.asarray(bowl_pred) - bowl_true, axis=1))
-    ax.set(title=f"bowl position, unseen positions (median {err:.2f} cm)", xlabel="x (cm)", ylabel="y (cm)")
+    ax.set(title=f"bowl position, unseen positions (median over positions {bowl_median_cm:.2f} cm)",
+           xlabel="x (cm)", ylabel="y (cm)")
     ax.set_aspect("equal")
     if tip is not None:
         ax = axes[0, 1]
         _arrows(ax, *tip)
-        err = np.median(np.linalg.norm(tip[1] - tip[0], axis=1))
-        ax.set(title=f"spoon tip in the crop (median {err:.1f} px)", xlabel="u (px)", ylabel="v (px)")
+        ax.set(title=f"spoon tip in the crop (median over positions {tip_median_px:.1f} px)", xlabel="u (px)",
+               ylabel="v (px)")
         ax.invert_yaxis()
         ax.set_aspect("equal")
     path.parent.mkdir(parents=True, exist_ok=True)
