@@ -23,6 +23,8 @@ COMMAND_MODULES = [
     "teleop",
     "collect",
     "dataset",
+    "export",
+    "import_",
     "train",
     "eval",
     "plan_dataset",

@@ -1,0 +1,59 @@
+"""`workbench export lerobot`: HDF5 episode files -> a LeRobot dataset (v3.0 layout, docs/interop.md)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from workbench.cli.help import examples
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("export", help="write episode files in another tool's format (a LeRobot dataset)",
+                       description="Write HDF5 episode files in another tool's format (docs/interop.md).",
+                       **examples("workbench export lerobot runs/demo/demos.h5 --out runs/demo_lerobot"))
+    formats = p.add_subparsers(dest="format", metavar="FORMAT", required=True)
+    le = formats.add_parser(
+        "lerobot", help="a LeRobot dataset, v3.0 layout (parquet + H.264 video)",
+        description="Write the episodes of IN.h5 (in order, several files one after another) as one LeRobot "
+                    "dataset in LeRobot's v3.0 layout: meta/info.json, meta/stats.json, meta/tasks.parquet, "
+                    "meta/episodes/, data/ (joints, actions, master joints, wrist wrench, depth as 16-bit PNG, "
+                    "the episode's bowl / volume / position / success) and videos/observation.images.kinect/ "
+                    "(the RGB crops, H.264 yuv420p). Every input is validated first. Written to a temporary "
+                    "folder and renamed, so an interrupted export leaves nothing behind.",
+        **examples("workbench export lerobot runs/demo/demos.h5 --out runs/demo_lerobot",
+                   "workbench export lerobot runs/dev/exp1.h5 runs/dev/exp2.h5 --out runs/lerobot --overwrite",
+                   "workbench import lerobot runs/demo_lerobot --out runs/demo_back.h5",
+                   "# and back"))
+    le.add_argument("inputs", type=Path, nargs="+", metavar="IN.h5", help="HDF5 episode files")
+    le.add_argument("--out", type=Path, required=True, metavar="DIR", help="the dataset folder to write")
+    le.add_argument("--fps", type=int, metavar="N",
+                    help="frames per second (default: the recording rate of the first file, 10 Hz)")
+    le.add_argument("--video-scale", type=int, default=2, metavar="K",
+                    help="store the RGB crops K times enlarged (nearest-neighbour) so that yuv420p's half-resolution "
+                         "colour keeps every crop pixel (default: 2, 44-45 dB PSNR; 1: 130x130, ~34.5 dB)")
+    le.add_argument("--overwrite", action="store_true", help="replace a non-empty --out folder")
+    le.set_defaults(func=run_lerobot)
+
+
+def _mb(path: Path) -> str:
+    return f"{path.stat().st_size / 1e6:.1f} MB"
+
+
+def run_lerobot(args: argparse.Namespace) -> int:
+    from workbench.cli.paths import input_file, number
+    from workbench.interop.lerobot_export import export_lerobot
+    from workbench.interop.lerobot_format import check_out_dir
+    from workbench.text import plural
+
+    for path in args.inputs:
+        input_file(path, "IN.h5", "record episodes with `workbench collect` or `workbench teleop`")
+    number(args.fps, "--fps", above=0)
+    check_out_dir(args.out, args.overwrite)
+    result = export_lerobot(args.inputs, args.out, fps=args.fps, overwrite=args.overwrite,
+                            video_scale=args.video_scale)
+    print(f"wrote {result.out}: LeRobot v3.0 dataset, {plural(result.episodes, 'episode')}, "
+          f"{plural(result.frames, 'frame')} [{result.seconds:.1f} s]")
+    for rel in result.files:
+        print(f"  {rel} ({_mb(result.out / rel)})")
+    return 0
