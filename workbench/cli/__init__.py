@@ -25,6 +25,7 @@ COMMAND_MODULES = [
     "dataset",
     "export",
     "import_",
+    "view",
     "train",
     "eval",
     "plan_dataset",

@@ -19,7 +19,7 @@ import json
 import os
 import shutil
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -311,7 +311,8 @@ def _staged_file(out: Path):
 
 
 def import_lerobot(src: str | os.PathLike, out: str | os.PathLike, overwrite: bool = False,
-                   camera: str | None = None, progress: bool = True) -> ImportResult:
+                   camera: str | None = None, progress: bool = True,
+                   episodes: Sequence[int] | None = None) -> ImportResult:
     """Read the LeRobot v3.0 dataset in the folder `src` into the HDF5 episode file `out`.
 
     Args:
@@ -319,6 +320,7 @@ def import_lerobot(src: str | os.PathLike, out: str | os.PathLike, overwrite: bo
         out: the episode file to write (.h5); an existing one is refused unless `overwrite`.
         camera: the camera feature to use (default: ours, `observation.images.kinect`, else the first camera).
         progress: a progress bar over episodes on stderr.
+        episodes: the episode indices to import (default: all).
     Raises:
         UserError: not a v3.0 dataset, a missing state / action / camera (named), damaged files, bad values.
     """
@@ -346,6 +348,12 @@ def import_lerobot(src: str | os.PathLike, out: str | os.PathLike, overwrite: bo
     files = meta.get("files", [])
     env_args = _env_args(files, root, info, layout, make_env_args)
     rows = _episode_rows(root, pa, pq)
+    if episodes is not None:
+        missing = sorted(set(episodes) - {r["episode_index"] for r in rows})
+        if missing:
+            raise UserError(f"episode {missing[0]} is not in {root}: it has {len(rows)} episodes "
+                            f"({rows[0]['episode_index']}..{rows[-1]['episode_index']})")
+        rows = [r for r in rows if r["episode_index"] in set(episodes)]
     frames = _Frames(root, pq, info)
     total = 0
     with _staged_file(out) as tmp:
