@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
 from workbench.cli.help import examples
@@ -16,7 +17,9 @@ from workbench.sim.layout import NAMED_POSITIONS
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("compare", help="compare learned / hybrid / planner execution over positions and the grid",
                        description="Run each policy at each position (named and grid cells) for N seeds; write "
-                                   "report.md, results.json and heatmap.png. Resumable: a finished run is kept when "
+                                   "report.md, results.json, eval_info.json (lerobot-eval's fields: n_episodes, seeds, "
+                                   "pc_success with its Wilson interval, per-episode rows, eval_s) and heatmap.png. "
+                                   "Resumable: a finished run is kept when "
                                    "everything that determines it (policy, checkpoint fingerprints, seed, cell, "
                                    "loop) is unchanged; one with other inputs is refused (or rerun: --overwrite).",
                        **examples("workbench compare --policies learned,hybrid,planner --lstm runs/demo/lstm.pt "
@@ -76,9 +79,10 @@ def run(args: argparse.Namespace) -> int:
           f"{plural(args.seeds, 'seed')} -> {args.out}")
     for note in notes:
         print(f"note: {note}")
+    started = time.perf_counter()
     rows = run_cases(cases, args.out, args.dcae, args.lstm, workers=args.workers, progress=tqdm,
                      overwrite=args.overwrite, safety=safety, backend=args.backend)
-    summary = write_report(rows, args.out, notes=notes)
+    summary = write_report(rows, args.out, notes=notes, eval_s=time.perf_counter() - started)
     width = max(len(p) for p in summary)
     for policy, by_pos in sorted(summary.items()):
         s = by_pos["all"]
@@ -88,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
               f"(95 % {100 * lo:.0f}-{100 * hi:.0f} %)  grains {s['grains']:.1f}  learned share "
               f"{100 * s['learned_share']:.0f} %  fallbacks: {reasons}  peak force {s['peak_force']:.0f} N  "
               f"protective stops {s['protective_stops']}")
-    for name in ("report.md", "results.json", "heatmap.png"):
+    for name in ("report.md", "results.json", "eval_info.json", "heatmap.png"):
         print(f"wrote {args.out / name}")
     return 0
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 import datetime
 import json
 import os
+import time
 from dataclasses import asdict
 from pathlib import Path
 
@@ -301,7 +302,7 @@ def score_signal(name: str, kind: str, threshold: float | None, runs: list[dict]
 
 
 # --- the evaluation and its files -------------------------------------------------------------------
-OUTPUTS = ("confidence.json", "confidence.md", "roc.png")
+OUTPUTS = ("confidence.json", "confidence.md", "roc.png", "eval_info.json")
 
 
 def _check_cells(cases) -> None:
@@ -333,6 +334,7 @@ def evaluate_confidence(lstm, dcae, positions: list[str], out_dir, trials: int =
             a window outside the run, or no failing / no succeeding run.
     """
     from workbench.eval.confidence_report import markdown_table, write_json_atomic, write_roc_figure
+    from workbench.eval.eval_info import eval_info, write_eval_info
     from workbench.eval.evaluation import checkpoint_fingerprints, make_cases, run_cases
     from workbench.execution.learned import DEFAULT_HORIZON_S
 
@@ -349,8 +351,10 @@ def evaluate_confidence(lstm, dcae, positions: list[str], out_dir, trials: int =
     fingerprints = checkpoint_fingerprints(dcae, lstm)  # refused here, before old results are removed
     for name in OUTPUTS:
         (out_dir / name).unlink(missing_ok=True)
+    started = time.perf_counter()
     rows = run_cases(cases, out_dir, dcae, lstm, workers=workers, horizon_s=run_horizon_s, progress=progress,
                      overwrite=overwrite, safety=safety, runner=record_case, stamp_extra=STAMP_EXTRA)
+    info = eval_info(rows, time.perf_counter() - started)
     scored = score_runs(rows, window_s)
     report = {"format": "scoop-workbench/eval-confidence", "version": 1,
               "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
@@ -364,8 +368,9 @@ def evaluate_confidence(lstm, dcae, positions: list[str], out_dir, trials: int =
               "totals": {"runs": len(rows), "failed": sum(r["failed"] for r in scored["runs"]),
                          "succeeded": sum(not r["failed"] for r in scored["runs"]),
                          "misses": {kind: sum(r["miss_kind"] == kind for r in scored["runs"])
-                                    for kind in ("rim", "lowest")}}, **scored}
+                                    for kind in ("rim", "lowest")}}, **scored, "eval_info": info}
     (out_dir / "confidence.md").write_text(markdown_table(report))
+    write_eval_info(out_dir, info)
     write_roc_figure(report, out_dir / "roc.png")
     write_json_atomic(out_dir / "confidence.json", report)
     return report

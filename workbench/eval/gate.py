@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import datetime
 import itertools
+import time
 from pathlib import Path
 
 import numpy as np
@@ -191,6 +192,7 @@ def evaluate_gate(lstm, dcae, positions: list[str], out_dir, trials: int = 1, se
     """Run (or resume) the validation runs, select the gate, write DIR/gate.json and DIR/gate.md and, with
     `save`, the gate file next to the LSTM (`gate.settings_path`) that `make_policy` reads. Returns the report."""
     from workbench.eval.confidence import STAMP_EXTRA, _check_cells, record_case
+    from workbench.eval.eval_info import eval_info, write_eval_info
     from workbench.eval.evaluation import checkpoint_fingerprints, make_cases, run_cases
 
     if not margins or any(not m > 0 for m in margins) or not persistences or any(p < 1 for p in persistences):
@@ -200,10 +202,12 @@ def evaluate_gate(lstm, dcae, positions: list[str], out_dir, trials: int = 1, se
     cases = make_cases(["learned"], positions, trials, base_seed=seed)
     _check_cells(cases)
     fingerprints = checkpoint_fingerprints(dcae, lstm)
-    for name in ("gate.json", "gate.md"):
+    for name in ("gate.json", "gate.md", "eval_info.json"):
         (out_dir / name).unlink(missing_ok=True)
+    started = time.perf_counter()
     rows = run_cases(cases, out_dir, dcae, lstm, workers=workers, progress=progress, overwrite=overwrite,
                      safety=safety, runner=record_case, stamp_extra=STAMP_EXTRA, backend=backend)
+    info = eval_info(rows, time.perf_counter() - started)
     selection = select_gate(rows, margins, persistences)
     chosen = selection["chosen"]
     created = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
@@ -218,8 +222,10 @@ def evaluate_gate(lstm, dcae, positions: list[str], out_dir, trials: int = 1, se
               "placement_rule": _rule_score(rows),
               "warnings": selection_warnings(validation, chosen, margins, persistences),
               "runs": [{"name": f"{r['position']}__{r['trial']:02d}", "failed": not r["success"], "grains": r["grains"],
-                        "hand_over_t": t} for r, t in zip(rows, chosen["hand_over_t"], strict=True)]}
+                        "hand_over_t": t} for r, t in zip(rows, chosen["hand_over_t"], strict=True)],
+              "eval_info": info}
     (out_dir / "gate.md").write_text(_table(report))
+    write_eval_info(out_dir, info)
     write_json_atomic(out_dir / "gate.json", report)
     if save:
         write_json_atomic(settings_path(lstm), settings)

@@ -137,15 +137,19 @@ def gates_used(rows: list[dict]) -> dict[str, dict]:
 
 
 def write_report(rows: list[dict], out_dir: Path, title: str = "Learned vs hybrid execution",
-                 notes: list[str] | tuple[str, ...] = ()) -> dict:
-    """Write report.md, results.json and heatmap.png; returns the summary. `notes`: lines for the report's top."""
+                 notes: list[str] | tuple[str, ...] = (), eval_s: float | None = None) -> dict:
+    """Write report.md, results.json, eval_info.json and heatmap.png; returns the summary. `notes`: lines for the
+    report's top; `eval_s`: the evaluation's wall time for eval_info (`workbench.eval.eval_info`)."""
+    from workbench.eval.eval_info import eval_info, write_eval_info
     from workbench.viz.heatmap import write_heatmap
 
     out_dir = Path(out_dir)
     summary = summarize(rows)
     gates = gates_used(rows)
+    info = eval_info(rows, eval_s)
     (out_dir / "results.json").write_text(json.dumps({"summary": summary, "gates": gates, "notes": list(notes),
-                                                      "cases": rows}, indent=1))
+                                                      "eval_info": info, "cases": rows}, indent=1))
+    write_eval_info(out_dir, info)
     lines = [f"# {title}", "", f"{len(rows)} scoops. Success: at least 5 grains in the spoon after lifting "
              "5 cm and holding 1 s; its Wilson 95 % interval beside it. Grains: the mean over every run, then the "
              "median and interquartile range over the successful ones. Learned share: prediction ticks under the "

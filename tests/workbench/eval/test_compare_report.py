@@ -143,6 +143,10 @@ def test_compare_seeds_report_and_results(tmp_path, stub_runs, capsys):
     assert planner["s1"]["grains_success_median"] == 11.0 and planner["s1"]["grains_success_iqr"] == [10.5, 11.5]
     assert results["summary"]["hybrid"]["all"]["fallback_reasons"] == {"confidence: surprise": 6}
     assert set(results["gates"]) == {"hybrid", "hybrid-placement"}
+    info = json.loads((out / "eval_info.json").read_text())  # lerobot-eval's eval_info, also in results.json
+    assert info == results["eval_info"] and info["overall"]["n_episodes"] == 18 and len(info["per_episode"]) == 18
+    assert info["per_group"]["planner"]["pc_success"] == 50.0 and info["overall"]["eval_s"] > 0
+    assert info["per_group"]["planner"]["seeds"] == sorted({c.seed for c in stub_runs if c.policy == "planner"})
     report = (out / "report.md").read_text()
     assert "| planner | **all** | 6 | 3/6 = 50 % | 19–81 % | 5.5 / 11 [10.5–11.5] |" in report
     assert "| hybrid | **all** | 6 | 6/6 = 100 % | 61–100 % |" in report and "confidence: surprise 6" in report

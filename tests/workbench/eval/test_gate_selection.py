@@ -113,6 +113,8 @@ def test_the_command_chooses_writes_and_saves(tmp_path, lstm, stub, capsys):
     assert "Chosen: novelty, margin" in printed and "not saved: add --save" in printed
     report = json.loads((out / "gate.json").read_text())
     assert report["validation"]["positions"] == stub and report["validation"]["failed"] == 16
+    assert report["eval_info"]["overall"]["n_episodes"] == 20 and report["eval_info"]["overall"]["pc_success"] == 20.0
+    assert (out / "eval_info.json").is_file()
     assert report["chosen"]["balanced_accuracy"] == 1.0 and report["chosen"]["persistence"] == 1
     assert not settings_path(lstm).exists()
     assert main(["eval", "gate", "--lstm", str(lstm), "--out", str(out), "--save"]) == 0
