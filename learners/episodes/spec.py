@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 FORMAT_VERSION = 1
+ROBOMIMIC_GYM_TYPE = 2  # robomimic.envs.env_base.EnvType.GYM_TYPE (1: robosuite, 2: gym, 3: iGibson MoMaRT)
 # The cell's vocabulary, owned here because episodes are validated without the simulator.
 BOWL_NAMES = ("yellow", "green")
 VOLUMES = ("high", "low")
@@ -266,11 +267,18 @@ def env_args_problems(text: Any) -> list[str]:
 
 
 def normalize_env_args(env_args: Mapping[str, Any]) -> dict[str, Any]:
-    """A copy with `env_name` and `format_version` filled in; ValueError when it is not JSON-serialisable
-    or names another env / format."""
+    """A copy with `env_name`, `format_version` and robomimic's `type` and `env_kwargs` filled in; ValueError when
+    it is not JSON-serialisable or names another env / format.
+
+    robomimic reads a dataset's env_args as its env_meta: `FileUtils.get_env_metadata_from_dataset` looks into
+    `env_kwargs`, `EnvUtils.get_env_type` reads `type` (`ROBOMIMIC_GYM_TYPE`: this is a Gymnasium environment);
+    with both, robomimic-style tools read our files' metadata. Filled in from the rest, so files written before
+    them compare equal once normalized."""
     env = dict(env_args)
     env.setdefault("env_name", ENV_NAME)
     env.setdefault("format_version", FORMAT_VERSION)
+    env.setdefault("type", ROBOMIMIC_GYM_TYPE)
+    env.setdefault("env_kwargs", {"renderer": env["renderer"]} if "renderer" in env else {})
     try:
         text = json.dumps(env, sort_keys=True)
     except (TypeError, ValueError) as err:

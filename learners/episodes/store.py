@@ -143,7 +143,7 @@ class EpisodeStore:
             problems = env_args_problems(env_text)
             if problems:
                 raise UserError(f"{self.path}: {'; '.join(problems)}")
-            existing = json.dumps(json.loads(env_text), sort_keys=True)
+            existing = env_args_json(json.loads(env_text))  # normalized: files from before robomimic's keys match
             if self._env_json is None:
                 self._env_json = existing
             elif existing != self._env_json:

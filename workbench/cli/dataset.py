@@ -68,6 +68,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     con.add_argument("--remove-parts", action="store_true", help="delete the shards once they are in PATH")
     con.set_defaults(func=run_consolidate)
 
+    spl = actions.add_parser("split", help="write robomimic's /mask/train and /mask/valid (a held-out set)",
+                             description="Hold out a fraction of the episodes as robomimic's split_train_val.py "
+                                         "does: /mask/valid and /mask/train, arrays of episode names. Training "
+                                         "(`workbench train`) then holds out /mask/valid instead of drawing its "
+                                         "own; robomimic's tools read them as the filter keys 'train' and 'valid'.",
+                             **examples("workbench dataset split runs/demo/demos.h5 --valid 0.25 --seed 0"))
+    spl.add_argument("path", type=Path, metavar="PATH", help="episode file (.h5), rewritten atomically")
+    spl.add_argument("--valid", type=float, default=0.1, metavar="F",
+                     help="fraction of the episodes to hold out (default: 0.1; at least one)")
+    spl.add_argument("--seed", type=int, default=0, help="seed of the draw (default: 0)")
+    spl.set_defaults(func=run_split)
+
 
 def run_info(args: argparse.Namespace) -> int:
     from learners.episodes.inspect import format_summary, summarize
@@ -145,4 +157,20 @@ def run_consolidate(args: argparse.Namespace) -> int:
     n = store.consolidate(remove_parts=args.remove_parts)
     print(f"wrote {args.path}: {plural(n, 'episode')}" + (f" (removed {store.parts_dir})" if args.remove_parts
                                                           and not store.parts_dir.exists() else ""))
+    return 0
+
+
+def run_split(args: argparse.Namespace) -> int:
+    from learners.episodes.masks import split_masks, write_masks
+    from learners.episodes.read import demo_names, open_episode_file
+    from workbench.cli.paths import input_file, number
+
+    input_file(args.path, "PATH", "record episodes with `workbench collect` or `workbench teleop`")
+    number(args.valid, "--valid", at_least=0, at_most=0.99)
+    with open_episode_file(args.path) as f:
+        names = demo_names(f["data"])
+    masks = split_masks(names, args.valid, args.seed)
+    write_masks(args.path, masks)
+    print(f"wrote {args.path}: mask/train {len(masks['train'])} episodes, mask/valid {len(masks['valid'])} "
+          f"({', '.join(masks['valid']) or 'none'})")
     return 0

@@ -414,10 +414,8 @@ def _put_episode(store, row: dict, rgb: np.ndarray, table, layout: _Layout, data
 
 def _write_masks(path: Path, files: list[dict]) -> None:
     """/mask/* of the exported file(s) again (listed by episode key: the demo names may differ after the trip)."""
-    import h5py
-
-    from learners.episodes.digest import seal
-    from learners.episodes.read import demo_names, text
+    from learners.episodes.masks import write_masks
+    from learners.episodes.read import demo_names, open_episode_file, text
 
     masks: dict[str, list[str]] = {}
     for f in files:
@@ -425,12 +423,9 @@ def _write_masks(path: Path, files: list[dict]) -> None:
             masks.setdefault(mask, []).extend(keys)
     if not masks:
         return
-    with h5py.File(path, "a") as h5:
+    with open_episode_file(path) as h5:
         by_key = {text(h5["data"][n].attrs["key"]): n for n in demo_names(h5["data"])}
-        group = h5.create_group("mask")
-        for mask, keys in masks.items():
-            group.create_dataset(mask, data=np.array([by_key[k] for k in keys if k in by_key], dtype="S"))
-    seal(path)  # the masks are part of the file now (learners.episodes.digest)
+    write_masks(path, {mask: [by_key[k] for k in keys if k in by_key] for mask, keys in masks.items()})
 
 
 __all__ = ["FOREIGN_ATTRS", "ImportResult", "check_out_file", "decode_depth_png", "import_lerobot", "layout_of",
