@@ -333,7 +333,8 @@ def import_lerobot(src: str | os.PathLike, out: str | os.PathLike, overwrite: bo
     started = time.perf_counter()
     root = Path(src)
     if not root.is_dir():
-        raise UserError(f"{root} is not a folder: give a LeRobot dataset folder (with meta/info.json)")
+        what = "is a file, not a folder" if root.exists() else "does not exist"
+        raise UserError(f"{root} {what}: give a LeRobot dataset folder (with meta/info.json)")
     out = check_out_file(out, overwrite)
     info = fmt.load_json(root / fmt.INFO_PATH)
     version = info.get("codebase_version")
