@@ -8,11 +8,17 @@ from pathlib import Path
 from workbench.cli.help import examples
 
 
+def format_commands(sub: argparse._SubParsersAction, name: str, help: str, description: str,
+                    example: str) -> argparse._SubParsersAction:
+    """`workbench export|import FORMAT ...`: the command `name` and its subparsers, one per format."""
+    p = sub.add_parser(name, help=help, description=description, **examples(example))
+    return p.add_subparsers(dest="format", metavar="FORMAT", required=True)
+
+
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("export", help="write episode files in another tool's format (a LeRobot dataset)",
-                       description="Write HDF5 episode files in another tool's format (docs/interop.md).",
-                       **examples("workbench export lerobot runs/demo/demos.h5 --out runs/demo_lerobot"))
-    formats = p.add_subparsers(dest="format", metavar="FORMAT", required=True)
+    formats = format_commands(sub, "export", "write episode files in another tool's format (a LeRobot dataset)",
+                              "Write HDF5 episode files in another tool's format (docs/interop.md).",
+                              "workbench export lerobot runs/demo/demos.h5 --out runs/demo_lerobot")
     le = formats.add_parser(
         "lerobot", help="a LeRobot dataset, v3.0 layout (parquet + H.264 video)",
         description="Write the episodes of IN.h5 (in order, several files one after another) as one LeRobot "

@@ -5,14 +5,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from workbench.cli.export import format_commands
 from workbench.cli.help import examples
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("import", help="read another tool's dataset into an episode file (a LeRobot dataset)",
-                       description="Read another tool's dataset into an HDF5 episode file (docs/interop.md).",
-                       **examples("workbench import lerobot runs/demo_lerobot --out runs/demo_back.h5"))
-    formats = p.add_subparsers(dest="format", metavar="FORMAT", required=True)
+    formats = format_commands(sub, "import", "read another tool's dataset into an episode file (a LeRobot dataset)",
+                              "Read another tool's dataset into an HDF5 episode file (docs/interop.md).",
+                              "workbench import lerobot runs/demo_lerobot --out runs/demo_back.h5")
     le = formats.add_parser(
         "lerobot", help="a LeRobot dataset, v3.0 layout",
         description="Read a LeRobot v3.0 dataset into the episode format: ours (`workbench export lerobot`: "
