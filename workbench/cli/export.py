@@ -47,7 +47,7 @@ def _mb(path: Path) -> str:
 
 
 def run_lerobot(args: argparse.Namespace) -> int:
-    from workbench.cli.paths import input_file, number
+    from workbench.cli.paths import input_file, number, output_dir
     from workbench.interop.lerobot_export import export_lerobot
     from workbench.interop.lerobot_format import check_out_dir
     from workbench.text import plural
@@ -56,6 +56,7 @@ def run_lerobot(args: argparse.Namespace) -> int:
         input_file(path, "IN.h5", "record episodes with `workbench collect` or `workbench teleop`")
     number(args.fps, "--fps", above=0)
     check_out_dir(args.out, args.overwrite)
+    output_dir(args.out.parent, "--out")  # the dataset is staged beside DIR and renamed: its folder must take writes
     result = export_lerobot(args.inputs, args.out, fps=args.fps, overwrite=args.overwrite,
                             video_scale=args.video_scale)
     print(f"wrote {result.out}: LeRobot v3.0 dataset, {plural(result.episodes, 'episode')}, "

@@ -39,6 +39,11 @@ def run(args: argparse.Namespace) -> int:
         if args.out.suffix.lower() != ".rrd":
             raise UserError(f"--out {args.out}: write the recording as .rrd (e.g. {args.out.with_suffix('.rrd')})")
         output_file(args.out, "--out", "episode.rrd")
+    else:  # the viewer is a window: say so at once where there is no display (workbench/cli/paths.py)
+        from workbench.cli.paths import require_display
+
+        require_display("workbench view without --out", "write a file with --out EP.rrd and open it with "
+                        "`rerun EP.rrd` where there is a display")
     if args.episode < 0:
         raise UserError(f"--episode must be 0 or more (got {args.episode})")
     result = view_episode(args.path, args.episode, args.out)

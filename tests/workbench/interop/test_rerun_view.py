@@ -59,3 +59,12 @@ def test_a_missing_viewer_extra_is_a_one_line_hint(tiny_h5, tmp_path, capsys, mo
     assert main(["view", str(tiny_h5), "--out", str(tmp_path / "ep.rrd")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "[viewer]" in err and "pip install" in err
+
+
+def test_without_out_and_without_a_display_it_says_so_at_once(rerun, tiny_h5, capsys, monkeypatch):
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the display check is for X (Linux)")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    assert main(["view", str(tiny_h5)]) == 2
+    err = capsys.readouterr().err
+    assert "needs a display" in err and "--out EP.rrd" in err
