@@ -18,8 +18,10 @@ maps every column to the episode format.
 from __future__ import annotations
 
 import contextlib
+import glob
 import json
 import os
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -124,11 +126,37 @@ def check_out_dir(out: str | os.PathLike, overwrite: bool) -> Path:
     return out
 
 
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale(out: Path, suffix: str) -> None:
+    """Delete `.<out name>.<pid><suffix>` temporaries beside `out` left by writers that died (killed with -9:
+    no cleanup ran); a live writer's are kept."""
+    pattern = re.compile(rf"^\.{re.escape(out.name)}\.(\d+){re.escape(suffix)}")
+    for p in out.parent.glob(f".{glob.escape(out.name)}.*"):
+        m = pattern.match(p.name)
+        if m and not _pid_alive(int(m[1])):
+            if p.is_dir():
+                shutil.rmtree(p, ignore_errors=True)
+            else:
+                with contextlib.suppress(OSError):
+                    p.unlink()
+
+
 @contextlib.contextmanager
 def staged_dir(out: Path):
     """Yield a fresh temporary folder beside `out`; on success it replaces `out`, on any error (or Ctrl-C) it is
-    deleted, so nothing partial is left where the dataset goes."""
+    deleted, so nothing partial is left where the dataset goes (one left by a killed export is deleted by the
+    next)."""
     out.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale(out, ".tmp")
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     if tmp.exists():
         shutil.rmtree(tmp)
@@ -148,5 +176,6 @@ def staged_dir(out: Path):
 
 
 __all__ = [name for name in dir() if name.isupper() and not name.startswith("_")] + [
-    "check_out_dir", "data_path", "load_json", "next_file", "require_pyarrow", "staged_dir", "video_path",
+    "check_out_dir", "data_path", "load_json", "next_file", "remove_stale", "require_pyarrow", "staged_dir",
+    "video_path",
     "write_json"]

@@ -299,7 +299,8 @@ def check_out_file(out: str | os.PathLike, overwrite: bool) -> Path:
 def _staged_file(out: Path):
     """A temporary episode file beside `out` (with its .parts/), renamed onto `out` on success, removed on failure."""
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.{os.getpid()}.importing.h5")
+    fmt.remove_stale(out, ".importing.h5")  # and its .parts/ (the name starts the same)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.importing.h5")
     parts = tmp.with_name(tmp.name + ".parts")
     try:
         yield tmp
