@@ -147,3 +147,22 @@ def test_the_cli_exports_and_imports(tiny_h5, tmp_path, capsys):
     assert "--overwrite" in capsys.readouterr().err
     assert main(["import", "lerobot", str(tmp_path / "ds"), "--out", str(tmp_path / "back.h5")]) == 0
     assert "3 episodes, 36 frames" in capsys.readouterr().out
+
+
+def test_files_roll_over_past_the_size_limits_and_still_come_back(tiny_h5, tmp_path):
+    from workbench.interop.lerobot_export import export_lerobot
+
+    result = export_lerobot([tiny_h5], tmp_path / "ds", progress=False, data_file_size_mb=1e-6,
+                            video_file_size_mb=1e-6)  # every file is full after one episode
+    assert result.files == [f"data/chunk-000/file-00{i}.parquet" for i in range(3)] + [
+        f"videos/observation.images.kinect/chunk-000/file-00{i}.mp4" for i in range(3)]
+    episodes = pq.read_table(tmp_path / "ds/meta/episodes/chunk-000/file-000.parquet").to_pylist()
+    assert [e["data/file_index"] for e in episodes] == [0, 1, 2]
+    assert [e["videos/observation.images.kinect/from_timestamp"] for e in episodes] == [0.0, 0.0, 0.0]
+    assert sum(pq.read_table(tmp_path / "ds" / f).num_rows for f in result.files[:3]) == 36
+    import_lerobot(tmp_path / "ds", tmp_path / "back.h5", progress=False)
+    before, _, _ = _episodes(tiny_h5)
+    after, _, _ = _episodes(tmp_path / "back.h5")
+    for a, b in zip(before, after, strict=True):
+        np.testing.assert_array_equal(a.obs["joint_pos"], b.obs["joint_pos"])
+        assert np.mean((a.obs["rgb"].astype(np.float64) - b.obs["rgb"]) ** 2) < 255**2 / 10**3.5
