@@ -97,7 +97,8 @@ class _RollingFiles:
     """A sequence of chunk-XXX/file-YYY files of one kind, rolled over at episode boundaries when full."""
 
     def __init__(self, root: Path, limit_mb: float, path_of):
-        self.root, self.limit_bytes, self.path_of = root, limit_mb * 1024 * 1024, path_of
+        self.root, self.limit_mb, self.path_of = root, limit_mb, path_of
+        self.limit_bytes = limit_mb * 1024 * 1024
         self.chunk, self.file = 0, 0
         self.frames_in_file = 0
         self.paths: list[str] = []
@@ -324,8 +325,8 @@ def _write_meta(root: Path, pa, pq, sink: _Sink, vectors, files_meta) -> None:
         "total_frames": int(sink.index),
         "total_tasks": len(sink.tasks),
         "chunks_size": fmt.DEFAULT_CHUNK_SIZE,
-        "data_files_size_in_mb": fmt.DEFAULT_DATA_FILE_SIZE_IN_MB,
-        "video_files_size_in_mb": fmt.DEFAULT_VIDEO_FILE_SIZE_IN_MB,
+        "data_files_size_in_mb": sink.data.limit_mb,
+        "video_files_size_in_mb": sink.video.limit_mb,
         "fps": sink.fps,
         "splits": {"train": f"0:{len(sink.rows)}"},
         "data_path": fmt.DEFAULT_DATA_PATH,
