@@ -39,22 +39,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar while recording (it goes to stderr)")
     add_force_limit(p)
     p.add_argument("--force", type=float,
-                   help="keyboard/SpaceMouse force per unit input, N (default: the device's own)")
+                   help="keyboard: newtons per held key; SpaceMouse: at full deflection; 0.5-15 N (default: "
+                        "4 N keyboard, 10 N SpaceMouse). Free speed = force / 45 N s/m: 4 N -> 9 cm/s; SHIFT "
+                        "pushes 3x (at most 15 N). Translation turns the spoon < 2 deg over the whole range")
+    p.add_argument("--no-pacing", action="store_true",
+                   help="keyboard/SpaceMouse: run as fast as the physics allows instead of real time "
+                        "(scripted and replay are never paced)")
     add_cell_options(p, free_placement=True)
     p.set_defaults(func=run)
 
 
-def _device(args, cell):
+def _device(args, cell, window):
     from workbench.teleop.devices import KeyboardDevice, ReplayDevice
     from workbench.teleop.scripted import ScriptedOperator
 
     force = {} if args.force is None else {"force": args.force}  # each device has its own default
     if args.device == "keyboard":
-        return KeyboardDevice(event_source=cell.keyboard_events, **force)
+        return KeyboardDevice(event_source=window.keyboard_events, view_axes=window.view_axes, announce=False,
+                              **force)
     if args.device == "spacemouse":
         from workbench.teleop.spacemouse import SpaceMouseDevice
 
-        return SpaceMouseDevice(**force)
+        keys = {} if window is None else {"event_source": window.keyboard_events, "view_axes": window.view_axes}
+        return SpaceMouseDevice(**force, **keys)
     if args.device == "replay":
         return ReplayDevice(args.replay)
     return ScriptedOperator.for_cell(cell, cell.config.seed)
@@ -81,6 +88,11 @@ def run(args: argparse.Namespace) -> int:
     from workbench.teleop.bilateral import BilateralConfig  # imports the simulator: not at --help time
 
     number(args.force, "--force", above=0)
+    if args.force is not None and people:
+        from workbench.teleop.devices import KeyboardDevice
+
+        lo, hi = KeyboardDevice.FORCE_RANGE
+        number(args.force, "--force", at_least=lo, at_most=hi)
     input_file(args.replay, "--replay", "record one with --device-log LOG.json")
     base = cell_config_from_args(args)
     if gui:
@@ -97,7 +109,8 @@ def run(args: argparse.Namespace) -> int:
     from workbench.progress import SimTimeBar
     from workbench.sim.cell import ScoopCell
     from workbench.teleop.devices import DeviceLog
-    from workbench.teleop.overlay import GuiForceDisplay
+    from workbench.teleop.overlay import TeleopOverlay
+    from workbench.teleop.pacing import RealTimePacer
     from workbench.teleop.session import record_demonstration
     from workbench.text import plural
     from workbench.viz.cell_video import DemoVideo
@@ -116,28 +129,57 @@ def run(args: argparse.Namespace) -> int:
         if source != "teleop" and store.has(key):
             print(f"[{k + 1}/{args.episodes}] {key}: already recorded, skipped")
             continue
-        with ScoopCell(config, gui=gui) as cell:
-            device = _device(args, cell)
-            hooks = []
-            video = None
-            if args.record is not None:
-                video = DemoVideo(_video_path(args.record, k, args.episodes), caption=f"{args.device} {key}")
-                hooks.append(video.on_step)
-            if gui:
-                hooks.append(GuiForceDisplay().on_step)
-            log = DeviceLog(args.device) if args.device_log else None
-            print(f"[{k + 1}/{args.episodes}] {key}: recording{' with video' if video else ''} ...", flush=True)
-            # A person at the keyboard sees the window; a scripted run (30 s with a video) gets a bar.
-            bar = SimTimeBar("    recording", args.max_seconds, disable=args.no_progress or people)
-            hooks.append(lambda _cell, _controller, t, bar=bar: bar.update_to(t))
+        window = None
+        with ScoopCell(config) as cell:  # the physics: a DIRECT world; people watch a window's copy of it
             try:
-                demo = record_demonstration(cell, device, record_hz=args.rate, max_seconds=args.max_seconds,
-                                            hooks=hooks, device_log=log,
-                                            controller_config=BilateralConfig(safety=safety))
+                if gui:
+                    from workbench.sim.gui import TeleopWindow
+                    from workbench.teleop.devices import KeyMap
+
+                    if args.device == "keyboard":
+                        print(KeyMap().describe(), flush=True)
+                    print("    opening the PyBullet window (~20 s; PyBullet's own key shortcuts are off in it) ...",
+                          flush=True)
+                    window = TeleopWindow(cell)
+                device = _device(args, cell, window)
+                hooks = []
+                video = None
+                if args.record is not None:
+                    video = DemoVideo(_video_path(args.record, k, args.episodes), caption=f"{args.device} {key}")
+                    hooks.append(video.on_step)
+                pacer = None
+                if people and not args.no_pacing:
+                    pacer = RealTimePacer(log=lambda line: print(f"    {line}", flush=True))
+                    dt = config.physics.time_step
+                if window is not None:
+                    help_lines = device.keymap.describe_lines() if hasattr(device, "keymap") else [
+                        "SPACE: emergency stop (hold)    ENTER or X: finish    1/2/3, V: views"]
+                    status = [pacer.status] if pacer is not None else []
+                    if hasattr(device, "status"):
+                        status.append(device.status)
+                    hooks.append(TeleopOverlay(window, help_lines, status).on_step)
+                if pacer is not None:  # last: sleeps until the wall clock catches up with the physics
+                    hooks.append(lambda _cell, _controller, t, pacer=pacer, dt=dt: pacer.pace(t + dt))
+                log = DeviceLog(args.device) if args.device_log else None
+                print(f"[{k + 1}/{args.episodes}] {key}: recording{' with video' if video else ''}"
+                      f"{' in real time' if pacer else ''} ...", flush=True)
+                # A person at the keyboard sees the window; a scripted run (30 s with a video) gets a bar.
+                bar = SimTimeBar("    recording", args.max_seconds, disable=args.no_progress or people)
+                hooks.append(lambda _cell, _controller, t, bar=bar: bar.update_to(t))
+                try:
+                    demo = record_demonstration(cell, device, record_hz=args.rate, max_seconds=args.max_seconds,
+                                                hooks=hooks, device_log=log,
+                                                controller_config=BilateralConfig(safety=safety))
+                finally:
+                    bar.close()
+                    if video is not None:
+                        video.close()
             finally:
-                bar.close()
-                if video is not None:
-                    video.close()
+                if window is not None:
+                    window.close()
+        if pacer is not None:
+            demo.notes.append(pacer.summary())
+            print(f"    {pacer.summary()}")
         if source == "teleop":
             key = f"{key}/{len(store)}"  # people repeat the same cell: keep every take
         attrs = {"bowl": config.bowl, "volume": config.volume, "position": config.position_name,

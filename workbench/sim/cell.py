@@ -141,12 +141,14 @@ class ScoopCell:
         config: the frozen description of the cell.
         gui: open PyBullet's GUI instead of a headless DIRECT world.
         settle: pour and settle the barley now (False leaves grains where they were poured).
+        gui_options: PyBullet's window options ("--width=800 --height=600").
     """
 
-    def __init__(self, config: CellConfig = CellConfig(), gui: bool = False, settle: bool = True):
+    def __init__(self, config: CellConfig = CellConfig(), gui: bool = False, settle: bool = True,
+                 gui_options: str = ""):
         self.config = config
         self.gui = gui
-        self.client = connect(gui)
+        self.client = connect(gui, options=gui_options)
         c, phys = self.client, config.physics
         c.resetSimulation()
         c.setGravity(0, 0, -9.81)

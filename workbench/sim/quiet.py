@@ -85,13 +85,17 @@ def import_pybullet() -> ModuleType:
     return sys.modules["pybullet"]
 
 
-def connect(gui: bool = False) -> BulletClient:
-    """A new PyBullet world of its own: a DIRECT `BulletClient`, or the GUI when `gui`."""
+def connect(gui: bool = False, options: str = "") -> BulletClient:
+    """A new PyBullet world of its own: a DIRECT `BulletClient`, or the GUI when `gui`.
+
+    `options` go to PyBullet's GUI (e.g. "--width=800 --height=600").
+    """
     pybullet = import_pybullet()
+    mode = pybullet.GUI if gui else pybullet.DIRECT
     from pybullet_utils import bullet_client
 
     with quiet_c_output():
-        return bullet_client.BulletClient(connection_mode=pybullet.GUI if gui else pybullet.DIRECT)
+        return bullet_client.BulletClient(connection_mode=mode, options=options)
 
 
 __all__ = ["VERBOSE_ENV", "connect", "import_pybullet", "quiet_c_output", "verbose"]

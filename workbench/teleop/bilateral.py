@@ -38,7 +38,12 @@ class BilateralConfig:
 
     mass: float = 1.5
     damping: float = 45.0  # 20 N of push -> 0.44 m/s steady speed
-    inertia: float = 0.02
+    # Above the handle's own inertia about the TCP, which the wrist F/T reads as a reaction whenever the arm
+    # accelerates: at 0.02 kg m^2 that reading fed back into the admittance and grew into a two-step
+    # limit cycle (joints flipping +-0.55 rad/s every step, the F/T swinging +-20 N), whose one-sided
+    # average turned the idle spoon 18 deg and moved it 18 mm in 10 s, and whose ripple through the
+    # slave's 5 Hz filter showed as ~1 N "reflected" in free air. At 0.05 it is stable (0.05 and 0.1 measured).
+    inertia: float = 0.05
     angular_damping: float = 0.6  # 0.6 N m -> 1 rad/s
     force_reflection: float = 1.0  # k_f
     # Contact damping: D grows with the reflected force, D (1 + |F_e| / contact_force_scale). A hand
@@ -48,6 +53,11 @@ class BilateralConfig:
     # the contact does not fling the arm away the moment it comes free.
     contact_release_s: float = 0.3
     ft_cutoff_hz: float = 5.0  # low-pass on the slave F/T: at 15 Hz the stiff spoon-bowl contact chattered
+    # Deadband on the admittance's input (operator + reflected wrench): smaller pushes do not move the
+    # master, so sensor noise and a resting hand are not integrated into a drift. Soft: a push just above
+    # it moves as if it were that much smaller (no jump).
+    deadband_force: float = 0.2  # N
+    deadband_torque: float = 0.01  # N m
     dls_lambda: float = 0.02  # damped least squares regulariser
     max_joint_velocity: float = np.pi  # 180 deg/s
     workspace_min: tuple[float, float, float] = (0.15, -0.45, 0.005)  # slave base frame, TCP
@@ -58,8 +68,20 @@ class BilateralConfig:
         for name in ("mass", "damping", "inertia", "angular_damping", "ft_cutoff_hz"):
             if getattr(self, name) <= 0:
                 raise UserError(f"BilateralConfig.{name} must be positive (got {getattr(self, name)})")
+        if self.deadband_force < 0 or self.deadband_torque < 0:
+            raise UserError(f"BilateralConfig deadbands must be >= 0 (got {self.deadband_force} N, "
+                            f"{self.deadband_torque} N m)")
         if not 0 <= self.force_reflection <= 2:
             raise UserError(f"force_reflection {self.force_reflection} is outside [0, 2]: 1 reflects the full force")
+
+
+def deadband(wrench: np.ndarray, force: float, torque: float) -> np.ndarray:
+    """Shrink the force and the torque of a (6,) wrench by `force` N and `torque` N m (zero below them)."""
+    out = np.array(wrench, dtype=float)
+    for sl, band in ((slice(0, 3), force), (slice(3, 6), torque)):
+        norm = np.linalg.norm(out[sl])
+        out[sl] *= max(0.0, 1.0 - band / norm) if norm > 0 else 0.0
+    return out
 
 
 class BilateralController:
@@ -82,6 +104,9 @@ class BilateralController:
         self.guard = ForceGuard(self.slave, self.dt, config.safety)
         self._backoff: list[np.ndarray] = []  # reference joint angles still to go in a back-off
         self._t = 0.0
+        # A world that has not been stepped yet has no F/T reading (PyBullet reports zeros), and the gravity
+        # compensation would turn that into the handle's weight as a push (3.4 N up on the first tick).
+        self._master_sensed = bool(np.any(self.master.raw_ft()))
         self.slave.reset_q(self.q_cmd)
 
     @property
@@ -158,8 +183,9 @@ class BilateralController:
             return
         self.estopped = False
         self._apply_operator(command.wrench)
-        fh = self._wrench_at_tcp(self.master)
-        total = fh + self.reflected_wrench
+        fh = self._wrench_at_tcp(self.master) if self._master_sensed else np.zeros(6)
+        self._master_sensed = True
+        total = deadband(fh + self.reflected_wrench, cfg.deadband_force, cfg.deadband_torque)
         stiffen = 1.0 + np.linalg.norm(self.reflected_wrench[:3]) / cfg.contact_force_scale
         if stiffen < self._stiffen:
             stiffen = self._stiffen + (stiffen - self._stiffen) * min(1.0, self.dt / cfg.contact_release_s)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.sim.geometry import SPOON_CUP_HALF_LENGTH
-from workbench.teleop.devices import DONE, Device, DeviceCommand, OperatorView
+from workbench.teleop.devices import DONE, Device, DeviceCommand, OperatorView, rotation_vector
 
 
 def min_jerk(s: float) -> float:
@@ -40,16 +40,6 @@ SPOON_DOWN = np.column_stack([(0.0, 0.0, -1.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0)
 def spoon_orientation(tilt: float, yaw: float = 0.0) -> np.ndarray:
     """Head orientation after tilting by `tilt` about y (negative turns the cup up) and a yaw."""
     return rot_z(yaw) @ rot_y(tilt) @ SPOON_DOWN
-
-
-def rotation_vector(R: np.ndarray) -> np.ndarray:
-    """Axis-angle vector (rad) of a rotation matrix."""
-    cos = np.clip((np.trace(R) - 1) / 2, -1.0, 1.0)
-    angle = np.arccos(cos)
-    if angle < 1e-9:
-        return np.zeros(3)
-    axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / (2 * np.sin(angle))
-    return axis * angle
 
 
 @dataclass(frozen=True)

@@ -124,7 +124,7 @@ def test_spacemouse_without_hidapi_names_the_extra(monkeypatch):
         return real_import(name, *args, **kwargs)
 
     monkeypatch.setattr(builtins, "__import__", no_hid)
-    with pytest.raises(RuntimeError, match=r"scoop-workbench\[spacemouse\]"):
+    with pytest.raises(ValueError, match=r"scoop-workbench\[spacemouse\]"):
         SpaceMouseDevice()
 
 
