@@ -22,7 +22,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "each demonstration (Kinect crops + joint angles) to HDF5.",
                        **examples("workbench teleop --device scripted --out runs/tele/demos.h5 --record "
                                   "runs/tele/demo.mp4 --position s3",
-                                  "workbench teleop --device keyboard --out runs/tele/mine.h5   # needs a display",
+                                  "workbench teleop --device keyboard --volume low --out runs/tele/mine.h5 "
+                                  "--device-log runs/tele/mine.json   # a window, real time; keys: the window's text",
+                                  "xvfb-run -a workbench teleop --device keyboard --out runs/tele/x.h5   # a virtual "
+                                  "display (docs/teleoperation.md)",
+                                  "workbench teleop --device keyboard --force 8 --out runs/tele/mine.h5   # 18 cm/s "
+                                  "per held key",
                                   "workbench teleop --device replay --replay runs/tele/log.json --out runs/tele/r.h5"))
     p.add_argument("--device", choices=DEVICES, default="scripted", help="master input (default: scripted)")
     p.add_argument("--replay", type=Path, metavar="LOG.json", help="device log to replay (--device replay)")
@@ -92,7 +97,9 @@ def run(args: argparse.Namespace) -> int:
         from workbench.teleop.devices import KeyboardDevice
 
         lo, hi = KeyboardDevice.FORCE_RANGE
-        number(args.force, "--force", at_least=lo, at_most=hi)
+        if not lo <= args.force <= hi:
+            raise UserError(f"--force {args.force:g} is outside {lo:g}-{hi:g} N: above {hi:g} N a held key reaches "
+                            "the workspace's edge within a second and the spoon starts to turn")
     input_file(args.replay, "--replay", "record one with --device-log LOG.json")
     base = cell_config_from_args(args)
     if gui:

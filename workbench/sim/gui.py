@@ -102,10 +102,10 @@ def _display_main(config, conn, view, width: int, height: int, fps: float = 12.0
 
     os.environ.setdefault("LP_NUM_THREADS", "1")  # Mesa's llvmpipe: one rendering thread, not one per core
     with contextlib.suppress(OSError):
-        os.nice(10)
+        os.nice(int(os.environ.get("WORKBENCH_WINDOW_NICE", "5")))
     try:
         window = ScoopCell(config, gui=True, settle=False,
-                           gui_options=f"--width={width} --height={height}")
+                           gui_options=f"--width={width} --height={height} --minGraphicsUpdateTimeMs={1000 / fps:.0f}")
         c = window.client
         configure_window(c)
         c.resetDebugVisualizerCamera(*VIEWS[view])
