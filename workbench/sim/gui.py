@@ -42,6 +42,8 @@ B3G_RETURN = 65309
 HIDDEN = (0.0, 0.0, -5.0)  # where visual bodies wait, under the floor
 VIEW_KEYS = {ord("1"): "behind", ord("2"): "above", ord("3"): "beside"}
 NEXT_VIEW_KEY = ord("v")
+INSET_KEY = ord("c")  # the Kinect's top-down crop in PyBullet's preview panel, on / off
+INSET_PERIOD_S = 0.5
 
 
 def camera_frame(distance: float, yaw: float, pitch: float, target) -> dict:
@@ -65,6 +67,7 @@ def _merge_events(pending: dict, events: dict) -> None:
 # PyBullet's window settings turned off in a teleoperation window: its keyboard shortcuts (W wireframe,
 # S shadows, A bounding boxes, I pause, G panels, ... are keys of the key map), its side panels, shadows
 # (costly under a software display) and mouse picking (dragging a link would move the arm's copy only).
+# `show_inset` brings the panels back with only the RGB preview, for the Kinect's crop (key C).
 WINDOW_OFF = ("COV_ENABLE_KEYBOARD_SHORTCUTS", "COV_ENABLE_GUI", "COV_ENABLE_SHADOWS", "COV_ENABLE_MOUSE_PICKING")
 
 
@@ -92,7 +95,15 @@ def _visual_body(c, parts) -> int:
     return c.createMultiBody(baseMass=0, baseVisualShapeIndex=visual, basePosition=HIDDEN)
 
 
-def _display_main(config, conn, view, width: int, height: int, fps: float = 12.0) -> None:
+def show_inset(client, on: bool) -> None:
+    """PyBullet's side panels with only the RGB preview (where `getCameraImage` draws), or no panels."""
+    client.configureDebugVisualizer(client.COV_ENABLE_GUI, int(on))
+    for name, value in (("COV_ENABLE_RGB_BUFFER_PREVIEW", int(on)), ("COV_ENABLE_DEPTH_BUFFER_PREVIEW", 0),
+                        ("COV_ENABLE_SEGMENTATION_MARK_PREVIEW", 0)):
+        client.configureDebugVisualizer(getattr(client, name), value)
+
+
+def _display_main(config, conn, view, width: int, height: int, fps: float = 12.0, inset_on: bool = False) -> None:
     """The window's process: builds the display-only world, then applies what the physics sends and sends
     the window's key events back, at most `fps` frames a second. It runs at a lower priority and with
     one software-rendering thread, so the physics keeps its core; the physics never waits for it."""
@@ -113,6 +124,8 @@ def _display_main(config, conn, view, width: int, height: int, fps: float = 12.0
         conn.send(("error", f"{type(err).__name__}: {err}"))
         return
     conn.send(("ready", None))
+    inset, last_inset = inset_on, -float("inf")
+    show_inset(c, inset)
     bodies: dict[int, int] = {}
     items: dict[object, int] = {}
     arms = {"slave": window.slave, "master": window.master}
@@ -120,7 +133,8 @@ def _display_main(config, conn, view, width: int, height: int, fps: float = 12.0
     while True:
         time.sleep(max(0.0, last + 1.0 / fps - time.perf_counter()))
         last = time.perf_counter()
-        frame: dict = {"joints": {}, "grains": {}, "place": {}, "text": {}, "line": {}, "define": [], "view": None}
+        frame: dict = {"joints": {}, "grains": {}, "place": {}, "text": {}, "line": {}, "define": [], "view": None,
+                       "inset": None}
         if not conn.poll(0.05):
             messages = []
         else:
@@ -136,6 +150,8 @@ def _display_main(config, conn, view, width: int, height: int, fps: float = 12.0
                     frame[key].update(payload.get(key, {}))
                 frame["define"] += payload.get("define", [])
                 frame["view"] = payload.get("view") or frame["view"]
+                if payload.get("inset") is not None:
+                    frame["inset"] = payload["inset"]
         keys: dict[int, int] = {}
 
         def collect_keys(keys=keys) -> None:  # between draw calls too: a press and its release keep their timing
@@ -146,6 +162,13 @@ def _display_main(config, conn, view, width: int, height: int, fps: float = 12.0
                 bodies[local] = _visual_body(c, parts)
             if frame["view"]:
                 c.resetDebugVisualizerCamera(*VIEWS[frame["view"]])
+            if frame["inset"] is not None and frame["inset"] != inset:
+                inset = frame["inset"]
+                show_inset(c, inset)
+            if inset and time.perf_counter() - last_inset > INSET_PERIOD_S:
+                last_inset = time.perf_counter()  # the Kinect's crop, drawn into the preview panel
+                c.getCameraImage(window.config.camera.crop, window.config.camera.crop, window.camera.view,
+                                 window.camera.crop_projection, renderer=c.ER_BULLET_HARDWARE_OPENGL)
             for role, q in frame["joints"].items():
                 arm = arms[role]
                 c.resetJointStatesMultiDof(arm.body, arm.joint_indices, [[float(v)] for v in q])
@@ -180,11 +203,14 @@ class TeleopWindow:
     what it can and the physics never waits for it (measured: 1.00x real time with 160 grains).
 
     PyBullet's keyboard shortcuts are off in it (W wireframe, S shadows, A boxes, I pause, ... are the
-    key map's keys), as are its side panels, shadows and mouse picking. Keys 1/2/3 (and V) switch views;
+    key map's keys), as are its shadows, mouse picking and side panels. Key C shows the panels with only
+    the RGB preview, where the Kinect's top-down crop is drawn twice a second (an inset; the panels cover
+    the window's edges, so the overlay moves its text inward). Keys 1/2/3 (and V) switch views;
     `keyboard_events()` returns every key event since the last call. Closing the window reads as ENTER.
     """
 
-    def __init__(self, cell, view: str = "behind", width: int = 800, height: int = 600, timeout_s: float = 180.0):
+    def __init__(self, cell, view: str = "behind", width: int = 800, height: int = 600, inset: bool = False,
+                 timeout_s: float = 180.0):
         import multiprocessing
 
         self.cell = cell
@@ -192,8 +218,9 @@ class TeleopWindow:
         self.view_name = view
         context = multiprocessing.get_context("spawn")
         self._conn, child = context.Pipe()
+        self.inset = inset
         self._process = context.Process(target=_display_main, args=(cell.config, child, view, width, height),
-                                        daemon=True, name="teleop-window")
+                                        kwargs={"inset_on": inset}, daemon=True, name="teleop-window")
         self._process.start()
         child.close()
         if not self._conn.poll(timeout_s):
@@ -214,7 +241,8 @@ class TeleopWindow:
 
     @staticmethod
     def _new_frame() -> dict:
-        return {"joints": {}, "grains": {}, "place": {}, "text": {}, "line": {}, "define": [], "view": None}
+        return {"joints": {}, "grains": {}, "place": {}, "text": {}, "line": {}, "define": [], "view": None,
+                "inset": None}
 
     # --- the picture ---------------------------------------------------------------------------------
     def sync(self, grain_tolerance: float = 5e-4, draw=None) -> None:
@@ -254,7 +282,7 @@ class TeleopWindow:
                 self._closed()
                 break
             for code, state in events.items():
-                if code not in VIEW_KEYS and code != NEXT_VIEW_KEY:
+                if code not in VIEW_KEYS and code not in (NEXT_VIEW_KEY, INSET_KEY):
                     continue
                 # Act on the press; a quick tap between two polls may arrive as its release alone.
                 pressed = bool(state & 2) or (state & 4 and code not in self._view_keys_down)
@@ -266,6 +294,9 @@ class TeleopWindow:
                     continue
                 if code in VIEW_KEYS:
                     self.set_view(VIEW_KEYS[code])
+                elif code == INSET_KEY:
+                    self.inset = not self.inset
+                    self._frame["inset"] = self.inset
                 else:
                     names = list(VIEWS)
                     self.set_view(names[(names.index(self.view_name) + 1) % len(names)])

@@ -126,7 +126,7 @@ class KeyMap:
         return ["W/S or UP/DOWN: away / toward you    A/D or LEFT/RIGHT: left / right",
                 f"Q/E: up / down    SHIFT: push harder (x{self.boost:g})",
                 "I/K: tilt the cup away / toward you    J/L: roll    U/O: yaw",
-                "1/2/3: view behind / above / beside    V: next view",
+                "1/2/3: view behind / above / beside    V: next view    C: Kinect inset",
                 "SPACE: emergency stop (hold)    ENTER or X: finish"]
 
     def describe(self) -> str:

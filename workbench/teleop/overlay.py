@@ -8,7 +8,8 @@
   green up to 5 N, yellow to 15 N, red above, longer as it grows;
 - the spoon's projection on the table (a disc and a drop line; green inside the bowl's rim, orange
   outside): the depth cue the oblique camera lacks;
-- the bowl's rim as a blue ring.
+- the bowl's rim as a blue ring;
+- with key C, the Kinect's top-down crop in PyBullet's preview panel (an inset; `TeleopWindow`).
 
 The window draws in a process of its own; each debug text it redraws costs it a frame under a software
 display (20-30 ms), so the changing text is sent at most `text_hz` times a second, only when it
@@ -157,16 +158,18 @@ class TeleopOverlay:
             alarm = "PROTECTIVE STOP: contact force over the limit, backing off"
         self.lines = [*lines, *([alarm] if alarm else [])]
         now = self.clock()
+        layout = (self.window.view_name, getattr(self.window, "inset", False))
         if now - self._last_text < self.text_s and alarm == self._drawn.get("alarm", (" ",))[0].strip() \
-                and self.window.view_name == self._view:
+                and layout == self._view:
             return self.lines
         self._last_text = now
-        self._view = view = self.window.view_name
-        for k, line in enumerate([f"view: {view}", *self.help_lines]):
-            self._text(f"help{k}", line, self.window.screen_point(-0.98, 0.93 - 0.07 * k), HUD_COLOR, 1.1)
+        self._view = layout
+        left = -0.36 if layout[1] else -0.98  # PyBullet's panels (the Kinect inset) cover the edges
+        for k, line in enumerate([f"view: {layout[0]}", *self.help_lines]):
+            self._text(f"help{k}", line, self.window.screen_point(left, 0.93 - 0.07 * k), HUD_COLOR, 1.1)
         for k, line in enumerate(lines):
             color = ALARM_COLOR if ("SLOWER" in line or "NOT CONNECTED" in line) else HUD_COLOR
-            self._text(f"status{k}", line, self.window.screen_point(-0.98, -0.66 - 0.08 * k), color, 1.2)
+            self._text(f"status{k}", line, self.window.screen_point(left, -0.66 - 0.08 * k), color, 1.2)
         self._text("alarm", alarm or " ", self.window.screen_point(-0.5, 0.1), ALARM_COLOR, 2.0)
         return self.lines
 
