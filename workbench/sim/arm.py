@@ -187,9 +187,18 @@ class UR5Arm:
         """PyBullet's joint reaction at `ft_joint`: minus (external wrench + weight below), sensor frame."""
         return np.array(self.client.getJointState(self.body, self.ft_joint)[2])
 
+    def ft_origin(self) -> np.ndarray:
+        """The point (world, m) the sensor's torque is about: PyBullet reports a fixed joint's reaction
+        torque about the child link's centre of mass (here 18.75 mm beyond the sensor link's frame), not
+        about the link frame's origin. Fitted over random poses: residual 1e-5 N m about this point,
+        against up to 0.06 N m of pose-dependent torque "bias" about the frame's origin."""
+        state = self.client.getLinkState(self.body, self.ft_joint, computeForwardKinematics=True)
+        return np.array(state[0])
+
     def payload_gravity_wrench(self) -> np.ndarray:
-        """The weight of everything the sensor carries, as a wrench about the sensor origin, sensor frame."""
-        origin, quat = self.link_pose(self.ft_joint)
+        """The weight of everything the sensor carries, as a wrench about `ft_origin`, sensor frame."""
+        _, quat = self.link_pose(self.ft_joint)
+        origin = self.ft_origin()
         R = np.array(self.client.getMatrixFromQuaternion(quat)).reshape(3, 3)
         force, torque = np.zeros(3), np.zeros(3)
         states = self.client.getLinkStates(self.body, self._ft_payload, computeForwardKinematics=True)
@@ -200,7 +209,7 @@ class UR5Arm:
         return np.concatenate([R.T @ force, R.T @ torque])
 
     def read_ft(self) -> np.ndarray:
-        """External wrench on the tool (Fx, Fy, Fz in N; Tx, Ty, Tz in N m), sensor frame.
+        """External wrench on the tool (Fx, Fy, Fz in N; Tx, Ty, Tz in N m about `ft_origin`), sensor frame.
 
         Gravity-compensated with the payload's known masses at the current orientation, and with
         PyBullet's sign undone, so pushing the tool along the sensor's +x reads +Fx. Unfiltered:

@@ -42,7 +42,8 @@ class BilateralConfig:
     # accelerates: at 0.02 kg m^2 that reading fed back into the admittance and grew into a two-step
     # limit cycle (joints flipping +-0.55 rad/s every step, the F/T swinging +-20 N), whose one-sided
     # average turned the idle spoon 18 deg and moved it 18 mm in 10 s, and whose ripple through the
-    # slave's 5 Hz filter showed as ~1 N "reflected" in free air. At 0.05 it is stable (0.05 and 0.1 measured).
+    # slave's 5 Hz filter showed as ~1 N "reflected" in free air. At 0.05 it is stable (0.03-0.1 measured).
+    # (The other half of the drift was the F/T's torque taken about the wrong point: `UR5Arm.ft_origin`.)
     inertia: float = 0.05
     angular_damping: float = 0.6  # 0.6 N m -> 1 rad/s
     force_reflection: float = 1.0  # k_f
@@ -128,7 +129,7 @@ class BilateralController:
     def _wrench_at_tcp(self, arm) -> np.ndarray:
         """The arm's F/T reading as a world-frame wrench about its TCP point."""
         w = arm.ft_world()
-        sensor_pos, _ = arm.link_pose(arm.ft_joint)
+        sensor_pos = arm.ft_origin()
         tcp_pos, _ = arm.tcp_pose()
         torque = w[3:] + np.cross(sensor_pos - tcp_pos, w[:3])
         return np.concatenate([w[:3], torque])

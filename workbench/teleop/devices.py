@@ -157,8 +157,9 @@ class KeyboardDevice(Device):
     """
 
     name = "keyboard"
-    # N: translation keys turn the spoon < 2 deg over this range (measured: 0.15 deg at 1 N, 0.3 at 4 N,
-    # 1.4 at 15 N for a 1 s hold; 3.3 deg at 20 N, where a second's hold reaches the workspace's edge).
+    # N: translation keys turn the spoon < 2 deg over this range (a 1 s hold from the ready pose: 0.00 deg
+    # at 0.5 N, 0.22 at 4 N, 0.72 at 15 N; 3.9 deg at 20 N and 56 at 30 N, where a second's hold reaches
+    # the workspace's edge).
     # SHIFT's boost is capped at its top.
     FORCE_RANGE = (0.5, 15.0)
 

@@ -143,16 +143,34 @@ def test_pacer_says_when_the_physics_cannot_keep_up_and_does_not_catch_up_later(
 
 
 # --- the master at rest and in motion --------------------------------------------------------------------
+def test_the_wrist_sensor_reads_no_torque_at_rest_in_any_pose(cell_factory):
+    cell = cell_factory(volume="low", bowl_xy=(0.55, 0.1), settle=False)
+    rng = np.random.default_rng(0)
+    for _ in range(4):  # PyBullet gives the reaction torque about the sensor link's centre of mass
+        cell.reset_arms(np.array([2.84, -1.75, 1.74, -1.64, -1.44, 1.01]) + rng.uniform(-0.6, 0.6, 6))
+        cell.step(240)
+        for arm in (cell.master, cell.slave):
+            assert np.abs(arm.read_ft()[3:]).max() < 2e-3  # was up to 0.06 N m about the link frame's origin
+            assert np.abs(arm.read_ft()[:3]).max() < 1e-2
+
+
 def test_the_master_holds_still_with_no_input(cell_factory):
     cell = cell_factory(volume="low")
     controller = BilateralController(cell)
+    for push in ([15, 0, 0, 0, 0, 0], [0, -15, 5, 0, 0, 0.5], [0, 0, 0, 0, -0.6, 0]):  # a move and a tilt first
+        for _ in range(120):
+            controller.step(DeviceCommand(np.array(push, dtype=float)))
+            cell.step()
+    for _ in range(240):  # let go
+        controller.step(DeviceCommand.idle())
+        cell.step()
     start = cell.slave.tcp_matrix()
     for _ in range(int(10.0 / cell.config.physics.time_step)):  # 10 s simulated, no key held
         controller.step(DeviceCommand.idle())
         cell.step()
     end = cell.slave.tcp_matrix()
-    assert np.linalg.norm(end[:3, 3] - start[:3, 3]) < 0.001  # was 18 mm before the fix
-    assert _rotation_deg(start, end) < 1.0  # was 18 deg
+    assert np.linalg.norm(end[:3, 3] - start[:3, 3]) < 0.001  # was 19 mm before the fix
+    assert _rotation_deg(start, end) < 1.0  # was 26 deg (18 deg from the ready pose)
     assert np.linalg.norm(controller.reflected_wrench[:3]) < 0.05  # was ~1 N "in free air"
 
 
