@@ -102,6 +102,10 @@ def run(args: argparse.Namespace) -> int:
                             "the workspace's edge within a second and the spoon starts to turn")
     input_file(args.replay, "--replay", "record one with --device-log LOG.json")
     base = cell_config_from_args(args)
+    if args.device == "spacemouse":  # before the window takes its ~20 s to open
+        from workbench.teleop.spacemouse import import_hid
+
+        import_hid()
     if gui:
         instead = {"keyboard": "use --device scripted (headless)",
                    "spacemouse": "add --headless, or use --device scripted"}.get(args.device, "drop --gui")

@@ -96,6 +96,15 @@ def state_to_command(state: SpaceMouseState, force: float, torque: float, view_a
     return DeviceCommand(wrench, buttons)
 
 
+def import_hid():
+    """The hidapi module, or a UserError naming the extra to install (checked before a window opens)."""
+    try:
+        import hid  # hidapi
+    except ImportError:
+        raise UserError(f"the SpaceMouse needs the hidapi library: {INSTALL_HINT}") from None
+    return hid
+
+
 class SpaceMouseDevice(Device):
     """A real SpaceMouse through hidapi, hot-pluggable.
 
@@ -116,11 +125,7 @@ class SpaceMouseDevice(Device):
 
     def __init__(self, force: float = 10.0, torque: float = 0.6, deadband: float = 0.05, event_source=None,
                  view_axes=None, hid_module=None, retry_s: float = 1.0, clock=time.monotonic, log=print):
-        if hid_module is None:
-            try:
-                import hid as hid_module  # hidapi
-            except ImportError:
-                raise UserError(f"the SpaceMouse needs the hidapi library: {INSTALL_HINT}") from None
+        hid_module = hid_module or import_hid()
         lo, hi = KeyboardDevice.FORCE_RANGE
         if not lo <= force <= hi:
             raise UserError(f"SpaceMouse force {force:g} N is outside {lo:g}-{hi:g} N (full deflection)")
