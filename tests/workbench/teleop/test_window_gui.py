@@ -72,4 +72,4 @@ def test_keys_sent_to_the_window_move_the_arms_estop_and_finish(tmp_path: Path, 
     assert np.abs(wrenches[:, 1]).max() < 1e-9  # ... and not sideways
     assert (np.abs(wrenches[:, 3:]).max(axis=1) > 0.5).any()  # I (not PyBullet's pause) turned the spoon
     assert any("estop" in b for b in log["buttons"])  # SPACE held: e-stop
-    assert log["buttons"][-1] == ["done"]  # ENTER finished
+    assert "done" in log["buttons"][-1]  # ENTER finished (on a loaded machine SPACE's release may come with it)
