@@ -47,6 +47,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="keyboard: newtons per held key; SpaceMouse: at full deflection; 0.5-15 N (default: "
                         "4 N keyboard, 10 N SpaceMouse). Free speed = force / 45 N s/m: 4 N -> 9 cm/s; SHIFT "
                         "pushes 3x (at most 15 N). Translation turns the spoon < 2 deg over the whole range")
+    p.add_argument("--hud-file", type=Path, metavar="HUD.txt",
+                   help="also write the window's status text (time, reflected force, real-time factor, where the "
+                        "spoon is) to this file every frame, for scripts and screen readers")
     p.add_argument("--no-pacing", action="store_true",
                    help="keyboard/SpaceMouse: run as fast as the physics allows instead of real time "
                         "(scripted and replay are never paced)")
@@ -111,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
                    "spacemouse": "add --headless, or use --device scripted"}.get(args.device, "drop --gui")
         require_display(f"teleop {'--device ' + args.device if people else '--gui'}", instead)
     output_file(args.out, "--out", "demos.h5")
-    for flag, path, example in (("--record", args.record, "demo.mp4"), ("--device-log", args.device_log, "log.json")):
+    for flag, path, example in (("--record", args.record, "demo.mp4"), ("--device-log", args.device_log, "log.json"),
+                                ("--hud-file", args.hud_file, "hud.txt")):
         if path is not None:
             output_file(path, flag, example)
 
@@ -168,7 +172,7 @@ def run(args: argparse.Namespace) -> int:
                     status = [pacer.status] if pacer is not None else []
                     if hasattr(device, "status"):
                         status.append(device.status)
-                    hooks.append(TeleopOverlay(window, help_lines, status).on_step)
+                    hooks.append(TeleopOverlay(window, help_lines, status, hud_file=args.hud_file).on_step)
                 if pacer is not None:  # last: sleeps until the wall clock catches up with the physics
                     hooks.append(lambda _cell, _controller, t, pacer=pacer, dt=dt: pacer.pace(t + dt))
                 log = DeviceLog(args.device) if args.device_log else None

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -77,10 +78,12 @@ class TeleopOverlay:
         window: the TeleopWindow.
         help_lines: the key map, one line each (shown at the top left).
         status: optional callables returning extra lines (the pacer's real-time factor, the device's state).
+        hud_file: if given, the status lines are also written there every frame (as the window shows them).
     """
 
     def __init__(self, window, help_lines: Sequence[str] = (), status: Sequence[Callable[[], str]] = (),
-                 fps: float = 20.0, text_hz: float = 2.0, clock: Callable[[], float] = time.perf_counter):
+                 fps: float = 20.0, text_hz: float = 2.0, clock: Callable[[], float] = time.perf_counter,
+                 hud_file: Path | None = None):
         self.window = window
         self.help_lines = list(help_lines)
         self.status = list(status)
@@ -93,6 +96,7 @@ class TeleopOverlay:
         self._bodies: dict[str, int] = {}
         self._shown: dict[str, bool] = {}
         self.lines: list[str] = []
+        self.hud_file = Path(hud_file) if hud_file is not None else None
 
     # --- drawing primitives that only call PyBullet when something changed ---------------------------
     def _text(self, key: str, text: str, position, color, size: float) -> None:
@@ -157,6 +161,10 @@ class TeleopOverlay:
         elif controller.protective_stopped:
             alarm = "PROTECTIVE STOP: contact force over the limit, backing off"
         self.lines = [*lines, *([alarm] if alarm else [])]
+        if self.hud_file is not None:  # what the window shows, as text, every frame (scripts, screen readers)
+            partial = self.hud_file.with_name(self.hud_file.name + ".part")
+            partial.write_text("\n".join(self.lines) + "\n")
+            partial.replace(self.hud_file)
         now = self.clock()
         layout = (self.window.view_name, getattr(self.window, "inset", False))
         if now - self._last_text < self.text_s and alarm == self._drawn.get("alarm", (" ",))[0].strip() \
