@@ -4,7 +4,9 @@
 
 1. Training the K - 1 extra members (the main LSTM trains as before either way), the paper's LSTM
    (2 x 100 units, window 30, batch 32) on synthetic 16-dimensional episodes:
-   * sequential: ``learners.ensemble.fit_ensemble_members``, ``fit_lstm`` once per member (what the job runs);
+   * sequential: ``learners.ensemble.fit_ensemble_members``, ``fit_lstm`` once per member, one after another;
+   * processes: the same with ``LSTMTrainConfig.workers=2`` (two forked processes, one torch thread each;
+     what the demo and the paper experiment run), its process start-up included;
    * batched: the members' parameters stacked on a member axis and trained in one pass (``BatchedLSTMs``
      below: one recurrence over all members, a hand-written backward pass through time, per-member
      gradient clipping, one Adam). It is checked against ``nn.LSTM`` (outputs and gradients) first.
@@ -23,6 +25,7 @@ import statistics
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -168,16 +171,19 @@ def training(iterations: int, members: int, rounds: int) -> dict:
     cfg = LSTMTrainConfig(iterations=iterations, progress=False, device="cpu")
     extra = members - 1
     seeds = member_seeds(cfg.seed, extra)
-    sequential = batched = float("inf")
+    sequential = batched = processes = float("inf")
     for _ in range(rounds):
         _, info = fit_ensemble_members(config, train, [], cfg, extra)
         sequential = min(sequential, info["wall_s"])
+        _, info = fit_ensemble_members(config, train, [], replace(cfg, threads=1, workers=2), extra)
+        processes = min(processes, info["wall_s"])
         models = []
         for s in seeds:
             seed_everything(s)
             models.append(SequenceLSTM(config))
         batched = min(batched, fit_batched(BatchedLSTMs(models), train, bootstrap_resamples(len(train), seeds), cfg))
-    per_it = {"sequential": sequential / iterations, "batched": batched / iterations}
+    per_it = {"sequential": sequential / iterations, "processes": processes / iterations,
+              "batched": batched / iterations}
     return {"extra_members": extra, "iterations": iterations, **{f"{k}_s": v * iterations for k, v in per_it.items()},
             **{f"{k}_ms_per_iteration": 1e3 * v for k, v in per_it.items()},
             **{f"{k}_s_at_3000": 3000 * v for k, v in per_it.items()}}

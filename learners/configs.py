@@ -78,6 +78,8 @@ class LSTMTrainConfig:
     ``ensemble`` is K, the number of LSTMs trained for the ``ensemble`` confidence signal, the main one
     included (1 = off): the main LSTM trains as without it, the K - 1 others on bootstrap resamples of
     the training episodes under their own seeds (``learners.ensemble``), each with these settings.
+    ``workers`` > 1 trains the K LSTMs side by side in that many processes on the CPU, one torch thread
+    each (``learners.ensemble.fit_lstms``); 1 trains them one after another in this process.
     """
 
     iterations: int = 3000
@@ -91,8 +93,11 @@ class LSTMTrainConfig:
     eval_every: int = 100
     progress: bool = True
     ensemble: int = 5
+    workers: int = 1
 
     def __post_init__(self) -> None:
+        if self.workers < 1:
+            raise UserError(f"LSTMTrainConfig.workers={self.workers}: must be >= 1 processes (1 = one after another)")
         if self.iterations < 1:
             raise UserError(f"LSTMTrainConfig.iterations={self.iterations}: must be >= 1 (the paper uses 3000)")
         _check_common("LSTMTrainConfig", self.batch_size, self.lr, self.device, self.threads)
@@ -124,7 +129,7 @@ class LSTMConfig:
     num_layers: int = 2
     dropout: float = 0.0
     window: int = 30
-    input_noise_std: float = 0.02
+    input_noise_std: float = 0.05
     norm_range: tuple[float, float] = (-0.9, 0.9)
 
     def __post_init__(self) -> None:

@@ -14,18 +14,23 @@ extrapolates in its own way and the variance grows (a bootstrap ensemble's uncer
 et al. 2017; ThriftyDAgger's novelty is an ensemble's variance too). Only the joints count: they are
 what the policy acts on, and the features already have ``surprise``.
 
-Cost: the members train one after another with ``learners.train.fit_lstm``, so K - 1 members cost
-K - 1 trainings of the main LSTM. A batched pass (the K members' parameters stacked, one recurrence
-over a member axis, a hand-written backward pass) was built and checked against ``nn.LSTM``, and was
-1.5-1.7x slower on this project's CPU than the members one after another: ``nn.LSTM``'s CPU kernel runs
-near the matrix products' cost, which batching does not reduce. ``benchmarks/lstm_ensemble_cost.py``
-measures both; docs/learners.md has the figures.
+Cost: each member is one ``learners.train.fit_lstm`` training, so K - 1 members cost K - 1 trainings of
+the main LSTM. With ``LSTMTrainConfig.workers`` > 1 on the CPU, ``fit_lstms`` trains the main LSTM and
+the members side by side in that many forked processes, each on one torch thread (a small LSTM gains little
+from a second intra-op thread, much from a second process); every model is the one its seed gives on
+one thread, whichever process trains it. A batched pass (the K members' parameters stacked, one
+recurrence over a member axis, a hand-written backward pass) was built and checked against
+``nn.LSTM``, and was 1.5-1.7x slower on this project's CPU than the members one after another:
+``nn.LSTM``'s CPU kernel runs near the matrix products' cost, which batching does not reduce.
+``benchmarks/lstm_ensemble_cost.py`` measures these; docs/learners.md has the figures.
 """
 
 from __future__ import annotations
 
+import multiprocessing
 import time
 from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 
 import numpy as np
@@ -34,7 +39,7 @@ import torch
 from learners.configs import LSTMConfig, LSTMTrainConfig
 from learners.episodes.errors import UserError
 from learners.lstm import SequenceLSTM, queue_predictions
-from learners.train import fit_lstm, seed_everything
+from learners.train import fit_lstm, resolve_device, seed_everything
 
 
 def member_seeds(seed: int, extra: int) -> list[int]:
@@ -66,20 +71,99 @@ def fit_ensemble_members(config: LSTMConfig, train_sequences: Sequence[np.ndarra
     tcfg = train_config or LSTMTrainConfig()
     if extra < 0:
         raise UserError(f"an LSTM ensemble cannot have {extra} extra members; use 0 (off) or more")
-    seeds = member_seeds(tcfg.seed, extra)
-    resamples = bootstrap_resamples(len(train_sequences), seeds) if extra else []
-    members, info = [], {"seeds": seeds, "resamples": [r.tolist() for r in resamples], "final_train_loss": [],
-                         "final_held_out_loss": []}
     start = time.perf_counter()
-    for seed, resample in zip(seeds, resamples, strict=True):
-        seed_everything(seed)  # the member's initialisation; fit_lstm seeds its batches and noise from cfg.seed
+    plan = member_plan(len(train_sequences), tcfg.seed, extra)
+    trained = fit_lstms(config, [[train_sequences[i] for i in r] for _, r in plan], held_out_sequences,
+                        [seed for seed, _ in plan], tcfg)
+    return [m for m, _ in trained], members_record(plan, [h for _, h in trained], time.perf_counter() - start)
+
+
+def member_plan(episodes: int, seed: int, extra: int) -> list[tuple[int, np.ndarray]]:
+    """``(seed, bootstrap resample of the training episodes' indices)`` of each of the ``extra`` members."""
+    seeds = member_seeds(seed, extra)
+    return list(zip(seeds, bootstrap_resamples(episodes, seeds) if extra else [], strict=True))
+
+
+def members_record(plan: Sequence[tuple[int, np.ndarray]], histories: Sequence[dict], wall_s: float) -> dict:
+    """What the checkpoint records of the members: seeds, resamples, final losses, wall time."""
+    return {"seeds": [s for s, _ in plan], "resamples": [r.tolist() for _, r in plan],
+            "final_train_loss": [h["train_loss"][-1] for h in histories],
+            "final_held_out_loss": [h["held_out_loss"][-1] if h["held_out_loss"] else None for h in histories],
+            "wall_s": wall_s}
+
+
+def fit_lstms(config: LSTMConfig, train_sets: Sequence[Sequence[np.ndarray]], held_out_sequences: Sequence[np.ndarray],
+              seeds: Sequence[int], train_config: LSTMTrainConfig) -> list[tuple[SequenceLSTM, dict]]:
+    """One LSTM per ``(training set, seed)``, each seeded as ``seed_everything(seed)`` then ``fit_lstm`` with that
+    seed; ``(model in eval mode on the CPU, history)`` in order.
+
+    With ``train_config.workers`` > 1 and a CPU device they train side by side in that many processes (one
+    torch thread each, one progress bar over all of them); otherwise one after another here.
+    """
+    tcfg = train_config
+    workers = min(tcfg.workers, len(seeds))
+    if workers <= 1 or resolve_device(tcfg.device).type != "cpu":
+        return [_fit_one(config, list(sequences), list(held_out_sequences), replace(tcfg, seed=seed))
+                for sequences, seed in zip(train_sets, seeds, strict=True)]
+    one_thread = replace(tcfg, threads=1, progress=False, workers=1)
+    # fork: spawn would re-import the caller's __main__, which breaks scripts without a main guard; the
+    # children run torch on one thread (no OpenMP pool inherited in use), as DataLoader's fork workers do.
+    context = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
+    done = context.Array("l", len(seeds), lock=False)  # iterations finished, per model, for the bar
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker, initargs=(done,)) as pool:
+        futures = [pool.submit(_fit_in_worker, k, config, list(sequences), list(held_out_sequences),
+                               replace(one_thread, seed=seed))
+                   for k, (sequences, seed) in enumerate(zip(train_sets, seeds, strict=True))]
+        _show_progress(futures, done, tcfg.iterations * len(seeds), tcfg.progress, workers)
+        results = [f.result() for f in futures]
+    out = []
+    for state, history in results:
         model = SequenceLSTM(config)
-        history = fit_lstm(model, [train_sequences[i] for i in resample], held_out_sequences, replace(tcfg, seed=seed))
-        members.append(model.cpu().eval())
-        info["final_train_loss"].append(history["train_loss"][-1])
-        info["final_held_out_loss"].append(history["held_out_loss"][-1] if history["held_out_loss"] else None)
-    info["wall_s"] = time.perf_counter() - start
-    return members, info
+        model.load_state_dict(state)
+        out.append((model.eval(), history))
+    return out
+
+
+def _fit_one(config: LSTMConfig, sequences: list, held_out: list, tcfg: LSTMTrainConfig,
+             on_progress=None) -> tuple[SequenceLSTM, dict]:
+    seed_everything(tcfg.seed)  # the model's initialisation; fit_lstm seeds its batches and noise from tcfg.seed
+    model = SequenceLSTM(config)
+    history = fit_lstm(model, sequences, held_out, tcfg, on_progress=on_progress)
+    return model.cpu().eval(), history
+
+
+_DONE = None  # a worker's view of the shared per-model iteration counters
+
+
+def _init_worker(done) -> None:
+    global _DONE
+    _DONE = done
+
+
+def _fit_in_worker(k: int, config: LSTMConfig, sequences: list, held_out: list, tcfg: LSTMTrainConfig):
+    def on_progress(iterations: int) -> None:
+        _DONE[k] = iterations
+
+    model, history = _fit_one(config, sequences, held_out, tcfg, on_progress)
+    return model.state_dict(), history
+
+
+def _show_progress(futures, done, total: int, enabled: bool, workers: int) -> None:
+    """One bar over every model's iterations while the workers train (they report every ``eval_every``)."""
+    from concurrent.futures import FIRST_EXCEPTION, wait
+
+    from tqdm import tqdm
+
+    with tqdm(total=total, desc=f"LSTMs ({len(futures)}, {workers} processes)", unit="it", disable=not enabled,
+              dynamic_ncols=True) as bar:
+        pending = set(futures)
+        while pending:
+            finished, pending = wait(pending, timeout=0.5, return_when=FIRST_EXCEPTION)
+            if any(f.exception() is not None for f in finished):
+                return  # result() raises it
+            if sum(done) > bar.n:  # redraw only on news: a log file keeps one line per report, not per poll
+                bar.set_postfix(models_done=len(futures) - len(pending), refresh=False)
+                bar.update(sum(done) - bar.n)
 
 
 def stack_states(models: Sequence[SequenceLSTM]) -> dict[str, torch.Tensor]:

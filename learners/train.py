@@ -263,12 +263,14 @@ def sequence_loss(model: SequenceLSTM, x: torch.Tensor, y: torch.Tensor, mask: t
 
 
 def fit_lstm(model: SequenceLSTM, train_sequences: Sequence[np.ndarray],
-             held_out_sequences: Sequence[np.ndarray] = (), config: LSTMTrainConfig | None = None) -> dict:
+             held_out_sequences: Sequence[np.ndarray] = (), config: LSTMTrainConfig | None = None,
+             on_progress: Callable[[int], None] | None = None) -> dict:
     """Train ``model`` in place on normalised sequences ``(T_i, D)`` to predict each next step.
 
     Each iteration draws ``batch_size`` windows of ``model.config.window`` steps (every start is a
     window; see ``make_windows``), adds Gaussian noise of ``model.config.input_noise_std`` to the
-    inputs only, and minimises the masked next-step MSE with Adam.
+    inputs only, and minimises the masked next-step MSE with Adam. ``on_progress(iterations done)`` is
+    called every ``eval_every`` iterations (a parent process's progress bar).
 
     Returns:
         history: ``iteration``/``train_loss`` (mean over each ``eval_every`` block), ``held_out_loss``
@@ -310,6 +312,8 @@ def fit_lstm(model: SequenceLSTM, train_sequences: Sequence[np.ndarray],
                 history["iteration"].append(it + 1)
                 history["train_loss"].append(running / count)
                 running, count = 0.0, 0
+                if on_progress is not None:
+                    on_progress(it + 1)
                 if held is not None:
                     model.eval()
                     with torch.inference_mode():

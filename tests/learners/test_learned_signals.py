@@ -3,13 +3,15 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
 
 from learners.checkpoint import CheckpointError, load_dcae, load_lstm, read_checkpoint
 from learners.configs import CalibrationConfig, LSTMConfig, LSTMTrainConfig
-from learners.ensemble import bootstrap_resamples, disagreement, ensemble_predictions, fit_ensemble_members
+from learners.ensemble import bootstrap_resamples, disagreement, ensemble_predictions, fit_ensemble_members, fit_lstms
 from learners.episodes.errors import UserError
 from learners.feature_bank import FeatureBank
 from learners.lstm import MinMaxNormaliser, SequenceLSTM, queue_predictions
@@ -48,6 +50,22 @@ def test_the_ensemble_disagrees_outside_its_training_range():
     outside = signal(sine(36, 0.7, amplitude=4.0))  # four times the training amplitude
     assert inside.shape == (36,) and np.all(inside >= 0) and inside.mean() > 0  # the members are not clones
     assert outside.mean() > 30 * inside.mean(), (outside.mean(), inside.mean())  # ~150-250x measured
+
+
+def test_lstms_trained_in_processes_are_the_ones_trained_here():
+    """workers > 1 trains in forked processes, one thread each: the same weights and histories as one after another."""
+    train = [MinMaxNormaliser.fit([sine(30, 0)]).normalise(sine(30, ph)) for ph in (0.0, 1.0, 2.0)]
+    config = LSTMConfig(feature_dim=1, joint_dim=1, hidden_size=8, num_layers=1, window=6)
+    tcfg = LSTMTrainConfig(iterations=40, batch_size=8, progress=False, eval_every=20, threads=1, device="cpu")
+    sets, seeds = [train, train[:2], train[1:]], [0, 1, 2]
+    here = fit_lstms(config, sets, train[:1], seeds, tcfg)
+    there = fit_lstms(config, sets, train[:1], seeds, replace(tcfg, workers=2))
+    for (a, ha), (b, hb) in zip(here, there, strict=True):
+        assert ha["train_loss"] == hb["train_loss"] and ha["held_out_loss"] == hb["held_out_loss"]
+        assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True))
+    assert not torch.equal(here[0][0].head.weight, here[1][0].head.weight)  # other seeds, other models
+    with pytest.raises(UserError, match="workers"):
+        LSTMTrainConfig(workers=0)
 
 
 def test_bootstrap_resamples_are_deterministic_and_draw_with_replacement():

@@ -96,6 +96,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     lstm.add_argument("--ensemble", type=int, default=LSTMTrainConfig.ensemble, metavar="K",
                       help="LSTMs for the ensemble confidence signal, the main one included; the K-1 others train "
                            "on bootstrap resamples, each as long as the main one (default %(default)s; 1: off)")
+    lstm.add_argument("--workers", type=int, default=None, metavar="N",
+                      help="processes that train the K LSTMs side by side on the CPU, one torch thread each "
+                           "(default: as many as --threads; 1: one after another)")
     lstm.set_defaults(func=run_lstm)
 
 
@@ -108,6 +111,8 @@ def _check_before_training(args: argparse.Namespace) -> None:
         number(args.noise, "--noise", at_least=0)
     if getattr(args, "ensemble", None) is not None:
         number(args.ensemble, "--ensemble", at_least=1)
+    if getattr(args, "workers", None) is not None:
+        number(args.workers, "--workers", at_least=1)
     for path in args.data:
         input_file(path, "--data", "record episodes with `workbench collect` or `workbench teleop`")
     if getattr(args, "dcae", None) is not None:
@@ -193,17 +198,19 @@ def run_lstm(args: argparse.Namespace) -> int:
     from learners.checkpoint import load_dcae
 
     dcae = load_dcae(args.dcae)
+    threads = _threads(args)
     result = train_lstm_job(
         args.data, filters, args.dcae, args.out,
         model_config=LSTMConfig(feature_dim=dcae.config.feature_dim, hidden_size=args.hidden_size,
                                 num_layers=args.layers, window=args.window, input_noise_std=args.noise),
         train_config=LSTMTrainConfig(iterations=args.iterations, batch_size=args.batch_size, lr=args.lr,
-                                     seed=args.seed, device=args.device, threads=_threads(args),
-                                     progress=not args.quiet, ensemble=args.ensemble),
+                                     seed=args.seed, device=args.device, threads=threads,
+                                     progress=not args.quiet, ensemble=args.ensemble,
+                                     workers=args.workers or threads),
         calibration=_calibration(args),
         selection=selection)
     members = result.summary["ensemble_members"]
-    ensemble = f"; ensemble of {members} LSTMs ({result.summary['ensemble_wall_s']:.1f} s for the extra ones)" \
+    ensemble = f"; ensemble of {members} LSTMs ({result.summary['ensemble_wall_s']:.1f} s for all of them)" \
         if members else ""
     print(f"LSTM: {result.summary['train_episodes']} training and {result.summary['held_out_episodes']} held-out "
           f"episodes; one-step joint error {result.summary['one_step_joint_mae_rad']:.4f} rad{ensemble}")

@@ -19,7 +19,7 @@ from pathlib import Path
 DEMO_POSITIONS = ("s1", "s2", "grid_9_0")  # demonstrated, never demonstrated, far corner of the grid
 
 
-def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, lstm_iterations: int = 400,
+def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, lstm_iterations: int = 3000,
              device: str = "auto", gate: str | None = None) -> Path:
     from tqdm import tqdm
 
@@ -65,7 +65,8 @@ def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, 
     if not lstm.exists():
         say(f"4/5 LSTM-RNN on the demonstrations at s1 ({lstm_iterations} iterations)")
         train_lstm_job([demos], spec.lstm_filters(), dcae, lstm,
-                       train_config=LSTMTrainConfig(iterations=lstm_iterations, seed=seed, device=device),
+                       train_config=LSTMTrainConfig(iterations=lstm_iterations, seed=seed, device=device,
+                                                    threads=1, workers=workers),
                        selection="A1r_s1")
     else:
         say(f"4/5 LSTM-RNN: reusing {lstm} (delete it to train again)")

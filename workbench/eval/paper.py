@@ -193,7 +193,8 @@ class PaperReproduction:
         self.say(f"4/5 LSTM {column} ({modality})")
         train_lstm_job([self.demos], spec.lstm_filters(), dcae, out,
                        train_config=LSTMTrainConfig(iterations=self.scale.lstm_iterations, seed=self.seed,
-                                                    device=self.device), selection=column)
+                                                    device=self.device, threads=1, workers=self.scale.workers),
+                       selection=column)
         return out
 
     # --- trials ---------------------------------------------------------------------------------------
