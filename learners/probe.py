@@ -30,19 +30,21 @@ class ProbeResult:
         predictions: ``(N, D)`` each sample's out-of-group prediction.
         errors: ``(N,)`` Euclidean error of each prediction (target units).
         baseline_errors: ``(N,)`` the same for the fold's training mean.
+        baseline_predictions: ``(N, D)`` that mean, per sample.
         folds: folds used; groups: distinct groups.
     """
 
     predictions: np.ndarray
     errors: np.ndarray
     baseline_errors: np.ndarray
+    baseline_predictions: np.ndarray
     folds: int
     groups: int
     labels: np.ndarray
 
-    def per_group(self, errors: np.ndarray) -> np.ndarray:
-        """Each group's median of ``errors``, in the order of ``np.unique(labels)``."""
-        return np.array([np.median(errors[self.labels == g]) for g in np.unique(self.labels)])
+    def per_group(self, errors: np.ndarray, statistic=np.median) -> np.ndarray:
+        """Each group's ``statistic`` (median) of ``errors``, in the order of ``np.unique(labels)``."""
+        return np.array([statistic(errors[self.labels == g]) for g in np.unique(self.labels)])
 
     @property
     def median_error(self) -> float:
@@ -52,6 +54,18 @@ class ProbeResult:
     @property
     def baseline_median_error(self) -> float:
         return float(np.median(self.per_group(self.baseline_errors)))
+
+    def label_summary(self, labels: np.ndarray) -> dict:
+        """For a 0/1 target probed as a number: how often ``prediction > 0.5`` names the label, on unseen groups
+        (``accuracy``: the mean over groups of each group's accuracy; ``sample_accuracy``), against the fold's
+        training mean (the majority label of what the probe was fit on: ``baseline_accuracy``)."""
+        truth = np.asarray(labels, dtype=np.float64).reshape(-1) > 0.5
+        right = (self.predictions[:, 0] > 0.5) == truth
+        base = (self.baseline_predictions[:, 0] > 0.5) == truth
+        return {"accuracy": float(self.per_group(right.astype(float), np.mean).mean()),
+                "sample_accuracy": float(right.mean()),
+                "baseline_accuracy": float(self.per_group(base.astype(float), np.mean).mean()),
+                "samples": int(len(truth)), "groups": self.groups, "folds": self.folds}
 
     def summary(self, scale: float = 1.0, unit: str = "") -> dict:
         """Errors times ``scale``: the median over groups (``median``, against the baseline's ``baseline_median``),
@@ -105,7 +119,7 @@ def linear_probe(features: np.ndarray, targets: np.ndarray, groups: np.ndarray, 
         baseline[test] = y[~test].mean(0)
     errors = np.linalg.norm(predictions - y, axis=1)
     baseline_errors = np.linalg.norm(baseline - y, axis=1)
-    return ProbeResult(predictions, errors, baseline_errors, folds, len(names), g)
+    return ProbeResult(predictions, errors, baseline_errors, baseline, folds, len(names), g)
 
 
 __all__ = ["ProbeResult", "linear_probe"]

@@ -53,3 +53,14 @@ def test_summary_scales_to_centimetres():
     summary = result.summary(100.0, "cm")
     assert summary["unit"] == "cm" and summary["samples"] == len(xy) and summary["groups"] == 9
     assert summary["median"] == pytest.approx(100 * result.median_error)
+
+
+def test_a_label_the_features_carry_is_named_on_unseen_positions_and_one_they_do_not_is_not():
+    rng, xy, groups = _grid()
+    labels = (groups % 2).astype(float)  # every other position high, as the planned set deals its volumes
+    carried = np.c_[labels + 0.05 * rng.normal(size=len(labels)), rng.normal(size=(len(labels), 9))]
+    named = linear_probe(carried, labels, groups, folds=5).label_summary(labels)
+    assert named["accuracy"] > 0.95 and named["groups"] == 25
+    blind = linear_probe(rng.normal(size=(len(labels), 10)), labels, groups, folds=5).label_summary(labels)
+    assert 0.25 < blind["accuracy"] < 0.75  # a coin: the features say nothing of the label
+    assert 0.3 < blind["baseline_accuracy"] < 0.7  # the majority label of 13 against 12 positions

@@ -7,6 +7,8 @@ For the crops of the given episode files, with a DCAE checkpoint:
   and tested on the others (grouped K-fold, `learners.probe`), against always guessing the mean;
 - the same to the spoon tip's pixel in the crop (forward kinematics of the recorded joint angles through
   the camera calibration of the file's `env_args`), on the frames where the tip is inside the crop;
+- the same to the scene's labels, barley high or low and bowl yellow or green, scored as how often the
+  probe names the label on unseen positions (`scene_label_probes`);
 - figures: a Fig.-7-style grid of originals against reconstructions at several bowl positions
   (`reconstructions.png`) and the probes' predictions against the truth (`probe.png`).
 Everything lands in `DIR/dcae_eval.json` (written last, atomically: a folder without it is unfinished).
@@ -117,6 +119,7 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
         "features": {"dim": int(features.shape[1]), "dead": int((features.std(0) < 1e-3).sum()),
                      "std": [float(v) for v in features.std(0)]},
         "bowl_probe_cm": bowl.summary(100.0, "cm"),
+        "scene_label_probes": _label_probes(features, images, positions, folds),
     }
     tip_probe_result = None
     if tip_probe:
@@ -152,6 +155,23 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
     return result
 
 
+SCENE_LABELS = (("barley_high", "volume", "high"), ("bowl_yellow", "bowl", "yellow"))  # (name, attribute, 1)
+
+
+def _label_probes(features: np.ndarray, images, positions: np.ndarray, folds: int) -> dict:
+    """Linear probes of the scene's labels (barley high or low, bowl yellow or green) on unseen positions: the
+    LSTM can only act on a difference its features carry (a scoop deep enough for low barley). None for a
+    label that does not vary in the data."""
+    from learners.probe import linear_probe
+
+    out = {}
+    for name, attribute, one in SCENE_LABELS:
+        labels = np.array([getattr(images.episodes[k], attribute) == one for k in images.episode], dtype=float)
+        out[name] = (linear_probe(features, labels, positions, folds=folds).label_summary(labels)
+                     if 0 < labels.mean() < 1 else None)
+    return out
+
+
 def _uid_key(uid: str) -> str:
     """``file:demo_N`` with the file resolved, so relative and absolute paths of one file compare equal."""
     file, _, name = uid.rpartition(":")
@@ -167,6 +187,10 @@ def format_result(result: dict) -> str:
              f"dead features: {result['features']['dead']}/{result['features']['dim']}",
              f"bowl position probe on unseen positions: median {b['median']:.2f} cm over positions (p90 "
              f"{b['p90']:.2f}; always guessing the mean: {b['baseline_median']:.2f} cm)"]
+    for name, probe in (result.get("scene_label_probes") or {}).items():
+        if probe:
+            lines.append(f"{name.replace('_', ' ')} probe on unseen positions: {100 * probe['accuracy']:.0f} % right "
+                         f"(the majority label: {100 * probe['baseline_accuracy']:.0f} %)")
     tip = result.get("spoon_tip_probe_px")
     if tip:
         lines.append(f"spoon tip probe: median {tip['median']:.1f} px (mean guess {tip['baseline_median']:.1f} px, "
