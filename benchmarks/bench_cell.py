@@ -2,7 +2,9 @@
 
 Baselines, measured in the same run: PyBullet's defaults (contact breaking threshold 0.02 m,
 50 solver iterations, no sleeping, reduced-coordinate grains) for physics; rendering the full
-640x480 Kinect frame and cutting the crop out of it, for the camera.
+640x480 Kinect frame and cutting the crop out of it, for the camera; and for the two-layer crop
+(issue 14), the single pass over every body it replaced, timed in alternating rounds in the same cell
+with the settled barley and again with the spoon dragging through it.
 """
 
 from __future__ import annotations
@@ -66,6 +68,31 @@ def _render_ms(renderer: str, full_frame: bool, n: int) -> float:
         return (time.perf_counter() - start) / n * 1000
 
 
+def _layered_vs_single_ms(n: int, spoon_in_barley: bool) -> tuple[list[float], list[float]]:
+    """Crop capture times (ms) with the two-layer render and with the single pass, rounds alternating."""
+    from workbench.sim.cell import CellConfig, ScoopCell
+
+    with ScoopCell(CellConfig(volume="high", renderer="tiny")) as cell:
+        cam = cell.camera
+        targets = _sweep_targets(cell, 8, period_s=8 * 4 / 240, tick_s=4 / 240) if spoon_in_barley else None
+        if targets:
+            cell.slave.set_target(targets[0])
+            cell.step(240)
+        times: dict[bool, list[float]] = {True: [], False: []}
+        for k in range(n + 1):
+            if targets:  # grains moving under the spoon between frames, as in a scoop
+                cell.slave.set_target(targets[k % len(targets)])
+                cell.step(4)
+            for layered in (k % 2 == 0, k % 2 == 1):
+                cam.layered = layered
+                start = time.perf_counter()
+                cam.capture()
+                if k:  # the first round draws the background: not counted
+                    times[layered].append((time.perf_counter() - start) * 1000)
+        cam.layered = True
+    return times[True], times[False]
+
+
 def run(quick: bool) -> list[dict]:
     from workbench.sim.camera import load_egl
     from workbench.sim.cell import PhysicsConfig
@@ -87,6 +114,14 @@ def run(quick: bool) -> list[dict]:
     figures.append({"figure": "RGB-D crop render, TinyRenderer, off-axis crop", "value": tiny, "unit": "ms",
                     "baseline": full, "ratio": full / tiny, "goal": "<= 3 ms", "met": tiny <= 3.0,
                     "notes": "baseline: full 640x480 frame, then cropped"})
+    for scene, spoon in (("settled barley, arm at the ready pose", False), ("spoon dragging through the barley", True)):
+        layered, single = _layered_vs_single_ms(n, spoon)
+        lay_med, single_med = float(np.median(layered)), float(np.median(single))
+        figures.append({"figure": f"RGB-D crop, TinyRenderer, two layers: {scene}", "value": lay_med, "unit": "ms",
+                        "baseline": single_med, "ratio": single_med / lay_med, "goal": "<= 3 ms", "met": lay_med <= 3.0,
+                        "notes": f"median of {len(layered)}, min {min(layered):.2f} ms (single pass min "
+                                 f"{min(single):.2f} ms); baseline: one pass over every body, same cell, "
+                                 f"alternating rounds"})
     import pybullet
     from pybullet_utils import bullet_client
 

@@ -9,6 +9,14 @@ Depth is the Kinect's: metric z-depth through a structured-light disparity model
 disparity = f b / z with f = 580 px and baseline b = 7.5 cm, Gaussian disparity noise
 (sigma 0.065 px, i.e. 1.5 mm at 1 m) and quantisation to 1/8 px, so the error and the step between
 depth levels grow with z squared (about 7 mm steps at 1.6 m). Readings outside 0.8-4.0 m are 0.
+
+With TinyRenderer the crop is drawn in two layers (`KinectCamera.layered`, the default): the bodies
+that never move (the table and the bowl: `set_layers`) once per cell into a cached background, and
+every capture only the moving bodies (arms, grains), composited per pixel by depth (the nearer
+wins). TinyRenderer pays per covered pixel and per triangle; the table covers the whole crop, so the
+background costs ~3-4 ms once instead of every frame. A body hidden for a pass (alpha 0) is skipped by
+TinyRenderer, colour and depth. The images equal the single pass (`layered = False`: every body,
+every capture) up to depth ties: tests/workbench/sim/test_camera_layers.py.
 """
 
 from __future__ import annotations
@@ -135,12 +143,17 @@ class KinectCamera:
         seed: seeds the depth noise; the same seed and capture sequence give identical images.
         renderer: "egl" (PyBullet's EGL plugin, CPU Mesa or GPU), "tiny" (TinyRenderer), or "auto"
             (see `default_renderer`).
+        layered: with TinyRenderer, draw the static bodies named by `set_layers` once into a cached
+            background and only the moving ones each capture (see the module's docstring).
 
     Attributes:
         calibration: the frozen `CameraCalibration` (what perception and policies get).
+        layered: True while captures are drawn in two layers; set False for one pass over every body
+            (the renderer before issue 14: the reference the layered images are tested against).
     """
 
-    def __init__(self, client, config: KinectConfig = KinectConfig(), seed: int = 0, renderer: str = "auto"):
+    def __init__(self, client, config: KinectConfig = KinectConfig(), seed: int = 0, renderer: str = "auto",
+                 layered: bool = True):
         if renderer not in ("auto", "egl", "tiny"):
             raise UserError(f"renderer {renderer!r} is unknown: use auto, egl or tiny")
         self.client = client
@@ -159,6 +172,59 @@ class KinectCamera:
         self.crop_origin = self.calibration.crop_origin
         self.crop_projection = self._projection(*self.crop_origin, config.crop, config.crop)
         self.full_projection = self._projection(0, 0, KINECT_WIDTH, KINECT_HEIGHT)
+        # Two-layer rendering (TinyRenderer only: EGL draws a body of alpha 0 as transparent, not absent).
+        self.layered = layered and renderer == "tiny"
+        self._static: list[tuple[int, list[tuple[int, int, tuple]]]] = []  # (body, [(link, shape, rgba)])
+        self._moving: list[tuple[int, list[tuple[int, int, tuple]]]] = []
+        self._background: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}  # (w, h, poses) -> (rgba, zbuf)
+
+    # --- layers ----------------------------------------------------------------------------------
+    def set_layers(self, static: list[int], moving: list[int]) -> None:
+        """Name the bodies that never move (drawn once into the cached background) and those that do.
+
+        A body in neither list is drawn in both passes: right for a body that stays put, a stale copy in
+        the background for one that moves. The background is redrawn whenever a static body's pose changes.
+        """
+        self._static = [(b, _visuals(self.client, b)) for b in static]
+        self._moving = [(b, _visuals(self.client, b)) for b in moving]
+        self._background.clear()
+
+    def _show(self, bodies, visible: bool) -> None:
+        change = self.client.changeVisualShape
+        for body, shapes in bodies:
+            for link, shape, rgba in shapes:
+                change(body, link, shapeIndex=shape, rgbaColor=rgba if visible else (*rgba[:3], 0.0))
+
+    def _render(self, width: int, height: int, proj) -> tuple[np.ndarray, np.ndarray]:
+        # The EGL plugin prints its GL vendor ("ven = ...") on its first renders; silencing costs ~10 us.
+        with quiet_c_output() if self.renderer == "egl" else contextlib.nullcontext():
+            _, _, rgba, zbuf, _ = self.client.getCameraImage(
+                width, height, self.view, proj, renderer=self._flag, flags=self.client.ER_NO_SEGMENTATION_MASK,
+                shadow=0, lightDirection=(0.3, 0.2, 1.0),
+            )
+        return (np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4),
+                np.asarray(zbuf).reshape(height, width))  # float32 from PyBullet
+
+    def _render_layered(self, width: int, height: int, proj) -> tuple[np.ndarray, np.ndarray]:
+        poses = tuple(self.client.getBasePositionAndOrientation(b) for b, _ in self._static)
+        key = (width, height, poses)
+        if key not in self._background:
+            self._background = {k: v for k, v in self._background.items() if k[2] == poses}
+            self._show(self._moving, False)
+            try:
+                self._background[key] = self._render(width, height, proj)
+            finally:
+                self._show(self._moving, True)
+        bg_rgba, bg_z = self._background[key]
+        self._show(self._static, False)
+        try:
+            rgba, zbuf = self._render(width, height, proj)
+        finally:
+            self._show(self._static, True)
+        behind = bg_z < zbuf  # the background is nearer there (nothing moving drawn: zbuf = 1)
+        # One 32-bit word per RGBA pixel: a quarter of the work of selecting the channels one by one.
+        rgba = np.where(behind, _words(bg_rgba), _words(rgba)).view(np.uint8).reshape(height, width, 4)
+        return rgba, np.where(behind, bg_z, zbuf)
 
     # --- geometry --------------------------------------------------------------------------------
     def _projection(self, u0: int, v0: int, width: int, height: int) -> list[float]:
@@ -188,14 +254,12 @@ class KinectCamera:
         else:
             width = height = self.config.crop
             proj = self.crop_projection
-        # The EGL plugin prints its GL vendor ("ven = ...") on its first renders; silencing costs ~10 us.
-        with quiet_c_output() if self.renderer == "egl" else contextlib.nullcontext():
-            _, _, rgba, zbuf, _ = self.client.getCameraImage(
-                width, height, self.view, proj, renderer=self._flag, flags=self.client.ER_NO_SEGMENTATION_MASK,
-                shadow=0, lightDirection=(0.3, 0.2, 1.0),
-            )
-        rgb = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[..., :3].copy()
-        zbuf = np.asarray(zbuf, dtype=np.float64).reshape(height, width)
+        if self.layered and self._static:
+            rgba, zbuf = self._render_layered(width, height, proj)
+        else:
+            rgba, zbuf = self._render(width, height, proj)
+        rgb = rgba[..., :3].copy()
+        zbuf = zbuf.astype(np.float64)
         near, far = self.config.near, self.config.far
         depth = far * near / (far - (far - near) * zbuf)
         return rgb, self.kinect_depth(depth)
@@ -210,3 +274,18 @@ class KinectCamera:
         out = fb / np.maximum(disparity, 1e-6)
         out[(depth < _MIN_RANGE_M) | (depth > _MAX_RANGE_M)] = 0.0
         return out.astype(np.float32)
+
+
+def _words(rgba: np.ndarray) -> np.ndarray:
+    """(H, W, 4) uint8 as (H, W) uint32, no copy."""
+    return np.ascontiguousarray(rgba).view(np.uint32)[..., 0]
+
+
+def _visuals(client, body: int) -> list[tuple[int, int, tuple]]:
+    """(link, shape index within the link, rgba) of each visual shape of `body`, as loaded."""
+    shapes, seen = [], {}
+    for entry in client.getVisualShapeData(body):
+        link = entry[1]
+        shapes.append((link, seen.get(link, 0), tuple(entry[7])))
+        seen[link] = seen.get(link, 0) + 1
+    return shapes
