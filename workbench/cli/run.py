@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import time
 from pathlib import Path
 
 from workbench.cli.cell_options import add_cell_options, cell_config_from_args
@@ -15,6 +17,18 @@ from workbench.execution.build import POLICIES
 from workbench.execution.gate import GATED_POLICIES, GATES
 from workbench.execution.learned import DEFAULT_HORIZON_S
 from workbench.execution.loop import LoopConfig
+
+_IMPORTED = time.monotonic()
+
+
+def seconds_since_start() -> float:
+    """Wall seconds since this process started (Linux's /proc), else since this module was imported."""
+    try:
+        start_ticks = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])
+        uptime = float(Path("/proc/uptime").read_text().split()[0])
+        return max(0.0, uptime - start_ticks / os.sysconf("SC_CLK_TCK"))
+    except (OSError, ValueError, IndexError):
+        return time.monotonic() - _IMPORTED
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -79,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
     loop = LoopConfig(tick_hz=args.tick_hz, policy_hz=args.policy_hz, max_seconds=args.max_seconds,
                       safety=safety)
     with ScoopCell(config, gui=args.gui) as cell:
+        settle_s = cell.sim_time
         policy = make_policy(args.policy, cell.camera, args.dcae, args.lstm, horizon_s=args.horizon, gate=args.gate)
         video = RunVideo(args.record, caption=f"{args.policy} {config.position_name}") if args.record else None
         bar = SimTimeBar(f"{args.policy} at {config.position_name}" + (" (recording)" if video else ""),
@@ -96,11 +111,20 @@ def run(args: argparse.Namespace) -> int:
             est = result.info["estimate"]["xy"]
             result.info["perception_error_m"] = float(((est[0] - cell.bowl_xy[0]) ** 2
                                                        + (est[1] - cell.bowl_xy[1]) ** 2) ** 0.5)
+        simulated = cell.sim_time
+    wall = seconds_since_start()
+    result.info["real_time"] = {"simulated_s": simulated, "settle_s": settle_s, "loop_s": result.duration,
+                                "outcome_s": simulated - settle_s - result.duration, "command_wall_s": wall,
+                                "command_factor": simulated / wall, "loop_factor": result.real_time_factor}
     result.save_json(log_path)
     o = result.outcome
     print(f"{'success' if o.success else 'failure'}: {o.in_spoon} grains in the spoon, {o.spilled} spilled; "
           f"{result.duration:.1f} s; ticks {json.dumps(result.ticks_by_policy)}; "
           f"sense-predict-act {result.latency_ms['mean']:.1f} ms mean; real-time factor {result.real_time_factor:.2f}")
+    rt = result.info["real_time"]
+    print(f"  real time: {rt['command_factor']:.2f}x for the whole command ({simulated:.1f} s simulated: "
+          f"settling {settle_s:.1f} s, loop {result.duration:.1f} s, lift and hold {rt['outcome_s']:.1f} s; "
+          f"{wall:.1f} s of wall time since the command started); the loop alone {result.real_time_factor:.2f}x")
     sf = result.safety
     print(f"  wrist force: peak {sf['peak_force']:.0f} N, {sf['time_above_limit']:.3f} s above "
           f"{sf['force_limit']:g} N, "
