@@ -105,14 +105,14 @@ def run(args: argparse.Namespace) -> int:
                             "the workspace's edge within a second and the spoon starts to turn")
     input_file(args.replay, "--replay", "record one with --device-log LOG.json")
     base = cell_config_from_args(args)
-    if args.device == "spacemouse":  # before the window takes its ~20 s to open
-        from workbench.teleop.spacemouse import import_hid
-
-        import_hid()
     if gui:
         instead = {"keyboard": "use --device scripted (headless)",
                    "spacemouse": "add --headless, or use --device scripted"}.get(args.device, "drop --gui")
         require_display(f"teleop {'--device ' + args.device if people else '--gui'}", instead)
+    if args.device == "spacemouse":  # before the window takes its ~20 s to open
+        from workbench.teleop.spacemouse import import_hid
+
+        import_hid()
     output_file(args.out, "--out", "demos.h5")
     for flag, path, example in (("--record", args.record, "demo.mp4"), ("--device-log", args.device_log, "log.json"),
                                 ("--hud-file", args.hud_file, "hud.txt")):
