@@ -102,7 +102,8 @@ def train_dcae_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
                          f"expects {model_config.image_size}x{model_config.image_size}; set image_size accordingly")
     seed_everything(tcfg.seed)
     model = DCAE(model_config)
-    history = fit_dcae(model, train_set.images, held_set.images if held_set else None, tcfg)
+    history = fit_dcae(model, train_set.images, held_set.images if held_set else None, tcfg,
+                       episode=train_set.episode)  # scene_weight's per-episode scenes
 
     calib_images, source = (held_set.images, "held-out") if held_set else (train_set.images, "training")
     device = resolve_device(tcfg.device)

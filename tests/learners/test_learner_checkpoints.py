@@ -126,3 +126,14 @@ def test_copied_checkpoint_loads_anywhere(trained, tmp_path):
     copy = tmp_path / "moved.pt"
     shutil.copy(trained["dcae"].checkpoint, copy)
     assert load_dcae(copy).fingerprint == load_dcae(trained["dcae"].checkpoint).fingerprint
+
+
+def test_the_dcae_job_trains_with_the_scene_weight_it_is_given(tmp_path, episode_file):
+    """The loss options that need each crop's episode (scene_weight) work through the job, not only fit_dcae."""
+    from learners.data import EpisodeFilter
+    from learners.jobs import train_dcae_job
+    from learners.train import DCAETrainConfig
+
+    result = train_dcae_job([episode_file], [EpisodeFilter(sources=("teleop",))], "rgb", tmp_path / "D.pt",
+                            train_config=DCAETrainConfig(epochs=1, batch_size=16, progress=False, scene_weight=10.0))
+    assert (tmp_path / "D.pt").is_file() and result.summary["train_images"] > 0
