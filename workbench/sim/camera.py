@@ -16,7 +16,8 @@ every capture only the moving bodies (arms, grains), composited per pixel by dep
 wins). TinyRenderer pays per covered pixel and per triangle; the table covers the whole crop, so the
 background costs ~3-4 ms once instead of every frame. A body hidden for a pass (alpha 0) is skipped by
 TinyRenderer, colour and depth. The images equal the single pass (`layered = False`: every body,
-every capture) up to depth ties: tests/workbench/sim/test_camera_layers.py.
+every capture) up to depth ties: tests/workbench/sim/test_camera_layers.py. EGL and a cell in
+PyBullet's window (`ScoopCell(gui=True)`, where a hidden body could flicker) keep the single pass.
 """
 
 from __future__ import annotations

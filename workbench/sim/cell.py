@@ -172,8 +172,10 @@ class ScoopCell:
         pts = pour_positions(self.bowl_shape, self.bowl_xy, GRAIN_COUNTS[config.volume], self.rng)
         self.grain_ids = create_grains(c, pts, phys.grain_maximal_coordinates, phys.grain_sleeping)
         # The table and the bowl never move: the camera draws them once (its cached background layer).
+        # Not in a window: hiding bodies for a pass could show there as a flicker.
         self.camera.set_layers(static=[self.table_id, self.bowl_id],
                                moving=[self.slave.body, self.master.body, *self.grain_ids])
+        self.camera.layered = self.camera.layered and not gui
         self.sim_time = 0.0
         if settle:
             self.settle()

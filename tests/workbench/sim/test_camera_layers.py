@@ -64,8 +64,9 @@ def test_layers_restore_every_colour_and_redraw_when_a_static_body_moves(cell_fa
     _assert_same(*_both(cell))
 
 
-def test_egl_and_the_gui_keep_one_pass(cell_factory):
+def test_one_pass_where_asked_for(cell_factory):
     from workbench.sim.camera import KinectCamera
 
     cell = cell_factory(renderer="tiny", settle=False)
+    assert cell.camera.layered
     assert not KinectCamera(cell.client, renderer="tiny", layered=False).layered
