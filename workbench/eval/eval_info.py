@@ -32,7 +32,8 @@ def _episode_wall_s(row: dict) -> float | None:
 def _aggregate(rows: Sequence[dict]) -> dict[str, Any]:
     k, n = sum(bool(r["success"]) for r in rows), len(rows)
     lo, hi = wilson_interval(k, n)
-    return {"n_episodes": n, "n_success": k, "seeds": sorted({int(r["seed"]) for r in rows}),
+    seeds = sorted({int(r["seed"]) for r in rows if r.get("seed") is not None})
+    return {"n_episodes": n, "n_success": k, "seeds": seeds,
             "pc_success": 100.0 * k / n if n else float("nan"), "pc_success_wilson95": [100.0 * lo, 100.0 * hi]}
 
 
@@ -45,7 +46,8 @@ def eval_info(rows: Sequence[dict], eval_s: float | None = None, group: str = "p
             (a resumed evaluation reuses runs, so its elapsed time says little).
         group: the row field that forms `per_group` (lerobot-eval: the task group; here the policy).
     """
-    per_episode = [{"episode_ix": i, "success": bool(r["success"]), "seed": int(r["seed"]),
+    per_episode = [{"episode_ix": i, "success": bool(r["success"]),
+                    "seed": None if r.get("seed") is None else int(r["seed"]),  # rows made by hand may lack one
                     **{k: r[k] for k in (group, "position", "trial", "bowl", "volume", "grains", "duration")
                        if k in r}}
                    for i, r in enumerate(rows)]
