@@ -72,7 +72,8 @@ def _fsync_dir(path: Path) -> None:
             os.close(fd)
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether a process with this id exists (a temporary file's writer that may still be writing)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -304,7 +305,7 @@ class EpisodeStore:
         removed = []
         for p in candidates:
             m = _TMP_RE.search(p.name) or _CONSOLIDATE_TMP_RE.search(p.name)
-            if m and not _pid_alive(int(m["pid"])):
+            if m and not pid_alive(int(m["pid"])):
                 with contextlib.suppress(OSError):
                     p.unlink()
                     removed.append(p)

@@ -26,6 +26,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+from learners.episodes.store import pid_alive
 from workbench.errors import UserError
 
 CODEBASE_VERSION = "v3.0"
@@ -126,23 +127,13 @@ def check_out_dir(out: str | os.PathLike, overwrite: bool) -> Path:
     return out
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def remove_stale(out: Path, suffix: str) -> None:
     """Delete `.<out name>.<pid><suffix>` temporaries beside `out` left by writers that died (killed with -9:
     no cleanup ran); a live writer's are kept."""
     pattern = re.compile(rf"^\.{re.escape(out.name)}\.(\d+){re.escape(suffix)}")
     for p in out.parent.glob(f".{glob.escape(out.name)}.*"):
         m = pattern.match(p.name)
-        if m and not _pid_alive(int(m[1])):
+        if m and not pid_alive(int(m[1])):
             if p.is_dir():
                 shutil.rmtree(p, ignore_errors=True)
             else:
