@@ -131,7 +131,8 @@ def load_egl(client) -> bool:
 
 def default_renderer() -> str:
     """EGL where a GPU drives it; TinyRenderer on the CPU, where it measured faster at 130x130
-    (6-8 ms against 13-16 ms for EGL on Mesa llvmpipe: benchmarks/bench_cell.py)."""
+    (6-8 ms in one pass, 4-6 ms in two layers, against 13-30 ms for EGL on Mesa llvmpipe:
+    benchmarks/bench_cell.py)."""
     return "egl" if os.path.exists("/dev/nvidia0") else "tiny"
 
 
@@ -185,6 +186,8 @@ class KinectCamera:
 
         A body in neither list is drawn in both passes: right for a body that stays put, a stale copy in
         the background for one that moves. The background is redrawn whenever a static body's pose changes.
+        The bodies' colours are read here and restored after every pass: after recolouring a body
+        (`changeVisualShape`), call this again.
         """
         self._static = [(b, _visuals(self.client, b)) for b in static]
         self._moving = [(b, _visuals(self.client, b)) for b in moving]
