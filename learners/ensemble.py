@@ -71,11 +71,35 @@ def fit_ensemble_members(config: LSTMConfig, train_sequences: Sequence[np.ndarra
     tcfg = train_config or LSTMTrainConfig()
     if extra < 0:
         raise UserError(f"an LSTM ensemble cannot have {extra} extra members; use 0 (off) or more")
+    _, _, members, info = _fit_ensemble(config, train_sequences, held_out_sequences, tcfg, extra, with_main=False)
+    return members, info
+
+
+def fit_main_and_members(config: LSTMConfig, train_sequences: Sequence[np.ndarray],
+                         held_out_sequences: Sequence[np.ndarray], train_config: LSTMTrainConfig
+                         ) -> tuple[SequenceLSTM, dict, list[SequenceLSTM], dict | None]:
+    """The main LSTM (every training episode, the run's seed: as without an ensemble) and its
+    ``train_config.ensemble - 1`` members, side by side with ``train_config.workers`` > 1.
+
+    Returns:
+        ``(main, its history, members, members' info or None without members)``.
+    """
+    main, history, members, info = _fit_ensemble(config, train_sequences, held_out_sequences, train_config,
+                                                 train_config.ensemble - 1, with_main=True)
+    return main, history, members, info if members else None
+
+
+def _fit_ensemble(config, train_sequences, held_out_sequences, tcfg, extra: int, with_main: bool):
     start = time.perf_counter()
     plan = member_plan(len(train_sequences), tcfg.seed, extra)
-    trained = fit_lstms(config, [[train_sequences[i] for i in r] for _, r in plan], held_out_sequences,
-                        [seed for seed, _ in plan], tcfg)
-    return [m for m, _ in trained], members_record(plan, [h for _, h in trained], time.perf_counter() - start)
+    sets = [[train_sequences[i] for i in r] for _, r in plan]
+    seeds = [seed for seed, _ in plan]
+    if with_main:
+        sets, seeds = [list(train_sequences), *sets], [tcfg.seed, *seeds]
+    trained = fit_lstms(config, sets, held_out_sequences, seeds, tcfg)
+    main, history = trained.pop(0) if with_main else (None, None)
+    info = members_record(plan, [h for _, h in trained], time.perf_counter() - start)
+    return main, history, [m for m, _ in trained], info
 
 
 def member_plan(episodes: int, seed: int, extra: int) -> list[tuple[int, np.ndarray]]:

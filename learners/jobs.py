@@ -40,7 +40,7 @@ from learners.data import (
     split_episodes,
 )
 from learners.dcae import DCAE, DCAEConfig
-from learners.ensemble import disagreement, ensemble_predictions, fit_lstms, member_plan, members_record
+from learners.ensemble import disagreement, ensemble_predictions, fit_main_and_members
 from learners.episodes.errors import UserError
 from learners.episodes.spec import DEFAULT_RATE_HZ
 from learners.feature_bank import FeatureBank
@@ -190,13 +190,7 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     normaliser = MinMaxNormaliser.fit(train_raw, lo, hi)
     train_seqs = [normaliser.normalise(r) for r in train_raw]
     held_seqs = [normaliser.normalise(r) for r in held_raw]
-    # The main LSTM (every training episode, the run's seed: as without an ensemble) and the K - 1 members,
-    # side by side with tcfg.workers > 1.
-    start_models = time.perf_counter()
-    plan = member_plan(len(train_seqs), tcfg.seed, tcfg.ensemble - 1)
-    trained = fit_lstms(model_config, [train_seqs] + [[train_seqs[i] for i in r] for _, r in plan], held_seqs,
-                        [tcfg.seed] + [seed for seed, _ in plan], tcfg)
-    (model, history), member_results = trained[0], trained[1:]
+    model, history, members, ensemble_info = fit_main_and_members(model_config, train_seqs, held_seqs, tcfg)
 
     calib_seqs, source = (held_seqs, "held-out") if held_seqs else (train_seqs, "training")
     f = model_config.feature_dim
@@ -209,9 +203,6 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     # The force signal: |filtered F| over every selected demonstration (the range the policy has felt).
     forces = np.concatenate([force_magnitudes(read_wrench(e), DEFAULT_RATE_HZ) for e in chosen])
     force_threshold = calibrate("force", forces, ccfg.quantile, ccfg.low_quantile, "training")
-    members = [m for m, _ in member_results]
-    ensemble_info = (members_record(plan, [h for _, h in member_results], time.perf_counter() - start_models)
-                     if member_results else None)
     bank = (FeatureBank.build(train_seqs, ccfg.feature_k, ccfg.feature_window, ccfg.feature_bank_size)
             if ccfg.feature_bank_size else None)
     with thread_limit(tcfg.threads):
