@@ -2,11 +2,18 @@
 
 Steps, each resumable (a finished step's outputs are reused when the command is run again):
 1. demonstrations: experiment 2's set (every position, bowl x volume) by the scripted operator;
-2. planned images: the grid augmentation set (experiment 3);
+2. planned images: the grid augmentation set (experiment 3), over both bowls and both volumes (each
+   cell one combination, the paper's 100 x 45 x 3 in total);
 3. DCAEs: A1 (s1, RGB and depth: experiment 1), A4 (s4), A1A4 (s1+s4: experiment 2's columns),
-   A1-A7r (every position + planned images: experiment 3);
+   A1-A7r (every position + planned images: experiment 3); docs/paper.md says how each name is read;
 4. LSTMs for the six columns of Table I;
-5. trials of the learned and hybrid policies at s1 and s4 for each column the paper filled in.
+5. trials of the learned, hybrid and mixed policies at s1 and s4 for each cell the paper filled in
+   (the bowl x volume combinations spread over a cell's trials), and the learned policy with the
+   depth-DCAE at s1 (experiment 1).
+
+Outputs: `table.md` (the paper's table, ours, the hybrid and mixed rows, with Wilson 95 % intervals),
+`table.json`, `results.json` (one row per trial), `stages.json` (wall time per stage, summed over the
+sittings that did the work) and the models' figures (`models/*_reconstruction.png`, `*_loss.png`).
 
 A folder holds one reproduction: `DIR/paper.json` records its scale (all but `workers`, which does not
 change a result) and seed, and a rerun with another `--scale` or `--seed` is refused naming the
@@ -21,10 +28,13 @@ from __future__ import annotations
 
 import json
 import os
+import time
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from workbench.errors import UserError
+from workbench.eval.report import wilson_interval
 from workbench.resume import describe, differences, normalized
 
 COLUMNS = ("A1-A7r_s1", "A1-A7r_s1s4", "A1-A7r_s4", "A1_s1", "A4_s4", "A1A4_s1s4")
@@ -55,7 +65,7 @@ class Scale:
     def named(name: str) -> Scale:
         if name == "paper":
             return Scale("paper", repetitions=5, grid=10, poses=45, rotations=3, dcae_epochs=50,
-                         lstm_iterations=3000, trials=4)
+                         lstm_iterations=3000, trials=5)
         if name == "small":
             return Scale("small", repetitions=1, grid=3, poses=6, rotations=3, dcae_epochs=8,
                          lstm_iterations=600, trials=2)
@@ -66,31 +76,50 @@ def _symbol(success_rate: float) -> str:
     return "○" if success_rate >= 0.5 else "×"
 
 
-def format_table(results: dict[tuple[str, str], float], title: str, rates: bool = True) -> list[str]:
-    """Markdown rows of Table I from {(row, column): success rate} (`rates`: show them in brackets)."""
+def cell_text(successes: int, trials: int) -> str:
+    """``○ 4/5 (80 %, 38-96 %)``: the symbol, the count, the rate and its Wilson 95 % interval."""
+    lo, hi = wilson_interval(successes, trials)
+    rate = successes / trials
+    return f"{_symbol(rate)} {successes}/{trials} ({100 * rate:.0f} %, {100 * lo:.0f}–{100 * hi:.0f} %)"
+
+
+def format_table(results: dict[tuple[str, str], tuple[int, int] | float], title: str) -> list[str]:
+    """Markdown rows of Table I from {(row, column): (successes, trials)}, or a bare symbol per cell from
+    {(row, column): 1.0 or 0.0} (the paper's own table, which gives no counts)."""
     lines = [f"| {title} | " + " | ".join(COLUMNS) + " |", "|---|" + "---|" * len(COLUMNS)]
     for row in ROWS:
         cells = []
         for col in COLUMNS:
+            value = results.get((row, col))
             if (row, col) not in TESTED:
                 cells.append("–")
-            elif (row, col) in results:
-                rate = results[(row, col)]
-                cells.append(f"{_symbol(rate)} ({100 * rate:.0f} %)" if rates else _symbol(rate))
-            else:
+            elif value is None:
                 cells.append("?")
+            elif isinstance(value, tuple):
+                cells.append(cell_text(*value))
+            else:
+                cells.append(_symbol(value))
         lines.append(f"| position {row} | " + " | ".join(cells) + " |")
     return lines
 
 
-def write_table(learned: dict, hybrid: dict, out: Path, notes: list[str]) -> Path:
+ROW_SETS = (("learned", "Learned (DCAE + LSTM-RNN), the paper's method"),
+            ("hybrid", "Hybrid (learned, planner fallback when the confidence gate fires)"),
+            ("mixed", "Mixed (the demonstrated scoop retargeted to the perceived bowl)"))
+
+
+def write_table(counts: dict[str, dict], out: Path, notes: list[str]) -> Path:
+    """table.md: the paper's Table I, then ours for each policy in ROW_SETS present in ``counts``
+    ({policy: {(row, column): (successes, trials)}})."""
     paper = {k: (1.0 if v == "○" else 0.0) for k, v in PAPER_TABLE.items()}
     lines = ["# Results of scooping using DCAE and LSTM-RNN (Table I, reproduced)", "",
              "Cells: ○ when at least half of the trials succeed (>= 5 grains in the spoon after lifting "
-             "5 cm and holding 1 s), × otherwise, – not tested (as in the paper); the success rate in brackets.",
-             "", "## Paper", "", *format_table(paper, "paper", rates=False), "", "## Learned (DCAE + LSTM-RNN)", "",
-             *format_table(learned, "learned"), "", "## Hybrid (learned, planner fallback)", "",
-             *format_table(hybrid, "hybrid"), "", "## Notes", "", *[f"- {n}" for n in notes], ""]
+             "5 cm and holding 1 s), × otherwise, – not tested (as in the paper); then successes/trials, the "
+             "success rate and its Wilson 95 % interval.", "", "## Paper", "", *format_table(paper, "paper")]
+    for policy, title in ROW_SETS:
+        if policy in counts:
+            lines += ["", f"## {title}", "", *format_table(counts[policy], policy)]
+    lines += ["", "## Notes", "", *[f"- {n}" for n in notes], ""]
     out.write_text("\n".join(lines))
     return out
 
@@ -143,6 +172,21 @@ class PaperReproduction:
     def say(self, text: str) -> None:
         print(f"[paper/{self.scale.name}] {text}", flush=True)
 
+    @contextmanager
+    def stage(self, name: str):
+        """Add the wall time of the block to ``stages.json[name]`` (summed over sittings: a resumed stage
+        that finds its outputs adds ~0 s, so the sum is what the stage cost)."""
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            path = self.out / "stages.json"
+            stages = json.loads(path.read_text()) if path.is_file() else {}
+            stages[name] = round(stages.get(name, 0.0) + time.perf_counter() - start, 1)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_text(json.dumps(stages, indent=1))
+            os.replace(tmp, path)
+
     # --- data ----------------------------------------------------------------------------------------
     def collect(self) -> None:
         from tqdm import tqdm
@@ -151,16 +195,22 @@ class PaperReproduction:
 
         plan = experiment_plan(2, base_seed=self.seed, repetitions=self.scale.repetitions)
         self.say(f"1/5 demonstrations: {len(plan)} (experiment 2's set) -> {self.demos}")
-        summary = collect(plan, self.demos, workers=self.scale.workers, progress=tqdm)
+        with self.stage("1 demonstrations"):
+            summary = collect(plan, self.demos, workers=self.scale.workers, progress=tqdm)
         self.say(summary.format().splitlines()[0])
 
     def plan_images(self) -> None:
         from workbench.data.plan_dataset import PlanDatasetConfig, run_dataset
 
         s = self.scale
-        self.say(f"2/5 planned images: {s.grid}x{s.grid} cells x {s.poses} poses x {s.rotations} rotations")
-        report = run_dataset(PlanDatasetConfig(out=str(self.planned), grid=s.grid, poses=s.poses,
-                                               rotations=s.rotations, seed=self.seed), workers=s.workers)
+        self.say(f"2/5 planned images: {s.grid}x{s.grid} cells x {s.poses} poses x {s.rotations} rotations, "
+                 f"both bowls and volumes (one combination a cell)")
+        # Both bowls and volumes, as the trials use them: each cell one combination, so the total stays the
+        # paper's 100 x 45 x 3 (docs/paper.md).
+        with self.stage("2 planned images"):
+            report = run_dataset(PlanDatasetConfig(out=str(self.planned), grid=s.grid, poses=s.poses,
+                                                   rotations=s.rotations, bowl="both", volume="both",
+                                                   seed=self.seed), workers=s.workers)
         self.say(f"   {report.get('images_in_file', '?')} images in {self.planned}")
 
     # --- models ---------------------------------------------------------------------------------------
@@ -175,9 +225,10 @@ class PaperReproduction:
         spec = parse_experiment(f"{name}_s1")
         data = [self.demos] + ([self.planned] if spec.dcae_planner_images else [])
         self.say(f"3/5 DCAE {name} ({modality}) on {', '.join(p.name for p in data)}")
-        train_dcae_job(data, spec.dcae_filters(), modality, out,
-                       train_config=DCAETrainConfig(epochs=self.scale.dcae_epochs, seed=self.seed, device=self.device),
-                       selection=name)
+        with self.stage(f"3 DCAE {name} ({modality})"):
+            train_dcae_job(data, spec.dcae_filters(), modality, out,
+                           train_config=DCAETrainConfig(epochs=self.scale.dcae_epochs, seed=self.seed,
+                                                        device=self.device), selection=name)
         return out
 
     def lstm(self, column: str, modality: str = "rgb") -> Path:
@@ -191,50 +242,77 @@ class PaperReproduction:
         spec = parse_experiment(column)
         dcae = self.dcae(column.split("_")[0], modality)
         self.say(f"4/5 LSTM {column} ({modality})")
-        train_lstm_job([self.demos], spec.lstm_filters(), dcae, out,
-                       train_config=LSTMTrainConfig(iterations=self.scale.lstm_iterations, seed=self.seed,
-                                                    device=self.device, threads=1, workers=self.scale.workers),
-                       selection=column)
+        with self.stage(f"4 LSTM {column} ({modality})"):
+            train_lstm_job([self.demos], spec.lstm_filters(), dcae, out,
+                           train_config=LSTMTrainConfig(iterations=self.scale.lstm_iterations, seed=self.seed,
+                                                        device=self.device, threads=1, workers=self.scale.workers),
+                           selection=column)
         return out
 
     # --- trials ---------------------------------------------------------------------------------------
-    def trials(self, column: str, policy: str, modality: str = "rgb") -> dict[str, float]:
+    def trials(self, column: str, policy: str, modality: str = "rgb") -> list[dict]:
+        """The trial rows of ``policy`` in ``column``'s tested cells (run or reused)."""
         from tqdm import tqdm
 
-        from workbench.eval.evaluation import make_cases, run_cases, summarize
+        from workbench.eval.evaluation import make_cases, run_cases
 
         rows = [r for (r, c) in TESTED if c == column]
         lstm = self.lstm(column, modality)
         out = self.out / "trials" / f"{column}_{modality}"
         cases = make_cases([policy], sorted(rows), self.scale.trials, base_seed=self.seed + 77)
-        results = run_cases(cases, out, None, lstm, workers=self.scale.workers, progress=tqdm)
-        summary = summarize(results)[policy]
-        return {row: summary[row]["success_rate"] for row in rows}
+        with self.stage(f"5 trials {column} ({modality}) {policy}"):
+            results = run_cases(cases, out, None, lstm, workers=self.scale.workers, progress=tqdm)
+        return [{"column": column, "modality": modality, "row": r["position"], "position": r["position"],
+                 "policy": r["policy"], "bowl": r["bowl"], "volume": r["volume"], "seed": r["seed"],
+                 "success": bool(r["success"]), "grains": int(r["grains"]),
+                 "learned_share": float(r["learned_share"]), "fallbacks": int(r["fallbacks"])} for r in results]
 
-    def run(self) -> Path:
+    def policies(self) -> dict[str, str]:
+        """{row set in the table: the evaluated policy name}."""
         from workbench.execution.gate import gated_name
 
+        return {"learned": "learned", "hybrid": gated_name("hybrid", self.gate), "mixed": "mixed"}
+
+    def run(self) -> Path:
         self.collect()
         self.plan_images()
-        learned, hybrid = {}, {}
+        trials: list[dict] = []
         for column in COLUMNS:
             self.say(f"5/5 trials for {column}")
-            for row, rate in self.trials(column, "learned").items():
-                learned[(row, column)] = rate
-            for row, rate in self.trials(column, gated_name("hybrid", self.gate)).items():
-                hybrid[(row, column)] = rate
+            for row_set, policy in self.policies().items():
+                trials += [{**t, "row_set": row_set} for t in self.trials(column, policy)]
         # Experiment 1: RGB- against depth-DCAE at one position.
-        depth = self.trials("A1_s1", "learned", modality="depth")
-        notes = [f"scale {self.scale.name}: {self.scale.repetitions * 28} demonstrations, planned grid "
-                 f"{self.scale.grid}x{self.scale.grid} x {self.scale.poses} poses x {self.scale.rotations} rotations, "
-                 f"DCAE {self.scale.dcae_epochs} epochs, LSTM {self.scale.lstm_iterations} iterations, "
-                 f"{self.scale.trials} trials per cell; the hybrid rows with the {self.gate} gate",
-                 f"experiment 1, A1_s1 at s1: RGB-DCAE {100 * learned[('s1', 'A1_s1')]:.0f} % against "
-                 f"depth-DCAE {100 * depth['s1']:.0f} % success",
-                 "reconstruction figures (Fig. 7 layout): models/*_reconstruction.png"]
-        table = write_table(learned, hybrid, self.out / "table.md", notes)
+        trials += [{**t, "row_set": "learned (depth)"} for t in self.trials("A1_s1", "learned", modality="depth")]
+        return self.write_outputs(trials)
+
+    def write_outputs(self, trials: list[dict]) -> Path:
+        counts = count_cells(trials)
+        depth = counts.pop("learned (depth)", {}).get(("s1", "A1_s1"), (0, 0))
+        rgb = counts.get("learned", {}).get(("s1", "A1_s1"), (0, 0))
+        s = self.scale
+        notes = [f"scale {s.name}: {s.repetitions * 28} demonstrations, planned grid {s.grid}x{s.grid} x {s.poses} "
+                 f"poses x {s.rotations} rotations (both bowls and volumes), DCAE {s.dcae_epochs} epochs, LSTM "
+                 f"{s.lstm_iterations} iterations, {s.trials} trials per cell (the bowl x volume combinations spread "
+                 f"over them); the hybrid rows with the {self.gate} gate",
+                 f"experiment 1, A1_s1 at s1: RGB-DCAE {rgb[0]}/{rgb[1]} against depth-DCAE {depth[0]}/{depth[1]} "
+                 f"successes",
+                 "reconstruction figures (Fig. 7 layout) and loss curves: models/*_reconstruction.png, "
+                 "models/*_loss.png"]
+        table = write_table(counts, self.out / "table.md", notes)
         (self.out / "table.json").write_text(json.dumps(
-            {"learned": {f"{r}|{c}": v for (r, c), v in learned.items()},
-             "hybrid": {f"{r}|{c}": v for (r, c), v in hybrid.items()}, "depth_A1_s1": depth}, indent=1))
+            {policy: {f"{r}|{c}": {"successes": k, "trials": n, "success_rate": k / n,
+                                   "success_ci95": list(wilson_interval(k, n))} for (r, c), (k, n) in cells.items()}
+             for policy, cells in {**counts, "learned (depth)": {("s1", "A1_s1"): depth}}.items()}, indent=1))
+        (self.out / "results.json").write_text(json.dumps(trials, indent=1))
         self.say(f"wrote {table}")
         return table
+
+
+def count_cells(trials: list[dict]) -> dict[str, dict[tuple[str, str], tuple[int, int]]]:
+    """{row set: {(row, column): (successes, trials)}} from trial rows."""
+    counts: dict[str, dict[tuple[str, str], list[int]]] = {}
+    for t in trials:
+        cell = counts.setdefault(t["row_set"], {}).setdefault((t["row"], t["column"]), [0, 0])
+        cell[0] += int(t["success"])
+        cell[1] += 1
+    return {k: {cell: (a, b) for cell, (a, b) in v.items()} for k, v in counts.items()}

@@ -117,9 +117,9 @@ def test_run_command_prints_the_outcome_and_writes_the_log(tiny_models, tmp_path
 
 
 def test_table_writer_has_the_papers_layout(tmp_path):
-    learned = {key: 1.0 for key in PAPER_TABLE}
-    learned[("s4", "A1A4_s1s4")] = 0.0
-    path = write_table(learned, dict(learned), tmp_path / "table.md", notes=["n"])
+    learned = {key: (3, 5) for key in PAPER_TABLE}
+    learned[("s4", "A1A4_s1s4")] = (2, 5)
+    path = write_table({"learned": learned, "hybrid": dict(learned)}, tmp_path / "table.md", notes=["n"])
     text = path.read_text()
     header = "| paper | " + " | ".join(COLUMNS) + " |"
     assert header in text
@@ -129,7 +129,16 @@ def test_table_writer_has_the_papers_layout(tmp_path):
     assert [c.strip()[0] for c in s1] == ["○", "○", "–", "○", "–", "○"]
     s4 = rows[3].split("|")[2:-1]
     assert [c.strip()[0] for c in s4] == ["–", "○", "○", "–", "○", "×"]
-    assert text.count("## ") == 4
+    assert "○ 3/5 (60 %, 23–88 %)" in rows[2] and "× 2/5 (40 %, 12–77 %)" in rows[3]
+    assert text.count("## ") == 4 and "## Mixed" not in text  # paper, learned, hybrid, notes
+
+
+def test_cells_are_counted_per_row_set_row_and_column():
+    from workbench.eval.paper import count_cells
+
+    trials = [{"row_set": "learned", "row": "s1", "column": "A1_s1", "success": ok} for ok in (True, False, True)]
+    trials.append({"row_set": "mixed", "row": "s4", "column": "A4_s4", "success": False})
+    assert count_cells(trials) == {"learned": {("s1", "A1_s1"): (2, 3)}, "mixed": {("s4", "A4_s4"): (0, 1)}}
 
 
 def test_report_and_heatmap_from_results(tmp_path):
