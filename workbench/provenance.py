@@ -46,3 +46,24 @@ def session(seconds: float) -> dict:
     return {"command": command_line(), "seconds": round(float(seconds), 1),
             "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "cpu_cores": cores, "machine": platform.machine(),
             "python": platform.python_version(), **git_state()}
+
+
+PROVENANCE = "provenance.json"  # every session of a run folder: command, seconds, commit (tools/readme.py reads it)
+
+
+def append_session(out: Path, seconds: float, **extra) -> list[dict]:
+    """Add this session to `out/provenance.json` (kept with the earlier sessions of the folder, so a resumed
+    run keeps the first one's time); `extra` keys are written beside "sessions". Returns the sessions."""
+    import json
+
+    path = Path(out) / PROVENANCE
+    try:
+        stored = json.loads(path.read_text())
+        sessions = [s for s in stored["sessions"] if isinstance(s.get("seconds"), (int, float))]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        sessions = []
+    sessions.append(session(seconds))
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_text(json.dumps({"sessions": sessions, **extra}, indent=1))
+    os.replace(tmp, path)
+    return sessions

@@ -157,29 +157,11 @@ def _describe(what: str, outcome: dict, row: dict) -> str:
     return f"{what}: the report's case run again, with another outcome ({got}; the report: {report})"
 
 
-PROVENANCE = "provenance.json"  # every session of this folder: command, seconds, commit (tools/readme.py reads it)
-
-
-def _sessions(out: Path, seconds: float) -> list[dict]:
-    """The earlier sessions of this folder plus this one, saved; a resumed run keeps the first one's time."""
-    import json
-
-    from workbench.provenance import session
-
-    path = out / PROVENANCE
-    try:
-        sessions = [s for s in json.loads(path.read_text())["sessions"] if isinstance(s.get("seconds"), (int, float))]
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
-        sessions = []
-    sessions.append(session(seconds))
-    path.write_text(json.dumps({"sessions": sessions}, indent=1))
-    return sessions
-
-
 def _write_index(out: Path, summary: dict, videos: list[tuple[Path, str]], seconds: float) -> Path:
     from workbench.data.shards import parts_note
+    from workbench.provenance import append_session
 
-    sessions = _sessions(out, seconds)
+    sessions = append_session(out, seconds)
     if len(sessions) == 1:
         finished = f"Finished in {seconds:.0f} s."
     else:

@@ -124,6 +124,10 @@ def write_table(counts: dict[str, dict], out: Path, notes: list[str]) -> Path:
     return out
 
 
+# Where each scale's results of record are committed (tools/readme.py copies a finished run there).
+COMMITTED = {"paper": "paper", "small": "paper_small"}
+
+
 class PaperReproduction:
     """Runs the steps into `out_dir` (see the module docstring)."""
 
@@ -274,6 +278,7 @@ class PaperReproduction:
         return {"learned": "learned", "hybrid": gated_name("hybrid", self.gate), "mixed": "mixed"}
 
     def run(self) -> Path:
+        self._started = time.perf_counter()
         self.collect()
         self.plan_images()
         trials: list[dict] = []
@@ -287,25 +292,98 @@ class PaperReproduction:
 
     def write_outputs(self, trials: list[dict]) -> Path:
         counts = count_cells(trials)
-        depth = counts.pop("learned (depth)", {}).get(("s1", "A1_s1"), (0, 0))
-        rgb = counts.get("learned", {}).get(("s1", "A1_s1"), (0, 0))
-        s = self.scale
-        notes = [f"scale {s.name}: {s.repetitions * 28} demonstrations, planned grid {s.grid}x{s.grid} x {s.poses} "
-                 f"poses x {s.rotations} rotations (both bowls and volumes), DCAE {s.dcae_epochs} epochs, LSTM "
-                 f"{s.lstm_iterations} iterations, {s.trials} trials per cell (the bowl x volume combinations spread "
-                 f"over them); the hybrid rows with the {self.gate} gate",
-                 f"experiment 1, A1_s1 at s1: RGB-DCAE {rgb[0]}/{rgb[1]} against depth-DCAE {depth[0]}/{depth[1]} "
-                 f"successes",
-                 "reconstruction figures (Fig. 7 layout) and loss curves: models/*_reconstruction.png, "
-                 "models/*_loss.png"]
-        table = write_table(counts, self.out / "table.md", notes)
+        table = write_table(counts, self.out / "table.md", table_notes(self.scale, self.gate, counts))
         (self.out / "table.json").write_text(json.dumps(
             {policy: {f"{r}|{c}": {"successes": k, "trials": n, "success_rate": k / n,
                                    "success_ci95": list(wilson_interval(k, n))} for (r, c), (k, n) in cells.items()}
-             for policy, cells in {**counts, "learned (depth)": {("s1", "A1_s1"): depth}}.items()}, indent=1))
+             for policy, cells in counts.items()}, indent=1))
         (self.out / "results.json").write_text(json.dumps(trials, indent=1))
+        self._write_provenance()
         self.say(f"wrote {table}")
+        self.check_against_committed(trials)
         return table
+
+    def _write_provenance(self) -> None:
+        """provenance.json: this folder's sessions (command, commit, seconds, machine), its settings, the wall
+        time per stage (stages.json, summed over sittings) and what the machine is."""
+        import platform
+
+        import torch
+
+        from workbench.provenance import append_session
+
+        stages_path = self.out / "stages.json"
+        stages = json.loads(stages_path.read_text()) if stages_path.is_file() else {}
+        cpu = next((line.split(":", 1)[1].strip() for line in _cpuinfo().splitlines()
+                    if line.startswith("model name")), platform.processor() or "unknown")
+        gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
+        append_session(self.out, time.perf_counter() - getattr(self, "_started", time.perf_counter()),
+                       settings=self.settings(), gate=self.gate, stages_s=stages,
+                       stages_total_s=round(sum(stages.values()), 1),
+                       machine={"cpu": cpu, "cpu_cores": os.cpu_count(), "gpu": gpu, "torch": torch.__version__})
+
+    def check_against_committed(self, trials: list[dict], committed: Path | None = None) -> list[str]:
+        """Compare every trial with the committed results of the same settings (docs/results/paper/ for the
+        paper scale): same seeds must give the same table. Prints and returns the differences (empty: it
+        reproduces), and writes them to DIR/reproduces.json; silent when nothing comparable is committed."""
+        from workbench.provenance import CHECKOUT
+
+        committed = committed or CHECKOUT / "docs" / "results" / COMMITTED[self.scale.name]
+        try:
+            reference = json.loads((committed / "results.json").read_text())
+            settings = json.loads((committed / "provenance.json").read_text())["settings"]
+        except (OSError, ValueError, KeyError):
+            return []
+        if differences(settings, self.settings()):
+            return []
+        differ = trial_differences(reference, trials)
+        (self.out / "reproduces.json").write_text(json.dumps(
+            {"committed": str(committed), "trials": len(trials), "differences": differ}, indent=1))
+        if differ:
+            self.say(f"DIFFERS from the committed {committed}: {len(differ)} of {len(trials)} trials, e.g. "
+                     + "; ".join(differ[:3]))
+        else:
+            self.say(f"reproduces the committed {committed}: all {len(trials)} trials identical")
+        return differ
+
+
+def _cpuinfo() -> str:
+    try:
+        return Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return ""
+
+
+def _trial_key(t: dict) -> tuple:
+    return (t["row_set"], t["column"], t["modality"], t["row"], t["seed"])
+
+
+def trial_differences(reference: list[dict], trials: list[dict]) -> list[str]:
+    """What differs between two runs' trial rows (matched by row set, column, modality, row and seed): a
+    trial missing from either, or another success or grain count."""
+    ref = {_trial_key(t): t for t in reference}
+    new = {_trial_key(t): t for t in trials}
+    out = [f"{' '.join(map(str, k))}: only in the committed results" for k in sorted(set(ref) - set(new))]
+    out += [f"{' '.join(map(str, k))}: not in the committed results" for k in sorted(set(new) - set(ref))]
+    for k in sorted(set(ref) & set(new)):
+        a, b = ref[k], new[k]
+        if (a["success"], a["grains"]) != (b["success"], b["grains"]):
+            out.append(f"{' '.join(map(str, k))}: committed {a['grains']} grains "
+                       f"({'success' if a['success'] else 'failure'}), now {b['grains']}")
+    return out
+
+
+def table_notes(scale: Scale, gate: str, counts: dict) -> list[str]:
+    """The notes under table.md: the scale, the gate, experiment 1's RGB against depth, where the figures are."""
+    depth = counts.get("learned (depth)", {}).get(("s1", "A1_s1"), (0, 0))
+    rgb = counts.get("learned", {}).get(("s1", "A1_s1"), (0, 0))
+    s = scale
+    return [f"scale {s.name}: {s.repetitions * 28} demonstrations, planned grid {s.grid}x{s.grid} x {s.poses} "
+            f"poses x {s.rotations} rotations (both bowls and volumes), DCAE {s.dcae_epochs} epochs, LSTM "
+            f"{s.lstm_iterations} iterations, {s.trials} trials per cell (the bowl x volume combinations spread "
+            f"over them); the hybrid rows with the {gate} gate",
+            f"experiment 1, A1_s1 at s1: RGB-DCAE {rgb[0]}/{rgb[1]} against depth-DCAE {depth[0]}/{depth[1]} successes",
+            "reconstruction figures (Fig. 7 layout) and loss curves: models/*_reconstruction.png, models/*_loss.png"]
 
 
 def count_cells(trials: list[dict]) -> dict[str, dict[tuple[str, str], tuple[int, int]]]:

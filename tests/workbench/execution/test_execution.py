@@ -186,3 +186,36 @@ def test_a_learned_policy_driving_into_the_bowl_wall_is_protectively_stopped(tin
     # unstopped replay presses with.
     assert safety["peak_force"] < 400.0
     assert not result.outcome.success or not safety["stopped"]  # a run ended by a stop is scored a failure
+
+
+def _trial(row_set, column, row, seed, success, grains):
+    return {"row_set": row_set, "column": column, "modality": "rgb", "row": row, "position": row, "policy": row_set,
+            "bowl": "yellow", "volume": "high", "seed": seed, "success": success, "grains": grains,
+            "learned_share": 1.0, "fallbacks": 0}
+
+
+def test_paper_outputs_and_the_check_against_committed_results(tmp_path):
+    from workbench.eval.paper import PaperReproduction, Scale
+
+    trials = [_trial("learned", "A1_s1", "s1", 77 + 1000 * k, k != 1, 9 if k != 1 else 0) for k in range(3)]
+    trials.append(_trial("mixed", "A4_s4", "s4", 77, False, 2))
+    run = PaperReproduction(tmp_path / "run", Scale.named("small"), seed=0)
+    table = run.write_outputs(trials)
+    text = table.read_text()
+    assert "○ 2/3 (67 %" in text and "## Mixed" in text and "## Hybrid" not in text
+    prov = json.loads((tmp_path / "run" / "provenance.json").read_text())
+    assert prov["settings"] == run.settings() and prov["sessions"][0]["command"]
+    # A committed copy of the same settings: identical trials reproduce; a changed grain count is named.
+    committed = tmp_path / "committed"
+    committed.mkdir()
+    (committed / "provenance.json").write_text(json.dumps(prov))
+    (committed / "results.json").write_text(json.dumps(trials))
+    assert run.check_against_committed(trials, committed) == []
+    changed = [dict(t) for t in trials]
+    changed[0]["grains"] = 3
+    differ = run.check_against_committed(changed, committed)
+    assert len(differ) == 1 and "committed 9 grains (success), now 3" in differ[0]
+    assert json.loads((tmp_path / "run" / "reproduces.json").read_text())["differences"] == differ
+    # Another scale's committed results are not compared.
+    other = PaperReproduction(tmp_path / "run2", Scale.named("paper"), seed=0)
+    assert other.check_against_committed(changed, committed) == []
