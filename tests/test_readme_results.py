@@ -25,7 +25,7 @@ def tool():
 
 def test_the_readme_result_sections_are_regenerated_not_typed(tool):
     text = (ROOT / "README.md").read_text()
-    assert {"demo", "paper-small"} <= {m["name"] for m in tool.MARK.finditer(text)}
+    assert {"demo", "paper-small", "paper"} <= {m["name"] for m in tool.MARK.finditer(text)}
     stale = tool.stale_sections(text)
     assert not stale, f"README.md sections {stale} differ from docs/results/: run `python tools/readme.py`"
 
@@ -78,9 +78,30 @@ def test_from_copies_the_small_files_with_provenance_and_the_section_shows_them(
     assert "| hybrid | **all** | | 100 % | 9.0 | 0 % | 1 | 12 |" in section
 
 
+@pytest.mark.parametrize("folder", ["paper", "paper_small"])
+def test_a_committed_paper_table_is_the_one_its_committed_trials_give(folder, tmp_path):
+    """table.md is regenerated from results.json (one row per trial) with the committed settings: neither is
+    edited by hand, and they come from one run. (The trials themselves are checked by the run: a rerun of the
+    same settings compares every trial with these files, `PaperReproduction.check_against_committed`.)"""
+    from dataclasses import replace
+
+    from workbench.eval.paper import PaperReproduction, Scale
+
+    committed = ROOT / "docs" / "results" / folder
+    if not (committed / "results.json").is_file():
+        pytest.skip(f"docs/results/{folder}/ holds no results.json yet")
+    prov = json.loads((committed / "provenance.json").read_text())
+    scale = Scale.named(prov["settings"]["scale"]["name"])
+    assert prov["settings"]["scale"] == {k: v for k, v in vars(scale).items() if k != "workers"}
+    run = PaperReproduction(tmp_path / "regenerated", scale, seed=prov["settings"]["seed"], gate=prov["gate"])
+    table = run.write_outputs(json.loads((committed / "results.json").read_text()))
+    assert table.read_text() == (committed / "table.md").read_text()
+
+
 def test_without_results_the_section_says_not_yet_regenerated(tool, tmp_path):
     assert tool.demo_section(tmp_path / "none").startswith("*Not yet regenerated*")
     assert tool.paper_small_section(tmp_path / "none").startswith("*Not yet regenerated*")
+    assert tool.paper_section(tmp_path / "none").startswith("*Not yet regenerated*")
 
 
 def test_check_names_a_stale_section_and_from_refuses_an_unfinished_run(tool, tmp_path, capsys):
@@ -93,7 +114,7 @@ def test_check_names_a_stale_section_and_from_refuses_an_unfinished_run(tool, tm
     assert "neither a finished demo" in capsys.readouterr().err
 
 
-def test_from_takes_a_small_paper_reproduction_and_refuses_another_scale(tool, tmp_path):
+def test_from_takes_a_paper_reproduction_of_either_scale_into_its_own_folder(tool, tmp_path):
     run = tmp_path / "runs" / "paper_small"
     run.mkdir(parents=True)
     (run / "table.md").write_text("| learned | A1_s1 |\n|---|---|\n| position s1 | ○ (50 %) |\n")
@@ -102,5 +123,12 @@ def test_from_takes_a_small_paper_reproduction_and_refuses_another_scale(tool, t
     section = tool.paper_small_section(dest, root=tmp_path)
     assert "| position s1 | ○ (50 %) |" in section and "predates provenance.json" in " ".join(section.split())
     (run / "paper.json").write_text(json.dumps({"scale": {"name": "paper"}, "seed": 0}))
-    with pytest.raises(tool.ReadmeError, match="small"):
+    (run / "table.md").write_text("# Table I\n\n| learned | A1_s1 |\n|---|---|\n| position s1 | ○ 3/5 |\n")
+    (run / "provenance.json").write_text(json.dumps({"sessions": [], "stages_s": {"1": 600.0, "2": 1200.0}}))
+    dest = tool.copy_run(run, results=tmp_path / "docs" / "results")
+    assert dest.name == "paper" and (dest / "table.md").is_file()
+    section = " ".join(tool.paper_section(dest, root=tmp_path).split())
+    assert "| position s1 | ○ 3/5 |" in section and "summed to 30 min" in section and "Table I" not in section
+    (run / "paper.json").write_text(json.dumps({"scale": {"name": "huge"}, "seed": 0}))
+    with pytest.raises(tool.ReadmeError, match="no known scale"):
         tool.copy_run(run, results=tmp_path / "docs" / "results")

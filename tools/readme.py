@@ -3,12 +3,13 @@
     python tools/readme.py                        # rewrite README.md's marked sections from docs/results/
     python tools/readme.py --check                # exit 1, naming the section, when README.md is stale
     python tools/readme.py --from runs/demo       # copy a finished demo's small files into docs/results/demo/
-    python tools/readme.py --from runs/paper_small   # ... or a finished `experiment paper` folder
+    python tools/readme.py --from runs/paper_small   # ... or a finished `experiment paper` folder (either scale)
 
 A marked section is everything between `<!-- results:NAME -->` and `<!-- /results:NAME -->`:
 
     demo         docs/results/demo/         `workbench demo`: its time, and learned vs hybrid per position
     paper-small  docs/results/paper_small/  `workbench experiment paper --scale small`: Table I
+    paper        docs/results/paper/        `workbench experiment paper --scale paper`: Table I at the paper's scale
 
 Each folder holds what `--from` copied (the run's own report files and figures under 300 kB; never
 checkpoints, episode files or videos) and `provenance.json`: the command, its commit, its time, and where
@@ -38,7 +39,11 @@ KINDS = {
     "demo": (("README.md", "compare/report.md", "compare/results.json", "dcae_eval/dcae_eval.json"),
              ("*.png", "compare/*.png", "dcae_eval/*.png")),
     "paper_small": (("table.md", "paper.json"), ("*.png", "*/*.png")),
+    "paper": (("table.md", "table.json", "results.json", "paper.json", "stages.json", "reproduces.json"),
+              ("*.png", "models/*.png")),
 }
+# The paper's Fig.-7-style reconstruction figures are results of record: allowed up to this size.
+MAX_PAPER_FIGURE_BYTES = 600_000
 
 
 class ReadmeError(Exception):
@@ -120,8 +125,25 @@ def paper_small_section(folder: Path, root: Path = ROOT) -> str:
     return f"{origin}\n{table}\n"
 
 
+def paper_section(folder: Path, root: Path = ROOT) -> str:
+    """The README's paper-scale Table I from docs/results/paper/ (or the line saying it is not there yet)."""
+    if not (folder / "provenance.json").is_file():
+        return _prose("*Not yet regenerated*: no `experiment paper --scale paper` results are committed "
+                      "(`docs/results/paper/` is missing). After such a run, `python tools/readme.py --from "
+                      "runs/paper` copies its table, trials and provenance there and writes them here.")
+    prov = _provenance(folder)
+    rel = folder.relative_to(root).as_posix()
+    stages = prov.get("stages_s") or {}
+    cost = f" The stages' wall time summed to {sum(stages.values()) / 60:.0f} min." if stages else ""
+    table = (folder / "table.md").read_text().strip().split("\n", 1)[1].strip()  # without its title line
+    origin = _prose(f"Regenerated from [`{rel}/table.md`]({rel}/table.md) (one row per trial in "
+                    f"[`{rel}/results.json`]({rel}/results.json)), the output of {_origin(prov)}.{cost}")
+    return f"{origin}\n{table}\n"
+
+
 SECTIONS = {"demo": lambda: demo_section(RESULTS / "demo"),
-            "paper-small": lambda: paper_small_section(RESULTS / "paper_small")}
+            "paper-small": lambda: paper_small_section(RESULTS / "paper_small"),
+            "paper": lambda: paper_section(RESULTS / "paper")}
 
 
 # --- the README ---------------------------------------------------------------------------------------
@@ -147,7 +169,12 @@ def _kind(run: Path) -> str:
     if (run / "compare" / "results.json").is_file() and (run / "README.md").is_file():
         return "demo"
     if (run / "table.md").is_file() and (run / "paper.json").is_file():
-        return "paper_small"
+        scale = json.loads((run / "paper.json").read_text()).get("scale")
+        name = scale.get("name") if isinstance(scale, dict) else None
+        if name not in ("small", "paper"):
+            raise ReadmeError(f"--from {run}: paper.json names no known scale (small or paper): rerun it with this "
+                              f"workbench")
+        return "paper_small" if name == "small" else "paper"
     raise ReadmeError(f"--from {run}: neither a finished demo (README.md, compare/results.json) nor a finished "
                       f"`experiment paper` folder (table.md, paper.json): let the run finish, or give its folder")
 
@@ -160,11 +187,8 @@ def copy_run(run: Path, results: Path = RESULTS) -> Path:
 
     run = Path(run)
     kind = _kind(run)
-    scale = json.loads((run / "paper.json").read_text()).get("scale") if kind == "paper_small" else None
-    if kind == "paper_small" and not (isinstance(scale, dict) and scale.get("name") == "small"):
-        raise ReadmeError(f"--from {run}: the README's table is the small scale's; this run's paper.json says "
-                          f"another scale")
     reports, figure_globs = KINDS[kind]
+    limit = MAX_PAPER_FIGURE_BYTES if kind == "paper" else MAX_FIGURE_BYTES
     dest = results / kind
     if dest.exists():
         shutil.rmtree(dest)
@@ -177,8 +201,8 @@ def copy_run(run: Path, results: Path = RESULTS) -> Path:
     for pattern in figure_globs:
         for fig in sorted(run.glob(pattern)):
             name = fig.relative_to(run).as_posix()
-            if fig.stat().st_size > MAX_FIGURE_BYTES:
-                skipped.append(f"{name} ({fig.stat().st_size / 1000:.0f} kB > {MAX_FIGURE_BYTES / 1000:.0f} kB)")
+            if fig.stat().st_size > limit:
+                skipped.append(f"{name} ({fig.stat().st_size / 1000:.0f} kB > {limit / 1000:.0f} kB)")
                 continue
             (dest / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(fig, dest / name)
@@ -202,7 +226,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python tools/readme.py", description=__doc__.split("\n\n")[0])
     parser.add_argument("--check", action="store_true", help="only check: exit 1 when a section is stale")
     parser.add_argument("--from", dest="run", type=Path, metavar="DIR",
-                        help="first copy a finished run folder (runs/demo, runs/paper_small) into docs/results/")
+                        help="first copy a finished run folder (runs/demo, runs/paper_small, runs/paper) into "
+                             "docs/results/")
     parser.add_argument("--readme", type=Path, default=README, help="the README to rewrite (default: README.md)")
     args = parser.parse_args(argv)
     try:
