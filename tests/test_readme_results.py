@@ -83,7 +83,6 @@ def test_a_committed_paper_table_is_the_one_its_committed_trials_give(folder, tm
     """table.md is regenerated from results.json (one row per trial) with the committed settings: neither is
     edited by hand, and they come from one run. (The trials themselves are checked by the run: a rerun of the
     same settings compares every trial with these files, `PaperReproduction.check_against_committed`.)"""
-    from dataclasses import replace
 
     from workbench.eval.paper import PaperReproduction, Scale
 
