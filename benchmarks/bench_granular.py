@@ -41,6 +41,9 @@ def _variants() -> dict:
 
     return {
         "current": (base, None),
+        "freeze_far_6cm": (base, freeze_far_grains(0.06)),
+        "freeze_far_4cm": (base, freeze_far_grains(0.04)),
+        "freeze_far_3cm": (base, freeze_far_grains(0.03)),
         "dt120": (replace(base, time_step=1 / 120), None),
         "dt160": (replace(base, time_step=1 / 160), None),
         "solver5": (replace(base, solver_iterations=5), None),
@@ -48,6 +51,42 @@ def _variants() -> dict:
         "grain_angular_damping": (base, grains(angularDamping=0.5)),
         "grain_sleep_0.05": (base, grains(sleepThreshold=0.05)),
     }
+
+
+def freeze_far_grains(radius: float, every: int = 6):
+    """After settling, every `every` steps: grains farther than `radius` from the spoon's bounding box are
+    made static (mass 0, at rest where they lie) and thawed (their mass back, at rest) when it comes
+    nearer: the solver then carries only the grains the spoon can reach this scoop."""
+    from workbench.sim.barley import GRAIN_MASS
+
+    def install(cell) -> None:
+        client, frozen, active, count = cell.client, set(), [False], [0]
+        settle, step = cell.settle, cell.step
+
+        def settle_then_freeze(*args, **kwargs):
+            out = settle(*args, **kwargs)
+            active[0] = True
+            return out
+
+        def freezing_step(n: int = 1) -> None:
+            for _ in range(n):
+                if active[0] and count[0] % every == 0:
+                    lower, upper = cell.slave.tool_aabb()
+                    p = cell.grain_positions()
+                    gap = np.linalg.norm(np.maximum(np.maximum(lower - p, p - upper), 0.0), axis=1)
+                    for g, d in zip(cell.grain_ids, gap, strict=True):
+                        if d > radius and g not in frozen:
+                            client.resetBaseVelocity(g, [0, 0, 0], [0, 0, 0])
+                            client.changeDynamics(g, -1, mass=0.0)
+                            frozen.add(g)
+                        elif d <= radius and g in frozen:
+                            client.changeDynamics(g, -1, mass=GRAIN_MASS)
+                            frozen.discard(g)
+                count[0] += 1
+                step(1)
+
+        cell.settle, cell.step = settle_then_freeze, freezing_step
+    return install
 
 
 def scoop(seed: int, physics, pre=None) -> dict:
@@ -71,6 +110,7 @@ def scoop(seed: int, physics, pre=None) -> dict:
 
         cell.step = timed_step
         settle_s = cell.settle()
+        settle_cpu, settle_sim = cpu[0], cell.sim_time
         speeds = np.array([np.linalg.norm(cell.client.getBaseVelocity(g)[0]) for g in cell.grain_ids])
         demo = record_demonstration(cell, ScriptedOperator.for_cell(cell, seed))
         o = count_grains(cell)
@@ -82,13 +122,15 @@ def scoop(seed: int, physics, pre=None) -> dict:
                               if pt[2] in grains and pt[8] < -0.002})
         return {"seed": seed, "in_spoon": demo.outcome.in_spoon, "spilled": o.spilled, "settle_s": settle_s,
                 "settle_max_speed": float(speeds.max()), "through_bowl": through_bowl,
-                "inside_spoon": in_spoon_solid, "sim_s": cell.sim_time, "physics_cpu_s": cpu[0]}
+                "inside_spoon": in_spoon_solid, "sim_s": cell.sim_time, "physics_cpu_s": cpu[0],
+                "scoop_sim_s": cell.sim_time - settle_sim, "scoop_cpu_s": cpu[0] - settle_cpu}
 
 
 def summarise(name: str, runs: list[dict]) -> dict:
     grains = np.array([r["in_spoon"] for r in runs])
     sim, cpu = sum(r["sim_s"] for r in runs), sum(r["physics_cpu_s"] for r in runs)
-    return {"variant": name, "seeds": len(runs), "rtf_cpu": sim / cpu,
+    scoop_rtf = sum(r["scoop_sim_s"] for r in runs) / sum(r["scoop_cpu_s"] for r in runs)
+    return {"variant": name, "seeds": len(runs), "rtf_cpu": sim / cpu, "scoop_rtf_cpu": scoop_rtf,
             "in_spoon_mean": float(grains.mean()), "in_spoon_std": float(grains.std(ddof=1)) if len(runs) > 1 else 0.0,
             "in_spoon_min": int(grains.min()), "in_spoon_max": int(grains.max()),
             "successes": int((grains >= 5).sum()),
@@ -99,7 +141,8 @@ def summarise(name: str, runs: list[dict]) -> dict:
 
 
 def line(s: dict) -> str:
-    return (f"{s['variant']:22s} {s['rtf_cpu']:.2f}x real time (physics CPU); grains in spoon "
+    return (f"{s['variant']:22s} {s['rtf_cpu']:.2f}x real time (physics CPU; {s['scoop_rtf_cpu']:.2f}x after "
+            f"settling); grains in spoon "
             f"{s['in_spoon_mean']:.1f} +- {s['in_spoon_std']:.1f} ({s['in_spoon_min']}-{s['in_spoon_max']}, "
             f"{s['successes']}/{s['seeds']} successes); settle capped {s['settle_capped']}, max speed "
             f"{s['settle_max_speed']:.3f} m/s; through bowl {s['through_bowl']}, inside spoon {s['inside_spoon']}; "
