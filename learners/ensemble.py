@@ -143,7 +143,7 @@ def fit_lstms(config: LSTMConfig, train_sets: Sequence[Sequence[np.ndarray]], he
     out = []
     for state, history in results:
         model = SequenceLSTM(config)
-        model.load_state_dict(state)
+        model.load_state_dict({name: torch.from_numpy(value) for name, value in state.items()})
         out.append((model.eval(), history))
     return out
 
@@ -169,7 +169,10 @@ def _fit_in_worker(k: int, config: LSTMConfig, sequences: list, held_out: list, 
         _DONE[k] = iterations
 
     model, history = _fit_one(config, sequences, held_out, tcfg, on_progress)
-    return model.state_dict(), history
+    # numpy arrays, not tensors: a tensor result is pickled through torch's shared-memory storage sharing,
+    # whose lock a forked worker can inherit held (seen: a worker hung in UntypedStorage._share_fd_cpu_
+    # after 3000 iterations, in experiment paper); plain arrays are pickled by value, the same numbers.
+    return {name: value.detach().cpu().numpy() for name, value in model.state_dict().items()}, history
 
 
 def _show_progress(futures, done, total: int, enabled: bool, workers: int) -> None:
