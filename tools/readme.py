@@ -113,32 +113,35 @@ def demo_section(folder: Path, root: Path = ROOT) -> str:
     return "\n".join(lines) + "\n"
 
 
-def paper_small_section(folder: Path, root: Path = ROOT) -> str:
+def _paper_table_section(folder: Path, root: Path, scale: str) -> str:
+    """A Table I section from a copied `experiment paper --scale SCALE` folder (or the line saying it is not there)."""
     if not (folder / "provenance.json").is_file():
-        return _prose("*Not yet regenerated*: no `experiment paper --scale small` results are committed "
-                      "(`docs/results/paper_small/` is missing). After such a run, `python tools/readme.py --from "
-                      "runs/paper_small` copies its table and provenance there and writes them here.")
-    prov = _provenance(folder)
-    rel = folder.relative_to(root).as_posix()
-    table = (folder / "table.md").read_text().strip()
-    origin = _prose(f"Regenerated from [`{rel}/table.md`]({rel}/table.md), the output of {_origin(prov)}.")
-    return f"{origin}\n{table}\n"
-
-
-def paper_section(folder: Path, root: Path = ROOT) -> str:
-    """The README's paper-scale Table I from docs/results/paper/ (or the line saying it is not there yet)."""
-    if not (folder / "provenance.json").is_file():
-        return _prose("*Not yet regenerated*: no `experiment paper --scale paper` results are committed "
-                      "(`docs/results/paper/` is missing). After such a run, `python tools/readme.py --from "
-                      "runs/paper` copies its table, trials and provenance there and writes them here.")
+        where = folder.relative_to(root) if folder.is_relative_to(root) else folder
+        return _prose(f"*Not yet regenerated*: no `experiment paper --scale {scale}` results are committed "
+                      f"(`{where.as_posix()}/` is missing). After such a run, `python "
+                      f"tools/readme.py --from runs/{folder.name}` copies its table, trials and provenance there "
+                      f"and writes them here.")
     prov = _provenance(folder)
     rel = folder.relative_to(root).as_posix()
     stages = prov.get("stages_s") or {}
     cost = f" The stages' wall time summed to {sum(stages.values()) / 60:.0f} min." if stages else ""
-    table = (folder / "table.md").read_text().strip().split("\n", 1)[1].strip()  # without its title line
-    origin = _prose(f"Regenerated from [`{rel}/table.md`]({rel}/table.md) (one row per trial in "
-                    f"[`{rel}/results.json`]({rel}/results.json)), the output of {_origin(prov)}.{cost}")
+    trials = (f" (one row per trial in [`{rel}/results.json`]({rel}/results.json))"
+              if (folder / "results.json").is_file() else "")
+    table = (folder / "table.md").read_text().strip()
+    if table.startswith("# "):  # the file's title: the README's heading says it
+        table = table.split("\n", 1)[1].strip()
+    origin = _prose(f"Regenerated from [`{rel}/table.md`]({rel}/table.md){trials}, the output of {_origin(prov)}."
+                    f"{cost}")
     return f"{origin}\n{table}\n"
+
+
+def paper_small_section(folder: Path, root: Path = ROOT) -> str:
+    return _paper_table_section(folder, root, "small")
+
+
+def paper_section(folder: Path, root: Path = ROOT) -> str:
+    """The README's paper-scale Table I from docs/results/paper/ (or the line saying it is not there yet)."""
+    return _paper_table_section(folder, root, "paper")
 
 
 SECTIONS = {"demo": lambda: demo_section(RESULTS / "demo"),
