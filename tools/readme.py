@@ -130,6 +130,7 @@ def _paper_table_section(folder: Path, root: Path, scale: str) -> str:
     table = (folder / "table.md").read_text().strip()
     if table.startswith("# "):  # the file's title: the README's heading says it
         table = table.split("\n", 1)[1].strip()
+    table = re.sub(r"^## ", "#### ", table, flags=re.M)  # its sections sit under the README's ### heading
     origin = _prose(f"Regenerated from [`{rel}/table.md`]({rel}/table.md){trials}, the output of {_origin(prov)}."
                     f"{cost}")
     return f"{origin}\n{table}\n"
