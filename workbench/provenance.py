@@ -37,6 +37,16 @@ def command_line(argv: list[str] | None = None) -> str:
     return shlex.join(argv)
 
 
+def cpu_model() -> str:
+    """The CPU's model name ("Intel(R) Xeon(R) Processor"; Linux: /proc/cpuinfo), else the platform's guess."""
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+    except OSError:
+        lines = []
+    return next((line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")),
+                platform.processor() or "unknown")
+
+
 def session(seconds: float) -> dict:
     """One run of a command: when, how long, on what, with which code."""
     try:
@@ -44,7 +54,8 @@ def session(seconds: float) -> dict:
     except AttributeError:
         cores = os.cpu_count()
     return {"command": command_line(), "seconds": round(float(seconds), 1),
-            "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "cpu_cores": cores, "machine": platform.machine(),
+            "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "cpu": cpu_model(), "cpu_cores": cores,
+            "machine": platform.machine(),
             "python": platform.python_version(), **git_state()}
 
 

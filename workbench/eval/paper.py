@@ -137,6 +137,7 @@ class PaperReproduction:
         self.out = Path(out_dir)
         self.scale, self.seed, self.device = scale, seed, device
         self.gate = check_gate(gate or DEFAULT_GATE)  # the hybrid rows' gate (their case stamps record it)
+        self._started = time.perf_counter()  # the session's seconds in provenance.json count from here
         self._check_settings()
         self.out.mkdir(parents=True, exist_ok=True)
         self._write_settings()
@@ -278,7 +279,6 @@ class PaperReproduction:
         return {"learned": "learned", "hybrid": gated_name("hybrid", self.gate), "mixed": "mixed"}
 
     def run(self) -> Path:
-        self._started = time.perf_counter()
         self.collect()
         self.plan_images()
         trials: list[dict] = []
@@ -304,23 +304,18 @@ class PaperReproduction:
         return table
 
     def _write_provenance(self) -> None:
-        """provenance.json: this folder's sessions (command, commit, seconds, machine), its settings, the wall
-        time per stage (stages.json, summed over sittings) and what the machine is."""
-        import platform
-
+        """provenance.json: this folder's sessions (command, commit, seconds, CPU), its settings, the wall time
+        per stage (stages.json, summed over sittings), the GPU and torch."""
         import torch
 
         from workbench.provenance import append_session
 
         stages_path = self.out / "stages.json"
         stages = json.loads(stages_path.read_text()) if stages_path.is_file() else {}
-        cpu = next((line.split(":", 1)[1].strip() for line in _cpuinfo().splitlines()
-                    if line.startswith("model name")), platform.processor() or "unknown")
         gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
-        append_session(self.out, time.perf_counter() - getattr(self, "_started", time.perf_counter()),
-                       settings=self.settings(), gate=self.gate, stages_s=stages,
-                       stages_total_s=round(sum(stages.values()), 1),
-                       machine={"cpu": cpu, "cpu_cores": os.cpu_count(), "gpu": gpu, "torch": torch.__version__})
+        append_session(self.out, time.perf_counter() - self._started, settings=self.settings(), gate=self.gate,
+                       stages_s=stages, stages_total_s=round(sum(stages.values()), 1),
+                       machine={"gpu": gpu, "torch": torch.__version__})
 
     def check_against_committed(self, trials: list[dict], committed: Path | None = None) -> list[str]:
         """Compare every trial with the committed results of the same settings (docs/results/paper/ for the
@@ -345,13 +340,6 @@ class PaperReproduction:
         else:
             self.say(f"reproduces the committed {committed}: all {len(trials)} trials identical")
         return differ
-
-
-def _cpuinfo() -> str:
-    try:
-        return Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return ""
 
 
 def _trial_key(t: dict) -> tuple:
