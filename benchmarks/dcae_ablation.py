@@ -49,6 +49,11 @@ VARIANTS: dict[str, tuple[dict, dict]] = {  # name -> (DCAEConfig fields, DCAETr
     "paper_scene10": (PAPER, {"scene_weight": 10.0}),
     "linear_sigmoid_dropout_all": ({**LINEAR_SIGMOID, "dropout_layers": "all"}, {}),
     "linear_sigmoid_no_dropout": ({**LINEAR_SIGMOID, "dropout": 0.0}, {}),
+    "linear_sigmoid_position0.1": (LINEAR_SIGMOID, {"position_weight": 0.1}),
+    "linear_sigmoid_position0.3": (LINEAR_SIGMOID, {"position_weight": 0.3}),
+    "linear_sigmoid_position1": (LINEAR_SIGMOID, {"position_weight": 1.0}),
+    "linear_sigmoid_position10": (LINEAR_SIGMOID, {"position_weight": 10.0}),
+    "paper_position1": (PAPER, {"position_weight": 1.0}),
 }
 
 
@@ -70,15 +75,15 @@ def _psnr(mse: np.ndarray) -> float:
     return float(10 * np.log10(1.0 / mse.mean()))
 
 
-def run_variant(name: str, train: np.ndarray, episode: np.ndarray, held: np.ndarray, probes: dict, epochs: int,
-                seed: int, threads: int) -> dict:
+def run_variant(name: str, train: np.ndarray, episode: np.ndarray, xy: np.ndarray, held: np.ndarray, probes: dict,
+                epochs: int, seed: int, threads: int) -> dict:
     model_fields, train_fields = VARIANTS[name]
     seed_everything(seed)
     model = DCAE(DCAEConfig(**model_fields))
     start = time.perf_counter()
     fit_dcae(model, train[~held], train[held],
              DCAETrainConfig(epochs=epochs, seed=seed, threads=threads, progress=False, device="cpu", **train_fields),
-             episode=episode[~held])
+             episode=episode[~held], positions=xy[~held])
     features, mse = _encode(model, train)
     row = {"variant": name, "epochs": epochs, "seed": seed, "held_out_psnr_db": round(_psnr(mse[held]), 2),
            "dead": int((features.std(0) < 1e-3).sum()), "train_s": round(time.perf_counter() - start)}
@@ -134,12 +139,12 @@ def main() -> None:
     if not args.train:
         parser.error("--train is required (or --table RUNS.jsonl)")
     torch.set_num_threads(args.threads)
-    train, _, _, episode = _images(args.train.split(","))
+    train, xy, _, episode = _images(args.train.split(","))
     held = np.random.default_rng(0).random(len(train)) < 0.1
     probes = {name: _images(files.split(",")) for name, files in (p.split("=", 1) for p in args.probe)}
     for name in args.variants.split(","):
         for seed in (int(s) for s in args.seeds.split(",")):
-            row = run_variant(name, train, episode, held, probes, args.epochs, seed, args.threads)
+            row = run_variant(name, train, episode, xy, held, probes, args.epochs, seed, args.threads)
             print(json.dumps(row), flush=True)
             if args.jsonl:
                 with open(args.jsonl, "a") as f:

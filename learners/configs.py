@@ -34,9 +34,22 @@ def _check_common(cls: str, batch_size: int, lr: float, device: str, threads: in
         raise UserError(f"{cls}.threads={threads}: must be >= 1, or None for torch's default")
 
 
+# The bowl-position objective's weight the commands train with (`workbench train dcae`, `workbench demo`): on the
+# demo's data it took the bowl probe at positions the DCAE never saw from 4.2 to 0.7-1.1 cm, for 3 dB of PSNR
+# (docs/learners.md, "Asking the code for the bowl"). The library default stays 0, the paper's objective.
+RECOMMENDED_POSITION_WEIGHT = 1.0
+
+
 @dataclass(frozen=True)
 class DCAETrainConfig:
-    """DCAE optimisation settings (paper: Adam, batch 32, 50 epochs)."""
+    """DCAE optimisation settings (paper: Adam, batch 32, 50 epochs).
+
+    ``position_weight`` > 0 adds an auxiliary objective the paper does not have: a linear head regresses
+    each crop's bowl position (standardised) from the 10 features, its MSE weighted by this much beside
+    the reconstruction's, so the code carries where the bowl is in a form a linear map reads (docs/learners.md,
+    "Asking the code for the bowl"). The encoder and decoder are the paper's either way; the head is
+    dropped after training (its weights stay in the history).
+    """
 
     epochs: int = 50
     batch_size: int = 32
@@ -53,8 +66,12 @@ class DCAETrainConfig:
     lr_schedule: str = "constant"
     shift_px: int = 0
     scene_weight: float = 0.0
+    position_weight: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.position_weight < 0:
+            raise UserError(f"DCAETrainConfig.position_weight={self.position_weight}: must be >= 0 (0 = reconstruction "
+                             f"only, the paper's objective)")
         if self.scene_weight < 0:
             raise UserError(f"DCAETrainConfig.scene_weight={self.scene_weight}: must be >= 0 (0 = off)")
         if self.shift_px < 0:

@@ -102,8 +102,10 @@ def train_dcae_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
                          f"expects {model_config.image_size}x{model_config.image_size}; set image_size accordingly")
     seed_everything(tcfg.seed)
     model = DCAE(model_config)
+    positions = np.array([train_set.episodes[k].bowl_xy for k in train_set.episode], dtype=np.float32).reshape(-1, 2)
     history = fit_dcae(model, train_set.images, held_set.images if held_set else None, tcfg,
-                       episode=train_set.episode)  # scene_weight's per-episode scenes
+                       episode=train_set.episode,  # scene_weight's per-episode scenes
+                       positions=positions)  # position_weight's targets
 
     calib_images, source = (held_set.images, "held-out") if held_set else (train_set.images, "training")
     device = resolve_device(tcfg.device)

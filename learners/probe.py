@@ -42,6 +42,16 @@ class ProbeResult:
     groups: int
     labels: np.ndarray
 
+    def subset(self, keep: np.ndarray) -> ProbeResult:
+        """The same predictions restricted to the samples ``keep`` (bool ``(N,)``), e.g. the bowl positions a
+        model never trained on; ``groups`` counts the groups left."""
+        keep = np.asarray(keep, dtype=bool)
+        if not keep.any():
+            raise UserError("probe subset: no sample kept; keep at least one group")
+        return ProbeResult(self.predictions[keep], self.errors[keep], self.baseline_errors[keep],
+                           self.baseline_predictions[keep], self.folds, len(np.unique(self.labels[keep])),
+                           self.labels[keep])
+
     def per_group(self, errors: np.ndarray, statistic=np.median) -> np.ndarray:
         """Each group's ``statistic`` (median) of ``errors``, in the order of ``np.unique(labels)``."""
         return np.array([statistic(errors[self.labels == g]) for g in np.unique(self.labels)])

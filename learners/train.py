@@ -159,6 +159,36 @@ def random_shifts(x: torch.Tensor, max_px: int, gen: torch.Generator) -> torch.T
         memory_format=torch.channels_last) else out
 
 
+class PositionHead(torch.nn.Module):
+    """The auxiliary objective of ``DCAETrainConfig.position_weight``: a linear map from the features to the
+    bowl's position, standardised per axis with the training set's statistics (so the weight does not depend
+    on the table's units or the grid's extent). Reconstruction alone is met by a code that entangles the
+    bowl with the arm's pose, which moves far more pixels (docs/learners.md); this asks the code to carry the
+    bowl's place linearly, the way the LSTM and a linear probe read it."""
+
+    def __init__(self, feature_dim: int, targets: torch.Tensor) -> None:
+        super().__init__()
+        self.linear = torch.nn.Linear(feature_dim, targets.shape[1])
+        self.register_buffer("mean", targets.mean(0))
+        self.register_buffer("std", targets.std(0).clamp_min(1e-6))
+        self.register_buffer("targets", (targets - self.mean) / self.std)
+
+    @classmethod
+    def fit_targets(cls, feature_dim: int, positions: np.ndarray | None, n: int) -> PositionHead:
+        if positions is None or np.shape(positions) != (n, 2):
+            got = None if positions is None else np.shape(positions)
+            raise UserError(f"position_weight needs each training image's bowl position, (N, 2) = ({n}, 2) "
+                             f"metres (fit_dcae(..., positions=)); got {got}")
+        return cls(feature_dim, torch.as_tensor(np.asarray(positions, dtype=np.float32)))
+
+    def loss(self, features: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        return (self.linear(features.float()) - self.targets.index_select(0, idx)).pow(2).mean()
+
+    def to_dict(self) -> dict:
+        return {"weight": self.linear.weight.tolist(), "bias": self.linear.bias.tolist(),
+                "mean": self.mean.tolist(), "std": self.std.tolist()}
+
+
 def _lr_factor(schedule: str, total_steps: int) -> Callable[[int], float]:
     if schedule == "cosine":  # decay to 0 over the run: large steps early, fine ones at the end
         return lambda step: 0.5 * (1.0 + math.cos(math.pi * min(step, total_steps) / max(total_steps, 1)))
@@ -168,11 +198,12 @@ def _lr_factor(schedule: str, total_steps: int) -> Callable[[int], float]:
 def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray | None = None,
              config: DCAETrainConfig | None = None,
              on_epoch: Callable[[int, float, float | None], None] | None = None,
-             episode: np.ndarray | None = None) -> dict:
+             episode: np.ndarray | None = None, positions: np.ndarray | None = None) -> dict:
     """Train ``model`` in place to reconstruct ``train_images`` (uint8 ``(N, C, H, W)``) with MSE.
 
     ``episode`` ``(N,)``: each image's episode index, needed by ``config.scene_weight`` (the static scene of
-    an episode is its median frame's difference from the table).
+    an episode is its median frame's difference from the table). ``positions`` ``(N, 2)``: each image's bowl
+    position in metres, needed by ``config.position_weight`` (see ``PositionHead``).
 
     Seed the model's initialisation yourself (``seed_everything``) before building it; this seeds
     the batch order from ``config.seed``.
@@ -198,7 +229,11 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
         data = torch.from_numpy(train_images)
         if device.type == "cuda":
             data = data.to(device)
-        opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay,
+        head = None
+        if cfg.position_weight > 0:
+            head = PositionHead.fit_targets(model.config.feature_dim, positions, len(data)).to(device)
+        params = list(model.parameters()) + (list(head.parameters()) if head is not None else [])
+        opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay,
                                fused=device.type == "cuda")
         gen = torch.Generator().manual_seed(cfg.seed)
         n = len(data)
@@ -219,6 +254,7 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
         for epoch in range(cfg.epochs):
             model.train()
             total = torch.zeros((), device=device)
+            position_total = torch.zeros((), device=device)
             perm = torch.randperm(n, generator=gen).to(data.device)
             for b in range(steps_per_epoch):
                 idx = perm[b * cfg.batch_size:(b + 1) * cfg.batch_size]
@@ -228,15 +264,21 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
                     both = random_shifts(x if masks is None else torch.cat([x, masks], 1), cfg.shift_px, gen)
                     x, masks = (both, None) if masks is None else (both[:, :-1], both[:, -1:])
                 with torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16"):
-                    recon, _ = model(x)
+                    recon, features = model(x)
                 loss = reconstruction_loss(recon, x, background, cfg.foreground_weight, masks, cfg.scene_weight)
+                total += loss.detach() * len(idx)  # the history's train_loss is the reconstruction's alone
+                if head is not None:
+                    position_loss = head.loss(features, idx)
+                    position_total += position_loss.detach() * len(idx)
+                    loss = loss + cfg.position_weight * position_loss
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
                 schedule.step()
-                total += loss.detach() * len(idx)
                 bar.update()
             history["train_loss"].append(float(total) / n)
+            if head is not None:  # standardised units: 1 is always guessing the mean position
+                history.setdefault("position_loss", []).append(float(position_total) / n)
             held = None
             if held_out_images is not None and len(held_out_images):
                 signals = evaluate_dcae(model, held_out_images, cfg.eval_batch_size, device=device)
@@ -251,6 +293,8 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
         wall = time.perf_counter() - start
         bar.close()
     model.to(device="cpu", memory_format=torch.contiguous_format)
+    if head is not None:
+        history["position_head"] = head.cpu().to_dict()
     history.update(wall_s=wall, steps=cfg.epochs * steps_per_epoch, images_per_s=cfg.epochs * n / max(wall, 1e-9))
     return history
 

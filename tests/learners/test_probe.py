@@ -64,3 +64,15 @@ def test_a_label_the_features_carry_is_named_on_unseen_positions_and_one_they_do
     blind = linear_probe(rng.normal(size=(len(labels), 10)), labels, groups, folds=5).label_summary(labels)
     assert 0.25 < blind["accuracy"] < 0.75  # a coin: the features say nothing of the label
     assert 0.3 < blind["baseline_accuracy"] < 0.7  # the majority label of 13 against 12 positions
+
+
+def test_a_subset_keeps_the_predictions_of_the_groups_kept():
+    rng, xy, groups = _grid(n=3)
+    result = linear_probe(rng.normal(size=(len(xy), 4)), xy, groups)
+    keep = groups < 2
+    part = result.subset(keep)
+    assert part.groups == 2 and len(part.errors) == keep.sum()
+    assert np.array_equal(part.predictions, result.predictions[keep])
+    assert part.median_error == pytest.approx(np.median([np.median(result.errors[groups == g]) for g in (0, 1)]))
+    with pytest.raises(UserError, match="keep at least one"):
+        result.subset(np.zeros(len(xy), bool))

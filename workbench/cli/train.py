@@ -13,7 +13,13 @@ from __future__ import annotations
 
 import argparse
 
-from learners.configs import CalibrationConfig, DCAETrainConfig, LSTMConfig, LSTMTrainConfig
+from learners.configs import (
+    RECOMMENDED_POSITION_WEIGHT,
+    CalibrationConfig,
+    DCAETrainConfig,
+    LSTMConfig,
+    LSTMTrainConfig,
+)
 from workbench.cli.help import examples
 from workbench.cli.paths import input_file, number, output_file, torch_device
 from workbench.errors import UserError
@@ -74,6 +80,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     dcae.add_argument("--epochs", type=int, default=DCAETrainConfig.epochs, help="default %(default)s (the paper's)")
     dcae.add_argument("--precision", choices=("auto", "fp32", "bf16"), default=DCAETrainConfig.precision,
                       help="auto: bf16 autocast on CUDA and on CPUs with native bf16, else fp32")
+    dcae.add_argument("--position-weight", type=float, default=RECOMMENDED_POSITION_WEIGHT, metavar="W",
+                      help="weight of the auxiliary bowl-position objective beside the reconstruction (default "
+                           "%(default)g; 0 = the paper's reconstruction only; docs/learners.md)")
     dcae.set_defaults(func=run_dcae)
 
     lstm = models.add_parser("lstm", help="train the LSTM-RNN on DCAE features + joint angles",
@@ -109,6 +118,8 @@ def _check_before_training(args: argparse.Namespace) -> None:
     number(args.quantile, "--quantile", at_least=0, at_most=1)
     if getattr(args, "noise", None) is not None:
         number(args.noise, "--noise", at_least=0)
+    if getattr(args, "position_weight", None) is not None:
+        number(args.position_weight, "--position-weight", at_least=0)
     if getattr(args, "ensemble", None) is not None:
         number(args.ensemble, "--ensemble", at_least=1)
     if getattr(args, "workers", None) is not None:
@@ -174,7 +185,7 @@ def run_dcae(args: argparse.Namespace) -> int:
         args.data, filters, args.modality, args.out,
         train_config=DCAETrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed,
                                      device=args.device, precision=args.precision, threads=_threads(args),
-                                     progress=not args.quiet),
+                                     progress=not args.quiet, position_weight=args.position_weight),
         calibration=_calibration(args),
         selection=selection)
     print(f"DCAE: {result.summary['train_images']} training and {result.summary['held_out_images']} held-out crops, "

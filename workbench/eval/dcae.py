@@ -111,6 +111,11 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
     positions = np.array([f"{images.episodes[k].bowl_xy[0]:.4f},{images.episodes[k].bowl_xy[1]:.4f}"
                           for k in images.episode])
     bowl = linear_probe(features, xy, positions, folds=folds)
+    # A DCAE trained with the bowl-position objective saw its training positions' labels: the probe's fair
+    # test is at positions the DCAE never trained on (and that no fold of the probe fitted).
+    trained_xy = np.array((loaded.meta.get("provenance") or {}).get("bowl_xy", []), dtype=float).reshape(-1, 2)
+    new_position = (np.ones(len(xy), bool) if not len(trained_xy) else
+                    np.linalg.norm(xy[:, None, :] - trained_xy[None], axis=2).min(1) > POSITION_TOLERANCE_M)
     result = {
         "dcae": {"path": str(dcae_path), "fingerprint": loaded.fingerprint, "config": loaded.config.to_dict()},
         "data": {"files": [str(p) for p in data], "episodes": len(infos), "images": int(len(images)),
@@ -119,6 +124,9 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
         "features": {"dim": int(features.shape[1]), "dead": int((features.std(0) < 1e-3).sum()),
                      "std": [float(v) for v in features.std(0)]},
         "bowl_probe_cm": bowl.summary(100.0, "cm"),
+        "bowl_probe_cm_positions_dcae_never_saw": bowl.subset(new_position).summary(100.0, "cm")
+        if new_position.any() else None,
+        "position_weight": float(((loaded.meta.get("training") or {}).get("config") or {}).get("position_weight", 0.0)),
         "scene_label_probes": _label_probes(features, images, positions, folds),
     }
     tip_probe_result = None
@@ -155,6 +163,8 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
     return result
 
 
+# Bowl positions closer than this are one position (plan-dataset's grid cells are >= 1 cm apart).
+POSITION_TOLERANCE_M = 1e-3
 SCENE_LABELS = (("barley_high", "volume", "high"), ("bowl_yellow", "bowl", "yellow"))  # (name, attribute, 1)
 
 
@@ -187,6 +197,13 @@ def format_result(result: dict) -> str:
              f"dead features: {result['features']['dead']}/{result['features']['dim']}",
              f"bowl position probe on unseen positions: median {b['median']:.2f} cm over positions (p90 "
              f"{b['p90']:.2f}; always guessing the mean: {b['baseline_median']:.2f} cm)"]
+    never = result.get("bowl_probe_cm_positions_dcae_never_saw")
+    if never:
+        lines.append(f"  at the {never['groups']} positions the DCAE never trained on: median {never['median']:.2f} cm "
+                     f"(mean guess {never['baseline_median']:.2f} cm)")
+    elif result.get("position_weight"):
+        lines.append("  (the DCAE trained with the bowl-position objective at every position here: add a planned set "
+                     "at other positions, e.g. workbench plan-dataset --grid 4 --seed 1, for a fair probe)")
     for name, probe in (result.get("scene_label_probes") or {}).items():
         if probe:
             lines.append(f"{name.replace('_', ' ')} probe on unseen positions: {100 * probe['accuracy']:.0f} % right "

@@ -2,9 +2,10 @@
 
 1. a few scripted demonstrations at s1 (both bowls, both volumes);
 2. a planned augmentation set: a 6x6 grid of bowl positions, each with one bowl/volume combination
-   (all four spread over the grid), 10 poses per scoop;
-3. a DCAE on the demonstrations + planned images with the paper's 50 epochs, measured by `eval dcae`
-   (PSNR, a linear probe of the bowl position on positions the probe was not fit on, reconstructions);
+   (all four spread over the grid), 10 poses per scoop; and a 3x3 probe set between its cells;
+3. a DCAE on the demonstrations + planned images with the paper's 50 epochs and the bowl-position
+   objective, measured by `eval dcae` (PSNR, a linear probe of the bowl position on positions neither the
+   probe nor the DCAE trained on, reconstructions);
    an LSTM-RNN (and its ensemble) on the demonstrations;
 4. learned against hybrid at the demonstrated position and at two it never saw;
 5. videos of a learned and a hybrid run; the report, figures and an index in DIR/README.md.
@@ -23,6 +24,7 @@ def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, 
              device: str = "auto", gate: str | None = None) -> Path:
     from tqdm import tqdm
 
+    from learners.configs import RECOMMENDED_POSITION_WEIGHT
     from learners.experiments import parse_experiment
     from learners.jobs import train_dcae_job, train_lstm_job
     from learners.train import DCAETrainConfig, LSTMTrainConfig
@@ -48,12 +50,20 @@ def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, 
     run_dataset(PlanDatasetConfig(out=str(planned), grid=6, poses=10, rotations=1, bowl="both", volume="both",
                                   seed=seed), workers=workers)
 
+    # The DCAE learns the bowl's position from its training crops' labels, so its probe is fair only at positions
+    # it never trained on: a 3x3 grid's cells lie between the 6x6 grid's (~5 poses each, ~20 s).
+    probe_set = out / "probe.h5"
+    say("   probe set: 3x3 grid cells between the 6x6 grid's, for eval dcae only (the DCAE never sees them)")
+    run_dataset(PlanDatasetConfig(out=str(probe_set), grid=3, poses=5, rotations=1, bowl="both", volume="both",
+                                  seed=seed + 1), workers=workers)
+
     spec = parse_experiment("A1r_s1")
     dcae, lstm = out / "dcae.pt", out / "lstm.pt"
     if not dcae.exists():
         say(f"3/5 DCAE on the demonstrations + planned images ({dcae_epochs} epochs)")
         train_dcae_job([demos, planned], spec.dcae_filters(), "rgb", dcae,
                        train_config=DCAETrainConfig(epochs=dcae_epochs, seed=seed, device=device,
+                                                    position_weight=RECOMMENDED_POSITION_WEIGHT,
                                                     threads=free_cores()[1]),
                        selection="A1r")
     else:  # a rerun says what it reuses instead of skipping a step silently
@@ -61,7 +71,7 @@ def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, 
     dcae_eval = out / "dcae_eval"
     if not (dcae_eval / "dcae_eval.json").exists():
         say("   eval dcae: PSNR, bowl-position probe on unseen positions, reconstructions")
-        print(format_result(evaluate_dcae_checkpoint(dcae, [planned, demos], dcae_eval)))
+        print(format_result(evaluate_dcae_checkpoint(dcae, [planned, demos, probe_set], dcae_eval)))
     if not lstm.exists():
         say(f"4/5 LSTM-RNN on the demonstrations at s1 ({lstm_iterations} iterations)")
         train_lstm_job([demos], spec.lstm_filters(), dcae, lstm,

@@ -42,6 +42,9 @@ def test_eval_dcae_writes_the_json_and_figures(trained_dcae, capsys):
     assert result["psnr_db"]["not_trained_on"] > 5 and result["psnr_db"]["trained_on"] > 5
     probe = result["bowl_probe_cm"]
     assert probe["groups"] == 7 and probe["samples"] == 70 and probe["median"] > 0
+    never = result["bowl_probe_cm_positions_dcae_never_saw"]  # its training covered s1..s5 only
+    assert never["groups"] == 2 and never["samples"] == 20
+    assert result["position_weight"] == 0.0
     assert (out / "reconstructions.png").stat().st_size > 0 and (out / "probe.png").stat().st_size > 0
     assert "bowl position probe on unseen positions" in capsys.readouterr().out
 
