@@ -48,7 +48,8 @@ class DCAETrainConfig:
     each crop's bowl position (standardised) from the 10 features, its MSE weighted by this much beside
     the reconstruction's, so the code carries where the bowl is in a form a linear map reads (docs/learners.md,
     "Asking the code for the bowl"). The encoder and decoder are the paper's either way; the head is
-    dropped after training (its weights stay in the history).
+    dropped after training (its weights stay in the history). ``volume_weight`` > 0 asks the same head for the
+    barley's level (high or low) as well.
     """
 
     epochs: int = 50
@@ -67,8 +68,11 @@ class DCAETrainConfig:
     shift_px: int = 0
     scene_weight: float = 0.0
     position_weight: float = 0.0
+    volume_weight: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.volume_weight < 0:
+            raise UserError(f"DCAETrainConfig.volume_weight={self.volume_weight}: must be >= 0 (0 = off)")
         if self.position_weight < 0:
             raise UserError(f"DCAETrainConfig.position_weight={self.position_weight}: must be >= 0 (0 = reconstruction "
                              f"only, the paper's objective)")

@@ -103,9 +103,11 @@ def train_dcae_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     seed_everything(tcfg.seed)
     model = DCAE(model_config)
     positions = np.array([train_set.episodes[k].bowl_xy for k in train_set.episode], dtype=np.float32).reshape(-1, 2)
+    volumes = np.array([train_set.episodes[k].volume == "high" for k in train_set.episode], dtype=np.float32)
     history = fit_dcae(model, train_set.images, held_set.images if held_set else None, tcfg,
                        episode=train_set.episode,  # scene_weight's per-episode scenes
-                       positions=positions)  # position_weight's targets
+                       positions=positions,  # position_weight's targets
+                       volumes=volumes)  # volume_weight's targets: 1 high, 0 low
 
     calib_images, source = (held_set.images, "held-out") if held_set else (train_set.images, "training")
     device = resolve_device(tcfg.device)

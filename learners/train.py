@@ -159,34 +159,56 @@ def random_shifts(x: torch.Tensor, max_px: int, gen: torch.Generator) -> torch.T
         memory_format=torch.channels_last) else out
 
 
-class PositionHead(torch.nn.Module):
-    """The auxiliary objective of ``DCAETrainConfig.position_weight``: a linear map from the features to the
-    bowl's position, standardised per axis with the training set's statistics (so the weight does not depend
-    on the table's units or the grid's extent). Reconstruction alone is met by a code that entangles the
-    bowl with the arm's pose, which moves far more pixels (docs/learners.md); this asks the code to carry the
-    bowl's place linearly, the way the LSTM and a linear probe read it."""
+class SceneHead(torch.nn.Module):
+    """The auxiliary objectives of ``DCAETrainConfig.position_weight`` and ``volume_weight``: a linear map from
+    the features to the bowl's position (2 columns) and/or the barley's level (1 for high, 0 for low), each
+    column standardised with the training set's statistics (so a weight does not depend on the table's units
+    or the grid's extent). Reconstruction alone is met by a code that entangles the bowl with the arm's pose,
+    which moves far more pixels, and barely tells the two barley levels apart (docs/learners.md); this asks the
+    code to carry them linearly, the way the LSTM and a linear probe read it."""
 
-    def __init__(self, feature_dim: int, targets: torch.Tensor) -> None:
+    def __init__(self, feature_dim: int, targets: torch.Tensor, column_weights: torch.Tensor,
+                 columns: tuple[str, ...]) -> None:
         super().__init__()
+        self.columns = columns
         self.linear = torch.nn.Linear(feature_dim, targets.shape[1])
         self.register_buffer("mean", targets.mean(0))
         self.register_buffer("std", targets.std(0).clamp_min(1e-6))
         self.register_buffer("targets", (targets - self.mean) / self.std)
+        self.register_buffer("column_weights", column_weights)
 
     @classmethod
-    def fit_targets(cls, feature_dim: int, positions: np.ndarray | None, n: int) -> PositionHead:
-        if positions is None or np.shape(positions) != (n, 2):
-            got = None if positions is None else np.shape(positions)
-            raise UserError(f"position_weight needs each training image's bowl position, (N, 2) = ({n}, 2) "
-                             f"metres (fit_dcae(..., positions=)); got {got}")
-        return cls(feature_dim, torch.as_tensor(np.asarray(positions, dtype=np.float32)))
+    def for_config(cls, feature_dim: int, cfg: DCAETrainConfig, n: int, positions: np.ndarray | None,
+                   volumes: np.ndarray | None) -> SceneHead | None:
+        """The head ``cfg`` asks for (None when both weights are 0), checking the labels it needs."""
+        parts, weights, columns = [], [], []
+        if cfg.position_weight > 0:
+            if positions is None or np.shape(positions) != (n, 2):
+                got = None if positions is None else np.shape(positions)
+                raise UserError(f"position_weight needs each training image's bowl position, (N, 2) = ({n}, 2) "
+                                 f"metres (fit_dcae(..., positions=)); got {got}")
+            parts.append(np.asarray(positions, dtype=np.float32))
+            weights += [cfg.position_weight / 2] * 2  # the mean over x and y, times the weight
+            columns += ["x", "y"]
+        if cfg.volume_weight > 0:
+            if volumes is None or np.shape(volumes) != (n,):
+                got = None if volumes is None else np.shape(volumes)
+                raise UserError(f"volume_weight needs each training image's barley level, (N,) = ({n},) with 1 "
+                                 f"for high and 0 for low (fit_dcae(..., volumes=)); got {got}")
+            parts.append(np.asarray(volumes, dtype=np.float32)[:, None])
+            weights.append(cfg.volume_weight)
+            columns.append("level")
+        if not parts:
+            return None
+        return cls(feature_dim, torch.from_numpy(np.concatenate(parts, 1)), torch.tensor(weights), tuple(columns))
 
-    def loss(self, features: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
-        return (self.linear(features.float()) - self.targets.index_select(0, idx)).pow(2).mean()
+    def column_losses(self, features: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        """Each column's MSE (standardised units: 1 is always guessing the mean) ``(D,)``."""
+        return (self.linear(features.float()) - self.targets.index_select(0, idx)).pow(2).mean(0)
 
     def to_dict(self) -> dict:
-        return {"weight": self.linear.weight.tolist(), "bias": self.linear.bias.tolist(),
-                "mean": self.mean.tolist(), "std": self.std.tolist()}
+        return {"columns": list(self.columns), "weight": self.linear.weight.tolist(),
+                "bias": self.linear.bias.tolist(), "mean": self.mean.tolist(), "std": self.std.tolist()}
 
 
 def _lr_factor(schedule: str, total_steps: int) -> Callable[[int], float]:
@@ -198,12 +220,14 @@ def _lr_factor(schedule: str, total_steps: int) -> Callable[[int], float]:
 def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray | None = None,
              config: DCAETrainConfig | None = None,
              on_epoch: Callable[[int, float, float | None], None] | None = None,
-             episode: np.ndarray | None = None, positions: np.ndarray | None = None) -> dict:
+             episode: np.ndarray | None = None, positions: np.ndarray | None = None,
+             volumes: np.ndarray | None = None) -> dict:
     """Train ``model`` in place to reconstruct ``train_images`` (uint8 ``(N, C, H, W)``) with MSE.
 
     ``episode`` ``(N,)``: each image's episode index, needed by ``config.scene_weight`` (the static scene of
     an episode is its median frame's difference from the table). ``positions`` ``(N, 2)``: each image's bowl
-    position in metres, needed by ``config.position_weight`` (see ``PositionHead``).
+    position in metres, needed by ``config.position_weight``; ``volumes`` ``(N,)``: 1 where the barley is high,
+    0 where low, needed by ``config.volume_weight`` (see ``SceneHead``).
 
     Seed the model's initialisation yourself (``seed_everything``) before building it; this seeds
     the batch order from ``config.seed``.
@@ -229,9 +253,9 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
         data = torch.from_numpy(train_images)
         if device.type == "cuda":
             data = data.to(device)
-        head = None
-        if cfg.position_weight > 0:
-            head = PositionHead.fit_targets(model.config.feature_dim, positions, len(data)).to(device)
+        head = SceneHead.for_config(model.config.feature_dim, cfg, len(data), positions, volumes)
+        if head is not None:
+            head = head.to(device)
         params = list(model.parameters()) + (list(head.parameters()) if head is not None else [])
         opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay,
                                fused=device.type == "cuda")
@@ -254,7 +278,7 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
         for epoch in range(cfg.epochs):
             model.train()
             total = torch.zeros((), device=device)
-            position_total = torch.zeros((), device=device)
+            head_total = torch.zeros(len(head.columns) if head is not None else 0, device=device)
             perm = torch.randperm(n, generator=gen).to(data.device)
             for b in range(steps_per_epoch):
                 idx = perm[b * cfg.batch_size:(b + 1) * cfg.batch_size]
@@ -268,17 +292,21 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
                 loss = reconstruction_loss(recon, x, background, cfg.foreground_weight, masks, cfg.scene_weight)
                 total += loss.detach() * len(idx)  # the history's train_loss is the reconstruction's alone
                 if head is not None:
-                    position_loss = head.loss(features, idx)
-                    position_total += position_loss.detach() * len(idx)
-                    loss = loss + cfg.position_weight * position_loss
+                    column_losses = head.column_losses(features, idx)
+                    head_total += column_losses.detach() * len(idx)
+                    loss = loss + (head.column_weights * column_losses).sum()
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
                 schedule.step()
                 bar.update()
             history["train_loss"].append(float(total) / n)
-            if head is not None:  # standardised units: 1 is always guessing the mean position
-                history.setdefault("position_loss", []).append(float(position_total) / n)
+            if head is not None:  # standardised units: 1 is always guessing the mean
+                per_column = dict(zip(head.columns, (head_total / n).tolist(), strict=True))
+                if "x" in per_column:
+                    history.setdefault("position_loss", []).append((per_column["x"] + per_column["y"]) / 2)
+                if "level" in per_column:
+                    history.setdefault("volume_loss", []).append(per_column["level"])
             held = None
             if held_out_images is not None and len(held_out_images):
                 signals = evaluate_dcae(model, held_out_images, cfg.eval_batch_size, device=device)
@@ -294,7 +322,7 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
         bar.close()
     model.to(device="cpu", memory_format=torch.contiguous_format)
     if head is not None:
-        history["position_head"] = head.cpu().to_dict()
+        history["scene_head"] = head.cpu().to_dict()
     history.update(wall_s=wall, steps=cfg.epochs * steps_per_epoch, images_per_s=cfg.epochs * n / max(wall, 1e-9))
     return history
 

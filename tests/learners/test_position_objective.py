@@ -56,7 +56,7 @@ def test_the_position_objective_puts_unseen_bowl_positions_into_the_features_lin
     ratio, history = _probe_ratio_at_unseen_positions(1.0)
     assert ratio < 0.3, ratio
     assert history["position_loss"][-1] < 0.2 * history["position_loss"][0]  # standardised: 1 = the mean
-    assert np.shape(history["position_head"]["weight"]) == (2, 4)
+    assert np.shape(history["scene_head"]["weight"]) == (2, 4)
     # Reconstruction alone codes the larger, moving arm disk and not the bowl's place (measured: 0.99).
     assert _probe_ratio_at_unseen_positions(0.0)[0] > 0.6
 
@@ -79,3 +79,13 @@ def test_a_position_weight_without_one_position_per_image_says_what_to_pass(posi
 def test_a_negative_position_weight_is_refused():
     with pytest.raises(UserError, match="position_weight=-1.*>= 0"):
         DCAETrainConfig(position_weight=-1.0)
+
+
+def test_the_volume_objective_needs_one_level_per_image_and_reports_its_loss():
+    train, xy, group = _scenes(_grid((10, 20)), per=2, seed=0)
+    cfg = DCAETrainConfig(epochs=2, progress=False, device="cpu", position_weight=1.0, volume_weight=1.0)
+    with pytest.raises(UserError, match=r"barley level, \(N,\) = \(8,\).*volumes="):
+        fit_dcae(DCAE(_config()), train, None, cfg, positions=xy)
+    history = fit_dcae(DCAE(_config()), train, None, cfg, positions=xy, volumes=(group % 2).astype(float))
+    assert len(history["volume_loss"]) == len(history["position_loss"]) == 2
+    assert history["scene_head"]["columns"] == ["x", "y", "level"]

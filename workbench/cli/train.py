@@ -83,6 +83,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     dcae.add_argument("--position-weight", type=float, default=RECOMMENDED_POSITION_WEIGHT, metavar="W",
                       help="weight of the auxiliary bowl-position objective beside the reconstruction (default "
                            "%(default)g; 0 = the paper's reconstruction only; docs/learners.md)")
+    dcae.add_argument("--volume-weight", type=float, default=DCAETrainConfig.volume_weight, metavar="W",
+                      help="weight of the auxiliary barley-level objective (high/low) beside the reconstruction "
+                           "(default %(default)g: off; docs/learners.md)")
     dcae.set_defaults(func=run_dcae)
 
     lstm = models.add_parser("lstm", help="train the LSTM-RNN on DCAE features + joint angles",
@@ -120,6 +123,7 @@ def _check_before_training(args: argparse.Namespace) -> None:
         number(args.noise, "--noise", at_least=0)
     if getattr(args, "position_weight", None) is not None:
         number(args.position_weight, "--position-weight", at_least=0)
+        number(args.volume_weight, "--volume-weight", at_least=0)
     if getattr(args, "ensemble", None) is not None:
         number(args.ensemble, "--ensemble", at_least=1)
     if getattr(args, "workers", None) is not None:
@@ -185,7 +189,8 @@ def run_dcae(args: argparse.Namespace) -> int:
         args.data, filters, args.modality, args.out,
         train_config=DCAETrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed,
                                      device=args.device, precision=args.precision, threads=_threads(args),
-                                     progress=not args.quiet, position_weight=args.position_weight),
+                                     progress=not args.quiet, position_weight=args.position_weight,
+                                     volume_weight=args.volume_weight),
         calibration=_calibration(args),
         selection=selection)
     print(f"DCAE: {result.summary['train_images']} training and {result.summary['held_out_images']} held-out crops, "
