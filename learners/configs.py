@@ -35,9 +35,10 @@ def _check_common(cls: str, batch_size: int, lr: float, device: str, threads: in
 
 
 # The bowl-position objective's weight the commands train with (`workbench train dcae`, `workbench demo`): on the
-# demo's data it took the bowl probe at positions the DCAE never saw from 4.2 to 0.7-1.1 cm, for 3 dB of PSNR
+# demo's data it took the bowl probe at positions the DCAE never saw from 4.2 to 1.1 cm for 2.4 dB of PSNR; a
+# weight of 1 reaches 0.7-1.1 cm but costs 3.2 dB, and at the paper's scale the bowls' colours and the spoon
 # (docs/learners.md, "Asking the code for the bowl"). The library default stays 0, the paper's objective.
-RECOMMENDED_POSITION_WEIGHT = 1.0
+RECOMMENDED_POSITION_WEIGHT = 0.3
 
 
 @dataclass(frozen=True)
