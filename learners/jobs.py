@@ -102,8 +102,9 @@ def train_dcae_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
                          f"expects {model_config.image_size}x{model_config.image_size}; set image_size accordingly")
     seed_everything(tcfg.seed)
     model = DCAE(model_config)
-    positions = np.array([train_set.episodes[k].bowl_xy for k in train_set.episode], dtype=np.float32).reshape(-1, 2)
-    volumes = np.array([train_set.episodes[k].volume == "high" for k in train_set.episode], dtype=np.float32)
+    # Per-episode labels, spread to the crops by their episode index (one lookup per episode, not per crop).
+    positions = np.array([e.bowl_xy for e in train_set.episodes], dtype=np.float32).reshape(-1, 2)[train_set.episode]
+    volumes = np.array([e.volume == "high" for e in train_set.episodes], dtype=np.float32)[train_set.episode]
     history = fit_dcae(model, train_set.images, held_set.images if held_set else None, tcfg,
                        episode=train_set.episode,  # scene_weight's per-episode scenes
                        positions=positions,  # position_weight's targets
