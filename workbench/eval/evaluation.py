@@ -93,11 +93,13 @@ def make_cases(policies: list[str], positions: list[str], trials: int, base_seed
                         "name each once (more seeds: --seeds)")
     for p in positions:
         position_cell(p)
+    # Seed-major, then position, then policy: a long comparison stopped part-way has every policy at the
+    # same cells (a pairwise comparison) and whole seeds over the grid, not some policies and not others.
     cases = []
-    for policy in policies:
+    for trial in range(trials):
         for k, position in enumerate(positions):
-            for trial in range(trials):
-                bowl, volume = COMBINATIONS[(trial + k) % len(COMBINATIONS)]
+            bowl, volume = COMBINATIONS[(trial + k) % len(COMBINATIONS)]
+            for policy in policies:
                 cases.append(Case(policy, position, trial, bowl, volume, seed=base_seed + 1000 * trial + k))
     return cases
 
