@@ -55,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
 
     from workbench.eval.evaluation import grid_positions, make_cases, run_cases, write_report
     from workbench.execution.gate import split_policy
+    from workbench.provenance import append_session
     from workbench.text import plural
 
     names = policy_names()
@@ -82,7 +83,11 @@ def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     rows = run_cases(cases, args.out, args.dcae, args.lstm, workers=args.workers, progress=tqdm,
                      overwrite=args.overwrite, safety=safety, backend=args.backend)
-    summary = write_report(rows, args.out, notes=notes, eval_s=time.perf_counter() - started)
+    seconds = time.perf_counter() - started
+    summary = write_report(rows, args.out, notes=notes, eval_s=seconds)
+    # The command, its commit and time, one entry per session (a resumed comparison keeps the earlier ones):
+    # what docs/results/compare/ cites and the README's comparison section is regenerated from.
+    append_session(args.out, seconds, workers=args.workers, backend=args.backend, cases=len(cases))
     width = max(len(p) for p in summary)
     for policy, by_pos in sorted(summary.items()):
         s = by_pos["all"]
