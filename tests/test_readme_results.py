@@ -25,7 +25,7 @@ def tool():
 
 def test_the_readme_result_sections_are_regenerated_not_typed(tool):
     text = (ROOT / "README.md").read_text()
-    assert {"demo", "paper-small", "paper"} <= {m["name"] for m in tool.MARK.finditer(text)}
+    assert {"demo", "paper-small", "paper", "compare"} <= {m["name"] for m in tool.MARK.finditer(text)}
     stale = tool.stale_sections(text)
     assert not stale, f"README.md sections {stale} differ from docs/results/: run `python tools/readme.py`"
 
@@ -101,6 +101,7 @@ def test_without_results_the_section_says_not_yet_regenerated(tool, tmp_path):
     assert tool.demo_section(tmp_path / "none").startswith("*Not yet regenerated*")
     assert tool.paper_small_section(tmp_path / "none").startswith("*Not yet regenerated*")
     assert tool.paper_section(tmp_path / "none").startswith("*Not yet regenerated*")
+    assert tool.compare_section(tmp_path / "none").startswith("*Not yet regenerated*")
 
 
 def test_check_names_a_stale_section_and_from_refuses_an_unfinished_run(tool, tmp_path, capsys):
@@ -131,3 +132,39 @@ def test_from_takes_a_paper_reproduction_of_either_scale_into_its_own_folder(too
     (run / "paper.json").write_text(json.dumps({"scale": {"name": "huge"}, "seed": 0}))
     with pytest.raises(tool.ReadmeError, match="no known scale"):
         tool.copy_run(run, results=tmp_path / "docs" / "results")
+
+
+def test_from_takes_a_comparison_under_its_name_and_the_section_tabulates_it(tool, tmp_path):
+    from workbench.eval.report import write_report
+
+    run = tmp_path / "runs" / "compare_x"
+    (run / "cases").mkdir(parents=True)
+    rows = [{"policy": p, "position": pos, "trial": k, "bowl": "yellow", "volume": "high", "seed": k,
+             "success": ok, "grains": g, "duration": 8.0, "learned_share": 1.0 if p == "learned" else 0.0,
+             "fallbacks": 0, "switches": [], "bowl_xy": xy, "stamp": {"case": "stamped"}}
+            for p, pos, k, ok, g, xy in [("learned", "s1", 0, True, 30, [0.5, 0.0]),
+                                         ("learned", "grid_0_0", 0, False, 0, [0.41, -0.09]),
+                                         ("planner", "s1", 0, True, 10, [0.5, 0.0]),
+                                         ("planner", "grid_0_0", 0, False, 2, [0.41, -0.09]),
+                                         ("mixed", "s1", 0, True, 26, [0.5, 0.0]),
+                                         ("mixed", "grid_0_0", 0, True, 22, [0.41, -0.09])]]
+    write_report(rows, run, demonstrated_xy=[(0.5, 0.0)])
+    assert "stamp" not in json.loads((run / "results.json").read_text())["cases"][0]  # in cases/ only
+    (run / "provenance.json").write_text(json.dumps({"sessions": [
+        {"command": "workbench compare --lstm runs/demo/lstm.pt --grid-step 1 --out runs/compare_x",
+         "seconds": 3600.0, "finished": "2026-12-15T22:00:00+0000", "cpu_cores": 2,
+         "commit": "468025b0000000000000000000000000000000000", "dirty": False}], "workers": 2}))
+    with pytest.raises(tool.ReadmeError, match="leave --name out"):
+        tool.copy_run(_demo_folder(tmp_path / "runs" / "demo"), results=tmp_path / "docs" / "results", name="x")
+    dest = tool.copy_run(run, results=tmp_path / "docs" / "results", name="demo_models")
+    assert dest == tmp_path / "docs" / "results" / "compare" / "demo_models"
+    assert {"report.md", "results.json", "eval_info.json", "heatmap.png", "provenance.json"} <= {
+        p.name for p in dest.iterdir()} and not (dest / "cases").exists()
+    section = tool.compare_section(dest.parent, root=tmp_path)
+    prose = " ".join(section.split())
+    assert "#### demo_models" in section and "at commit 468025b (2026-12-15), 3600 s on 2 CPU cores" in prose
+    assert "30.0 grains per successful learned scoop at the LSTM's demonstrated positions" in prose
+    # mixed: 2/2 (Wilson 34-100 %), 24 grains a success = 80 % of the learned 30, won grid_0_0 from the planner
+    assert "| mixed | 2/2 = 100 % (34–100 %) | 24.0; 24 [23–25] | 80 % | 1 / 0 | 0 % | – |" in section
+    assert "| planner | 1/2 = 50 % (9–91 %) | 10.0; 10 [10–10] | 33 % | 0 / 0 | 0 % | – |" in section
+    assert "docs/results/compare/demo_models/heatmap.png" in section

@@ -10,6 +10,10 @@ A marked section is everything between `<!-- results:NAME -->` and `<!-- /result
     demo         docs/results/demo/         `workbench demo`: its time, and learned vs hybrid per position
     paper-small  docs/results/paper_small/  `workbench experiment paper --scale small`: Table I
     paper        docs/results/paper/        `workbench experiment paper --scale paper`: Table I at the paper's scale
+    compare      docs/results/compare/NAME/ `workbench compare` runs (`--from runs/X --name NAME`): per policy
+                                            over every position, one table per model set
+
+    python tools/readme.py --from runs/compare_demo --name demo   # a finished `workbench compare` folder
 
 Each folder holds what `--from` copied (the run's own report files and figures under 300 kB; never
 checkpoints, episode files or videos) and `provenance.json`: the command, its commit, its time, and where
@@ -41,6 +45,7 @@ KINDS = {
     "paper_small": (("table.md", "paper.json"), ("*.png", "*/*.png")),
     "paper": (("table.md", "table.json", "results.json", "paper.json", "stages.json", "reproduces.json"),
               ("*.png", "models/*.png")),
+    "compare": (("report.md", "results.json", "eval_info.json"), ("*.png",)),
 }
 # The paper's Fig.-7-style reconstruction figures are results of record: allowed up to this size.
 MAX_PAPER_FIGURE_BYTES = 600_000
@@ -145,9 +150,62 @@ def paper_section(folder: Path, root: Path = ROOT) -> str:
     return _paper_table_section(folder, root, "paper")
 
 
+def _interval(s: dict) -> str:
+    lo, hi = s["success_ci95"]
+    return f"{s['successes']}/{s['trials']} = {_pct(s['success_rate'])} ({100 * lo:.0f}–{100 * hi:.0f} %)"
+
+
+def _grains_per_success(s: dict, goal: dict) -> str:
+    if goal.get("grains_per_success") is None:
+        return "–"
+    q1, q3 = s["grains_success_iqr"]
+    return f"{goal['grains_per_success']:.1f}; {s['grains_success_median']:g} [{q1:g}–{q3:g}]"
+
+
+def compare_section(folder: Path, root: Path = ROOT) -> str:
+    """The README's comparison tables: one per folder of docs/results/compare/ (or the line saying none is)."""
+    runs = sorted(d for d in folder.glob("*/") if (d / "provenance.json").is_file()) if folder.is_dir() else []
+    if not runs:
+        return _prose("*Not yet regenerated*: no comparison is committed (`docs/results/compare/` is empty). After "
+                      "a `workbench compare` run, `python tools/readme.py --from runs/X --name NAME` copies its "
+                      "report, heatmap and provenance to `docs/results/compare/NAME/` and writes its table here.")
+    parts = []
+    for run in runs:
+        prov = _provenance(run)
+        results = json.loads((run / "results.json").read_text())
+        rel = run.relative_to(root).as_posix()
+        goals = results.get("goals") or {}
+        positions = {r["position"] for r in results["cases"]}
+        seeds = {r["trial"] for r in results["cases"]}
+        learned_yield = next((g["learned_grains_at_demonstrated"] for g in goals.values()
+                              if g.get("learned_grains_at_demonstrated")), None)
+        yield_note = (f"{learned_yield:.1f} grains per successful learned scoop at the LSTM's demonstrated "
+                      f"positions" if learned_yield else "no successful learned scoop at a demonstrated position")
+        lines = [f"#### {run.name}", "",
+                 _prose(f"Regenerated from [`{rel}/report.md`]({rel}/report.md) ({len(results['cases'])} scoops: "
+                        f"{len(positions)} positions x {len(seeds)} seeds, the bowl and volume alternating), the "
+                        f"output of {_origin(prov)}. Success: its Wilson 95 % interval; grains per successful scoop: "
+                        f"mean; median [IQR]; yield: against {yield_note}; reach: cases won / lost against the "
+                        f"planner on the same cells and seeds."),
+                 "| policy | success | grains per successful scoop | of the learned yield | won / lost vs planner | "
+                 "learned share | hand-overs by reason |", "|---|---|---|---|---|---|---|"]
+        for policy, by_pos in sorted(results["summary"].items()):
+            s, g = by_pos["all"], goals.get(policy, {})
+            ratio = "–" if g.get("grains_ratio") is None else _pct(g["grains_ratio"])
+            reasons = ", ".join(f"{r} {n}" for r, n in s["fallback_reasons"].items()) or "–"
+            lines.append(f"| {policy} | {_interval(s)} | {_grains_per_success(s, g)} | {ratio} | "
+                         f"{g.get('won_vs_planner', '–')} / {g.get('lost_vs_planner', '–')} | "
+                         f"{_pct(s['learned_share'])} | {reasons} |")
+        if (run / "heatmap.png").is_file():
+            lines += ["", f"![success per cell, one panel per policy]({rel}/heatmap.png)"]
+        parts.append("\n".join(lines) + "\n")
+    return "\n".join(parts)
+
+
 SECTIONS = {"demo": lambda: demo_section(RESULTS / "demo"),
             "paper-small": lambda: paper_small_section(RESULTS / "paper_small"),
-            "paper": lambda: paper_section(RESULTS / "paper")}
+            "paper": lambda: paper_section(RESULTS / "paper"),
+            "compare": lambda: compare_section(RESULTS / "compare")}
 
 
 # --- the README ---------------------------------------------------------------------------------------
@@ -179,13 +237,18 @@ def _kind(run: Path) -> str:
             raise ReadmeError(f"--from {run}: paper.json names no known scale (small or paper): rerun it with this "
                               f"workbench")
         return "paper_small" if name == "small" else "paper"
-    raise ReadmeError(f"--from {run}: neither a finished demo (README.md, compare/results.json) nor a finished "
-                      f"`experiment paper` folder (table.md, paper.json): let the run finish, or give its folder")
+    if (run / "results.json").is_file() and (run / "report.md").is_file() and (run / "provenance.json").is_file():
+        sessions = json.loads((run / "provenance.json").read_text()).get("sessions") or [{}]
+        if (sessions[0].get("command") or "").startswith("workbench compare"):
+            return "compare"
+    raise ReadmeError(f"--from {run}: neither a finished demo (README.md, compare/results.json), a finished "
+                      f"`experiment paper` folder (table.md, paper.json) nor a finished `workbench compare` folder "
+                      f"(report.md, results.json, provenance.json): let the run finish, or give its folder")
 
 
-def copy_run(run: Path, results: Path = RESULTS) -> Path:
-    """Copy a finished run folder's small files into `results/<kind>/` (replacing what was there), with
-    provenance.json; returns that folder."""
+def copy_run(run: Path, results: Path = RESULTS, name: str | None = None) -> Path:
+    """Copy a finished run folder's small files into `results/<kind>/` (a comparison: `results/compare/<name>/`,
+    by default the run folder's name), replacing what was there, with provenance.json; returns that folder."""
     sys.path.insert(0, str(ROOT))  # workbench.provenance, when run from a checkout that is not installed
     from workbench.provenance import git_state
 
@@ -193,7 +256,12 @@ def copy_run(run: Path, results: Path = RESULTS) -> Path:
     kind = _kind(run)
     reports, figure_globs = KINDS[kind]
     limit = MAX_PAPER_FIGURE_BYTES if kind == "paper" else MAX_FIGURE_BYTES
-    dest = results / kind
+    if name is not None and kind != "compare":
+        raise ReadmeError(f"--name names a comparison's folder under docs/results/compare/; {run} is a {kind} run: "
+                          f"leave --name out")
+    if name is not None and not re.fullmatch(r"[\w.-]+", name):
+        raise ReadmeError(f"--name {name!r}: use letters, digits, '_', '-' or '.' (a folder name)")
+    dest = results / "compare" / (name or run.name) if kind == "compare" else results / kind
     if dest.exists():
         shutil.rmtree(dest)
     copied, skipped = [], []
@@ -233,10 +301,14 @@ def main(argv: list[str] | None = None) -> int:
                         help="first copy a finished run folder (runs/demo, runs/paper_small, runs/paper) into "
                              "docs/results/")
     parser.add_argument("--readme", type=Path, default=README, help="the README to rewrite (default: README.md)")
+    parser.add_argument("--name", help="with --from a `workbench compare` folder: its folder under "
+                                       "docs/results/compare/ (default: the run folder's name)")
     args = parser.parse_args(argv)
     try:
+        if args.name is not None and args.run is None:
+            raise ReadmeError("--name goes with --from runs/X (a `workbench compare` folder to copy)")
         if args.run is not None:
-            dest = copy_run(args.run)
+            dest = copy_run(args.run, name=args.name)
             print(f"copied {args.run} -> {dest.relative_to(ROOT)}")
         text = args.readme.read_text()
         if args.check:

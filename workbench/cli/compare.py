@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     rows = run_cases(cases, args.out, args.dcae, args.lstm, workers=args.workers, progress=tqdm,
                      overwrite=args.overwrite, safety=safety, backend=args.backend)
     seconds = time.perf_counter() - started
-    summary = write_report(rows, args.out, notes=notes, eval_s=seconds)
+    summary = write_report(rows, args.out, notes=notes, eval_s=seconds, demonstrated_xy=_demonstrated(args.lstm))
     # The command, its commit and time, one entry per session (a resumed comparison keeps the earlier ones):
     # what docs/results/compare/ cites and the README's comparison section is regenerated from.
     append_session(args.out, seconds, workers=args.workers, backend=args.backend, cases=len(cases))
@@ -100,6 +100,16 @@ def run(args: argparse.Namespace) -> int:
     for name in ("report.md", "results.json", "eval_info.json", "heatmap.png"):
         print(f"wrote {args.out / name}")
     return 0
+
+
+def _demonstrated(lstm: Path | None) -> list[tuple[float, float]] | None:
+    """The LSTM's demonstrated bowl positions (its provenance), where the learned yield is measured."""
+    if lstm is None:
+        return None
+    from learners.checkpoint import read_checkpoint
+    from workbench.execution.build import demonstrated_positions
+
+    return demonstrated_positions(read_checkpoint(lstm, "lstm"))
 
 
 def _validation_overlap(lstm: Path | None, positions: list[str]) -> list[str]:

@@ -10,6 +10,10 @@ Per policy and position (and over all positions, "all"):
 - fallbacks: hand-overs to the planner, by reason (`fallback_reasons`: placement, confidence: SIGNAL,
   force, protective stop, other) and the planner's failures to plan;
 - peak force (N, the largest over the runs) and protective stops (their total).
+
+Per policy over all positions (`mixing_goals`, `failures`): reach (success against the planner's on the
+same cases, and the cases won and lost against it), yield (grains per successful scoop against the learned
+policy's at its demonstrated positions), and where it fails (the cells, by cause and by bowl/volume).
 """
 
 from __future__ import annotations
@@ -65,6 +69,70 @@ def fallback_reasons(rows: list[dict]) -> dict[str, int]:
         if r.get("planner_failure") or any(s["to_policy"] == "none" for s in r.get("switches", [])):
             counts["planner failure"] += 1
     return dict(sorted(counts.items()))
+
+
+def failure_cause(row: dict) -> str:
+    """Why a failed run failed, for "where each policy fails": "planner failure" (no plan), "protective stop"
+    (the scoop pressed past the force limit), "missed" (no grain in the spoon) or "too few grains" (1-4)."""
+    if row.get("planner_failure") or any(s["to_policy"] == "none" for s in row.get("switches", [])):
+        return "planner failure"
+    if row.get("protective_stops", 0):
+        return "protective stop"
+    return "missed" if row["grains"] == 0 else "too few grains"
+
+
+def failures(rows: list[dict]) -> dict[str, dict]:
+    """{policy: {"causes": {cause: n}, "by_scene": {"bowl/volume": failed / runs}, "cells": [position, ...]}}:
+    where and why each policy fails (`failure_cause`); cells in `sort_key` order, each once."""
+    out: dict[str, dict] = {}
+    for policy in sorted({r["policy"] for r in rows}):
+        mine = [r for r in rows if r["policy"] == policy]
+        failed = [r for r in mine if not r["success"]]
+        scenes = sorted({f"{r['bowl']}/{r['volume']}" for r in mine})
+        out[policy] = {
+            "causes": dict(sorted(Counter(failure_cause(r) for r in failed).items())),
+            "by_scene": {sc: [sum(1 for r in failed if f"{r['bowl']}/{r['volume']}" == sc),
+                              sum(1 for r in mine if f"{r['bowl']}/{r['volume']}" == sc)] for sc in scenes},
+            "cells": sorted({r["position"] for r in failed}, key=sort_key),
+        }
+    return out
+
+
+DEMONSTRATED_WITHIN_M = 0.001  # a compared bowl this close to a demonstrated position counts as "at" it
+
+
+def mixing_goals(rows: list[dict], demonstrated_xy: list[tuple[float, float]] | None) -> dict[str, dict]:
+    """Each policy against the two halves a mix should keep: the planner's reach (its success rate over the
+    same cases, and the cases one won and the other lost) and the learned policy's yield (grains per
+    successful scoop against the learned policy's at its demonstrated positions, `DEMONSTRATED_WITHIN_M`).
+
+    {policy: {"success_rate", "planner_success_rate", "won_vs_planner", "lost_vs_planner",
+    "grains_per_success", "learned_grains_at_demonstrated", "grains_ratio"}}; a figure that cannot be
+    computed (no planner rows, no learned success at a demonstrated position) is None.
+    """
+    by_case = {(r["policy"], r["position"], r["trial"]): r for r in rows}
+    near = [r for r in rows if r["policy"] == "learned" and r["success"] and demonstrated_xy and r.get("bowl_xy")
+            and min(np.hypot(r["bowl_xy"][0] - x, r["bowl_xy"][1] - y) for x, y in demonstrated_xy)
+            <= DEMONSTRATED_WITHIN_M]
+    learned_yield = float(np.mean([r["grains"] for r in near])) if near else None
+    out = {}
+    for policy in sorted({r["policy"] for r in rows}):
+        mine = [r for r in rows if r["policy"] == policy]
+        paired = [(r, by_case.get(("planner", r["position"], r["trial"]))) for r in mine]
+        paired = [(r, q) for r, q in paired if q is not None]
+        won = [r for r in mine if r["success"]]
+        per_success = float(np.mean([r["grains"] for r in won])) if won else None
+        out[policy] = {
+            "success_rate": sum(r["success"] for r in mine) / len(mine),
+            "planner_success_rate": (sum(q["success"] for _, q in paired) / len(paired)) if paired else None,
+            "won_vs_planner": sum(1 for r, q in paired if r["success"] and not q["success"]),
+            "lost_vs_planner": sum(1 for r, q in paired if q["success"] and not r["success"]),
+            "grains_per_success": per_success,
+            "learned_grains_at_demonstrated": learned_yield,
+            "learned_successes_at_demonstrated": len(near),
+            "grains_ratio": (per_success / learned_yield) if per_success is not None and learned_yield else None,
+        }
+    return out
 
 
 def _figures(rs: list[dict]) -> dict:
@@ -131,15 +199,55 @@ HEADER = ["| policy | position | runs | success | Wilson 95 % | grains: mean (al
           "|---|---|---|---|---|---|---|---|---|---|"]
 
 
+def _pct_or_dash(x: float | None) -> str:
+    return "–" if x is None else f"{100 * x:.0f} %"
+
+
+def _num_or_dash(x: float | None) -> str:
+    return "–" if x is None else f"{x:.1f}"
+
+
+def _goal_lines(goals: dict[str, dict]) -> list[str]:
+    g = next(iter(goals.values()), {})
+    yield_note = ("no learned success at a demonstrated position was run" if not g.get("learned_grains_at_demonstrated")
+                  else f"{g['learned_grains_at_demonstrated']:.1f} grains, over the learned policy's "
+                       f"{g['learned_successes_at_demonstrated']} successful scoops at its demonstrated positions")
+    lines = ["## Reach and yield", "",
+             "Each policy against the planner on the same cases (reach) and its grains per successful scoop against "
+             f"the learned policy's at its demonstrated positions (yield: {yield_note}).", "",
+             "| policy | success | planner's, same cases | won / lost vs planner | grains per successful scoop "
+             "| of the learned yield |", "|---|---|---|---|---|---|"]
+    for policy, g in goals.items():
+        lines.append(f"| {policy} | {_pct_or_dash(g['success_rate'])} | {_pct_or_dash(g['planner_success_rate'])} | "
+                     f"{g['won_vs_planner']} / {g['lost_vs_planner']} | {_num_or_dash(g['grains_per_success'])} | "
+                     f"{_pct_or_dash(g['grains_ratio'])} |")
+    return lines
+
+
+def _failure_lines(failed: dict[str, dict], max_cells: int = 30) -> list[str]:
+    lines = ["## Where each policy fails", "",
+             "Causes: planner failure (no plan), protective stop (pressed past the force limit), missed (no grain "
+             "in the spoon), too few grains (1-4); failed / runs per bowl and volume; the cells with a failure.", ""]
+    for policy, f in failed.items():
+        causes = ", ".join(f"{c} {n}" for c, n in f["causes"].items()) or "none"
+        scenes = ", ".join(f"{sc} {k}/{n}" for sc, (k, n) in f["by_scene"].items())
+        cells = ", ".join(f["cells"][:max_cells]) + (f", … ({len(f['cells'])} cells)" if len(f["cells"]) > max_cells
+                                                     else "")
+        lines.append(f"- **{policy}**: {causes}; by scene {scenes}" + (f"; at {cells}" if cells else ""))
+    return lines
+
+
 def gates_used(rows: list[dict]) -> dict[str, dict]:
     """{policy: the gate its runs logged} for the gated policies (one LSTM: the same in every run)."""
     return {r["policy"]: r["gate"] for r in sorted(rows, key=lambda r: r["policy"]) if r.get("gate")}
 
 
 def write_report(rows: list[dict], out_dir: Path, title: str = "Learned vs hybrid execution",
-                 notes: list[str] | tuple[str, ...] = (), eval_s: float | None = None) -> dict:
+                 notes: list[str] | tuple[str, ...] = (), eval_s: float | None = None,
+                 demonstrated_xy: list[tuple[float, float]] | None = None) -> dict:
     """Write report.md, results.json, eval_info.json and heatmap.png; returns the summary. `notes`: lines for the
-    report's top; `eval_s`: the evaluation's wall time for eval_info (`workbench.eval.eval_info`)."""
+    report's top; `eval_s`: the evaluation's wall time for eval_info (`workbench.eval.eval_info`);
+    `demonstrated_xy`: the LSTM's demonstrated bowl positions, for the learned yield in `mixing_goals`."""
     from workbench.eval.eval_info import eval_info, write_eval_info
     from workbench.viz.heatmap import write_heatmap
 
@@ -147,8 +255,16 @@ def write_report(rows: list[dict], out_dir: Path, title: str = "Learned vs hybri
     summary = summarize(rows)
     gates = gates_used(rows)
     info = eval_info(rows, eval_s)
+    goals = mixing_goals(rows, demonstrated_xy)
+    failed = failures(rows)
     (out_dir / "results.json").write_text(json.dumps({"summary": summary, "gates": gates, "notes": list(notes),
-                                                      "eval_info": info, "cases": rows}, indent=1))
+                                                      "goals": goals, "failures": failed,
+                                                      "demonstrated_xy": [list(xy) for xy in demonstrated_xy or []],
+                                                      "eval_info": info,
+                                                      # each case's stamp stays in its cases/ file: results.json
+                                                      # is the committed record, a third of the size without them
+                                                      "cases": [{k: v for k, v in r.items() if k != "stamp"}
+                                                                for r in rows]}, indent=1))
     write_eval_info(out_dir, info)
     lines = [f"# {title}", "", f"{len(rows)} scoops. Success: at least 5 grains in the spoon after lifting "
              "5 cm and holding 1 s; its Wilson 95 % interval beside it. Grains: the mean over every run, then the "
@@ -168,6 +284,7 @@ def write_report(rows: list[dict], out_dir: Path, title: str = "Learned vs hybri
         lines.append("")
     lines += ["## All positions", "", *HEADER]
     lines += [_row(policy, "all", summary[policy]["all"]) for policy in sorted(summary)]
+    lines += ["", *_goal_lines(goals), "", *_failure_lines(failed)]
     lines += ["", "## Per position", "", *HEADER]
     for policy in sorted(summary):
         lines += [_row(policy, pos, summary[policy][pos]) for pos in sorted(summary[policy], key=sort_key)

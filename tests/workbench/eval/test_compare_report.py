@@ -184,3 +184,35 @@ def test_a_gate_selected_on_compared_positions_is_flagged_and_ray_absent_is_one_
         err = [line for line in capsys.readouterr().err.splitlines() if "error:" in line]
         assert len(err) == 1 and "pip install 'scoop-workbench[ray]'" in err[0]
         assert not (tmp_path / "ray" / "cases").exists()
+
+
+def test_reach_and_yield_pair_each_policy_with_the_planner_and_the_learned_yield():
+    from workbench.eval.report import mixing_goals
+
+    at_s1, away = {"bowl_xy": [0.5, 0.0]}, {"bowl_xy": [0.41, -0.09]}
+    rows = [_row("learned", "s1", 0, True, 30, **at_s1), _row("learned", "s1", 1, True, 20, **at_s1),
+            _row("learned", "grid_0_0", 0, True, 90, **away),  # a success away from s1 is not the learned yield
+            _row("planner", "s1", 0, True, 10, **at_s1), _row("planner", "s1", 1, False, 2, **at_s1),
+            _row("planner", "grid_0_0", 0, True, 12, **away),
+            _row("mixed", "s1", 0, True, 24, **at_s1), _row("mixed", "s1", 1, True, 16, **at_s1),
+            _row("mixed", "grid_0_0", 0, False, 0, **away)]
+    goals = mixing_goals(rows, [(0.5, 0.0)])
+    mixed = goals["mixed"]
+    assert mixed["learned_grains_at_demonstrated"] == 25.0 and mixed["learned_successes_at_demonstrated"] == 2
+    assert mixed["grains_per_success"] == 20.0 and mixed["grains_ratio"] == pytest.approx(0.8)
+    assert mixed["success_rate"] == pytest.approx(2 / 3) and mixed["planner_success_rate"] == pytest.approx(2 / 3)
+    assert (mixed["won_vs_planner"], mixed["lost_vs_planner"]) == (1, 1)  # s1 seed 1 won, grid_0_0 lost
+    assert mixing_goals(rows, None)["mixed"]["grains_ratio"] is None  # no demonstrated positions: no yield
+
+
+def test_failures_say_where_and_why_each_policy_fails():
+    from workbench.eval.report import failures
+
+    rows = [_row("learned", "grid_0_0", 0, False, 0), _row("learned", "s1", 0, False, 3, protective_stops=2),
+            _row("learned", "s2", 0, False, 2), _row("learned", "s3", 0, True, 9),
+            _row("planner", "s2", 0, False, 0, planner_failure="no bowl found")]
+    f = failures(rows)
+    assert f["learned"]["causes"] == {"missed": 1, "protective stop": 1, "too few grains": 1}
+    assert f["learned"]["cells"] == ["s1", "s2", "grid_0_0"]  # named positions first, then the grid
+    assert f["learned"]["by_scene"] == {"yellow/high": [3, 4]}
+    assert f["planner"]["causes"] == {"planner failure": 1}
