@@ -198,6 +198,8 @@ def compare_section(folder: Path, root: Path = ROOT) -> str:
                          f"{_pct(s['learned_share'])} | {reasons} |")
         if (run / "heatmap.png").is_file():
             lines += ["", f"![success per cell, one panel per policy]({rel}/heatmap.png)"]
+        if (run / "grains_heatmap.png").is_file():
+            lines += ["", f"Grains per scoop over the grid: [`{rel}/grains_heatmap.png`]({rel}/grains_heatmap.png)."]
         parts.append("\n".join(lines) + "\n")
     return "\n".join(parts)
 

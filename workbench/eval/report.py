@@ -302,5 +302,7 @@ def write_report(rows: list[dict], out_dir: Path, title: str = "Learned vs hybri
             lines.append(f"- … and {len(switches) - 50} more (results.json has every one)")
     if write_heatmap(rows, out_dir / "heatmap.png"):
         lines += ["", "![success over the grid, one panel per policy](heatmap.png)"]
+    if write_heatmap(rows, out_dir / "grains_heatmap.png", metric="grains"):
+        lines += ["", "![grains per scoop over the grid, one panel per policy](grains_heatmap.png)"]
     (out_dir / "report.md").write_text("\n".join(lines) + "\n")
     return summary

@@ -1,5 +1,6 @@
-"""The comparison's heatmap: success rate over the 10x10 grid and at the named positions, one panel per
-policy (a gated policy's name carries its gate: `hybrid`, `hybrid-placement`, `hybrid-both`)."""
+"""The comparison's heatmaps: success rate (`heatmap.png`) or grains per scoop (`grains_heatmap.png`) over the
+10x10 grid and at the named positions, one panel per policy (a gated policy's name carries its gate:
+`hybrid`, `hybrid-placement`, `hybrid-both`)."""
 
 from __future__ import annotations
 
@@ -30,10 +31,10 @@ def _pyplot():
     return plt
 
 
-def write_heatmap(rows: list[dict], path: Path) -> bool:
-    """`heatmap_figure(rows)` written to `path`; False (no file) when there are no rows."""
+def write_heatmap(rows: list[dict], path: Path, metric: str = "success") -> bool:
+    """`heatmap_figure(rows, metric)` written to `path`; False (no file) when there are no rows."""
     plt = _pyplot()
-    fig = heatmap_figure(rows)
+    fig = heatmap_figure(rows, metric)
     if fig is None:
         return False
     fig.savefig(path, dpi=110)
@@ -41,20 +42,26 @@ def write_heatmap(rows: list[dict], path: Path) -> bool:
     return True
 
 
-def heatmap_figure(rows: list[dict]):
-    """Success rate over the 10x10 grid (and the named positions as markers), one panel per policy, in
-    name order, up to `PANELS_PER_ROW` a row (None when there are no rows).
+def heatmap_figure(rows: list[dict], metric: str = "success"):
+    """Success rate (`metric` "success") or mean grains per scoop, failures' grains included ("grains"), over
+    the 10x10 grid (and the named positions as markers), one panel per policy, in name order, up to
+    `PANELS_PER_ROW` a row (None when there are no rows).
 
-    Every mark is explained on the figure: a legend for the named positions' circles (filled green: success
-    in at least half the trials, red: less, hollow: not run) and for the grey grid cells (not run), and a
-    labelled colour bar. Other positions (another grid's cells, free placements) are in the report only."""
+    Every mark is explained on the figure: a legend for the named positions' circles (success: filled green
+    for success in at least half the trials, red for less; grains: filled in the cell colour scale; hollow:
+    not run) and for the grey grid cells (not run), and a labelled colour bar. Other positions (another
+    grid's cells, free placements) are in the report only."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
+    if metric not in ("success", "grains"):
+        raise ValueError(f"metric must be success or grains, not {metric!r}")
     plt = _pyplot()
     policies = sorted({r["policy"] for r in rows})
     if not policies:
         return None
+    vmax = max(1.0, max(float(r["grains"]) for r in rows)) if metric == "grains" else 1.0
+    cmap = plt.get_cmap("RdYlGn" if metric == "success" else "viridis")
     ncols = min(PANELS_PER_ROW, len(policies))
     nrows = -(-len(policies) // ncols)
     fig, axes = plt.subplots(nrows, ncols, figsize=(4.8 * ncols, 4 * nrows + 0.6), squeeze=False,
@@ -68,30 +75,39 @@ def heatmap_figure(rows: list[dict]):
         counts = defaultdict(list)
         for r in mine:
             if r["position"].startswith("grid_"):
-                counts[r["position"]].append(r["success"])
-        for pos, ok in counts.items():
+                counts[r["position"]].append(float(r[metric]))
+        for pos, values in counts.items():
             _, i, j = pos.split("_")
-            grid[int(i), int(j)] = np.mean(ok)
-        im = ax.imshow(grid.T, origin="lower", vmin=0, vmax=1, cmap="RdYlGn",
+            grid[int(i), int(j)] = np.mean(values)
+        im = ax.imshow(grid.T, origin="lower", vmin=0, vmax=vmax, cmap=cmap,
                        extent=(x0 - half, x1 + half, y0 - half, y1 + half))
         for name, (x, y) in NAMED_POSITIONS.items():
-            ok = [r["success"] for r in mine if r["position"] == name]
-            color = "none" if not ok else ("green" if np.mean(ok) >= 0.5 else "red")
-            ax.scatter([x], [y], s=90, c=color, edgecolors="black")
+            values = [float(r[metric]) for r in mine if r["position"] == name]
+            if not values:
+                color = "none"
+            elif metric == "success":
+                color = "green" if np.mean(values) >= 0.5 else "red"
+            else:
+                color = cmap(np.mean(values) / vmax)
+            ax.scatter([x], [y], s=90, color=color, edgecolors="black")
             ax.annotate(name, (x, y), textcoords="offset points", xytext=(6, 4), fontsize=8)
         ax.set_facecolor(UNTESTED)
         wins = sum(bool(r["success"]) for r in mine)
-        ax.set_title(f"{_title(policy)}: {wins}/{len(mine)} succeeded", fontsize=10)
+        ax.set_title(f"{_title(policy)}: {wins}/{len(mine)} succeeded" if metric == "success" else
+                     f"{_title(policy)}: {np.mean([r['grains'] for r in mine]):.1f} grains a scoop", fontsize=10)
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
     for ax in axes.ravel()[len(policies):]:
         ax.set_visible(False)
     cbar = fig.colorbar(im, ax=axes.ravel().tolist(), shrink=0.8)
-    cbar.set_label("grid cell: share of its runs that succeeded")
-    legend = [Line2D([], [], marker="o", ls="", ms=9, mfc=c, mec="black", label=label)
-              for c, label in (("green", "named position: success in >= half its runs"),
-                               ("red", "named position: success in < half"),
-                               ("none", "named position: not run"))]
+    if metric == "success":
+        cbar.set_label("grid cell: share of its runs that succeeded")
+        marks = (("green", "named position: success in >= half its runs"), ("red", "named position: success in < half"),
+                 ("none", "named position: not run"))
+    else:
+        cbar.set_label("grains in the spoon per scoop, mean over the cell's runs (failures included)")
+        marks = ((cmap(0.6), "named position: its mean on the same scale"), ("none", "named position: not run"))
+    legend = [Line2D([], [], marker="o", ls="", ms=9, mfc=c, mec="black", label=label) for c, label in marks]
     legend.append(Patch(facecolor=UNTESTED, edgecolor="0.6", label="grey grid cell: not run"))
     fig.legend(handles=legend, loc="outside lower center", ncol=2, fontsize=8, frameon=False)
     return fig

@@ -71,6 +71,13 @@ def test_the_heatmap_has_a_panel_per_policy_and_gate():
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
     assert "grey grid cell: not run" in labels and "named position: not run" in labels
     assert heatmap_figure([]) is None
+    grains = heatmap_figure([_row("learned", "grid_0_0", 0, False, 0), _row("learned", "s1", 0, True, 5),
+                             _row("planner", "grid_0_0", 0, True, 12)], metric="grains")
+    titles = [ax.get_title() for ax in grains.axes if ax.get_visible() and ax.get_title()]
+    assert titles == ["learned: 2.5 grains a scoop", "planner: 12.0 grains a scoop"]  # a failure's 0 counts
+    assert any(ax.get_ylabel().startswith("grains in the spoon per scoop") for ax in grains.axes)
+    with pytest.raises(ValueError, match="success or grains"):
+        heatmap_figure(rows, metric="speed")
 
 
 @pytest.fixture
