@@ -21,12 +21,14 @@ def policy_names() -> tuple[str, ...]:
 
 def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None = None,
                 horizon_s: float = DEFAULT_HORIZON_S, persistence: int | None = None, margin: float | None = None,
-                bowl: str | None = None, gate: str | None = None):
+                bowl: str | None = None, gate: str | None = None, hand_back_patience: int | None = None):
     """A policy by name. `learned` and `hybrid` need the LSTM checkpoint (`dcae` defaults to the one it records).
 
     The hybrid's gate (`workbench.execution.gate`): `gate=` or the name's suffix ("hybrid-placement"; plain
     "hybrid": confidence); margin, persistence and the watched signals come from the gate file next to the
     LSTM (`workbench eval gate --save`), else the defaults; `margin=` / `persistence=` override them.
+    `hand_back_patience`: the hybrid hands a confidence hand-over back after that many calm ticks (None:
+    never; measured in benchmarks/hand_back.py).
     """
     from workbench.execution.gate import check_gate, load_settings, split_policy
     from workbench.execution.hybrid import HybridPolicy
@@ -40,6 +42,8 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
         raise UserError(f"a gate ({gate}) applies to the hybrid policy, not to {name}: leave --gate out")
     if gate is not None and name != base and check_gate(gate) != named_gate:
         raise UserError(f"policy {name} has the {named_gate} gate, not {gate}: give one of them")
+    if hand_back_patience is not None and base != "hybrid":
+        raise UserError(f"hand-back applies to the hybrid policy, not to {name}: leave hand_back_patience out")
     if base == "planner":
         return PlannerPolicy(camera, bowl=bowl)
     if lstm is None:
@@ -60,7 +64,8 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
                         persistence=settings.persistence if persistence is None else persistence,
                         margin=settings.margin if margin is None else margin,
                         demonstrated_xy=demonstrated_positions(predictor.lstm.meta),
-                        gate=gate or named_gate, signals=settings.signals, gate_source=settings.source)
+                        gate=gate or named_gate, signals=settings.signals, gate_source=settings.source,
+                        hand_back_patience=hand_back_patience)
 
 
 def demonstrated_positions(meta: dict) -> list[tuple[float, float]]:

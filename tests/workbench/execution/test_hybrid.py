@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from learners.confidence import Calibration, Confidence, Threshold
+from workbench.errors import UserError
 from workbench.execution.hybrid import HybridPolicy
 from workbench.execution.learned import LearnedPolicy
 from workbench.execution.policy import Action, Observation, Policy
@@ -257,3 +258,10 @@ def test_run_refuses_a_gate_for_a_policy_without_one(capsys):
 
     assert main(["run", "--policy", "learned", "--gate", "both", "--lstm", "x.pt"]) == 2
     assert "--gate applies to the hybrid policy, not to learned" in capsys.readouterr().err
+
+
+def test_hand_back_is_refused_for_a_policy_without_a_hand_over():
+    from workbench.execution.build import make_policy
+
+    with pytest.raises(UserError, match="hand-back applies to the hybrid policy, not to planner"):
+        make_policy("planner", camera=None, hand_back_patience=3)
