@@ -13,8 +13,8 @@ policy keeps the demonstrated *shape* and moves it to the bowl (docs/execution.m
    (turned about the bowl's axis where the plain translation folds the arm into itself, near the base)
    and up or down with the barley surface (perceived now against the demonstration's first frame: lower
    barley, a deeper scoop, never through the floor); IK along it, collision-checked, the spoon raised
-   off the bowl where the demonstrator touched it; the demonstrated time law, 1.25x slower; OMPL carries
-   the spoon from the start joints to the scoop's entry.
+   off the bowl where the demonstrator touched it; the demonstrated time law, 1.75x slower, its closing
+   hold left out; OMPL carries the spoon from the start joints to the scoop's entry.
 3. It follows that trajectory as `PlannerPolicy` follows its plan (source "retargeted").
 4. Fallback: when the retargeting is infeasible (IK, collision, limits, transit) or no demonstration
    fits the bowl, the plain planner plans from the current state; the switch ("retargeted" ->

@@ -7,8 +7,9 @@ along it, collision-checked, timed as it was demonstrated, OMPL for the transit 
 
 The steps (`workbench.execution.mixed` is the policy that uses them; docs/execution.md):
 
-1. `scoop_entry`: the demonstration's scoop starts where the spoon pauses above the bowl before it
-   dips (the approach before it is the demonstrator's own transit, which OMPL replaces).
+1. `scoop_entry`, `scoop_end`: the demonstration's scoop starts where the spoon pauses above the bowl
+   before it dips (the approach before it is the demonstrator's own transit, which OMPL replaces) and
+   ends where the spoon stops moving (the demonstrator's closing hold is left out).
 2. `retarget_poses`: the spoon-head poses (forward kinematics of the demonstrated joints) from the
    entry on, moved rigidly with the bowl: translated by the bowl's offset, optionally turned about
    the bowl's vertical axis (the bowl is round, so the shape is the same in the bowl's frame). Heights
@@ -22,7 +23,7 @@ The steps (`workbench.execution.mixed` is the policy that uses them; docs/execut
    to MAX_LIFT (plus any `dz` it was lowered by), until it is free. Any other collision (the arm with
    itself or the table, the master) makes the retargeting infeasible.
 4. `time_demonstrated`: the demonstrated time law is kept (how fast the spoon drags decides what stays
-   in it), played SLOWDOWN (1.25) times slower, and slower still where the joint limits need it.
+   in it), played SLOWDOWN (1.75) times slower, and slower still where the joint limits need it.
 5. `plan_retargeted`: the yaws in turn (0 first: the shape as shown) until one works, then the OMPL
    transit from the start joints to the entry, timed by TOPP-RA like the planner's.
 
@@ -48,9 +49,12 @@ LIFT_STEP = 0.001  # m: a waypoint whose spoon touches the bowl is raised by thi
 MAX_LIFT = 0.012  # m: ... up to this; still touching, the yaw is unworkable
 # The demonstrated time law is played this much slower: at its own speed the open-loop replay flung barley
 # out of the bowl and the cup (the demo's demonstrations, same cells: grid_3_6 green/low 4 -> 11 grains,
-# s1 green/low 8 -> 14, s4 yellow/low 7 -> 10, s2 green/high 32 -> 36; docs/execution.md).
-SLOWDOWN = 1.25
-MAX_STRETCH = 2.0  # ... and at most this much slower where the joint limits need more
+# s1 green/low 8 -> 14, s4 yellow/low 7 -> 10, s2 green/high 32 -> 36), and at 1.25x it still flung a full
+# yellow bowl's barley over the table in 2 of 51 grid runs (2 and 4 grains kept, ~50 spilled; 1.75x: 13
+# and 25 kept, and on 10 other cells as many grains or more with less spilled; docs/execution.md).
+SLOWDOWN = 1.75
+MAX_STRETCH = 2.5  # ... and at most this much slower where the joint limits need more
+HOLD_SPEED = 0.01  # m/s: the recording's last samples slower than this are the demonstrator's closing hold
 MAX_JUMP = 0.3  # rad between consecutive IK waypoints: more is a wrist flip or a singularity (as scoop.py)
 TRANSIT_SCALE = 0.8  # of the joint limits, the planner's transit speed (ScoopParams.transit_scale)
 SPOON_LINK = "tool_link"  # the spoon (handle and cup) in the planning world
@@ -91,6 +95,22 @@ def scoop_entry(positions: np.ndarray, bowl_xy, rim_z: float, radius: float) -> 
     if not candidates:
         return max(dip - 1, 0)
     return min(candidates, key=lambda k: speed[k])
+
+
+def scoop_end(positions: np.ndarray, rate_hz: float, hold_speed: float = HOLD_SPEED) -> int:
+    """Index one past the demonstrated scoop's last moving sample: the recording ends with the demonstrator
+    holding the spoon nearly still above the bowl (about a second, drifting by millimetres), which a replay
+    need not wait through (the loop's outcome lifts and holds on its own, and played slower the hold would
+    run past the loop's end).
+
+    Args:
+        positions: (T, 3) spoon-head positions, m, sampled at `rate_hz`.
+        hold_speed: the closing hold is the last samples slower than this, m/s (the first of them is kept).
+    """
+    p = np.asarray(positions, dtype=float)
+    speed = np.linalg.norm(np.diff(p, axis=0), axis=1) * rate_hz  # speed[k]: from sample k to k + 1
+    moving = np.flatnonzero(speed > hold_speed)
+    return len(p) if not moving.size else min(len(p), int(moving[-1]) + 2)
 
 
 def retarget_poses(poses: np.ndarray, from_xy, to_xy, yaw: float = 0.0, dz: float = 0.0) -> np.ndarray:
@@ -251,19 +271,21 @@ def plan_retargeted(planner, demo: Demonstration, bowl_xy, q_start: np.ndarray,
     shape = BOWLS[demo.bowl]
     poses = np.array([world.tcp_matrix(q) for q in demo.joints])
     entry = scoop_entry(poses[:, :3, 3], demo.bowl_xy, shape.floor + shape.depth, shape.top_radius)
+    end = max(entry + 2, scoop_end(poses[:, :3, 3], demo.rate_hz))
     # A scoop that never dips into its own recorded bowl is not a shape of that bowl (misrecorded bowl_xy).
-    lowest = poses[entry + int(np.argmin(poses[entry:, 2, 3])), :2, 3]
+    lowest = poses[entry + int(np.argmin(poses[entry:end, 2, 3])), :2, 3]
     if np.hypot(*(lowest - demo.bowl_xy)) > shape.top_radius:
         raise ScoopPlanningError("demonstration", f"{demo.uid} dips {100 * np.hypot(*(lowest - demo.bowl_xy)):.0f} cm "
                                                   f"from its recorded bowl, outside its rim")
     if not world.is_valid(q_start):
         raise ScoopPlanningError("collision", f"the start joints collide: {', '.join(world.collisions(q_start))}")
     # No joint may accelerate harder than the demonstration's hardest (nor than the limits allow anyway).
-    max_acceleration = max(float(limits.acceleration_array.max()), peak_acceleration(demo.joints[entry:], demo.rate_hz))
+    max_acceleration = max(float(limits.acceleration_array.max()),
+                           peak_acceleration(demo.joints[entry:end], demo.rate_hz))
     errors = []
     for yaw in yaws:
         try:
-            moved = retarget_poses(poses[entry:], demo.bowl_xy, bowl_xy, yaw, dz)
+            moved = retarget_poses(poses[entry:end], demo.bowl_xy, bowl_xy, yaw, dz)
             path, lifts = solve_scoop(world, ik, moved, demo.joints[entry], MAX_LIFT + max(0.0, -dz))
             scoop = time_demonstrated(path, demo.rate_hz, limits, max_acceleration, planner.dt, SLOWDOWN)
             transit = plan_joint_path(q_start, path[0], world.is_valid, limits, planner=planner.planner,

@@ -24,6 +24,7 @@ from workbench.planning.retarget import (
     peak_acceleration,
     plan_retargeted,
     retarget_poses,
+    scoop_end,
     scoop_entry,
     solve_scoop,
     time_demonstrated,
@@ -90,11 +91,22 @@ def test_the_scoop_starts_where_the_demonstration_pauses_above_the_bowl(planned_
     assert abs(scoop_entry(heads, S1, shape.floor + shape.depth, shape.top_radius) - transit_end) <= 1
 
 
+def test_the_scoop_ends_where_the_demonstrator_stops_moving():
+    moving = np.column_stack([np.linspace(0.0, 0.1, 11), np.zeros(11), np.zeros(11)])  # 10 cm/s at 10 Hz
+    drift = moving[-1] + np.column_stack([np.zeros(6), np.zeros(6), 0.0005 * np.arange(1, 7)])  # 5 mm/s
+    held = np.vstack([moving, drift])
+    assert scoop_end(held, rate_hz=10.0) == 11  # up to sample 10, where the spoon stops; the drift is left out
+    assert scoop_end(moving, rate_hz=10.0) == 11  # no hold: the whole recording
+    assert scoop_end(held, rate_hz=10.0, hold_speed=0.001) == len(held)  # a stricter hold: the drift moves
+    assert scoop_end(np.zeros((5, 3)), rate_hz=10.0) == 5  # never moved: nothing to cut
+
+
 def test_a_scoop_shifted_by_an_offset_lands_at_the_shifted_bowl(planned_demo, planner_at):
     demo, transit_end = planned_demo
     offset = np.array([0.04, -0.03])
     planner = planner_at(S1 + offset)
-    poses = np.array([planner.world.tcp_matrix(q) for q in demo.joints])[transit_end:]
+    poses = np.array([planner.world.tcp_matrix(q) for q in demo.joints])
+    poses = poses[transit_end:scoop_end(poses[:, :3, 3], RATE_HZ)]  # the scoop, without a closing hold
     path, lifts = solve_scoop(planner.world, planner.ik, retarget_poses(poses, S1, S1 + offset),
                               demo.joints[transit_end])
     reached = np.array([planner.world.tcp_matrix(q) for q in path])
