@@ -81,6 +81,11 @@ def failure_cause(row: dict) -> str:
     return "missed" if row["grains"] == 0 else "too few grains"
 
 
+def _scene(row: dict) -> str:
+    """"yellow/high": the run's bowl and volume ("?" for a row that does not record them)."""
+    return f"{row.get('bowl', '?')}/{row.get('volume', '?')}"
+
+
 def failures(rows: list[dict]) -> dict[str, dict]:
     """{policy: {"causes": {cause: n}, "by_scene": {"bowl/volume": failed / runs}, "cells": [position, ...]}}:
     where and why each policy fails (`failure_cause`); cells in `sort_key` order, each once."""
@@ -88,11 +93,11 @@ def failures(rows: list[dict]) -> dict[str, dict]:
     for policy in sorted({r["policy"] for r in rows}):
         mine = [r for r in rows if r["policy"] == policy]
         failed = [r for r in mine if not r["success"]]
-        scenes = sorted({f"{r['bowl']}/{r['volume']}" for r in mine})
+        scenes = sorted({_scene(r) for r in mine})
         out[policy] = {
             "causes": dict(sorted(Counter(failure_cause(r) for r in failed).items())),
-            "by_scene": {sc: [sum(1 for r in failed if f"{r['bowl']}/{r['volume']}" == sc),
-                              sum(1 for r in mine if f"{r['bowl']}/{r['volume']}" == sc)] for sc in scenes},
+            "by_scene": {sc: [sum(1 for r in failed if _scene(r) == sc), sum(1 for r in mine if _scene(r) == sc)]
+                         for sc in scenes},
             "cells": sorted({r["position"] for r in failed}, key=sort_key),
         }
     return out
