@@ -90,7 +90,9 @@ def heatmap_figure(rows: list[dict], metric: str = "success"):
             else:
                 color = cmap(np.mean(values) / vmax)
             ax.scatter([x], [y], s=90, color=color, edgecolors="black")
-            ax.annotate(name, (x, y), textcoords="offset points", xytext=(6, 4), fontsize=8)
+            # On the grains scale a circle's fill can match the cells under it: its value is written beside it.
+            label = f"{name}: {np.mean(values):.0f}" if metric == "grains" and values else name
+            ax.annotate(label, (x, y), textcoords="offset points", xytext=(6, 4), fontsize=8)
         ax.set_facecolor(UNTESTED)
         wins = sum(bool(r["success"]) for r in mine)
         ax.set_title(f"{_title(policy)}: {wins}/{len(mine)} succeeded" if metric == "success" else
@@ -106,7 +108,8 @@ def heatmap_figure(rows: list[dict], metric: str = "success"):
                  ("none", "named position: not run"))
     else:
         cbar.set_label("grains in the spoon per scoop, mean over the cell's runs (failures included)")
-        marks = ((cmap(0.6), "named position: its mean on the same scale"), ("none", "named position: not run"))
+        marks = ((cmap(0.6), "named position: its mean, on the same scale and written beside it"),
+                 ("none", "named position: not run"))
     legend = [Line2D([], [], marker="o", ls="", ms=9, mfc=c, mec="black", label=label) for c, label in marks]
     legend.append(Patch(facecolor=UNTESTED, edgecolor="0.6", label="grey grid cell: not run"))
     fig.legend(handles=legend, loc="outside lower center", ncol=2, fontsize=8, frameon=False)

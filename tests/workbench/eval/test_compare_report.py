@@ -75,6 +75,7 @@ def test_the_heatmap_has_a_panel_per_policy_and_gate():
                              _row("planner", "grid_0_0", 0, True, 12)], metric="grains")
     titles = [ax.get_title() for ax in grains.axes if ax.get_visible() and ax.get_title()]
     assert titles == ["learned: 2.5 grains a scoop", "planner: 12.0 grains a scoop"]  # a failure's 0 counts
+    assert "s1: 5" in [t.get_text() for t in grains.axes[0].texts]  # a named position's value, written
     assert any(ax.get_ylabel().startswith("grains in the spoon per scoop") for ax in grains.axes)
     with pytest.raises(ValueError, match="success or grains"):
         heatmap_figure(rows, metric="speed")
