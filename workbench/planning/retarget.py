@@ -49,9 +49,10 @@ LIFT_STEP = 0.001  # m: a waypoint whose spoon touches the bowl is raised by thi
 MAX_LIFT = 0.012  # m: ... up to this; still touching, the yaw is unworkable
 # The demonstrated time law is played this much slower: at its own speed the open-loop replay flung barley
 # out of the bowl and the cup (the demo's demonstrations, same cells: grid_3_6 green/low 4 -> 11 grains,
-# s1 green/low 8 -> 14, s4 yellow/low 7 -> 10, s2 green/high 32 -> 36), and at 1.25x it still flung a full
-# yellow bowl's barley over the table in 2 of 51 grid runs (2 and 4 grains kept, ~50 spilled; 1.75x: 13
-# and 25 kept, and on 10 other cells as many grains or more with less spilled; docs/execution.md).
+# s1 green/low 8 -> 14, s4 yellow/low 7 -> 10, s2 green/high 32 -> 36), and at 1.25x the grains packed in
+# a full cup still burst out as it rose in 5 of the full-grid comparison's first 76 mixed runs (1-4 grains
+# kept, ~50 spilled); at 1.75x (the closing hold left out) those 76 all succeeded, 25.7 grains a scoop
+# against 20.8, and the whole grid 321/321 (docs/execution.md, "The full-grid comparison").
 SLOWDOWN = 1.75
 MAX_STRETCH = 2.5  # ... and at most this much slower where the joint limits need more
 HOLD_SPEED = 0.01  # m/s: the recording's last samples slower than this are the demonstrator's closing hold
