@@ -44,6 +44,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="base seed: trial k at the i-th position runs with seed + 1000 k + i (default: 0)")
     add_force_limit(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--rerun", metavar="POLICIES",
+                   help="comma-separated policies whose finished cases are run again (after changing a policy's "
+                        "code: a case's stamp records its inputs, not the code); their old case files are moved "
+                        "to OUT/replaced/TIME/ first, so an interrupted rerun resumes without --rerun")
     p.add_argument("--overwrite", action="store_true",
                    help="rerun the cases of OUT that were run with other inputs (checkpoints, seed, cell, loop) "
                         "instead of refusing")
@@ -73,9 +77,16 @@ def run(args: argparse.Namespace) -> int:
     if args.grid_step:
         positions += [p for p in grid_positions(args.grid_step) if p not in positions]
     cases = make_cases(policies, positions, args.seeds, base_seed=args.seed)
+    rerun = [] if args.rerun is None else csv_list(args.rerun, "--rerun", "mixed")
+    for name in rerun:
+        if name not in policies:
+            raise UserError(f"--rerun {name}: not among the compared policies ({', '.join(policies)})")
     safety = safety_from_args(args)
     notes = _validation_overlap(args.lstm, positions) if any(split_policy(p)[1] for p in policies) else []
     output_dir(args.out)
+    if rerun:
+        moved = _move_aside([c for c in cases if c.policy in rerun], args.out)
+        print(f"--rerun: moved {plural(moved, 'finished case')} of {', '.join(rerun)} to {args.out / 'replaced'}")
     print(f"{len(cases)} scoops: {', '.join(policies)} x {plural(len(positions), 'position')} x "
           f"{plural(args.seeds, 'seed')} -> {args.out}")
     for note in notes:
@@ -100,6 +111,21 @@ def run(args: argparse.Namespace) -> int:
     for name in ("report.md", "results.json", "eval_info.json", "heatmap.png"):
         print(f"wrote {args.out / name}")
     return 0
+
+
+def _move_aside(cases: list, out: Path) -> int:
+    """Move the finished case files of `cases` to OUT/replaced/TIME/ (kept, not deleted); returns how many."""
+    found = [out / "cases" / f"{c.name}.json" for c in cases]
+    found = [f for f in found if f.is_file()]
+    if found:
+        stamp, k = time.strftime("%Y%m%d-%H%M%S"), 0
+        while (out / "replaced" / (stamp if k == 0 else f"{stamp}-{k}")).exists():  # two reruns in one second
+            k += 1
+        dest = out / "replaced" / (stamp if k == 0 else f"{stamp}-{k}")
+        dest.mkdir(parents=True)
+        for f in found:
+            f.rename(dest / f.name)
+    return len(found)
 
 
 def _demonstrated(lstm: Path | None) -> list[tuple[float, float]] | None:

@@ -111,3 +111,16 @@ def test_run_cases_reruns_only_the_changed_cases_with_overwrite(tmp_path, models
     with pytest.raises(ValueError, match="no stamp"):
         run_cases(cases, out, None, models["b"])
     assert os.path.exists(legacy)
+
+
+def test_rerun_moves_a_policys_finished_cases_aside_and_runs_them_again(tmp_path, models, stub_runs, capsys):
+    out = tmp_path / "cmp"
+    assert _compare(out, models["a"]) == 0 and _compare(out, models["a"]) == 0
+    assert stub_runs == ["learned__s1__00"]  # the second run reused it
+    assert _compare(out, models["a"], "--rerun", "learned") == 0
+    assert stub_runs == ["learned__s1__00", "learned__s1__00"]  # run again after a policy's code changed
+    kept = list((out / "replaced").glob("*/learned__s1__00.json"))
+    assert len(kept) == 1 and json.loads(kept[0].read_text())["policy"] == "learned"  # the old one is kept
+    assert "moved 1 finished case of learned" in capsys.readouterr().out
+    assert _compare(out, models["a"], "--rerun", "planner") == 2
+    assert "--rerun planner: not among the compared policies (learned)" in capsys.readouterr().err
