@@ -11,7 +11,11 @@ calibrated: novelty, surprise, feature_novelty, ensemble; not mc_variance, off i
 the hybrid's separate safety check) and every (margin, persistence) on the grid, the replay predicts
 "hands over" per run; the score is the balanced accuracy of that prediction against "the learned run
 failed" (the mean of the share of failed runs handed over and the share of successful ones left alone:
-an imbalanced set cannot be won by always or never handing over).
+an imbalanced set cannot be won by always or never handing over). A failed run counts as handed over
+only when the gate would act in time: at or before the moment its spoon first misses the bowl
+(`confidence.miss_moment`: on the rim or beside it, or the lowest point of a scoop that took nothing).
+A gate that fires after the learned policy has come down on the rim does not save the scoop: in the
+loop the protective stop, not the gate, then hands over.
 
 The choice, per signal set: the highest balanced accuracy; among equals, the fewest successful runs handed
 over; then the smallest persistence (the earliest hand-over that separates as well); then the middle of
@@ -87,15 +91,37 @@ def _score(handed: np.ndarray, failed: np.ndarray) -> tuple[float, float, float]
     return (tpr + tnr) / 2, tpr, tnr
 
 
-def best_for_set(rows: list[dict], signals: tuple[str, ...], margins=MARGINS, persistences=PERSISTENCES) -> dict:
-    """The chosen (margin, persistence) for one signal set, with its scores (see the module's docstring)."""
+def deadline(row: dict) -> float:
+    """The latest time (s) a hand-over still saves a failed run: when its spoon first misses the bowl
+    (`confidence.miss_moment`); infinity for a successful run or one without a recorded spoon track."""
+    from workbench.eval.confidence import miss_moment
+    from workbench.sim.geometry import BOWLS
+
+    if row["success"] or not row.get("head_track"):
+        return float("inf")
+    track = np.asarray(row["head_track"], dtype=float).reshape(-1, 10)
+    miss_t, _ = miss_moment(track[:, 0], track[:, 1:], row["bowl_xy"], BOWLS[row["bowl"]], True)
+    return float("inf") if miss_t is None else miss_t
+
+
+def _in_time(rows: list[dict], ticks: list[int | None], deadlines: list[float]) -> np.ndarray:
+    """Per run: the gate hands over, and (for a failed run) no later than its deadline."""
+    return np.array([k is not None and r["ticks"][k]["t"] <= d + 1e-9
+                     for r, k, d in zip(rows, ticks, deadlines, strict=True)])
+
+
+def best_for_set(rows: list[dict], signals: tuple[str, ...], margins=MARGINS, persistences=PERSISTENCES,
+                 deadlines: list[float] | None = None) -> dict:
+    """The chosen (margin, persistence) for one signal set, with its scores (see the module's docstring).
+    `deadlines`: per run, the latest hand-over that counts (`deadline`; default: computed here)."""
     failed = np.array([not r["success"] for r in rows])
+    deadlines = [deadline(r) for r in rows] if deadlines is None else deadlines
     series = [ratio_series(r, signals) for r in rows]
     scored = []
     for p in persistences:
         for m in margins:
             ticks = [first_hand_over(s, m, p) for s in series]
-            ba, tpr, tnr = _score(np.array([t is not None for t in ticks]), failed)
+            ba, tpr, tnr = _score(_in_time(rows, ticks, deadlines), failed)
             scored.append({"margin": m, "persistence": p, "balanced_accuracy": ba, "tpr": tpr, "tnr": tnr,
                            "ticks": ticks})
     top = max((s["balanced_accuracy"], s["tnr"]) for s in scored)
@@ -130,7 +156,8 @@ def select_gate(rows: list[dict], margins=MARGINS, persistences=PERSISTENCES) ->
     if not candidates:
         raise UserError("the recorded runs hold no calibrated loop signal (novelty, surprise, feature_novelty, "
                         "ensemble): record them again with this workbench (--overwrite)")
-    sets = [best_for_set(rows, combo, margins, persistences) for n in range(1, len(candidates) + 1)
+    deadlines = [deadline(r) for r in rows]
+    sets = [best_for_set(rows, combo, margins, persistences, deadlines) for n in range(1, len(candidates) + 1)
             for combo in itertools.combinations(candidates, n)]
     sets.sort(key=lambda s: (-s["balanced_accuracy"], -s["tnr"], len(s["signals"])))
     return {"chosen": sets[0], "sets": sets}
@@ -141,8 +168,8 @@ def _table(report: dict) -> str:
     lines = ["# Gate selection", "",
              f"{v['runs']} learned runs ({v['failed']} failed, {v['succeeded']} succeeded) at the validation "
              f"positions {', '.join(v['positions'])}; {v['trials']} seed(s) each. Balanced accuracy of \"the "
-             "confidence gate would hand over\" against \"the learned run failed\"; TPR: failed runs handed over; "
-             "TNR: successful runs left alone.", "",
+             "confidence gate would hand over\" against \"the learned run failed\"; TPR: failed runs handed over "
+             "in time (by the moment the spoon first misses the bowl); TNR: successful runs left alone.", "",
              "| signals | margin | persistence | balanced accuracy | TPR | TNR | margins tied |",
              "|---|---|---|---|---|---|---|"]
     for s in report["sets"]:

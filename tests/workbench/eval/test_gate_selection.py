@@ -125,3 +125,23 @@ def test_the_command_chooses_writes_and_saves(tmp_path, lstm, stub, capsys):
     capsys.readouterr()
     assert main(["eval", "gate", "--lstm", str(lstm), "--out", str(tmp_path / "g2"), "--positions", "grid4x4_0_0"]) == 2
     assert "all 1 learned validation runs failed: choosing a gate needs succeeding runs" in capsys.readouterr().err
+
+
+def test_a_hand_over_after_the_spoon_misses_the_bowl_does_not_count():
+    from workbench.sim.geometry import BOWLS
+
+    # One failed run whose novelty rises at 0.6 s, after its spoon came down beside the bowl at 0.3 s (a head
+    # pose on the table 10 cm from the bowl's axis): handing it over then saves nothing.
+    shape = BOWLS["yellow"]
+    above, beside = [0.5, 0.0, 0.3], [0.6, 0.0, shape.floor + 0.005]
+    level = [1.0, 0.0, 0.0, 0.0, 0.0, -1.0]  # the head's x axis and z axis (the cup facing up)
+    track = [[round(0.1 * k, 4), *(beside if k >= 3 else above), *level] for k in range(10)]
+    late = [0.5] * 6 + [3.0] * 4
+    row = {**_row(late, [1.5] * 10, False, "late"), "bowl": "yellow", "bowl_xy": [0.5, 0.0], "head_track": track}
+    assert gate.deadline(row) == pytest.approx(0.3)
+    assert gate.deadline({**row, "success": True}) == float("inf")
+    ok = _row([0.5] * 10, [1.5] * 10, True, "ok")
+    scored = gate.best_for_set([row, ok], ("novelty",))
+    assert scored["tpr"] == 0.0  # the gate fires at 0.6 s, too late
+    early = {**row, "ticks": _row([3.0] * 10, [1.5] * 10, False)["ticks"]}
+    assert gate.best_for_set([early, ok], ("novelty",))["tpr"] == 1.0  # at 0 s: in time
