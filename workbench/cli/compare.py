@@ -118,10 +118,11 @@ def _move_aside(cases: list, out: Path) -> int:
     found = [out / "cases" / f"{c.name}.json" for c in cases]
     found = [f for f in found if f.is_file()]
     if found:
-        stamp, k = time.strftime("%Y%m%d-%H%M%S"), 0
-        while (out / "replaced" / (stamp if k == 0 else f"{stamp}-{k}")).exists():  # two reruns in one second
+        base = out / "replaced" / time.strftime("%Y%m%d-%H%M%S")
+        dest, k = base, 0
+        while dest.exists():  # two reruns in one second
             k += 1
-        dest = out / "replaced" / (stamp if k == 0 else f"{stamp}-{k}")
+            dest = base.with_name(f"{base.name}-{k}")
         dest.mkdir(parents=True)
         for f in found:
             f.rename(dest / f.name)

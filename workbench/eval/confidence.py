@@ -214,12 +214,17 @@ def _placement_offset(row: dict) -> float | None:
     return float(np.hypot(offsets[:, 0], offsets[:, 1]).min())
 
 
+def run_miss(row: dict) -> tuple[float | None, str | None]:
+    """`miss_moment` of a recorded run: its spoon track (`head_track`) against its true bowl."""
+    track = np.asarray(row["head_track"], dtype=float).reshape(-1, 10)
+    return miss_moment(track[:, 0], track[:, 1:], row["bowl_xy"], BOWLS[row["bowl"]], not row["success"])
+
+
 def run_summary(row: dict, window_s: float) -> dict:
     """One run, scored: failed, miss (t, kind), and per signal (the rule included) its value (max over
     the first `window_s` s) and crossing (first tick in the window above the threshold, or None)."""
     failed = not row["success"]
-    track = np.asarray(row["head_track"], dtype=float).reshape(-1, 10)
-    miss_t, miss_kind = miss_moment(track[:, 0], track[:, 1:], row["bowl_xy"], BOWLS[row["bowl"]], failed)
+    miss_t, miss_kind = run_miss(row)
     values, crossings = {}, {}
     ticks = [tick for tick in row["ticks"] if tick["t"] <= window_s + 1e-9]
     for name in sorted({k for tick in ticks for k in tick["signals"]}):

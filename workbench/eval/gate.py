@@ -93,14 +93,12 @@ def _score(handed: np.ndarray, failed: np.ndarray) -> tuple[float, float, float]
 
 def deadline(row: dict) -> float:
     """The latest time (s) a hand-over still saves a failed run: when its spoon first misses the bowl
-    (`confidence.miss_moment`); infinity for a successful run or one without a recorded spoon track."""
-    from workbench.eval.confidence import miss_moment
-    from workbench.sim.geometry import BOWLS
+    (`confidence.run_miss`); infinity for a successful run or one without a recorded spoon track."""
+    from workbench.eval.confidence import run_miss
 
     if row["success"] or not row.get("head_track"):
         return float("inf")
-    track = np.asarray(row["head_track"], dtype=float).reshape(-1, 10)
-    miss_t, _ = miss_moment(track[:, 0], track[:, 1:], row["bowl_xy"], BOWLS[row["bowl"]], True)
+    miss_t, _ = run_miss(row)
     return float("inf") if miss_t is None else miss_t
 
 

@@ -60,13 +60,18 @@ def switch_reason(switch: dict) -> str:
     return REASON_LABELS.get(kind, "other")
 
 
+def planner_failed(row: dict) -> bool:
+    """Whether the run's planner found no plan (the planner policy's own, or the hybrid's after a hand-over)."""
+    return bool(row.get("planner_failure")) or any(s["to_policy"] == "none" for s in row.get("switches", []))
+
+
 def fallback_reasons(rows: list[dict]) -> dict[str, int]:
     """Hand-overs to the planner by reason (`switch_reason`) over `rows`, and "planner failure": the runs
     whose planner found no plan (the planner policy's own, or the hybrid's after a hand-over)."""
     counts: Counter = Counter()
     for r in rows:
         counts.update(switch_reason(s) for s in r.get("switches", []) if s["to_policy"] == "planner")
-        if r.get("planner_failure") or any(s["to_policy"] == "none" for s in r.get("switches", [])):
+        if planner_failed(r):
             counts["planner failure"] += 1
     return dict(sorted(counts.items()))
 
@@ -74,7 +79,7 @@ def fallback_reasons(rows: list[dict]) -> dict[str, int]:
 def failure_cause(row: dict) -> str:
     """Why a failed run failed, for "where each policy fails": "planner failure" (no plan), "protective stop"
     (the scoop pressed past the force limit), "missed" (no grain in the spoon) or "too few grains" (1-4)."""
-    if row.get("planner_failure") or any(s["to_policy"] == "none" for s in row.get("switches", [])):
+    if planner_failed(row):
         return "planner failure"
     if row.get("protective_stops", 0):
         return "protective stop"

@@ -48,9 +48,9 @@ def heatmap_figure(rows: list[dict], metric: str = "success"):
     `PANELS_PER_ROW` a row (None when there are no rows).
 
     Every mark is explained on the figure: a legend for the named positions' circles (success: filled green
-    for success in at least half the trials, red for less; grains: filled in the cell colour scale; hollow:
-    not run) and for the grey grid cells (not run), and a labelled colour bar. Other positions (another
-    grid's cells, free placements) are in the report only."""
+    for success in at least half the trials, red for less; grains: filled in the cell colour scale, the value
+    written beside the name; hollow: not run) and for the grey grid cells (not run), and a labelled colour
+    bar. Other positions (another grid's cells, free placements) are in the report only."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
