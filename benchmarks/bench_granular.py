@@ -1,4 +1,4 @@
-"""Granular physics levers (issue 14), each against the cell's current physics in the same run.
+"""Granular physics levers (issue 14), each against the physics before grain freezing in the same run.
 
 The workload is the scripted demonstration at s1 (yellow bowl, high volume: 320 grains) over seeds
 0..N-1: pour, settle, approach, insert, drag, level, lift, hold. For every variant it reports
@@ -10,7 +10,7 @@ The workload is the scripted demonstration at s1 (yellow bowl, high volume: 320 
   the spoon (a contact with the slave deeper than 2 mm after the hold), and the grains-in-spoon
   distribution (mean +- standard deviation, min-max).
 
-`python benchmarks/bench_granular.py --seeds 20 --variants current dt120` runs it alone and prints
+`python benchmarks/bench_granular.py --seeds 20 --variants all_dynamic current` runs it alone and prints
 one line per variant; `benchmarks/run.py --only granular` runs the quick form (3 seeds).
 """
 
@@ -29,9 +29,11 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 def _variants() -> dict:
+    """Name -> (PhysicsConfig, a function applied to the built cell or None). `all_dynamic` is the physics
+    before grain freezing (every grain simulated at every step), the baseline of every ratio."""
     from workbench.sim.cell import PhysicsConfig
 
-    base = PhysicsConfig()
+    base, dynamic = PhysicsConfig(), PhysicsConfig.all_grains_dynamic()
 
     def grains(**kw):
         return lambda cell: [cell.client.changeDynamics(g, -1, **kw) for g in cell.grain_ids]
@@ -40,53 +42,17 @@ def _variants() -> dict:
         return lambda cell: cell.client.setPhysicsEngineParameter(**kw)
 
     return {
+        "all_dynamic": (dynamic, None),
         "current": (base, None),
-        "freeze_far_6cm": (base, freeze_far_grains(0.06)),
-        "freeze_far_4cm": (base, freeze_far_grains(0.04)),
-        "freeze_far_3cm": (base, freeze_far_grains(0.03)),
-        "dt120": (replace(base, time_step=1 / 120), None),
-        "dt160": (replace(base, time_step=1 / 160), None),
-        "solver5": (replace(base, solver_iterations=5), None),
-        "unsorted_pairs": (base, engine(deterministicOverlappingPairs=0)),
-        "grain_angular_damping": (base, grains(angularDamping=0.5)),
-        "grain_sleep_0.05": (base, grains(sleepThreshold=0.05)),
+        "freeze_far_6cm": (replace(base, freeze_radius=0.06), None),
+        "freeze_far_3cm": (replace(base, freeze_radius=0.03), None),
+        "dt120": (replace(dynamic, time_step=1 / 120), None),
+        "dt160": (replace(dynamic, time_step=1 / 160), None),
+        "solver5": (replace(dynamic, solver_iterations=5), None),
+        "unsorted_pairs": (dynamic, engine(deterministicOverlappingPairs=0)),
+        "grain_angular_damping": (dynamic, grains(angularDamping=0.5)),
+        "grain_sleep_0.05": (dynamic, grains(sleepThreshold=0.05)),
     }
-
-
-def freeze_far_grains(radius: float, every: int = 6):
-    """After settling, every `every` steps: grains farther than `radius` from the spoon's bounding box are
-    made static (mass 0, at rest where they lie) and thawed (their mass back, at rest) when it comes
-    nearer: the solver then carries only the grains the spoon can reach this scoop."""
-    from workbench.sim.barley import GRAIN_MASS
-
-    def install(cell) -> None:
-        client, frozen, active, count = cell.client, set(), [False], [0]
-        settle, step = cell.settle, cell.step
-
-        def settle_then_freeze(*args, **kwargs):
-            out = settle(*args, **kwargs)
-            active[0] = True
-            return out
-
-        def freezing_step(n: int = 1) -> None:
-            for _ in range(n):
-                if active[0] and count[0] % every == 0:
-                    lower, upper = cell.slave.tool_aabb()
-                    p = cell.grain_positions()
-                    gap = np.linalg.norm(np.maximum(np.maximum(lower - p, p - upper), 0.0), axis=1)
-                    for g, d in zip(cell.grain_ids, gap, strict=True):
-                        if d > radius and g not in frozen:
-                            client.resetBaseVelocity(g, [0, 0, 0], [0, 0, 0])
-                            client.changeDynamics(g, -1, mass=0.0)
-                            frozen.add(g)
-                        elif d <= radius and g in frozen:
-                            client.changeDynamics(g, -1, mass=GRAIN_MASS)
-                            frozen.discard(g)
-                count[0] += 1
-                step(1)
-
-        cell.settle, cell.step = settle_then_freeze, freezing_step
-    return install
 
 
 def scoop(seed: int, physics, pre=None) -> dict:
@@ -161,7 +127,7 @@ def compare(names: list[str], seeds: int) -> list[dict]:
 
 
 def run(quick: bool) -> list[dict]:
-    names = ["current", "dt120"]
+    names = ["all_dynamic", "current"]
     out = compare(names, 3 if quick else 20)
     base = out[0]
     figures = []
@@ -178,7 +144,8 @@ def run(quick: bool) -> list[dict]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, default=20)
-    parser.add_argument("--variants", nargs="+", default=["current", "dt120"], choices=sorted(_variants()))
+    parser.add_argument("--variants", nargs="+", default=["all_dynamic", "current"], choices=sorted(_variants()),
+                        help="the first is the baseline (default: %(default)s)")
     parser.add_argument("--out", help="write the summaries as JSON here")
     args = parser.parse_args(argv)
     out = compare(args.variants, args.seeds)

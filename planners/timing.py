@@ -10,7 +10,10 @@ uniformly (time scaled by the worst ratio), so the returned samples always respe
 from __future__ import annotations
 
 import functools
+import importlib
 import logging
+import sys
+import types
 
 import numpy as np
 
@@ -27,11 +30,34 @@ class TimeParameterizationError(RuntimeError):
     """TOPP-RA found no timing for the path (e.g. an infeasible constraint or a degenerate spline)."""
 
 
-def _toppra():
-    import toppra
-    import toppra.algorithm
-    import toppra.constraint
+class _DeferredPyplot(types.ModuleType):
+    """Stands in for matplotlib.pyplot while TOPP-RA is imported; the real pyplot is imported on first use."""
 
+    def __getattr__(self, name: str):
+        return getattr(importlib.import_module("matplotlib.pyplot"), name)
+
+
+def _import_toppra_without_pyplot():
+    """TOPP-RA imports matplotlib.pyplot when it is imported, for plotting helpers we never call: ~0.3 s of
+    every process that times a path (a whole `workbench run` is ~6 s). A stand-in is registered for the
+    import only, so TOPP-RA's modules hold it and every other import gets the real pyplot. (The standard
+    library's LazyLoader does not help: the import statement reads the module's `__spec__`, which loads it.)"""
+    stub = None
+    if "matplotlib.pyplot" not in sys.modules:
+        stub = sys.modules["matplotlib.pyplot"] = _DeferredPyplot("matplotlib.pyplot")
+    try:
+        import toppra
+        import toppra.algorithm
+        import toppra.constraint
+    finally:
+        if stub is not None and sys.modules.get("matplotlib.pyplot") is stub:
+            del sys.modules["matplotlib.pyplot"]
+    return toppra
+
+
+@functools.lru_cache(maxsize=1)
+def _toppra():
+    toppra = _import_toppra_without_pyplot()
     # TOPP-RA logs (and formats arrays for) every call at INFO/DEBUG level.
     logging.getLogger("toppra").setLevel(logging.WARNING)
     return toppra

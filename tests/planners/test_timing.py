@@ -75,3 +75,14 @@ def test_segments_join_on_a_uniform_grid():
     np.testing.assert_allclose(np.diff(traj.t), DT, atol=1e-12)
     assert traj.check_limits(LIMITS) == []
     np.testing.assert_allclose(traj.end, second[-1])
+
+
+def test_toppra_is_imported_without_pyplot_and_its_plotting_still_reaches_pyplot():
+    import subprocess
+    import sys
+
+    code = ("import sys; from planners.timing import _toppra; ta = _toppra(); "
+            "print('matplotlib.pyplot' in sys.modules); import toppra.parametrizer as p; "
+            "import matplotlib.pyplot as plt; print(p.plt.figure is plt.figure)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["False", "True"]

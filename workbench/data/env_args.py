@@ -58,8 +58,16 @@ def cell_config_from_env_args(env_args: Mapping[str, Any], attrs: EpisodeAttrs) 
         raise UserError("; ".join(problems))
     kwargs: dict[str, Any] = _camera_kwargs(env_args)
     if "physics" in env_args:
-        kwargs["physics"] = _dataclass_from(PhysicsConfig, env_args["physics"], "physics")
+        kwargs["physics"] = physics_from_env_args(env_args["physics"])
     return CellConfig(bowl=attrs.bowl, volume=attrs.volume, bowl_xy=attrs.bowl_xy, seed=attrs.seed, **kwargs)
+
+
+def physics_from_env_args(values: Mapping[str, Any]) -> PhysicsConfig:
+    """The recorded physics. A recording made before grain freezing has no `freeze_radius`: it ran with
+    every grain dynamic, so it reads as 0 (not today's default), and a rebuilt cell gives its grains."""
+    if isinstance(values, Mapping) and "freeze_radius" not in values:
+        values = {**values, "freeze_radius": 0.0}
+    return _dataclass_from(PhysicsConfig, values, "physics")
 
 
 def _camera_kwargs(env_args: Mapping[str, Any]) -> dict[str, Any]:
@@ -77,4 +85,5 @@ def camera_calibration_from_env_args(env_args: Mapping[str, Any]) -> CameraCalib
     return CameraCalibration.build(kwargs.get("camera", KinectConfig()), kwargs.get("renderer", "auto"))
 
 
-__all__ = ["camera_calibration_from_env_args", "cell_config_from_env_args", "env_args_from_cell"]
+__all__ = ["camera_calibration_from_env_args", "cell_config_from_env_args", "env_args_from_cell",
+           "physics_from_env_args"]

@@ -77,7 +77,7 @@ class UR5Arm:
         client.enableJointForceTorqueSensor(self.body, self.ft_joint, True)
         # Links carried by the sensor (it reads their weight): the sensor body, the tool, the TCP frame.
         self._ft_payload = [j for j in range(client.getNumJoints(self.body)) if j >= self.ft_joint]
-        self._ft_masses = [client.getDynamicsInfo(self.body, j)[0] for j in self._ft_payload]
+        self._ft_masses = np.array([client.getDynamicsInfo(self.body, j)[0] for j in self._ft_payload])
         self.reset_q(READY_Q)
 
     # --- joints ----------------------------------------------------------------------------------
@@ -200,12 +200,12 @@ class UR5Arm:
         _, quat = self.link_pose(self.ft_joint)
         origin = self.ft_origin()
         R = np.array(self.client.getMatrixFromQuaternion(quat)).reshape(3, 3)
-        force, torque = np.zeros(3), np.zeros(3)
         states = self.client.getLinkStates(self.body, self._ft_payload, computeForwardKinematics=True)
-        for state, mass in zip(states, self._ft_masses, strict=True):
-            weight = np.array([0.0, 0.0, -9.81 * mass])
-            force += weight
-            torque += np.cross(np.array(state[0]) - origin, weight)
+        # Every weight points down (0, 0, -g m), so the torque sum is (sum of m (p - origin)) x (0, 0, -g).
+        moment = self._ft_masses @ (np.array([state[0] for state in states]) - origin)
+        g = 9.81
+        force = np.array([0.0, 0.0, -g * float(self._ft_masses.sum())])
+        torque = np.array([-g * moment[1], g * moment[0], 0.0])
         return np.concatenate([R.T @ force, R.T @ torque])
 
     def read_ft(self) -> np.ndarray:

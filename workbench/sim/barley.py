@@ -70,6 +70,34 @@ def create_grains(client, positions: np.ndarray, maximal_coordinates: bool = Tru
     return ids
 
 
+class GrainFreezer:
+    """Holds the grains the spoon cannot reach static: `update(lower, upper)` with the spoon's bounding box
+    makes every grain farther than `radius` from it static (mass 0, at rest where it lies) and gives the
+    nearer ones back their mass. Static grains cost the solver nothing; a released grain starts at rest,
+    as it was when frozen. `active` is set once the barley has settled (`ScoopCell.settle`): holding grains
+    still creeping while the pile settles leaves it 0.2-0.3 mm looser (mean grain height, 6 seeds), so the
+    settling itself stays fully dynamic."""
+
+    def __init__(self, client, ids: list[int], radius: float):
+        self.client, self.ids, self.radius = client, list(ids), float(radius)
+        self.frozen = np.zeros(len(self.ids), dtype=bool)
+        self.positions = np.zeros((len(self.ids), 3))  # kept for frozen grains: a static body does not move
+        self.active = False
+
+    def update(self, lower: np.ndarray, upper: np.ndarray) -> None:
+        moving = np.flatnonzero(~self.frozen)
+        self.positions[moving] = grain_positions(self.client, [self.ids[k] for k in moving])
+        p = self.positions
+        gap = np.linalg.norm(np.maximum(np.maximum(lower - p, p - upper), 0.0), axis=1)
+        far = gap > self.radius
+        for k in np.flatnonzero(far & ~self.frozen):
+            self.client.resetBaseVelocity(self.ids[k], [0, 0, 0], [0, 0, 0])
+            self.client.changeDynamics(self.ids[k], -1, mass=0.0)
+        for k in np.flatnonzero(~far & self.frozen):
+            self.client.changeDynamics(self.ids[k], -1, mass=GRAIN_MASS)
+        self.frozen = far
+
+
 def grain_positions(client, ids: list[int]) -> np.ndarray:
     """Current grain centres (N, 3), metres."""
     return np.array([client.getBasePositionAndOrientation(b)[0] for b in ids]).reshape(-1, 3)

@@ -19,7 +19,14 @@ import numpy as np
 from workbench.errors import UserError
 from workbench.sim.arm import READY_Q, UR5Arm
 from workbench.sim.assets import asset_path
-from workbench.sim.barley import GRAIN_COUNTS, create_grains, grain_positions, grain_speeds, pour_positions
+from workbench.sim.barley import (
+    GRAIN_COUNTS,
+    GrainFreezer,
+    create_grains,
+    grain_positions,
+    grain_speeds,
+    pour_positions,
+)
 from workbench.sim.camera import KinectCamera, KinectConfig
 from workbench.sim.geometry import BOWLS, TABLE_CENTER_XY, TABLE_SIZE
 from workbench.sim.layout import (
@@ -46,12 +53,29 @@ class PhysicsConfig:
     cone_friction: bool = False  # the pyramid approximation: ~1.2x faster with 1,400 grain contacts
     grain_sleeping: bool = True
     grain_maximal_coordinates: bool = True
+    # After settling, grains farther than this from the spoon's bounding box are held static (mass 0, at
+    # rest where they lie) and released when it comes nearer: the solver then carries only the grains the
+    # spoon can reach. 1.5x faster with the high volume and the same grains-in-spoon statistics over 20
+    # seeds (benchmarks/bench_granular.py, docs/benchmarks.md). 0 simulates every grain at every step:
+    # the physics of every recording made before this field existed (env_args without it read as 0).
+    freeze_radius: float = 0.04
+    freeze_every: int = 6  # steps between updates: 25 ms, in which the spoon moves < 1.5 cm
+
+    def __post_init__(self):
+        if self.freeze_radius < 0 or self.freeze_every < 1:
+            raise UserError(f"freeze_radius must be >= 0 m (0 = off) and freeze_every >= 1 step, got "
+                            f"{self.freeze_radius} and {self.freeze_every}")
 
     @classmethod
     def pybullet_defaults(cls) -> PhysicsConfig:
         """PyBullet's own defaults: the baseline the benchmarks compare against."""
         return cls(solver_iterations=50, contact_breaking_threshold=0.02, cone_friction=True,
-                   grain_sleeping=False, grain_maximal_coordinates=False)
+                   grain_sleeping=False, grain_maximal_coordinates=False, freeze_radius=0.0)
+
+    @classmethod
+    def all_grains_dynamic(cls) -> PhysicsConfig:
+        """The physics before grain freezing (freeze_radius 0): every grain simulated at every step."""
+        return cls(freeze_radius=0.0)
 
 
 @dataclass(frozen=True)
@@ -176,14 +200,20 @@ class ScoopCell:
         self.camera.set_layers(static=[self.table_id, self.bowl_id],
                                moving=[self.slave.body, self.master.body, *self.grain_ids])
         self.camera.layered = self.camera.layered and not gui
+        self.freezer = GrainFreezer(c, self.grain_ids, phys.freeze_radius) if phys.freeze_radius > 0 else None
         self.sim_time = 0.0
+        self._steps = 0
         if settle:
             self.settle()
 
     # --- stepping --------------------------------------------------------------------------------
     def step(self, n: int = 1) -> None:
+        every = self.config.physics.freeze_every
         for _ in range(n):
+            if self.freezer is not None and self.freezer.active and self._steps % every == 0:
+                self.freezer.update(*self.slave.tool_aabb())
             self.client.stepSimulation()
+            self._steps += 1
         self.sim_time += n * self.config.physics.time_step
 
     def settle(self, max_seconds: float = 3.0, speed_tol: float = 0.01) -> float:
@@ -196,6 +226,8 @@ class ScoopCell:
             elapsed += steps_per_check * dt
             if grain_speeds(self.client, self.grain_ids).max() < speed_tol:
                 break
+        if self.freezer is not None:
+            self.freezer.active = True  # freezing a pile still in motion would hold grains in mid-air
         return elapsed
 
     # --- state -----------------------------------------------------------------------------------

@@ -31,6 +31,13 @@ def test_env_args_round_trip_through_json():
     assert rebuilt == replace(config, bowl="green", volume="low", bowl_xy=(0.47, 0.05), seed=7)
 
 
+def test_a_recording_from_before_grain_freezing_rebuilds_with_every_grain_dynamic():
+    env = json.loads(json.dumps(env_args_from_cell(CellConfig())))
+    del env["physics"]["freeze_radius"]  # as every collection recorded before the field existed
+    assert cell_config_from_env_args(env, ATTRS).physics.freeze_radius == 0.0
+    assert CellConfig().physics.freeze_radius > 0  # while today's cells freeze the unreachable grains
+
+
 def test_env_args_of_another_env_or_version_are_refused():
     env = env_args_from_cell(CellConfig())
     with pytest.raises(ValueError, match="format_version is 99"):

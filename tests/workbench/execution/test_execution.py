@@ -174,16 +174,16 @@ def _assert_heatmap_cell_colours(path):
 
 
 def test_a_learned_policy_driving_into_the_bowl_wall_is_protectively_stopped(tiny_models):
-    # Taught at s1, with the bowl 7 cm nearer the robot the replayed dip lands on the rim: 564 N filtered without
-    # the stop (measured with force_limit=1e6; the old loop had no stop at all).
+    # Taught at s1, with the bowl 8 cm nearer the robot the replayed dip lands on the rim: 170-268 N peak over
+    # seeds 1-3, the stop firing in each (7 cm nearer is on the edge: 134-207 N, half of them under the limit).
     root, plan = tiny_models
-    result, _ = _run("learned", root / "lstm.pt", bowl="yellow", volume="low", bowl_xy=(0.43, 0.0), seed=plan[0].seed)
+    result, _ = _run("learned", root / "lstm.pt", bowl="yellow", volume="low", bowl_xy=(0.42, 0.0), seed=plan[0].seed)
     safety = result.safety
     assert safety["protective_stops"], "the replay pressed into the rim without a protective stop"
     tick = 1.0 / LoopConfig().tick_hz
     assert safety["time_above_limit"] <= tick * len(safety["protective_stops"]) + 1e-9  # one tick per stop at most
-    # The filtered force overshoots the limit within the tick it trips in (313 N measured), far below the 564 N the
-    # unstopped replay presses with.
+    # The filtered force overshoots the limit within the tick it trips in (at most 268 N measured), far below what
+    # an unstopped replay presses with (564 N at 7 cm, force_limit=1e6).
     assert safety["peak_force"] < 400.0
     assert not result.outcome.success or not safety["stopped"]  # a run ended by a stop is scored a failure
 
