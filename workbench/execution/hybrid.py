@@ -221,6 +221,10 @@ class HybridPolicy(Policy):
         action = self.planner.act(observation)
         return Action(action.joint_target, "planner", action.done, action.info)
 
+    def wants_images(self) -> bool:
+        learned_fed = self.mode == "learned" or (self.gate.patience is not None and not self._final)
+        return learned_fed or self.planner.wants_images()
+
     def _force_reason(self, observation: Observation) -> str | None:
         """Why the wrist force is outside the demonstrations' range (None: inside, or not calibrated)."""
         if self.force_limit is None or observation.ft is None:

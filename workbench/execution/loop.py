@@ -128,7 +128,8 @@ def run_episode(cell, policy: Policy, config: LoopConfig | None = None,
     while servo.tick < n_ticks:
         start = time.perf_counter()
         t = servo.t
-        action = policy.act(Observation(t=t, **cell.sense(), protective_stops=len(servo.guard.stops)))
+        sensed = cell.sense(images=policy.wants_images())
+        action = policy.act(Observation(t=t, **sensed, protective_stops=len(servo.guard.stops)))
         latencies.append((time.perf_counter() - start) * 1000)
         ticks_by_policy[action.source] += 1
         goal = servo.set_goal(action.joint_target)

@@ -99,6 +99,9 @@ class PlannerPolicy(Policy):
                                          velocity_scale=0.5, acceleration_scale=0.5)
         raise ScoopPlanningError("collision", "the arm is in collision and no straight lift of up to 12 cm frees it")
 
+    def wants_images(self) -> bool:
+        return self.plan is None and self.failure is None  # it perceives once, before it plans
+
     def act(self, observation: Observation) -> Action:
         if self.plan is None and self.failure is None:
             self.start(observation)

@@ -19,8 +19,9 @@ class Observation:
 
     Attributes:
         t: seconds since the episode started.
-        rgb: (130,130,3) uint8 Kinect crop.
-        depth: (130,130) float32 Kinect depth crop, metres (0 = no reading).
+        rgb: (130,130,3) uint8 Kinect crop; None at a tick whose policy said it reads no image
+            (`Policy.wants_images`).
+        depth: (130,130) float32 Kinect depth crop, metres (0 = no reading); None with rgb.
         joint_pos: (6,) slave joint angles, rad.
         ft: (6,) slave wrist wrench, gravity-compensated, sensor frame (N, N m).
         protective_stops: protective stops so far this episode (`workbench.sim.safety`): what a UR
@@ -29,8 +30,8 @@ class Observation:
     """
 
     t: float
-    rgb: np.ndarray
-    depth: np.ndarray
+    rgb: np.ndarray | None
+    depth: np.ndarray | None
     joint_pos: np.ndarray
     ft: np.ndarray
     protective_stops: int = 0
@@ -88,6 +89,11 @@ class Policy(ABC):
     @abstractmethod
     def act(self, observation: Observation) -> Action:
         """The joint target for the next prediction tick."""
+
+    def wants_images(self) -> bool:
+        """Whether the next `act` reads the Kinect crop: when False the loop renders none (the crop is
+        ~40 % of a planner tick) and the observation's rgb and depth are None."""
+        return True
 
     def diagnostics(self) -> dict:
         """Plain data about the episode so far worth reporting (the planner's bowl estimate, its failure);

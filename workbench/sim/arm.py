@@ -175,6 +175,29 @@ class UR5Arm:
         lower, upper = self.client.getAABB(self.body, self.tool_link)
         return np.array(lower), np.array(upper)
 
+    def spoon_boxes(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """The spoon as two oriented boxes, each (centre (3,), rotation (3, 3), half extents (3,)), world
+        frame, m: its handle and the hull of its cup (asset_builder's pieces). Tighter than `tool_aabb`,
+        whose box grows to the handle's whole length and more when the spoon tilts."""
+        from workbench.sim.geometry import (
+            SPOON_CUP_DEPTH,
+            SPOON_CUP_HALF_LENGTH,
+            SPOON_CUP_HALF_WIDTH,
+            SPOON_HANDLE_LENGTH,
+            SPOON_WALL,
+        )
+
+        boxes = []
+        for link, centre, half in (
+                (self.tool_link, (0.0, 0.0, SPOON_HANDLE_LENGTH / 2), (0.006, 0.003, SPOON_HANDLE_LENGTH / 2)),
+                (self.tcp_link, (0.0, 0.0, (SPOON_CUP_DEPTH - SPOON_WALL) / 2),
+                 (SPOON_CUP_HALF_LENGTH + SPOON_WALL, SPOON_CUP_HALF_WIDTH + SPOON_WALL,
+                  (SPOON_CUP_DEPTH + SPOON_WALL) / 2))):
+            position, quaternion = self.link_pose(link)
+            R = np.array(self.client.getMatrixFromQuaternion(quaternion)).reshape(3, 3)
+            boxes.append((position + R @ np.array(centre), R, np.array(half)))
+        return boxes
+
     def tcp_matrix(self) -> np.ndarray:
         pos, quat = self.tcp_pose()
         T = np.eye(4)

@@ -70,13 +70,17 @@ def create_grains(client, positions: np.ndarray, maximal_coordinates: bool = Tru
     return ids
 
 
+# Bullet's collision filter groups (btBroadphaseProxy): what a dynamic and a static body get when created.
+_DEFAULT_GROUP, _STATIC_GROUP, _ALL_GROUPS = 1, 2, -1
+
+
 class GrainFreezer:
-    """Holds the grains the spoon cannot reach static: `update(lower, upper)` with the spoon's bounding box
-    makes every grain farther than `radius` from it static (mass 0, at rest where it lies) and gives the
-    nearer ones back their mass. Static grains cost the solver nothing; a released grain starts at rest,
-    as it was when frozen. `active` is set once the barley has settled (`ScoopCell.settle`): holding grains
-    still creeping while the pile settles leaves it 0.2-0.3 mm looser (mean grain height, 6 seeds), so the
-    settling itself stays fully dynamic."""
+    """Holds the grains the spoon cannot reach static: `update(boxes)` with the spoon as oriented boxes
+    (`UR5Arm.spoon_boxes`) makes every grain farther than `radius` from them static (mass 0, at rest where
+    it lies) and gives the nearer ones back their mass. Static grains cost the solver nothing; a released
+    grain starts at rest, as it was when frozen. `active` is set once the barley has settled
+    (`ScoopCell.settle`): holding grains still creeping while the pile settles leaves it 0.2-0.3 mm looser
+    (mean grain height, 6 seeds), so the settling itself stays fully dynamic."""
 
     def __init__(self, client, ids: list[int], radius: float):
         self.client, self.ids, self.radius = client, list(ids), float(radius)
@@ -84,18 +88,32 @@ class GrainFreezer:
         self.positions = np.zeros((len(self.ids), 3))  # kept for frozen grains: a static body does not move
         self.active = False
 
-    def update(self, lower: np.ndarray, upper: np.ndarray) -> None:
+    def update(self, boxes) -> None:
+        """`boxes`: the spoon as oriented boxes (centre, rotation, half extents), as `UR5Arm.spoon_boxes`."""
         moving = np.flatnonzero(~self.frozen)
         self.positions[moving] = grain_positions(self.client, [self.ids[k] for k in moving])
-        p = self.positions
-        gap = np.linalg.norm(np.maximum(np.maximum(lower - p, p - upper), 0.0), axis=1)
-        far = gap > self.radius
+        far = distance_to_boxes(self.positions, boxes) > self.radius
+        c = self.client
         for k in np.flatnonzero(far & ~self.frozen):
-            self.client.resetBaseVelocity(self.ids[k], [0, 0, 0], [0, 0, 0])
-            self.client.changeDynamics(self.ids[k], -1, mass=0.0)
+            c.resetBaseVelocity(self.ids[k], [0, 0, 0], [0, 0, 0])
+            c.changeDynamics(self.ids[k], -1, mass=0.0)
+            # In Bullet's static group, as a body built static is: two held grains then make no contact
+            # pair (10x cheaper steps with the whole pile held: 0.08 ms against 0.9 ms).
+            c.setCollisionFilterGroupMask(self.ids[k], -1, _STATIC_GROUP, _ALL_GROUPS ^ _STATIC_GROUP)
         for k in np.flatnonzero(~far & self.frozen):
-            self.client.changeDynamics(self.ids[k], -1, mass=GRAIN_MASS)
+            c.setCollisionFilterGroupMask(self.ids[k], -1, _DEFAULT_GROUP, _ALL_GROUPS)
+            c.changeDynamics(self.ids[k], -1, mass=GRAIN_MASS)
         self.frozen = far
+
+
+def distance_to_boxes(points: np.ndarray, boxes) -> np.ndarray:
+    """Distance (N,) from each point (N, 3) to the nearest of `boxes` [(centre, rotation, half extents)],
+    0 inside one."""
+    gaps = []
+    for centre, R, half in boxes:
+        local = (points - centre) @ R  # the points in the box's frame
+        gaps.append(np.linalg.norm(np.maximum(np.abs(local) - half, 0.0), axis=1))
+    return np.min(gaps, axis=0)
 
 
 def grain_positions(client, ids: list[int]) -> np.ndarray:

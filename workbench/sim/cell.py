@@ -53,11 +53,11 @@ class PhysicsConfig:
     cone_friction: bool = False  # the pyramid approximation: ~1.2x faster with 1,400 grain contacts
     grain_sleeping: bool = True
     grain_maximal_coordinates: bool = True
-    # After settling, grains farther than this from the spoon's bounding box are held static (mass 0, at
-    # rest where they lie) and released when it comes nearer: the solver then carries only the grains the
-    # spoon can reach. 1.5x faster with the high volume and the same grains-in-spoon statistics over 20
-    # seeds (benchmarks/bench_granular.py, docs/benchmarks.md). 0 simulates every grain at every step:
-    # the physics of every recording made before this field existed (env_args without it read as 0).
+    # After settling, grains farther than this from the spoon (its handle and cup as boxes) are held
+    # static (mass 0, at rest where they lie) and released when it comes nearer: the solver then carries
+    # only the grains the spoon can reach, with the same grains-in-spoon statistics over 20 seeds
+    # (benchmarks/bench_granular.py, docs/benchmarks.md). 0 simulates every grain at every step: the
+    # physics of every recording made before this field existed (env_args without it read as 0).
     freeze_radius: float = 0.04
     freeze_every: int = 6  # steps between updates: 25 ms, in which the spoon moves < 1.5 cm
 
@@ -211,7 +211,7 @@ class ScoopCell:
         every = self.config.physics.freeze_every
         for _ in range(n):
             if self.freezer is not None and self.freezer.active and self._steps % every == 0:
-                self.freezer.update(*self.slave.tool_aabb())
+                self.freezer.update(self.slave.spoon_boxes())
             self.client.stepSimulation()
             self._steps += 1
         self.sim_time += n * self.config.physics.time_step
@@ -238,14 +238,15 @@ class ScoopCell:
         self.slave.reset_q(q)
         self.master.reset_q(q)
 
-    def sense(self) -> dict[str, np.ndarray]:
+    def sense(self, images: bool = True) -> dict[str, np.ndarray | None]:
         """What the robot senses now: the Kinect crop and the slave's joints and wrist wrench.
 
         Returns:
             rgb (130,130,3) uint8; depth (130,130) float32, metres (0 = no reading); joint_pos (6,)
             float64, rad; ft (6,) float64, gravity-compensated wrench in the sensor frame (N, N m).
+            With `images=False` rgb and depth are None and nothing is rendered.
         """
-        rgb, depth = self.camera.capture()
+        rgb, depth = self.camera.capture() if images else (None, None)
         return {"rgb": rgb, "depth": depth, "joint_pos": self.slave.get_q(), "ft": self.slave.read_ft()}
 
     # --- pictures and the GUI window ---------------------------------------------------------------

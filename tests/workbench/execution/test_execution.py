@@ -219,3 +219,22 @@ def test_paper_outputs_and_the_check_against_committed_results(tmp_path):
     # Another scale's committed results are not compared.
     other = PaperReproduction(tmp_path / "run2", Scale.named("paper"), seed=0)
     assert other.check_against_committed(changed, committed) == []
+
+
+def test_the_loop_renders_only_the_crops_a_policy_reads(tiny_models):
+    """The planner perceives once, before it plans; the learned policy reads every crop."""
+    from workbench.execution.build import make_policy
+    from workbench.sim.cell import CellConfig, ScoopCell
+
+    root, plan = tiny_models
+    for name, gate, where in (("hybrid", "placement", {"grid_cell": (9, 0)}), ("learned", None, {"position": "s1"})):
+        with ScoopCell(CellConfig(bowl="yellow", volume="low", seed=plan[0].seed, **where)) as cell:
+            captures, capture = [], cell.camera.capture
+            cell.camera.capture = lambda *a, **k: captures.append(1) or capture(*a, **k)
+            policy = make_policy(name, cell.camera, None, root / "lstm.pt", gate=gate)
+            result = run_episode(cell, policy, LoopConfig(max_seconds=1.5))
+            policy.close()
+        ticks = sum(result.ticks_by_policy.values())
+        assert ticks >= 14, (name, result.ticks_by_policy, result.safety["protective_stops"])
+        # hybrid: the placement rule hands over at the first tick, whose crop the planner plans from
+        assert len(captures) == (1 if name == "hybrid" else ticks), (name, len(captures), ticks)
