@@ -229,8 +229,13 @@ def test_the_loop_renders_only_the_crops_a_policy_reads(tiny_models):
     root, plan = tiny_models
     for name, gate, where in (("hybrid", "placement", {"grid_cell": (9, 0)}), ("learned", None, {"position": "s1"})):
         with ScoopCell(CellConfig(bowl="yellow", volume="low", seed=plan[0].seed, **where)) as cell:
-            captures, capture = [], cell.camera.capture
-            cell.camera.capture = lambda *a, **k: captures.append(1) or capture(*a, **k)
+            captures = []
+
+            def counted(*args, _capture=cell.camera.capture, _captures=captures, **kwargs):
+                _captures.append(1)
+                return _capture(*args, **kwargs)
+
+            cell.camera.capture = counted
             policy = make_policy(name, cell.camera, None, root / "lstm.pt", gate=gate)
             result = run_episode(cell, policy, LoopConfig(max_seconds=1.5))
             policy.close()
