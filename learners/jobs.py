@@ -108,7 +108,8 @@ def train_dcae_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     history = fit_dcae(model, train_set.images, held_set.images if held_set else None, tcfg,
                        episode=train_set.episode,  # scene_weight's per-episode scenes
                        positions=positions,  # position_weight's targets
-                       volumes=volumes)  # volume_weight's targets: 1 high, 0 low
+                       volumes=volumes,  # volume_weight's targets: 1 high, 0 low
+                       resume_path=Path(out).with_name(f"{Path(out).stem}.training_state.pt"))
 
     calib_images, source = (held_set.images, "held-out") if held_set else (train_set.images, "training")
     device = resolve_device(tcfg.device)

@@ -17,9 +17,11 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import random
 import time
 from collections.abc import Callable, Iterator, Sequence
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +34,7 @@ from learners.configs import DCAETrainConfig, LSTMTrainConfig  # noqa: F401 - re
 from learners.dcae import DCAE, to_float_images
 from learners.episodes.errors import UserError
 from learners.lstm import SequenceLSTM, make_windows, window_batch
+from learners.training_state import EpochState, data_digest, restore_rng_states, rng_states
 
 
 def resolve_device(name: str) -> torch.device:
@@ -221,13 +224,15 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
              config: DCAETrainConfig | None = None,
              on_epoch: Callable[[int, float, float | None], None] | None = None,
              episode: np.ndarray | None = None, positions: np.ndarray | None = None,
-             volumes: np.ndarray | None = None) -> dict:
+             volumes: np.ndarray | None = None, resume_path: str | os.PathLike | None = None) -> dict:
     """Train ``model`` in place to reconstruct ``train_images`` (uint8 ``(N, C, H, W)``) with MSE.
 
     ``episode`` ``(N,)``: each image's episode index, needed by ``config.scene_weight`` (the static scene of
     an episode is its median frame's difference from the table). ``positions`` ``(N, 2)``: each image's bowl
     position in metres, needed by ``config.position_weight``; ``volumes`` ``(N,)``: 1 where the barley is high,
-    0 where low, needed by ``config.volume_weight`` (see ``SceneHead``).
+    0 where low, needed by ``config.volume_weight`` (see ``SceneHead``). ``resume_path``: where the state
+    at the end of each epoch is kept (``learners.training_state``): a rerun with the same settings and
+    data continues from the last finished epoch, to the same weights as an uninterrupted run.
 
     Seed the model's initialisation yourself (``seed_everything``) before building it; this seeds
     the batch order from ``config.seed``.
@@ -272,10 +277,13 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
                 raise UserError("scene_weight needs each training image's episode index (fit_dcae(..., episode=))")
             scene = torch.from_numpy(scene_masks(train_images, np.asarray(episode), table)).to(device)
             episode_index = torch.from_numpy(np.asarray(episode, dtype=np.int64)).to(device)
-        bar = tqdm(total=cfg.epochs * steps_per_epoch, desc="DCAE", unit="batch", disable=not cfg.progress,
-                   dynamic_ncols=True)
+        state = None if resume_path is None else EpochState(resume_path, _dcae_state_key(
+            cfg, model, train_images, held_out_images, episode, positions, volumes))
+        first_epoch = _resume_dcae(state, device, model, head, opt, schedule, gen, history)
+        bar = tqdm(total=cfg.epochs * steps_per_epoch, initial=first_epoch * steps_per_epoch, desc="DCAE",
+                   unit="batch", disable=not cfg.progress, dynamic_ncols=True)
         start = time.perf_counter()
-        for epoch in range(cfg.epochs):
+        for epoch in range(first_epoch, cfg.epochs):
             model.train()
             total = torch.zeros((), device=device)
             head_total = torch.zeros(len(head.columns) if head is not None else 0, device=device)
@@ -314,8 +322,14 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
                 history["held_out_loss"].append(held)
             bar.set_postfix(epoch=epoch + 1, loss=f"{history['train_loss'][-1]:.4g}",
                             held_out=f"{held:.4g}" if held is not None else "-")
+            if state is not None:
+                state.save({"epoch": epoch + 1, "model": model.state_dict(), "opt": opt.state_dict(),
+                            "schedule": schedule.state_dict(), "gen": gen.get_state(), "rng": rng_states(device),
+                            "head": head.state_dict() if head is not None else None, "history": history})
             if on_epoch:
                 on_epoch(epoch, history["train_loss"][-1], held)
+        if state is not None:
+            state.clear()
         if device.type == "cuda":
             torch.cuda.synchronize()
         wall = time.perf_counter() - start
@@ -323,8 +337,35 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
     model.to(device="cpu", memory_format=torch.contiguous_format)
     if head is not None:
         history["scene_head"] = head.cpu().to_dict()
-    history.update(wall_s=wall, steps=cfg.epochs * steps_per_epoch, images_per_s=cfg.epochs * n / max(wall, 1e-9))
+    sitting = cfg.epochs - first_epoch  # wall_s and images_per_s are this sitting's
+    history.update(wall_s=wall, steps=cfg.epochs * steps_per_epoch, images_per_s=sitting * n / max(wall, 1e-9),
+                   resumed_from_epoch=first_epoch)
     return history
+
+
+def _dcae_state_key(cfg: DCAETrainConfig, model: DCAE, *data) -> dict:
+    """What a saved DCAE training state must share with this run: the settings that change the weights
+    (not the device, threads, progress bar or evaluation batch), the architecture and the data."""
+    settings = {k: v for k, v in asdict(cfg).items() if k not in ("device", "threads", "progress", "eval_batch_size")}
+    return {"kind": "dcae", "settings": settings, "model": asdict(model.config), "data": data_digest(*data)}
+
+
+def _resume_dcae(state, device, model, head, opt, schedule, gen, history: dict) -> int:
+    """Load a saved state into the run (model, head, optimiser, schedule, generators, history); returns
+    the first epoch still to train (0 without one)."""
+    saved = state.load(device) if state is not None else None
+    if saved is None:
+        return 0
+    model.load_state_dict(saved["model"])
+    if head is not None and saved["head"] is not None:
+        head.load_state_dict(saved["head"])
+    opt.load_state_dict(saved["opt"])
+    schedule.load_state_dict(saved["schedule"])
+    gen.set_state(saved["gen"].cpu())
+    restore_rng_states(saved["rng"], device)
+    history.update({k: v for k, v in saved["history"].items() if k not in ("device", "precision", "threads")})
+    print(f"DCAE: resuming after epoch {saved['epoch']} of {state.path}", flush=True)
+    return int(saved["epoch"])
 
 
 def sequence_loss(model: SequenceLSTM, x: torch.Tensor, y: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
