@@ -237,6 +237,8 @@ class ScoopCell:
     def reset_arms(self, q: np.ndarray = READY_Q) -> None:
         self.slave.reset_q(q)
         self.master.reset_q(q)
+        if self.freezer is not None and self.freezer.active:  # a teleported spoon must not wait for the next update
+            self.freezer.update(self.slave.spoon_boxes())
 
     def sense(self, images: bool = True) -> dict[str, np.ndarray | None]:
         """What the robot senses now: the Kinect crop and the slave's joints and wrist wrench.

@@ -85,3 +85,14 @@ def test_the_spoon_boxes_hold_the_whole_spoon(cell_factory):
             if closest:
                 excess.append(estimate - (min(p[8] for p in closest) + 0.0005))
     assert len(excess) > 100 and max(excess) < 0.001  # PyBullet's collision margin: ~0.2 mm
+
+
+def test_teleporting_the_arms_releases_the_grains_at_once(cell_factory):
+    cell = cell_factory(volume="low", position="s1", seed=2)
+    cell.step(1)
+    assert (_masses(cell) == 0).all()
+    _spoon_over_the_bowl(cell, 0.02)
+    q = cell.slave.get_q()
+    cell.reset_arms()  # back to the ready pose: nothing near the spoon
+    cell.reset_arms(q)  # the spoon above the barley again, with no step in between
+    assert (_masses(cell) > 0).any(), "the grains under a teleported spoon should be released before the next step"
