@@ -128,7 +128,8 @@ def run_episode(cell, policy: Policy, config: LoopConfig | None = None,
     while servo.tick < n_ticks:
         start = time.perf_counter()
         t = servo.t
-        sensed = cell.sense(images=policy.wants_images())
+        # A policy that does not say (no Policy base) reads every crop.
+        sensed = cell.sense(images=getattr(policy, "wants_images", lambda: True)())
         action = policy.act(Observation(t=t, **sensed, protective_stops=len(servo.guard.stops)))
         latencies.append((time.perf_counter() - start) * 1000)
         ticks_by_policy[action.source] += 1
