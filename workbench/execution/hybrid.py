@@ -193,7 +193,7 @@ class HybridPolicy(Policy):
                 self._hand_over(observation, reason, "placement")
         # With hand-back on, the learned policy keeps being fed while the planner acts, so its queue and
         # signals stay current; a placement hand-over is final.
-        if self.mode == "learned" or (self.gate.patience is not None and not self._final):
+        if self._feeds_learned():
             prediction = self.learned.predict(observation)
             switch = None
             if self.watches_signals:  # the placement mode never lets the learned signals decide
@@ -221,9 +221,13 @@ class HybridPolicy(Policy):
         action = self.planner.act(observation)
         return Action(action.joint_target, "planner", action.done, action.info)
 
+    def _feeds_learned(self) -> bool:
+        """Whether this tick goes through the learned policy: while it acts, and with hand-back on while the
+        planner acts too (a placement hand-over is final)."""
+        return self.mode == "learned" or (self.gate.patience is not None and not self._final)
+
     def wants_images(self) -> bool:
-        learned_fed = self.mode == "learned" or (self.gate.patience is not None and not self._final)
-        return learned_fed or self.planner.wants_images()
+        return self._feeds_learned() or self.planner.wants_images()
 
     def _force_reason(self, observation: Observation) -> str | None:
         """Why the wrist force is outside the demonstrations' range (None: inside, or not calibrated)."""

@@ -13,6 +13,12 @@ import numpy as np
 
 from workbench.sim.assets import asset_path
 from workbench.sim.geometry import (
+    SPOON_CUP_DEPTH,
+    SPOON_CUP_HALF_LENGTH,
+    SPOON_CUP_HALF_WIDTH,
+    SPOON_HANDLE_LENGTH,
+    SPOON_HANDLE_SECTION,
+    SPOON_WALL,
     UR5_DH_A,
     UR5_DH_ALPHA,
     UR5_DH_D,
@@ -179,17 +185,10 @@ class UR5Arm:
         """The spoon as two oriented boxes, each (centre (3,), rotation (3, 3), half extents (3,)), world
         frame, m: its handle and the hull of its cup (asset_builder's pieces). Tighter than `tool_aabb`,
         whose box grows to the handle's whole length and more when the spoon tilts."""
-        from workbench.sim.geometry import (
-            SPOON_CUP_DEPTH,
-            SPOON_CUP_HALF_LENGTH,
-            SPOON_CUP_HALF_WIDTH,
-            SPOON_HANDLE_LENGTH,
-            SPOON_WALL,
-        )
-
         boxes = []
         for link, centre, half in (
-                (self.tool_link, (0.0, 0.0, SPOON_HANDLE_LENGTH / 2), (0.006, 0.003, SPOON_HANDLE_LENGTH / 2)),
+                (self.tool_link, (0.0, 0.0, SPOON_HANDLE_LENGTH / 2),
+                 (SPOON_HANDLE_SECTION[0] / 2, SPOON_HANDLE_SECTION[1] / 2, SPOON_HANDLE_LENGTH / 2)),
                 (self.tcp_link, (0.0, 0.0, (SPOON_CUP_DEPTH - SPOON_WALL) / 2),
                  (SPOON_CUP_HALF_LENGTH + SPOON_WALL, SPOON_CUP_HALF_WIDTH + SPOON_WALL,
                   (SPOON_CUP_DEPTH + SPOON_WALL) / 2))):

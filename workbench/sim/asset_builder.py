@@ -29,6 +29,7 @@ from workbench.sim.geometry import (
     SPOON_CUP_HALF_LENGTH,
     SPOON_CUP_HALF_WIDTH,
     SPOON_HANDLE_LENGTH,
+    SPOON_HANDLE_SECTION,
     SPOON_MASS,
     SPOON_WALL,
     TABLE_HEIGHT,
@@ -209,7 +210,7 @@ def _spoon_cup_boxes() -> list[tuple[Vec3, Vec3, Vec3]]:
 
 
 def _spoon_links(tool_origin: str) -> list[str]:
-    handle = (0.012, 0.006, SPOON_HANDLE_LENGTH)
+    handle = (*SPOON_HANDLE_SECTION, SPOON_HANDLE_LENGTH)
     steel = (0.78, 0.80, 0.84, 1.0)
     parts = [
         _visual(_geometry("box", size=handle), _origin((0, 0, SPOON_HANDLE_LENGTH / 2)), steel),
@@ -300,7 +301,7 @@ def grain_mesh() -> trimesh.Trimesh:
 
 def spoon_visual_mesh() -> trimesh.Trimesh:
     """The spoon as one mesh (for figures and docs); the URDF draws the same pieces as boxes."""
-    pieces = [trimesh.creation.box((0.012, 0.006, SPOON_HANDLE_LENGTH))]
+    pieces = [trimesh.creation.box((*SPOON_HANDLE_SECTION, SPOON_HANDLE_LENGTH))]
     pieces[0].apply_translation((0, 0, SPOON_HANDLE_LENGTH / 2))
     head_xyz, head_rpy = spoon_head_offset()
     head = trimesh.transformations.euler_matrix(*head_rpy, axes="sxyz")

@@ -31,6 +31,7 @@ FT_SENSOR_THICKNESS = 0.0375
 
 # --- Spoon -------------------------------------------------------------------------------------
 SPOON_HANDLE_LENGTH = 0.16
+SPOON_HANDLE_SECTION = (0.012, 0.006)  # width, thickness
 SPOON_CUP_HALF_LENGTH = 0.032  # semi-axis along the handle
 SPOON_CUP_HALF_WIDTH = 0.025
 SPOON_CUP_DEPTH = 0.018
