@@ -37,7 +37,7 @@ def write_heatmap(rows: list[dict], path: Path, metric: str = "success") -> bool
     fig = heatmap_figure(rows, metric)
     if fig is None:
         return False
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")  # the colour bar's label is wider than the figure
     plt.close(fig)
     return True
 
