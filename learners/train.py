@@ -355,6 +355,9 @@ def _resume_dcae(state, device, model, head, opt, schedule, gen, history: dict) 
     the first epoch still to train (0 without one)."""
     saved = state.load(device) if state is not None else None
     if saved is None:
+        if state is not None and state.path.exists():
+            print(f"DCAE: {state.path} is from other settings or data (or cut off): training from the start",
+                  flush=True)
         return 0
     model.load_state_dict(saved["model"])
     if head is not None and saved["head"] is not None:
