@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from workbench.cli import arg_types
 from workbench.sim.cell import CellConfig
 from workbench.sim.layout import BOWL_NAMES, NAMED_POSITIONS, VOLUMES
 
@@ -26,7 +27,7 @@ def add_cell_options(parser: argparse.ArgumentParser, free_placement: bool = Fal
     where.add_argument("--grid-cell", metavar="I,J", help="bowl at cell I,J of the 10x10 grid (0-based)")
     if free_placement:
         where.add_argument("--bowl-xy", metavar="X,Y", type=_xy, help="bowl anywhere on the table (metres)")
-    group.add_argument("--seed", type=int, default=CellConfig.seed,
+    group.add_argument("--seed", type=arg_types.seed, default=CellConfig.seed,
                        help="seed for grains, noise and operators (default: %(default)s)")
     group.add_argument("--renderer", choices=("auto", "egl", "tiny"), default=CellConfig.renderer,
                        help="camera renderer (default: auto = EGL on a GPU, TinyRenderer on the CPU)")

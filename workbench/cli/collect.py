@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from learners.episodes.spec import DEFAULT_RATE_HZ
+from workbench.cli import arg_types
 from workbench.cli.help import examples
 from workbench.cli.parts import add_remove_parts, shards_line
 from workbench.cli.paths import csv_list, number, output_file
@@ -26,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--positions", help="comma-separated subset of positions, e.g. s1,s4")
     p.add_argument("--repetitions", type=int, default=5, help="demonstrations per bowl x volume (default: 5)")
     p.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ, help="recording rate in Hz (default: %(default)g)")
-    p.add_argument("--seed", type=int, default=0, help="base seed of the collection (default: 0)")
+    p.add_argument("--seed", type=arg_types.seed, default=0, help="base seed of the collection (default: 0)")
     add_remove_parts(p)
     p.set_defaults(func=run)
 

@@ -6,6 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
+from workbench.cli import arg_types
 from workbench.cli.help import examples
 from workbench.cli.paths import csv_list, input_file, output_dir
 from workbench.cli.safety_options import add_force_limit, safety_from_args
@@ -40,7 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=2, help="parallel processes (default: 2)")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local processes, or Ray actors (an optional extra; RAY_ADDRESS for a cluster; default: local)")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--seed", type=arg_types.seed, default=0,
                    help="base seed: trial k at the i-th position runs with seed + 1000 k + i (default: 0)")
     add_force_limit(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")

@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from workbench.cli import arg_types
 from workbench.cli.help import examples
 from workbench.errors import UserError
 
@@ -77,7 +78,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     spl.add_argument("path", type=Path, metavar="PATH", help="episode file (.h5), rewritten atomically")
     spl.add_argument("--valid", type=float, default=0.1, metavar="F",
                      help="fraction of the episodes to hold out (default: 0.1; at least one)")
-    spl.add_argument("--seed", type=int, default=0, help="seed of the draw (default: 0)")
+    spl.add_argument("--seed", type=arg_types.seed, default=0, help="seed of the draw (default: 0)")
     spl.set_defaults(func=run_split)
 
 

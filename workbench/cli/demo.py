@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from workbench.cli import arg_types
 from workbench.cli.help import examples
 
 
@@ -16,7 +17,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        **examples("workbench demo --out runs/demo",
                                   "workbench demo --out runs/demo_seed1 --seed 1 --workers 1"))
     p.add_argument("--out", type=Path, required=True, help="output folder (its README.md indexes what it holds)")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--seed", type=arg_types.seed, default=0,
                    help="seed of the demonstrations, the planned set, training and the runs (default: 0)")
     p.add_argument("--workers", type=int, default=2,
                    help="parallel processes for recording, planning and the runs (default: 2, one per core here)")

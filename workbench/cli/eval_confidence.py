@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from workbench.cli import arg_types
 from workbench.cli.help import examples
 from workbench.cli.paths import csv_list, input_file, number, output_dir
 from workbench.cli.safety_options import add_force_limit, safety_from_args
@@ -34,7 +35,7 @@ def register(actions: argparse._SubParsersAction) -> None:
                         f"default: {DEFAULT_GRID_STEP})")
     p.add_argument("--trials", type=int, default=1, help="trials per position (default: 1; bowl and volume "
                                                          "alternate with the trial and the position)")
-    p.add_argument("--seed", type=int, default=0, help="base seed of the runs (default: 0)")
+    p.add_argument("--seed", type=arg_types.seed, default=0, help="base seed of the runs (default: 0)")
     p.add_argument("--horizon-s", type=float, metavar="T",
                    help="score each signal by its maximum over the first T seconds (default: the whole run, 12 s)")
     p.add_argument("--workers", type=int, default=1, help="parallel processes (default: 1)")

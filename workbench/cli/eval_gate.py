@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from workbench.cli import arg_types
 from workbench.cli.help import examples
 from workbench.cli.paths import csv_list, input_file, output_dir
 from workbench.cli.safety_options import add_force_limit, safety_from_args
@@ -38,7 +39,7 @@ def register(actions: argparse._SubParsersAction) -> None:
                                        "from each demonstrated position: none of compare's default positions)")
     p.add_argument("--seeds", "--trials", dest="seeds", type=int, default=1,
                    help="seeds per position (default: 1)")
-    p.add_argument("--seed", type=int, default=0, help="base seed (default: 0)")
+    p.add_argument("--seed", type=arg_types.seed, default=0, help="base seed (default: 0)")
     p.add_argument("--margins", default=None, help="margins to try, comma-separated (default: 1 to 8)")
     p.add_argument("--persistences", default=None, help="persistences to try, ticks (default: 1,2,3,4,5,6)")
     p.add_argument("--workers", type=int, default=1, help="parallel processes (default: 1)")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from workbench.cli import arg_types
 from workbench.cli.help import examples
 
 
@@ -19,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scale", choices=("small", "paper"), default="small",
                    help="small: 28 demonstrations, 3x3 grid, short training; paper: the paper's sizes")
     p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--seed", type=arg_types.seed, default=0,
                    help="seed of every collection, training and trial (default: 0; a rerun must use the same)")
     p.add_argument("--workers", type=int, default=2,
                    help="parallel processes for recording, planning and trials (default: 2)")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
+from workbench.cli import arg_types
 from workbench.cli.help import examples
 from workbench.cli.parts import add_remove_parts, shards_line
 from workbench.data.plan_combinations import BOTH
@@ -46,7 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(default: %(default)s)")
     p.add_argument("--volume", choices=(*VOLUMES, BOTH), default=D.volume,
                    help="barley volume; 'both' as for --bowl (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=D.seed, help="collection seed (default: %(default)s)")
+    p.add_argument("--seed", type=arg_types.seed, default=D.seed, help="collection seed (default: %(default)s)")
     p.add_argument("--no-vary", action="store_true", help="the default scoop everywhere (no per-cell variation)")
     p.add_argument("--cells", type=_cell, nargs="+", metavar="I,J", help="only these grid cells")
     p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default: 1)")

@@ -20,6 +20,7 @@ from learners.configs import (
     LSTMConfig,
     LSTMTrainConfig,
 )
+from workbench.cli import arg_types
 from workbench.cli.help import examples
 from workbench.cli.paths import input_file, number, output_file, torch_device
 from workbench.errors import UserError
@@ -49,7 +50,7 @@ def _common(p: argparse.ArgumentParser) -> None:
                      help="default %(default)s (the paper's)")
     run.add_argument("--lr", type=float, default=DCAETrainConfig.lr, help="Adam learning rate (default %(default)g)")
     run.add_argument("--device", default=DCAETrainConfig.device, help="auto (cuda when available), cpu, cuda or cuda:N")
-    run.add_argument("--seed", type=int, default=DCAETrainConfig.seed,
+    run.add_argument("--seed", type=arg_types.seed, default=DCAETrainConfig.seed,
                      help="seed for initialisation, batches and the split")
     run.add_argument("--threads", type=int, default=None,
                      help="torch CPU threads (default: the free cores: those this process may use less the "

@@ -107,6 +107,8 @@ class CellConfig:
             raise UserError(f"unknown bowl {self.bowl!r}: choose one of {', '.join(BOWLS)}")
         if self.volume not in VOLUMES:
             raise UserError(f"unknown volume {self.volume!r}: choose one of {', '.join(VOLUMES)}")
+        if not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise UserError(f"the cell's seed must be a non-negative integer (numpy's generators), got {self.seed!r}")
         given = [n for n in ("position", "grid_cell", "bowl_xy") if getattr(self, n) is not None]
         if len(given) > 1:
             raise UserError(f"give only one of position, grid_cell, bowl_xy (got {', '.join(given)})")

@@ -296,3 +296,23 @@ def test_preview_of_an_episode_with_a_failed_checksum_is_one_line(capsys, monkey
     refused(capsys, ["dataset", "preview", str(episode_file), "--out", str(tmp_path / "sheet.png")],
             str(episode_file), "dataset validate")
     assert not (tmp_path / "sheet.png").exists()
+
+
+@pytest.mark.parametrize("argv", [["run", "--policy", "planner"], ["collect", "--experiment", "1", "--out", "d.h5"],
+                                  ["plan-dataset", "--out", "p.h5"], ["compare", "--policies", "planner", "--out", "c"],
+                                  ["train", "dcae", "--data", "d.h5", "--out", "m.pt"]],
+                         ids=lambda v: " ".join(v[:2]))
+def test_a_negative_seed_is_refused_before_any_work(capsys, argv):
+    # numpy's generators refuse it, but only deep inside the first worker (a traceback after the set-up)
+    with pytest.raises(SystemExit) as exit_:
+        main([*argv, "--seed", "-1"])
+    assert exit_.value.code == 2
+    assert "--seed: seeds are non-negative integers, got -1" in capsys.readouterr().err
+    assert list(Path.cwd().iterdir()) == []
+
+
+def test_a_negative_seed_is_refused_by_the_cell_config():
+    from workbench.sim.cell import CellConfig
+
+    with pytest.raises(UserError, match="non-negative integer"):
+        CellConfig(seed=-1)
