@@ -12,6 +12,7 @@ import importlib
 import os
 import sys
 
+from workbench.cli import paths
 from workbench.cli.help import examples
 from workbench.errors import UserError
 
@@ -90,11 +91,13 @@ def main(argv: list[str] | None = None) -> int:
         from workbench.sim.quiet import VERBOSE_ENV
 
         os.environ[VERBOSE_ENV] = "1"  # in the environment, so worker processes inherit it
+    paths.forget_created()
     try:
         result = args.func(args)
     except UserError as err:
         # Bad input, with a message that names the fix. Anything else is a bug: its traceback shows.
         print(f"workbench {args.command}: error: {err}", file=sys.stderr)
+        paths.remove_empty_created()
         return 2
     except KeyboardInterrupt:
         print(f"workbench {args.command}: interrupted; rerun the same command to resume.", file=sys.stderr)

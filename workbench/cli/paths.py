@@ -9,6 +9,7 @@ Each failure is a `UserError` naming the flag, so the CLI prints one line and ex
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import re
@@ -23,15 +24,24 @@ NO_DISPLAY_FIX = "run it under a virtual display (xvfb-run -a workbench ...)"
 X_CONNECT_TIMEOUT_S = 1.0  # a display that does not answer within this is treated as absent (no hang)
 
 
+# Folders this process created for its outputs, deepest last: a command refused after creating them (a bad
+# number checked later than the paths) removes those still empty (`remove_empty_created`), so bad input
+# leaves nothing behind.
+_CREATED: list[Path] = []
+
+
 def _make_folder(folder: Path, flag: str, shown: Path) -> None:
     """Create `folder` with its parents; UserError when an ancestor is a file or the mkdir is refused."""
+    missing = []
     for ancestor in (folder, *folder.parents):
         if ancestor.exists():
             if not ancestor.is_dir():
                 raise UserError(f"{flag} {shown}: {ancestor} is a file, not a folder: choose another path")
             break
+        missing.append(ancestor)
     try:
         folder.mkdir(parents=True, exist_ok=True)
+        _CREATED.extend(reversed(missing))
     except OSError as err:
         raise UserError(f"{flag} {shown}: cannot create the folder {folder} ({err.strerror or err}): "
                         f"choose a folder you can write to") from None
@@ -55,6 +65,18 @@ def output_dir(path: str | os.PathLike, flag: str = "--out") -> Path:
     _make_folder(path, flag, path)
     _probe_write(path, flag, path)
     return path
+
+
+def forget_created() -> None:
+    """Start a command: folders made by an earlier command of this process are not its to remove."""
+    _CREATED.clear()
+
+
+def remove_empty_created() -> None:
+    """Remove the output folders this process created that are still empty, deepest first."""
+    while _CREATED:
+        with contextlib.suppress(OSError):  # only an empty folder goes
+            _CREATED.pop().rmdir()
 
 
 def output_file(path: str | os.PathLike, flag: str = "--out", example: str = "out.h5") -> Path:

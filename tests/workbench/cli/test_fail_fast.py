@@ -316,3 +316,17 @@ def test_a_negative_seed_is_refused_by_the_cell_config():
 
     with pytest.raises(UserError, match="non-negative integer"):
         CellConfig(seed=-1)
+
+
+def test_a_refusal_after_the_output_folder_was_made_removes_it_again(capsys, tmp_path):
+    # `eval gate` checks its margins after --out; the folders it created for it are empty and go again,
+    # while a folder that was there before stays
+    out = tmp_path / "new" / "gate"
+    refused(capsys, ["eval", "gate", "--lstm", __file__, "--positions", "s1", "--margins", "-1", "--out", str(out)],
+            "--margins must be positive")
+    assert not (tmp_path / "new").exists()
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    refused(capsys, ["eval", "gate", "--lstm", __file__, "--positions", "s1", "--margins", "-1", "--out", str(kept)],
+            "--margins must be positive")
+    assert kept.is_dir()
