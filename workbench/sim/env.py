@@ -44,7 +44,7 @@ class ScoopEnv(gymnasium.Env):
         joint_pos: (6,) float32 slave joint angles, rad, within the UR5 limits.
         ft: (6,) float32 wrist wrench, gravity-compensated, sensor frame (N, N m).
     Action: (6,) float32 slave joint target, rad, a Box over the UR5 limits (clipped to them, and
-        approached at no more than 180 deg/s).
+        approached at no more than 180 deg/s); a NaN or infinite angle is refused (ValueError).
     Reward: 1.0 on the step that ends the episode when the scoop succeeds (at least
         `SUCCESS_MIN_GRAINS` grains in the spoon after lift-and-hold), else 0.0: the paper's success.
     Episode end: `truncated` at the horizon (`max_seconds`); `terminated` when a protective stop ends

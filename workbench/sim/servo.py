@@ -69,6 +69,8 @@ class JointServo:
         target = np.asarray(joint_target, dtype=float).reshape(-1)
         if target.shape != (6,):
             raise ValueError(f"a joint target has 6 angles (rad), got shape {np.shape(joint_target)}")
+        if not np.all(np.isfinite(target)):  # np.clip keeps a NaN: the arm would be commanded to NaN
+            raise ValueError(f"a joint target must be finite angles (rad), got {np.round(target, 4).tolist()}")
         self.segment_start = self.command.copy()
         self.goal = np.clip(target, self.arm.LOWER, self.arm.UPPER)
         return self.goal

@@ -76,6 +76,9 @@ def test_targets_are_clipped_and_speed_limited_and_the_horizon_scores_the_scoop(
         assert info["joint_target"][0] == pytest.approx(env.cell.slave.UPPER[0], abs=1e-6)
         moved = obs["joint_pos"][0] - READY_Q[0]
         assert 0.05 < moved <= np.pi * 0.1 + 1e-3  # it moved, at most 180 deg/s for 0.1 s
+        for bad in (np.full(6, np.nan), [0.0, 0.0, 0.0, 0.0, 0.0, np.inf]):  # refused, and the step not taken
+            with pytest.raises(ValueError, match="must be finite"):
+                env.step(bad)
         obs, reward, terminated, truncated, info = env.step(target)
         assert truncated and not terminated
         assert info["t"] == pytest.approx(0.2)
