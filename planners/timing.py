@@ -74,6 +74,9 @@ def _constraints(velocity: tuple[float, ...], acceleration: tuple[float, ...]) -
             ta.constraint.JointAccelerationConstraint(np.stack([-a, a], axis=1))]
 
 
+LIMIT_SLACK = 1e-3  # rad a waypoint may lie beyond a position limit before time_parameterize refuses it
+
+
 def time_parameterize(
     path: np.ndarray,
     limits: JointLimits,
@@ -103,11 +106,19 @@ def time_parameterize(
         (scaled) limits. A path whose waypoints all coincide gives a one-sample trajectory.
 
     Raises:
+        ValueError: a waypoint outside the joint position limits (or a malformed path).
         TimeParameterizationError: when TOPP-RA fails.
     """
     if dt <= 0:
         raise ValueError(f"dt must be positive (the control period in seconds), got {dt}")
     p = remove_duplicates(as_path(path, limits.dof))
+    # 1 mrad of slack: a measured joint state may sit a hair past a limit (Bullet enforces limits softly)
+    outside = (p < limits.lower_array - LIMIT_SLACK) | (p > limits.upper_array + LIMIT_SLACK)
+    if outside.any():
+        k, j = np.argwhere(outside)[0]
+        raise ValueError(f"waypoint {k} has joint {j} at {p[k, j]:.4f} rad, outside its limits "
+                         f"[{limits.lower_array[j]:.4f}, {limits.upper_array[j]:.4f}]: plan within the limits "
+                         f"(JointLimits.clip) before timing")
     if len(p) == 1:
         return Trajectory.stationary(p[0], 0.0, dt)
     lim = limits.scaled(velocity_scale, acceleration_scale)

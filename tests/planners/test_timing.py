@@ -55,6 +55,10 @@ def test_bad_input():
         time_parameterize(PATH, LIMITS, dt=0)
     with pytest.raises(ValueError, match=r"\(N, 6\)"):
         time_parameterize(np.zeros((3, 5)), LIMITS)
+    beyond = PATH.copy()
+    beyond[2, 1] = LIMITS.upper[1] + 0.1  # a trajectory through it would leave the arm's range
+    with pytest.raises(ValueError, match="waypoint 2 has joint 1 .* outside its limits"):
+        time_parameterize(beyond, LIMITS)
 
 
 def test_toppra_failure_is_reported(monkeypatch):
