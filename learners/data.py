@@ -240,7 +240,10 @@ class ImageNormaliser:
                 raw = raw[None]
             if raw.ndim != 4 or raw.shape[-1] != 3:
                 raise ValueError(f"RGB crops must be (N, H, W, 3) uint8, got shape {raw.shape}")
-            return np.ascontiguousarray(raw.transpose(0, 3, 1, 2), dtype=np.uint8)
+            if raw.dtype != np.uint8:  # a float image in [0, 1] cast to uint8 would be read as black
+                raise ValueError(f"RGB crops must be uint8 (0..255), got {raw.dtype}; convert a float image in "
+                                 f"[0, 1] with (image * 255).round().astype(np.uint8)")
+            return np.ascontiguousarray(raw.transpose(0, 3, 1, 2))
         if raw.ndim == 2:
             raw = raw[None]
         if raw.ndim != 3:

@@ -152,6 +152,10 @@ class OnlinePredictor:
         """One raw crop -> (features ``(F,)``, reconstruction error, MC variance or None)."""
         u8 = self.dcae.normaliser.to_uint8(np.asarray(crop))
         model = self.dcae.model
+        size = model.config.image_size
+        if u8.shape[-2:] != (size, size):
+            raise ValueError(f"the DCAE reads {size}x{size} crops, got {u8.shape[-2]}x{u8.shape[-1]}: crop the "
+                             f"Kinect image as the cell's camera does (KinectCamera.capture)")
         with torch.inference_mode():
             x = torch.from_numpy(u8).float().mul_(1.0 / 255.0)
             trunk = model.encoder_conv(x)
@@ -184,6 +188,8 @@ class OnlinePredictor:
         joints = np.asarray(obs["joint_pos"], dtype=np.float64).reshape(-1)
         if joints.shape[0] != self.lstm.config.joint_dim:
             raise UserError(f"joint_pos has {joints.shape[0]} angles, the LSTM expects {self.lstm.config.joint_dim}")
+        if not np.all(np.isfinite(joints)):
+            raise ValueError(f"joint_pos must be finite angles (rad), got {np.round(joints, 4).tolist()}")
         features, novelty, mc = self.encode(obs[self.modality])
         sensed = (np.concatenate([features, joints]) * self._scale + self._offset).astype(np.float32)
         signals = {"novelty": novelty}

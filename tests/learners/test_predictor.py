@@ -65,6 +65,13 @@ def test_closed_loop_mixing_and_bad_inputs(trained, episode):
         predictor.step({"depth": np.zeros((130, 130), np.float32), "joint_pos": q[0]})
     with pytest.raises(ValueError, match="expects 6"):
         predictor.step({"rgb": rgb[0], "joint_pos": q[0][:5]})
+    # each of these gave a traceback from inside torch or a silently wrong prediction
+    with pytest.raises(ValueError, match="must be uint8"):  # a float image in [0, 1] read as black
+        predictor.step({"rgb": rgb[0] / 255.0, "joint_pos": q[0]})
+    with pytest.raises(ValueError, match="reads 130x130 crops, got 64x64"):
+        predictor.step({"rgb": rgb[0][:64, :64], "joint_pos": q[0]})
+    with pytest.raises(ValueError, match="must be finite"):  # NaN joints gave a NaN prediction
+        predictor.step({"rgb": rgb[0], "joint_pos": np.full(6, np.nan)})
     with pytest.raises(ValueError, match="input_ratio"):
         load_predictor(trained["lstm"].checkpoint, input_ratio=1.5)
 
