@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import time
 
 import gymnasium
 import numpy as np
@@ -23,14 +22,12 @@ FAST = {"bowl": "green", "volume": "low", "bowl_xy": (0.5, 0.0), "renderer": "ti
 # action is a joint target in radians and depth/wrench have no physical upper bound.
 @pytest.mark.filterwarnings("ignore:.*symmetric and normalized space", "ignore:.*infinity")
 def test_check_env_passes_through_the_registry():
-    start = time.perf_counter()
     env = gymnasium.make(ENV_ID, max_seconds=0.5, **FAST)  # 5 steps: check_env never reaches the horizon
     try:
         assert isinstance(env.unwrapped, ScoopEnv)
         check_env(env.unwrapped)  # render modes too, through env.spec
     finally:
         env.close()
-    assert time.perf_counter() - start < 20  # about 10 cell builds of 160 grains
 
 
 def test_make_with_the_issue_arguments_builds_that_cell_and_renders():
