@@ -23,8 +23,10 @@ Signals (higher = less familiar):
 
 Each is calibrated on held-out in-distribution data into a high threshold (quantile ``q``, 0.99 by
 default, as ThriftyDAgger) and a lower one (0.90) for switching back (hysteresis); both travel in
-the checkpoint as a ``Calibration``. ``novelty`` and ``mc_variance`` are the DCAE checkpoint's;
-``surprise``, ``feature_novelty``, ``ensemble`` and ``force`` the LSTM checkpoint's. An LSTM checkpoint
+the checkpoint as a ``Calibration``. ``novelty`` and ``mc_variance`` are in the DCAE checkpoint (on its
+held-out crops) and again in the LSTM checkpoint (on the LSTM's held-out episodes' crops, which the predictor
+uses: familiar for the learned policy is what it learned from); ``surprise``, ``feature_novelty``, ``ensemble``
+and ``force`` are the LSTM checkpoint's. An LSTM checkpoint
 from before ``feature_novelty`` and ``ensemble`` existed lacks their thresholds, bank and members; the
 predictor then leaves them out of its signals, and the hybrid notes it.
 """

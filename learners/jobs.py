@@ -11,7 +11,9 @@ calibrates the confidence thresholds on the held-out episodes, and writes next t
 
 The LSTM job also trains the ensemble's extra members (``LSTMTrainConfig.ensemble``, ``learners.ensemble``)
 and builds the feature bank (``learners.feature_bank``) from the training episodes, and calibrates their
-signals (``ensemble``, ``feature_novelty``) on the held-out episodes as it does ``surprise``.
+signals (``ensemble``, ``feature_novelty``) on the held-out episodes as it does ``surprise``; it also
+calibrates the DCAE's signals (``novelty``, ``mc_variance``) again on those episodes' crops, and these override
+the DCAE checkpoint's in the predictor (``_crop_thresholds`` says why).
 """
 
 from __future__ import annotations
@@ -174,8 +176,8 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
                    out: str | os.PathLike, model_config: LSTMConfig | None = None,
                    train_config: LSTMTrainConfig | None = None, calibration: CalibrationConfig | None = None,
                    selection: str = "") -> JobResult:
-    """Train, calibrate (surprise, feature_novelty, ensemble, force) and save an LSTM-RNN on the DCAE features +
-    joints of the selected episodes, with its ensemble members and feature bank."""
+    """Train, calibrate (surprise, feature_novelty, ensemble, force, novelty, mc_variance) and save an LSTM-RNN
+    on the DCAE features + joints of the selected episodes, with its ensemble members and feature bank."""
     tcfg, ccfg = train_config or LSTMTrainConfig(), calibration or CalibrationConfig()
     start = time.perf_counter()
     dcae = load_dcae(dcae_path)
@@ -184,8 +186,10 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     modality = dcae.config.modality
     device = resolve_device(tcfg.device)
     with thread_limit(tcfg.threads):
-        train_raw = _episode_inputs(dcae, load_sequences(train_eps, modality, dcae.normaliser), 256, device)
-        held_raw = _episode_inputs(dcae, load_sequences(held_eps, modality, dcae.normaliser), 256, device)
+        train_sequences = load_sequences(train_eps, modality, dcae.normaliser)
+        held_sequences = load_sequences(held_eps, modality, dcae.normaliser)
+        train_raw = _episode_inputs(dcae, train_sequences, 256, device)
+        held_raw = _episode_inputs(dcae, held_sequences, 256, device)
     joint_dim = train_raw[0].shape[1] - dcae.config.feature_dim
     if model_config is None:
         model_config = LSTMConfig(feature_dim=dcae.config.feature_dim, joint_dim=joint_dim)
@@ -213,7 +217,9 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
             if ccfg.feature_bank_size else None)
     with thread_limit(tcfg.threads):
         learned = _learned_thresholds(members, bank, calib_seqs, preds, model_config, ccfg, source)
-    thresholds = (threshold, *learned, force_threshold)
+        crops = _crop_thresholds(dcae, held_sequences if held_seqs else train_sequences, ccfg, source, tcfg.seed,
+                                 device)
+    thresholds = (threshold, *learned, force_threshold, *crops)
     prov = provenance(train_eps, held_eps, selection)
     training = {"config": asdict(tcfg), "calibration": asdict(ccfg), "history": history,
                 "one_step_joint_mae_rad": float(joint_err.mean()), "ensemble": ensemble_info,
@@ -237,6 +243,28 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
                "calibrated_on": source, "ensemble_members": len(members) + 1 if members else 0,
                "ensemble_wall_s": ensemble_info["wall_s"] if ensemble_info else 0.0}
     return JobResult(Path(out), figures, summary)
+
+
+def _crop_thresholds(dcae, sequences, ccfg: CalibrationConfig, source: str, seed: int, device) -> list:
+    """``novelty`` and ``mc_variance`` on the crops of the LSTM's calibration episodes, computed as the predictor
+    does online, for the LSTM checkpoint (where they override the DCAE checkpoint's).
+
+    Why again here: the DCAE's own thresholds come from its held-out crops, mostly planned views of bowl
+    positions the DCAE never saw, so they sit far above what the scoops the LSTM learned look like (measured on
+    the demo: MC-dropout variance 0.003-0.01 along a learned scoop at s1 against a threshold of 0.28), and a gate
+    on them never fires. Familiar, for the learned policy, is its own demonstrations."""
+    mc = dcae.calibration.get("mc_variance")
+    samples = int(mc.params.get("samples", 0)) if mc is not None else 0
+    images = np.concatenate([seq.images for seq in sequences])
+    torch.manual_seed(seed)  # the MC-dropout draws
+    dcae.model.to(device)
+    signals = evaluate_dcae(dcae.model, images, 256, samples, device)
+    dcae.model.cpu()
+    out = [calibrate("novelty", signals["novelty"], ccfg.quantile, ccfg.low_quantile, source)]
+    if "mc_variance" in signals:
+        out.append(calibrate("mc_variance", signals["mc_variance"], ccfg.quantile, ccfg.low_quantile, source,
+                             {"samples": samples}))
+    return out
 
 
 def _learned_thresholds(members, bank: FeatureBank | None, calib_seqs, preds, config: LSTMConfig,

@@ -11,6 +11,7 @@ import torch
 
 from learners.checkpoint import CheckpointError, load_dcae, load_lstm, read_checkpoint
 from learners.configs import CalibrationConfig, LSTMConfig, LSTMTrainConfig
+from learners.data import list_episodes, load_sequences
 from learners.ensemble import bootstrap_resamples, disagreement, ensemble_predictions, fit_ensemble_members, fit_lstms
 from learners.episodes.errors import UserError
 from learners.feature_bank import FeatureBank
@@ -128,9 +129,10 @@ def test_feature_bank_subsamples_deterministically_to_its_bound():
 
 def test_calibration_lands_in_the_checkpoint_and_round_trips(trained):
     lstm = load_lstm(trained["lstm"].checkpoint)
-    assert set(lstm.calibration.signals) == {"surprise", "feature_novelty", "ensemble", "force"}
+    assert set(lstm.calibration.signals) == {"surprise", "feature_novelty", "ensemble", "force", "novelty",
+                                             "mc_variance"}
     held_frames = lstm.meta["provenance"]["held_out_frames"]
-    for name in ("feature_novelty", "ensemble"):
+    for name in ("feature_novelty", "ensemble", "novelty", "mc_variance"):
         t = lstm.calibration.get(name)
         assert t.source == "held-out" and t.samples == held_frames and 0 < t.low <= t.high
     assert lstm.calibration.get("ensemble").params == {"members": 5}
@@ -236,3 +238,17 @@ def test_an_old_checkpoint_without_bank_or_members_still_loads_and_runs(trained,
     predictor.reset()
     old_joints = [predictor.step({"rgb": rgb[t], "joint_pos": q[t]}).next_joints for t in range(3)]
     np.testing.assert_allclose(new_joints, old_joints, atol=1e-12)
+
+
+def test_the_predictor_judges_crops_by_the_lstm_episodes_not_the_dcae_held_out_ones(trained):
+    # The DCAE's held-out crops include the planner's views of another bowl position; the LSTM's are its scoops.
+    dcae, lstm = load_dcae(trained["dcae"].checkpoint), load_lstm(trained["lstm"].checkpoint)
+    predictor = OnlinePredictor(dcae, lstm)
+    for name in ("novelty", "mc_variance"):
+        assert lstm.calibration.get(name) is not None and predictor.calibration.get(name) == lstm.calibration.get(name)
+    assert predictor.mc_samples == lstm.calibration.get("mc_variance").params["samples"] == 4
+    # Computed as online: the held-out episodes' crops through the predictor's own encoder give the same values.
+    held = lstm.meta["provenance"]["held_out_episodes"]
+    sequences = load_sequences([i for i in list_episodes([trained["data"]]) if i.uid in held], "rgb", dcae.normaliser)
+    online = [predictor.encode(np.moveaxis(frame, 0, -1))[1] for seq in sequences for frame in seq.images]
+    assert max(online) == pytest.approx(lstm.calibration.get("novelty").maximum, rel=1e-4)

@@ -59,7 +59,7 @@ def test_lstm_round_trip_records_its_dcae(trained):
     assert lstm.dcae["fingerprint"] == dcae.fingerprint
     assert lstm.config.window == 8 and lstm.normaliser.dim == 16
     # force: the demonstrations' wrist force; feature_novelty and ensemble: tests/learners/test_learned_signals.py
-    assert lstm.calibration.signals == ("surprise", "feature_novelty", "ensemble", "force")
+    assert lstm.calibration.signals == ("surprise", "feature_novelty", "ensemble", "force", "novelty", "mc_variance")
     check_pair(dcae, lstm)
 
 
