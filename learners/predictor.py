@@ -223,9 +223,21 @@ def load_predictor(lstm_path: str | os.PathLike, dcae_path: str | os.PathLike | 
     """
     lstm = load_lstm(lstm_path)
     if dcae_path is None:
-        dcae_path = lstm.dcae.get("path", "")
-        if not Path(dcae_path).is_file():
-            raise MissingFileError(f"LSTM {lstm_path} was trained on DCAE {dcae_path}, which does not exist; "
-                                    f"pass the DCAE checkpoint explicitly (--dcae DCAE.pt on the command line, "
-                                    f"dcae_path= in Python)")
+        dcae_path = recorded_dcae(lstm_path, lstm.dcae.get("path", ""))
     return OnlinePredictor(load_dcae(dcae_path), lstm, **kwargs)
+
+
+def recorded_dcae(lstm_path: str | os.PathLike, recorded: str) -> Path:
+    """The DCAE an LSTM checkpoint records: at its recorded (absolute) path, else a file of that name beside the
+    LSTM, as after moving or committing the two together (``check_pair`` then checks its fingerprint).
+
+    Raises:
+        FileNotFoundError: neither exists.
+    """
+    beside = Path(lstm_path).parent / Path(recorded).name
+    for candidate in (Path(recorded), beside):
+        if recorded and candidate.is_file():
+            return candidate
+    raise MissingFileError(f"LSTM {lstm_path} was trained on DCAE {recorded}, which does not exist (nor beside the "
+                           f"LSTM); pass the DCAE checkpoint explicitly (--dcae DCAE.pt on the command line, "
+                           f"dcae_path= in Python)")

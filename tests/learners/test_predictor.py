@@ -84,3 +84,21 @@ def test_load_predictor_rejects_a_dcae_that_does_not_belong(trained, tmp_path):
     save_dcae(tmp_path / "other.pt", DCAE(), dcae.normaliser, dcae.calibration, {}, {})
     with pytest.raises(CheckpointError, match="was trained on DCAE"):
         load_predictor(trained["lstm"].checkpoint, tmp_path / "other.pt")
+
+
+
+def test_checkpoints_moved_together_still_find_each_other(tmp_path):
+    from learners.predictor import recorded_dcae
+
+    trained_at, moved = tmp_path / "runs" / "models", tmp_path / "docs" / "models"
+    for folder in (trained_at, moved):
+        folder.mkdir(parents=True)
+        for name in ("dcae.pt", "lstm.pt"):
+            (folder / name).write_bytes(b"")
+    recorded = str(trained_at / "dcae.pt")
+    assert recorded_dcae(moved / "lstm.pt", recorded) == trained_at / "dcae.pt"  # the recorded path first
+    (trained_at / "dcae.pt").unlink()  # a new checkout: only the committed copies
+    assert recorded_dcae(moved / "lstm.pt", recorded) == moved / "dcae.pt"
+    (moved / "dcae.pt").unlink()
+    with pytest.raises(FileNotFoundError, match="nor beside the LSTM.*--dcae DCAE.pt"):
+        recorded_dcae(moved / "lstm.pt", recorded)
