@@ -7,15 +7,15 @@ run records, so replaying the recorded signals through the gate says whether, an
 confidence gate would have handed that run over.
 
 For every set of the learned signals the loop emits (`gate.LOOP_SIGNALS` that were recorded and are
-calibrated: novelty, surprise, feature_novelty, ensemble; not mc_variance, off in the loop, nor force,
-the hybrid's separate safety check) and every (margin, persistence) on the grid, the replay predicts
-"hands over" per run; the score is the balanced accuracy of that prediction against "the learned run
-failed" (the mean of the share of failed runs handed over and the share of successful ones left alone:
-an imbalanced set cannot be won by always or never handing over). A failed run counts as handed over
+calibrated: novelty, surprise, feature_novelty, ensemble, mc_variance (the loop turns MC dropout on for a gate
+that watches it); not force, the hybrid's separate safety check) and every (margin, persistence) on the grid,
+the replay predicts "hands over" per run; the score is the balanced accuracy of that prediction against "the
+learned run failed" (the mean of the share of failed runs handed over and the share of successful ones left
+alone: an imbalanced set cannot be won by always or never handing over). A failed run counts as handed over
 only when the gate would act in time: at or before the moment its spoon first misses the bowl
-(`confidence.miss_moment`: on the rim or beside it, or the lowest point of a scoop that took nothing).
-A gate that fires after the learned policy has come down on the rim does not save the scoop: in the
-loop the protective stop, not the gate, then hands over.
+(`confidence.miss_moment`: on the rim or beside it, or the lowest point of a scoop that took nothing). A gate
+that fires after the learned policy has come down on the rim does not save the scoop: in the loop the
+protective stop, not the gate, then hands over.
 
 The choice, per signal set: the highest balanced accuracy; among equals, the fewest successful runs handed
 over; then the smallest persistence (the earliest hand-over that separates as well); then the middle of

@@ -50,8 +50,10 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
         raise UserError(f"the {name} policy needs an LSTM checkpoint, lstm= (train one with `workbench train lstm`)")
     from learners.predictor import load_predictor
 
-    # MC-dropout off in the loop: novelty and surprise suffice, and 8 extra decoder passes cost ~3 ms a tick.
-    predictor = load_predictor(lstm, dcae, threads=1, mc_samples=0)
+    # MC dropout (8 more passes of the encoder's fully connected head a tick) only where a hybrid's selected
+    # gate watches mc_variance: elsewhere nothing reads it. The gate file's fingerprint is checked below.
+    watched = load_settings(lstm).signals if base == "hybrid" else None
+    predictor = load_predictor(lstm, dcae, threads=1, mc_samples=None if "mc_variance" in (watched or ()) else 0)
     learned = LearnedPolicy(predictor, horizon_s=horizon_s)
     if name == "mixed":  # the demonstrated scoop retargeted to the bowl (workbench.execution.mixed)
         from workbench.execution.mixed import mixed_policy

@@ -34,9 +34,9 @@ GATED_POLICIES = ("hybrid",)  # the policies `gate` applies to
 # position, 3-4x at a bowl far from every demonstration. Without a selection the hand-over needs 2x for 3 ticks.
 DEFAULT_MARGIN = 2.0
 DEFAULT_PERSISTENCE = 3
-# The learned signals the loop's predictor emits (make_policy turns MC dropout off: no mc_variance; the
-# force is the hybrid's own safety check, not a gate signal).
-LOOP_SIGNALS = ("novelty", "surprise", "feature_novelty", "ensemble")
+# The learned signals a gate may watch (mc_variance: make_policy turns MC dropout on for a gate that watches
+# it; the force is the hybrid's own safety check, not a gate signal).
+LOOP_SIGNALS = ("novelty", "surprise", "feature_novelty", "ensemble", "mc_variance")
 FORMAT = "scoop-workbench/gate"
 
 

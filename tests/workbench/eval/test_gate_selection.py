@@ -60,7 +60,7 @@ def test_margin_and_persistence_separate_failures_from_successes():
     assert best["tied_margins"] == [1.0, 1.25, 1.5, 1.75, 2.0, 2.5] and best["margin"] == 1.5
     assert best["hand_over_t"] == [None, None, pytest.approx(0.6), pytest.approx(0.6), None]
     chosen = gate.select_gate(rows)
-    assert gate.loop_signals(rows) == ("novelty", "surprise")  # not mc_variance (off in the loop) nor force
+    assert gate.loop_signals(rows) == ("novelty", "surprise")  # not mc_variance (uncalibrated here) nor force
     assert chosen["chosen"]["signals"] == ["novelty"]  # surprise adds nothing: the smaller set wins the tie
     assert [s["signals"] for s in chosen["sets"]][-1] == ["surprise"]
 
@@ -145,3 +145,17 @@ def test_a_hand_over_after_the_spoon_misses_the_bowl_does_not_count():
     assert scored["tpr"] == 0.0  # the gate fires at 0.6 s, too late
     early = {**row, "ticks": _row([3.0] * 10, [1.5] * 10, False)["ticks"]}
     assert gate.best_for_set([early, ok], ("novelty",))["tpr"] == 1.0  # at 0 s: in time
+
+
+def test_mc_variance_is_a_gate_signal_where_it_is_calibrated():
+    # Failures: MC-dropout variance 3x its threshold from the fourth tick; successes calm. Novelty and surprise flat.
+    rows = []
+    for k, success in enumerate((True, True, False, False)):
+        row = _row([0.5] * 10, [1.5] * 10, success, f"p{k}")
+        row["thresholds"] = {**THRESHOLDS, "mc_variance": 1.0}
+        for i, tick in enumerate(row["ticks"]):
+            tick["signals"]["mc_variance"] = 3.0 if not success and i >= 3 else 0.4
+        rows.append(row)
+    assert "mc_variance" in gate.loop_signals(rows)
+    chosen = gate.select_gate(rows)["chosen"]
+    assert chosen["signals"] == ["mc_variance"] and chosen["balanced_accuracy"] == 1.0

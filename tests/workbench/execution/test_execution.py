@@ -243,3 +243,24 @@ def test_the_loop_renders_only_the_crops_a_policy_reads(tiny_models):
         assert ticks >= 14, (name, result.ticks_by_policy, result.safety["protective_stops"])
         # hybrid: the placement rule hands over at the first tick, whose crop the planner plans from
         assert len(captures) == (1 if name == "hybrid" else ticks), (name, len(captures), ticks)
+
+
+def test_mc_dropout_runs_in_the_loop_only_for_a_gate_that_watches_it(tiny_models, tmp_path):
+    import json
+    import shutil
+
+    from learners.checkpoint import read_checkpoint
+    from workbench.execution.build import make_policy
+    from workbench.execution.gate import settings_path
+
+    root, _ = tiny_models
+    lstm = tmp_path / "lstm.pt"  # a copy: the gate file lands beside it, not beside the fixture's
+    shutil.copy(root / "lstm.pt", lstm)
+    samples = lambda policy: policy.learned.predictor.mc_samples  # noqa: E731
+    assert samples(make_policy("hybrid", None, None, lstm)) == 0  # no gate file: every emitted signal, MC off
+    assert make_policy("learned", None, None, lstm).predictor.mc_samples == 0
+    for signals, expected in ((["novelty"], 0), (["surprise", "mc_variance"], 8)):
+        settings_path(lstm).write_text(json.dumps({
+            "format": "scoop-workbench/gate", "lstm_fingerprint": read_checkpoint(lstm, "lstm")["fingerprint"],
+            "margin": 1.5, "persistence": 1, "signals": signals, "validation": {"positions": ["grid4x4_0_0"]}}))
+        assert samples(make_policy("hybrid", None, None, lstm)) == expected, signals
