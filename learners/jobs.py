@@ -13,7 +13,7 @@ The LSTM job also trains the ensemble's extra members (``LSTMTrainConfig.ensembl
 and builds the feature bank (``learners.feature_bank``) from the training episodes, and calibrates their
 signals (``ensemble``, ``feature_novelty``) on the held-out episodes as it does ``surprise``; it also
 calibrates the DCAE's signals (``novelty``, ``mc_variance``) again on those episodes' crops, and these override
-the DCAE checkpoint's in the predictor (``_crop_thresholds`` says why).
+the DCAE checkpoint's in the predictor (``_lstm_crop_thresholds`` says why).
 """
 
 from __future__ import annotations
@@ -116,16 +116,12 @@ def train_dcae_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     calib_images, source = (held_set.images, "held-out") if held_set else (train_set.images, "training")
     device = resolve_device(tcfg.device)
     with thread_limit(tcfg.threads):
-        torch.manual_seed(tcfg.seed)  # MC-dropout draws
         model.to(device)
-        signals = evaluate_dcae(model, calib_images, tcfg.eval_batch_size, ccfg.mc_samples, device)
+        thresholds = crop_thresholds(model, calib_images, ccfg.mc_samples, ccfg, source, tcfg.seed,
+                                     tcfg.eval_batch_size, device)
         train_novelty = evaluate_dcae(model, train_set.images[_pick(len(train_set), 512)], tcfg.eval_batch_size,
                                       device=device)
         model.cpu()
-    thresholds = [calibrate("novelty", signals["novelty"], ccfg.quantile, ccfg.low_quantile, source)]
-    if "mc_variance" in signals:
-        thresholds.append(calibrate("mc_variance", signals["mc_variance"], ccfg.quantile, ccfg.low_quantile,
-                                    source, {"samples": ccfg.mc_samples}))
     prov = provenance(train_eps, held_eps, selection)
     training = {"config": asdict(tcfg), "calibration": asdict(ccfg), "history": history,
                 "train_novelty_mean": float(train_novelty["novelty"].mean()), "job_wall_s": 0.0}
@@ -217,8 +213,8 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
             if ccfg.feature_bank_size else None)
     with thread_limit(tcfg.threads):
         learned = _learned_thresholds(members, bank, calib_seqs, preds, model_config, ccfg, source)
-        crops = _crop_thresholds(dcae, held_sequences if held_seqs else train_sequences, ccfg, source, tcfg.seed,
-                                 device)
+        crops = _lstm_crop_thresholds(dcae, held_sequences if held_seqs else train_sequences, ccfg, source,
+                                      tcfg.seed, device)
     thresholds = (threshold, *learned, force_threshold, *crops)
     prov = provenance(train_eps, held_eps, selection)
     training = {"config": asdict(tcfg), "calibration": asdict(ccfg), "history": history,
@@ -245,25 +241,34 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     return JobResult(Path(out), figures, summary)
 
 
-def _crop_thresholds(dcae, sequences, ccfg: CalibrationConfig, source: str, seed: int, device) -> list:
-    """``novelty`` and ``mc_variance`` on the crops of the LSTM's calibration episodes, computed as the predictor
-    does online, for the LSTM checkpoint (where they override the DCAE checkpoint's).
-
-    Why again here: the DCAE's own thresholds come from its held-out crops, mostly planned views of bowl
-    positions the DCAE never saw, so they sit far above what the scoops the LSTM learned look like (measured on
-    the demo: MC-dropout variance 0.003-0.01 along a learned scoop at s1 against a threshold of 0.28), and a gate
-    on them never fires. Familiar, for the learned policy, is its own demonstrations."""
-    mc = dcae.calibration.get("mc_variance")
-    samples = int(mc.params.get("samples", 0)) if mc is not None else 0
-    images = np.concatenate([seq.images for seq in sequences])
-    torch.manual_seed(seed)  # the MC-dropout draws
-    dcae.model.to(device)
-    signals = evaluate_dcae(dcae.model, images, 256, samples, device)
-    dcae.model.cpu()
+def crop_thresholds(model: DCAE, images: np.ndarray, mc_samples: int, ccfg: CalibrationConfig, source: str,
+                    seed: int, batch_size: int, device) -> list:
+    """``novelty`` and (with ``mc_samples >= 2``) ``mc_variance`` thresholds on uint8 crops ``images``, computed as
+    the predictor does online; the DCAE job's on its held-out crops, the LSTM job's on its episodes' (the model
+    already on ``device``; ``seed`` fixes the MC-dropout draws)."""
+    torch.manual_seed(seed)
+    signals = evaluate_dcae(model, images, batch_size, mc_samples, device)
     out = [calibrate("novelty", signals["novelty"], ccfg.quantile, ccfg.low_quantile, source)]
     if "mc_variance" in signals:
         out.append(calibrate("mc_variance", signals["mc_variance"], ccfg.quantile, ccfg.low_quantile, source,
-                             {"samples": samples}))
+                             {"samples": mc_samples}))
+    return out
+
+
+def _lstm_crop_thresholds(dcae, sequences, ccfg: CalibrationConfig, source: str, seed: int, device) -> list:
+    """``crop_thresholds`` on the crops of the LSTM's calibration episodes, with the DCAE's MC-dropout draws, for
+    the LSTM checkpoint (where they override the DCAE checkpoint's).
+
+    Why again here: the DCAE's own thresholds come from its held-out crops, mostly planned views of bowl
+    positions the DCAE never saw, so they sit far above what the scoops the LSTM learned look like (measured on
+    the demo: MC-dropout variance 0.0006-0.014 along a learned scoop at s1 against a threshold of 0.28), and a
+    gate on them never fires. Familiar, for the learned policy, is its own demonstrations."""
+    mc = dcae.calibration.get("mc_variance")
+    samples = int(mc.params.get("samples", 0)) if mc is not None else 0
+    dcae.model.to(device)
+    out = crop_thresholds(dcae.model, np.concatenate([seq.images for seq in sequences]), samples, ccfg, source,
+                          seed, 256, device)
+    dcae.model.cpu()
     return out
 
 

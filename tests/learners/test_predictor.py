@@ -86,7 +86,6 @@ def test_load_predictor_rejects_a_dcae_that_does_not_belong(trained, tmp_path):
         load_predictor(trained["lstm"].checkpoint, tmp_path / "other.pt")
 
 
-
 def test_checkpoints_moved_together_still_find_each_other(tmp_path):
     from learners.predictor import recorded_dcae
 
