@@ -50,7 +50,9 @@ class DCAETrainConfig:
     the reconstruction's, so the code carries where the bowl is in a form a linear map reads (docs/learners.md,
     "Asking the code for the bowl"). The encoder and decoder are the paper's either way; the head is
     dropped after training (its weights stay in the history). ``volume_weight`` > 0 asks the same head for the
-    barley's level (high or low) as well.
+    barley's level (high or low) as well. ``spoon_weight`` > 0 counts the pixels the spoon covers (masks from
+    its forward kinematics, given to ``fit_dcae(..., spoon=)``) ``1 + spoon_weight`` times in the reconstruction's
+    MSE: the spoon is ~2 % of a crop, so plain MSE is met with a faint streak where it is.
     """
 
     epochs: int = 50
@@ -68,6 +70,7 @@ class DCAETrainConfig:
     lr_schedule: str = "constant"
     shift_px: int = 0
     scene_weight: float = 0.0
+    spoon_weight: float = 0.0
     position_weight: float = 0.0
     volume_weight: float = 0.0
 
@@ -79,6 +82,8 @@ class DCAETrainConfig:
                              f"only, the paper's objective)")
         if self.scene_weight < 0:
             raise UserError(f"DCAETrainConfig.scene_weight={self.scene_weight}: must be >= 0 (0 = off)")
+        if self.spoon_weight < 0:
+            raise UserError(f"DCAETrainConfig.spoon_weight={self.spoon_weight}: must be >= 0 (0 = off)")
         if self.shift_px < 0:
             raise UserError(f"DCAETrainConfig.shift_px={self.shift_px}: must be >= 0 (0 = no shifts)")
         if self.foreground_weight < 0:

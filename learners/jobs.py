@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -33,6 +33,7 @@ from learners.confidence import Calibration, calibrate, feature_surprise, force_
 from learners.configs import CalibrationConfig
 from learners.data import (
     EpisodeFilter,
+    EpisodeInfo,
     list_episodes,
     load_images,
     load_sequences,
@@ -81,8 +82,13 @@ def _pick(n: int, k: int) -> np.ndarray:
 def train_dcae_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeFilter], modality: str,
                    out: str | os.PathLike, model_config: DCAEConfig | None = None,
                    train_config: DCAETrainConfig | None = None, calibration: CalibrationConfig | None = None,
-                   selection: str = "") -> JobResult:
+                   selection: str = "",
+                   spoon_masks: Callable[[Sequence[EpisodeInfo], int], np.ndarray] | None = None) -> JobResult:
     """Train, calibrate and save a DCAE on the crops of the selected episodes.
+
+    ``spoon_masks(episodes, side)``: the pixels the spoon covers in every crop of ``episodes``, bool
+    ``(N, 1, side, side)`` in their order, needed by ``train_config.spoon_weight``
+    (``workbench.perception.spoon.episode_spoon_masks``: the learners do not simulate the arm).
 
     Raises:
         FileNotFoundError: a data file is missing.
@@ -107,10 +113,17 @@ def train_dcae_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     # Per-episode labels, spread to the crops by their episode index (one lookup per episode, not per crop).
     positions = np.array([e.bowl_xy for e in train_set.episodes], dtype=np.float32).reshape(-1, 2)[train_set.episode]
     volumes = np.array([e.volume == "high" for e in train_set.episodes], dtype=np.float32)[train_set.episode]
+    spoon = None
+    if tcfg.spoon_weight > 0:
+        if spoon_masks is None:
+            raise UserError("spoon_weight needs the spoon's pixels in each crop: pass train_dcae_job(..., "
+                            "spoon_masks=workbench.perception.spoon.episode_spoon_masks)")
+        spoon = spoon_masks(train_set.episodes, side)
     history = fit_dcae(model, train_set.images, held_set.images if held_set else None, tcfg,
                        episode=train_set.episode,  # scene_weight's per-episode scenes
                        positions=positions,  # position_weight's targets
                        volumes=volumes,  # volume_weight's targets: 1 high, 0 low
+                       spoon=spoon,  # spoon_weight's pixels
                        resume_path=Path(out).with_name(f"{Path(out).stem}.training_state.pt"))
 
     calib_images, source = (held_set.images, "held-out") if held_set else (train_set.images, "training")

@@ -133,19 +133,30 @@ def scene_masks(images: np.ndarray, episode: np.ndarray, background: np.ndarray)
 
 def reconstruction_loss(recon: torch.Tensor, x: torch.Tensor, background: torch.Tensor | None,
                         foreground_weight: float, scene: torch.Tensor | None = None,
-                        scene_weight: float = 0.0) -> torch.Tensor:
+                        scene_weight: float = 0.0, spoon: torch.Tensor | None = None,
+                        spoon_weight: float = 0.0) -> torch.Tensor:
     """MSE, with pixels that differ from ``background`` (the bowl, the barley, the spoon, the arm) counted
-    ``1 + foreground_weight`` times, and the episode's static scene (``scene`` masks ``(B, 1, H, W)``: the
-    bowl and its barley) ``1 + scene_weight`` times: on a 130x130 crop the table is most of the pixels and
-    the arm most of the rest, so plain MSE is nearly satisfied without placing the bowl. The weights are
+    ``1 + foreground_weight`` times, the episode's static scene (``scene`` masks ``(B, 1, H, W)``: the
+    bowl and its barley) ``1 + scene_weight`` times and the spoon's pixels (``spoon`` masks ``(B, 1, H, W)``)
+    ``1 + spoon_weight`` times: on a 130x130 crop the table is most of the pixels and the arm most of the
+    rest, so plain MSE is nearly satisfied without placing the bowl or drawing the spoon. The weights are
     normalised to mean 1 per batch."""
     err = (recon.float() - x).pow(2)
     weight = torch.ones_like(err[:, :1])
     if background is not None and foreground_weight > 0:
         weight = weight + foreground_weight * ((x - background).abs().amax(1, keepdim=True) > FOREGROUND_TOLERANCE)
-    if scene is not None and scene_weight > 0:
-        weight = weight + scene_weight * scene
+    for mask, extra in ((scene, scene_weight), (spoon, spoon_weight)):
+        if mask is not None and extra > 0:
+            weight = weight + extra * mask
     return (err * weight).mean() / weight.mean()
+
+
+def _shift_with_masks(x: torch.Tensor, masks: list, max_px: int, gen: torch.Generator) -> tuple[torch.Tensor, list]:
+    """`random_shifts` of the images and, by the same offsets, of their masks (``None`` entries stay None)."""
+    present = [m for m in masks if m is not None]
+    both = random_shifts(torch.cat([x, *present], 1), max_px, gen)
+    shifted = iter(both[:, x.shape[1] + k:x.shape[1] + k + 1] for k in range(len(present)))
+    return both[:, :x.shape[1]], [None if m is None else next(shifted) for m in masks]
 
 
 def random_shifts(x: torch.Tensor, max_px: int, gen: torch.Generator) -> torch.Tensor:
@@ -224,13 +235,15 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
              config: DCAETrainConfig | None = None,
              on_epoch: Callable[[int, float, float | None], None] | None = None,
              episode: np.ndarray | None = None, positions: np.ndarray | None = None,
-             volumes: np.ndarray | None = None, resume_path: str | os.PathLike | None = None) -> dict:
+             volumes: np.ndarray | None = None, resume_path: str | os.PathLike | None = None,
+             spoon: np.ndarray | None = None) -> dict:
     """Train ``model`` in place to reconstruct ``train_images`` (uint8 ``(N, C, H, W)``) with MSE.
 
     ``episode`` ``(N,)``: each image's episode index, needed by ``config.scene_weight`` (the static scene of
     an episode is its median frame's difference from the table). ``positions`` ``(N, 2)``: each image's bowl
     position in metres, needed by ``config.position_weight``; ``volumes`` ``(N,)``: 1 where the barley is high,
-    0 where low, needed by ``config.volume_weight`` (see ``SceneHead``). ``resume_path``: where the state
+    0 where low, needed by ``config.volume_weight`` (see ``SceneHead``). ``spoon`` bool ``(N, 1, H, W)``: the
+    pixels each image's spoon covers, needed by ``config.spoon_weight``. ``resume_path``: where the state
     at the end of each epoch is kept (``learners.training_state``): a rerun with the same settings and
     data continues from the last finished epoch, to the same weights as an uninterrupted run.
 
@@ -277,8 +290,19 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
                 raise UserError("scene_weight needs each training image's episode index (fit_dcae(..., episode=))")
             scene = torch.from_numpy(scene_masks(train_images, np.asarray(episode), table)).to(device)
             episode_index = torch.from_numpy(np.asarray(episode, dtype=np.int64)).to(device)
+        spoon_masks = None
+        if cfg.spoon_weight > 0:
+            if spoon is None or np.shape(spoon) != (n, 1, *train_images.shape[-2:]):
+                raise UserError(f"spoon_weight needs each training image's spoon pixels, bool (N, 1, H, W) = "
+                                f"({n}, 1, {train_images.shape[-2]}, {train_images.shape[-1]}) (fit_dcae(..., spoon=); "
+                                f"workbench.perception.spoon.episode_spoon_masks gives them), got "
+                                f"{None if spoon is None else np.shape(spoon)}")
+            spoon_masks = torch.from_numpy(np.ascontiguousarray(spoon, dtype=bool))
+            if device.type == "cuda":
+                spoon_masks = spoon_masks.to(device)
         state = None if resume_path is None else EpochState(resume_path, _dcae_state_key(
-            cfg, model, train_images, held_out_images, episode, positions, volumes))
+            cfg, model, train_images, held_out_images, episode, positions, volumes,
+            spoon if cfg.spoon_weight > 0 else None))
         first_epoch = _resume_dcae(state, device, model, head, opt, schedule, gen, history)
         bar = tqdm(total=cfg.epochs * steps_per_epoch, initial=first_epoch * steps_per_epoch, desc="DCAE",
                    unit="batch", disable=not cfg.progress, dynamic_ncols=True)
@@ -291,13 +315,15 @@ def fit_dcae(model: DCAE, train_images: np.ndarray, held_out_images: np.ndarray 
             for b in range(steps_per_epoch):
                 idx = perm[b * cfg.batch_size:(b + 1) * cfg.batch_size]
                 x = to_float_images(data.index_select(0, idx).to(device, non_blocking=True), cfg.channels_last)
-                masks = None if scene is None else scene.index_select(0, episode_index.index_select(0, idx)).float()
+                masks = [None if scene is None else scene.index_select(0, episode_index.index_select(0, idx)).float(),
+                         None if spoon_masks is None else
+                         spoon_masks.index_select(0, idx.to(spoon_masks.device)).to(device).float()]
                 if cfg.shift_px > 0:  # the masks move with their images
-                    both = random_shifts(x if masks is None else torch.cat([x, masks], 1), cfg.shift_px, gen)
-                    x, masks = (both, None) if masks is None else (both[:, :-1], both[:, -1:])
+                    x, masks = _shift_with_masks(x, masks, cfg.shift_px, gen)
                 with torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16"):
                     recon, features = model(x)
-                loss = reconstruction_loss(recon, x, background, cfg.foreground_weight, masks, cfg.scene_weight)
+                loss = reconstruction_loss(recon, x, background, cfg.foreground_weight, masks[0], cfg.scene_weight,
+                                           masks[1], cfg.spoon_weight)
                 total += loss.detach() * len(idx)  # the history's train_loss is the reconstruction's alone
                 if head is not None:
                     column_losses = head.column_losses(features, idx)

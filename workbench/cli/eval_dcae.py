@@ -29,8 +29,8 @@ def register(actions: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for dcae_eval.json and the figures")
     p.add_argument("--folds", type=int, default=4, metavar="K",
                    help="probe folds over bowl positions (default: 4; at most the number of positions)")
-    p.add_argument("--no-tip-probe", action="store_true", help="skip the spoon tip probe (it replays every frame's "
-                   "joints through forward kinematics)")
+    p.add_argument("--no-tip-probe", action="store_true", help="skip the spoon tip probe and the spoon's PSNR (they "
+                   "replay every frame's joints through forward kinematics)")
     p.set_defaults(func=run)
 
 

@@ -87,6 +87,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     dcae.add_argument("--volume-weight", type=float, default=DCAETrainConfig.volume_weight, metavar="W",
                       help="weight of the auxiliary barley-level objective (high/low) beside the reconstruction "
                            "(default %(default)g: off; docs/learners.md)")
+    dcae.add_argument("--spoon-weight", type=float, default=DCAETrainConfig.spoon_weight, metavar="W",
+                      help="count the spoon's pixels (from the recorded joints' forward kinematics) 1 + W times in "
+                           "the reconstruction loss (default %(default)g: off; docs/learners.md, 'Drawing the spoon')")
     dcae.set_defaults(func=run_dcae)
 
     lstm = models.add_parser("lstm", help="train the LSTM-RNN on DCAE features + joint angles",
@@ -125,6 +128,7 @@ def _check_before_training(args: argparse.Namespace) -> None:
     if getattr(args, "position_weight", None) is not None:
         number(args.position_weight, "--position-weight", at_least=0)
         number(args.volume_weight, "--volume-weight", at_least=0)
+        number(args.spoon_weight, "--spoon-weight", at_least=0)
     if getattr(args, "ensemble", None) is not None:
         number(args.ensemble, "--ensemble", at_least=1)
     if getattr(args, "workers", None) is not None:
@@ -184,6 +188,7 @@ def run_dcae(args: argparse.Namespace) -> int:
     _check_before_training(args)  # before torch is imported: a refusal is instant
     from learners.jobs import train_dcae_job
     from learners.train import DCAETrainConfig
+    from workbench.perception.spoon import episode_spoon_masks
 
     filters, selection = _filters(args, "dcae")
     result = train_dcae_job(
@@ -191,9 +196,9 @@ def run_dcae(args: argparse.Namespace) -> int:
         train_config=DCAETrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed,
                                      device=args.device, precision=args.precision, threads=_threads(args),
                                      progress=not args.quiet, position_weight=args.position_weight,
-                                     volume_weight=args.volume_weight),
+                                     volume_weight=args.volume_weight, spoon_weight=args.spoon_weight),
         calibration=_calibration(args),
-        selection=selection)
+        selection=selection, spoon_masks=episode_spoon_masks)
     print(f"DCAE: {result.summary['train_images']} training and {result.summary['held_out_images']} held-out crops, "
           f"{result.summary['images_per_s']:.0f} images/s ({result.summary['precision']})")
     _report("DCAE", result)

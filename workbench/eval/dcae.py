@@ -9,6 +9,8 @@ For the crops of the given episode files, with a DCAE checkpoint:
   the camera calibration of the file's `env_args`), on the frames where the tip is inside the crop;
 - the same to the scene's labels, barley high or low and bowl yellow or green, scored as how often the
   probe names the label on unseen positions (`scene_label_probes`);
+- the reconstructions' PSNR over the spoon's pixels alone (`workbench.perception.spoon`: its boxes'
+  silhouettes through the same kinematics and camera), which the whole crop's PSNR hardly sees;
 - figures: a Fig.-7-style grid of originals against reconstructions at several bowl positions
   (`reconstructions.png`) and the probes' predictions against the truth (`probe.png`).
 Everything lands in `DIR/dcae_eval.json` (written last, atomically: a folder without it is unfinished).
@@ -25,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.errors import UserError
+from workbench.perception.spoon import episode_spoon_masks, spoon_tip_pixels
 
 FIGURE_COLUMNS = 8
 
@@ -32,29 +35,6 @@ FIGURE_COLUMNS = 8
 def psnr_db(mse: np.ndarray) -> float | None:
     """PSNR (dB) of the mean of per-image MSEs of [0, 1] images; None for no images."""
     return None if len(mse) == 0 else float(10 * np.log10(1.0 / max(float(np.mean(mse)), 1e-12)))
-
-
-def spoon_tip_pixels(joint_pos: np.ndarray, env_args: dict) -> np.ndarray:
-    """Crop pixel (u, v) of the spoon head (the slave's tool centre point) for each joint vector ``(N, 6)``.
-
-    Uses the slave UR5 of the cell in a PyBullet world of its own and the camera of the file's `env_args`.
-    """
-    from workbench.data.env_args import camera_calibration_from_env_args
-    from workbench.sim.arm import UR5Arm
-    from workbench.sim.layout import SLAVE_BASE_XY
-    from workbench.sim.quiet import connect
-
-    calibration = camera_calibration_from_env_args(env_args)
-    client = connect()
-    try:
-        arm = UR5Arm(client, "slave", SLAVE_BASE_XY)
-        tips = []
-        for q in np.asarray(joint_pos, dtype=np.float64):
-            arm.reset_q(q)
-            tips.append(arm.tcp_pose()[0])
-    finally:
-        client.disconnect()
-    return calibration.crop_pixel(np.asarray(tips))
 
 
 def _figure_picks(positions: np.ndarray, unseen: np.ndarray, count: int) -> np.ndarray:
@@ -143,6 +123,8 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
         else:
             result["spoon_tip_probe_px"] = None
             result["notes"] = ["the spoon tip is inside the crop at fewer than two bowl positions: no tip probe"]
+        result["spoon_psnr_db"] = spoon_psnr(loaded.model, images.images, episode_spoon_masks(images.episodes, side),
+                                             seen)
 
     out.mkdir(parents=True, exist_ok=True)
     picks = _figure_picks(positions, ~seen, FIGURE_COLUMNS)
@@ -161,6 +143,33 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
     tmp.write_text(json.dumps(result, indent=2))
     os.replace(tmp, out / "dcae_eval.json")
     return result
+
+
+# A crop counts for the spoon's PSNR when at least this many of its pixels are the spoon's (a spoon half out of
+# the crop, or seen end on, is a handful of pixels whose error says little).
+MIN_SPOON_PIXELS = 40
+
+
+def spoon_psnr(model, images: np.ndarray, masks: np.ndarray, seen: np.ndarray, batch_size: int = 256) -> dict:
+    """PSNR (dB) of the reconstructions over the spoon's pixels alone (``masks`` from `episode_spoon_masks`),
+    on the crops not trained on and on those trained on: whether the DCAE draws the spoon where it is, which
+    the whole crop's PSNR hardly sees (the spoon is ~1 % of a crop's pixels)."""
+    import torch
+
+    error, count = np.zeros(len(images)), masks.reshape(len(masks), -1).sum(1).astype(float)
+    with torch.inference_mode():
+        for start in range(0, len(images), batch_size):
+            x = torch.from_numpy(images[start:start + batch_size]).float() / 255.0
+            per_pixel = (model(x)[0].float().clamp(0, 1) - x).pow(2).mean(1, keepdim=True).numpy()
+            error[start:start + len(x)] = (per_pixel * masks[start:start + len(x)]).reshape(len(x), -1).sum(1)
+    counted = count >= MIN_SPOON_PIXELS
+
+    def over(pick: np.ndarray) -> float | None:
+        pick = pick & counted
+        return None if not pick.any() else float(10 * np.log10(count[pick].sum() / max(error[pick].sum(), 1e-12)))
+
+    return {"not_trained_on": over(~seen), "trained_on": over(seen), "crops_counted": int(counted.sum()),
+            "min_spoon_pixels": MIN_SPOON_PIXELS}
 
 
 # Bowl positions closer than this are one position (plan-dataset's grid cells are >= 1 cm apart).
@@ -208,6 +217,11 @@ def format_result(result: dict) -> str:
         if probe:
             lines.append(f"{name.replace('_', ' ')} probe on unseen positions: {100 * probe['accuracy']:.0f} % right "
                          f"(the majority label: {100 * probe['baseline_accuracy']:.0f} %)")
+    spoon = result.get("spoon_psnr_db")
+    if spoon and spoon["crops_counted"]:
+        lines.append("spoon PSNR (its pixels alone): " + ", ".join(
+            f"{k.replace('_', ' ')} {spoon[k]:.1f} dB" for k in ("not_trained_on", "trained_on")
+            if spoon[k] is not None))
     tip = result.get("spoon_tip_probe_px")
     if tip:
         lines.append(f"spoon tip probe: median {tip['median']:.1f} px (mean guess {tip['baseline_median']:.1f} px, "

@@ -47,6 +47,29 @@ def test_eval_dcae_writes_the_json_and_figures(trained_dcae, capsys):
     assert result["position_weight"] == 0.0
     assert (out / "reconstructions.png").stat().st_size > 0 and (out / "probe.png").stat().st_size > 0
     assert "bowl position probe on unseen positions" in capsys.readouterr().out
+    # The synthetic joints keep the spoon out of the crop: no crop to measure its PSNR on, said as None
+    # (the masks themselves are checked against a rendered crop in tests/workbench/perception/test_spoon.py).
+    assert result["spoon_psnr_db"] == {"not_trained_on": None, "trained_on": None, "crops_counted": 0,
+                                       "min_spoon_pixels": 40}
+
+
+def test_train_dcae_spoon_weight_trains_on_the_spoon_masks_and_refuses_without_them(trained_dcae, tmp_path):
+    from learners.data import EpisodeFilter
+    from learners.jobs import CalibrationConfig, train_dcae_job
+    from learners.train import DCAETrainConfig
+
+    data, _, _ = trained_dcae
+    out = tmp_path / "spoon.pt"
+    assert main(["train", "dcae", "--data", str(data), "--out", str(out), "--epochs", "1", "--spoon-weight", "5",
+                 "--quiet", "--threads", "1"]) == 0
+    from learners.checkpoint import load_dcae
+
+    assert load_dcae(out).meta["training"]["config"]["spoon_weight"] == 5.0
+    with pytest.raises(UserError, match="spoon_masks=workbench.perception.spoon.episode_spoon_masks"):
+        train_dcae_job([data], [EpisodeFilter()], "rgb", tmp_path / "no.pt",
+                       train_config=DCAETrainConfig(epochs=1, progress=False, spoon_weight=5.0),
+                       calibration=CalibrationConfig(holdout=0.0, mc_samples=0, figure_images=2))
+    assert not (tmp_path / "no.pt").exists()
 
 
 def test_one_bowl_position_is_refused_before_anything_is_written(trained_dcae, tmp_path):

@@ -1,0 +1,115 @@
+"""Where the spoon is in a crop, from the recorded joint angles.
+
+The slave's forward kinematics (a UR5 in a PyBullet world of its own) through the camera calibration of
+the episode file's `env_args`: no rendering, so it works on any recorded episode.
+
+    spoon_tip_pixels   the spoon head's (tool centre point's) pixel, for `eval dcae`'s spoon-tip probe
+    spoon_masks        the pixels the spoon covers: the silhouettes of its handle and cup boxes
+                       (`UR5Arm.spoon_boxes`), for the DCAE's spoon-weighted loss and `eval dcae`'s spoon PSNR
+    episode_spoon_masks  the same for every crop of a list of episodes, one PyBullet world per file
+
+The masks ignore occlusion (the spoon under the wrist is still marked): the spoon-weighted loss then
+weights a few wrist pixels too, and the spoon PSNR counts what covers the spoon, which the crop shows.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from itertools import groupby
+
+import numpy as np
+
+# The box corners' signs: the 8 corners of a box are centre + R @ (signs * half extents).
+_CORNER_SIGNS = np.array([(x, y, z) for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+
+
+@contextmanager
+def _slave(env_args: dict) -> Iterator[tuple]:
+    """The slave UR5 of the cell alone in a PyBullet world, and the camera calibration of `env_args`."""
+    from workbench.data.env_args import camera_calibration_from_env_args
+    from workbench.sim.arm import UR5Arm
+    from workbench.sim.layout import SLAVE_BASE_XY
+    from workbench.sim.quiet import connect
+
+    calibration = camera_calibration_from_env_args(env_args)
+    client = connect()
+    try:
+        yield UR5Arm(client, "slave", SLAVE_BASE_XY), calibration
+    finally:
+        client.disconnect()
+
+
+def spoon_tip_pixels(joint_pos: np.ndarray, env_args: dict) -> np.ndarray:
+    """Crop pixel (u, v) of the spoon head (the slave's tool centre point) for each joint vector ``(N, 6)``."""
+    with _slave(env_args) as (arm, calibration):
+        tips = []
+        for q in np.asarray(joint_pos, dtype=np.float64):
+            arm.reset_q(q)
+            tips.append(arm.tcp_pose()[0])
+    return calibration.crop_pixel(np.asarray(tips).reshape(-1, 3))
+
+
+def _convex_hull(points: np.ndarray) -> np.ndarray:
+    """The convex hull of 2-D points ``(P, 2)``, counter-clockwise in (u, v) (Andrew's monotone chain)."""
+    pts = sorted(map(tuple, np.round(points, 9)))
+
+    def half(seq):
+        chain: list = []
+        for p in seq:
+            while len(chain) >= 2 and _cross(chain[-2], chain[-1], p) <= 0:
+                chain.pop()
+            chain.append(p)
+        return chain
+
+    lower, upper = half(pts), half(reversed(pts))
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def _cross(o, a, b) -> float:
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+
+def fill_convex(mask: np.ndarray, hull: np.ndarray) -> None:
+    """Set the pixels of ``mask`` ``(H, W)`` whose centres lie inside the convex polygon ``hull`` (counter-
+    clockwise ``(V, 2)`` in (u, v), as `_convex_hull` gives), in place; a hull outside the mask sets nothing."""
+    if len(hull) < 3:
+        return
+    h, w = mask.shape
+    u0, v0 = np.maximum(np.floor(hull.min(0)).astype(int), 0)
+    u1, v1 = np.minimum(np.ceil(hull.max(0)).astype(int) + 1, (w, h))
+    if u0 >= u1 or v0 >= v1:
+        return
+    vv, uu = np.mgrid[v0:v1, u0:u1] + 0.5  # pixel centres
+    inside = np.ones(uu.shape, bool)
+    for a, b in zip(hull, np.roll(hull, -1, axis=0), strict=True):
+        inside &= (b[0] - a[0]) * (vv - a[1]) - (b[1] - a[1]) * (uu - a[0]) >= 0
+    mask[v0:v1, u0:u1] |= inside
+
+
+def _arm_spoon_mask(arm, calibration, side: int) -> np.ndarray:
+    mask = np.zeros((side, side), bool)
+    for centre, R, half in arm.spoon_boxes():
+        corners = centre + (_CORNER_SIGNS * half) @ R.T
+        fill_convex(mask, _convex_hull(calibration.crop_pixel(corners)))
+    return mask
+
+
+def spoon_masks(joint_pos: np.ndarray, env_args: dict, side: int) -> np.ndarray:
+    """bool ``(N, 1, side, side)``: the crop pixels the spoon covers for each joint vector ``(N, 6)``."""
+    with _slave(env_args) as (arm, calibration):
+        masks = []
+        for q in np.asarray(joint_pos, dtype=np.float64).reshape(-1, 6):
+            arm.reset_q(q)
+            masks.append(_arm_spoon_mask(arm, calibration, side))
+    return np.stack(masks)[:, None] if masks else np.zeros((0, 1, side, side), bool)
+
+
+def episode_spoon_masks(infos: Sequence, side: int) -> np.ndarray:
+    """`spoon_masks` for every frame of ``infos`` (learners ``EpisodeInfo``), in their order: one array
+    ``(sum of T, 1, side, side)`` aligned with ``learners.data.load_images(infos, ...)``'s images."""
+    from learners.data import file_env_args, read_joints
+
+    parts = [spoon_masks(np.concatenate([read_joints(info) for info in group]), file_env_args(file), side)
+             for file, group in groupby(infos, key=lambda info: info.file)]
+    return np.concatenate(parts) if parts else np.zeros((0, 1, side, side), bool)
