@@ -71,6 +71,8 @@ def _origin(prov: dict) -> str:
     command = first.get("command") or "?"
     commit = first.get("commit")
     commit = (commit[:7] + (" with uncommitted changes" if first.get("dirty") else "")) if commit else "unknown"
+    if first.get("commit_at_end"):  # a long run outlives commits: the code it imported is the first one's
+        commit += f" (HEAD at {first['commit_at_end'][:7]} when it finished)"
     when = (first.get("finished") or "")[:10] or "date unknown"
     seconds = sum(s.get("seconds", 0) for s in runs) or prov.get("seconds")
     took = f", {seconds:.0f} s" if isinstance(seconds, (int, float)) else ""

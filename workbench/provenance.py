@@ -47,24 +47,29 @@ def cpu_model() -> str:
                 platform.processor() or "unknown")
 
 
-def session(seconds: float) -> dict:
-    """One run of a command: when, how long, on what, with which code."""
+def session(seconds: float, code: dict | None = None) -> dict:
+    """One run of a command: when, how long, on what, with which code. ``code``: the `git_state` taken when
+    the command started (the code it imported); where HEAD has moved since, ``commit_at_end`` says to what."""
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:
         cores = os.cpu_count()
+    now = git_state()
+    started = code if code is not None else now
+    moved = {"commit_at_end": now["commit"]} if now["commit"] != started["commit"] else {}
     return {"command": command_line(), "seconds": round(float(seconds), 1),
             "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "cpu": cpu_model(), "cpu_cores": cores,
             "machine": platform.machine(),
-            "python": platform.python_version(), **git_state()}
+            "python": platform.python_version(), **started, **moved}
 
 
 PROVENANCE = "provenance.json"  # every session of a run folder: command, seconds, commit (tools/readme.py reads it)
 
 
-def append_session(out: Path, seconds: float, **extra) -> list[dict]:
+def append_session(out: Path, seconds: float, code: dict | None = None, **extra) -> list[dict]:
     """Add this session to `out/provenance.json` (kept with the earlier sessions of the folder, so a resumed
-    run keeps the first one's time); `extra` keys are written beside "sessions". Returns the sessions."""
+    run keeps the first one's time); ``code``: `git_state()` at the command's start (a long run outlives
+    commits); `extra` keys are written beside "sessions". Returns the sessions."""
     import json
 
     path = Path(out) / PROVENANCE
@@ -73,7 +78,7 @@ def append_session(out: Path, seconds: float, **extra) -> list[dict]:
         sessions = [s for s in stored["sessions"] if isinstance(s.get("seconds"), (int, float))]
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         sessions = []
-    sessions.append(session(seconds))
+    sessions.append(session(seconds, code))
     tmp = path.with_suffix(f".{os.getpid()}.tmp")
     tmp.write_text(json.dumps({"sessions": sessions, **extra}, indent=1))
     os.replace(tmp, path)

@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
 
     from workbench.eval.evaluation import grid_positions, make_cases, run_cases, write_report
     from workbench.execution.gate import split_policy
-    from workbench.provenance import append_session
+    from workbench.provenance import append_session, git_state
     from workbench.text import plural
 
     names = policy_names()
@@ -92,14 +92,14 @@ def run(args: argparse.Namespace) -> int:
           f"{plural(args.seeds, 'seed')} -> {args.out}")
     for note in notes:
         print(f"note: {note}")
-    started = time.perf_counter()
+    started, code = time.perf_counter(), git_state()
     rows = run_cases(cases, args.out, args.dcae, args.lstm, workers=args.workers, progress=tqdm,
                      overwrite=args.overwrite, safety=safety, backend=args.backend)
     seconds = time.perf_counter() - started
     summary = write_report(rows, args.out, notes=notes, eval_s=seconds, demonstrated_xy=_demonstrated(args.lstm))
     # The command, its commit and time, one entry per session (a resumed comparison keeps the earlier ones):
     # what docs/results/compare/ cites and the README's comparison section is regenerated from.
-    append_session(args.out, seconds, workers=args.workers, backend=args.backend, cases=len(cases))
+    append_session(args.out, seconds, code, workers=args.workers, backend=args.backend, cases=len(cases))
     width = max(len(p) for p in summary)
     for policy, by_pos in sorted(summary.items()):
         s = by_pos["all"]

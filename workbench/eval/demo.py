@@ -34,10 +34,11 @@ def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, 
     from workbench.eval.dcae import evaluate_dcae_checkpoint, format_result
     from workbench.eval.evaluation import make_cases, run_cases, write_report
     from workbench.execution.gate import gated_name
+    from workbench.provenance import git_state
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    start = time.perf_counter()
+    start, code = time.perf_counter(), git_state()
 
     def say(text: str) -> None:
         print(f"[demo {time.perf_counter() - start:5.0f} s] {text}", flush=True)
@@ -89,7 +90,7 @@ def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, 
     summary = write_report(rows, compare_dir, title="Demo: learned vs hybrid execution")
     say(f"   wrote {compare_dir / 'report.md'}; videos of two of its runs next")
     videos = _videos(out, lstm, cases, rows, say, hybrid)
-    index = _write_index(out, summary, videos, time.perf_counter() - start)
+    index = _write_index(out, summary, videos, time.perf_counter() - start, code)
     say(f"done: {index}")
     return index
 
@@ -167,11 +168,12 @@ def _describe(what: str, outcome: dict, row: dict) -> str:
     return f"{what}: the report's case run again, with another outcome ({got}; the report: {report})"
 
 
-def _write_index(out: Path, summary: dict, videos: list[tuple[Path, str]], seconds: float) -> Path:
+def _write_index(out: Path, summary: dict, videos: list[tuple[Path, str]], seconds: float,
+                 code: dict | None = None) -> Path:
     from workbench.data.shards import parts_note
     from workbench.provenance import append_session
 
-    sessions = append_session(out, seconds)
+    sessions = append_session(out, seconds, code)
     if len(sessions) == 1:
         finished = f"Finished in {seconds:.0f} s."
     else:

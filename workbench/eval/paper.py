@@ -133,11 +133,13 @@ class PaperReproduction:
 
     def __init__(self, out_dir: Path, scale: Scale, seed: int = 0, device: str = "auto", gate: str | None = None):
         from workbench.execution.gate import DEFAULT_GATE, check_gate
+        from workbench.provenance import git_state
 
         self.out = Path(out_dir)
         self.scale, self.seed, self.device = scale, seed, device
         self.gate = check_gate(gate or DEFAULT_GATE)  # the hybrid rows' gate (their case stamps record it)
         self._started = time.perf_counter()  # the session's seconds in provenance.json count from here
+        self._code = git_state()  # and its commit is the one it started on
         self._check_settings()
         self.out.mkdir(parents=True, exist_ok=True)
         self._write_settings()
@@ -313,8 +315,8 @@ class PaperReproduction:
         stages_path = self.out / "stages.json"
         stages = json.loads(stages_path.read_text()) if stages_path.is_file() else {}
         gpu = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
-        append_session(self.out, time.perf_counter() - self._started, settings=self.settings(), gate=self.gate,
-                       stages_s=stages, stages_total_s=round(sum(stages.values()), 1),
+        append_session(self.out, time.perf_counter() - self._started, self._code, settings=self.settings(),
+                       gate=self.gate, stages_s=stages, stages_total_s=round(sum(stages.values()), 1),
                        machine={"gpu": gpu, "torch": torch.__version__})
 
     def check_against_committed(self, trials: list[dict], committed: Path | None = None) -> list[str]:
