@@ -21,13 +21,12 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Sequence
-from itertools import groupby
 from pathlib import Path
 
 import numpy as np
 
 from workbench.errors import UserError
-from workbench.perception.spoon import episode_spoon_masks, spoon_tip_pixels
+from workbench.perception.spoon import episode_spoon_pixels
 
 FIGURE_COLUMNS = 8
 
@@ -60,7 +59,7 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
     import torch
 
     from learners.checkpoint import load_dcae
-    from learners.data import file_env_args, list_episodes, load_images, read_joints
+    from learners.data import list_episodes, load_images
     from learners.figures import plot_reconstructions
     from learners.probe import linear_probe
     from learners.train import evaluate_dcae
@@ -111,10 +110,7 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
     }
     tip_probe_result = None
     if tip_probe:
-        # One PyBullet world per file (its camera), not per episode; episodes of a file are contiguous.
-        tips = np.concatenate([
-            spoon_tip_pixels(np.concatenate([read_joints(info) for info in group]), file_env_args(file))
-            for file, group in groupby(images.episodes, key=lambda info: info.file)])
+        tips, spoon_masks = episode_spoon_pixels(images.episodes, side)  # one kinematics pass for both
         inside = np.all((tips >= 0) & (tips < side), axis=1)
         if len(set(positions[inside])) >= 2:
             tip_probe_result = linear_probe(features[inside], tips[inside], positions[inside], folds=folds)
@@ -123,8 +119,7 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
         else:
             result["spoon_tip_probe_px"] = None
             result["notes"] = ["the spoon tip is inside the crop at fewer than two bowl positions: no tip probe"]
-        result["spoon_psnr_db"] = spoon_psnr(loaded.model, images.images, episode_spoon_masks(images.episodes, side),
-                                             seen)
+        result["spoon_psnr_db"] = spoon_psnr(loaded.model, images.images, spoon_masks, seen)
 
     out.mkdir(parents=True, exist_ok=True)
     picks = _figure_picks(positions, ~seen, FIGURE_COLUMNS)

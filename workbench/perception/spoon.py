@@ -3,10 +3,11 @@
 The slave's forward kinematics (a UR5 in a PyBullet world of its own) through the camera calibration of
 the episode file's `env_args`: no rendering, so it works on any recorded episode.
 
-    spoon_tip_pixels   the spoon head's (tool centre point's) pixel, for `eval dcae`'s spoon-tip probe
-    spoon_masks        the pixels the spoon covers: the silhouettes of its handle and cup boxes
-                       (`UR5Arm.spoon_boxes`), for the DCAE's spoon-weighted loss and `eval dcae`'s spoon PSNR
-    episode_spoon_masks  the same for every crop of a list of episodes, one PyBullet world per file
+    spoon_pixels       per joint vector, the spoon head's (tool centre point's) pixel and the pixels the spoon
+                       covers (the silhouettes of its handle and cup boxes, `UR5Arm.spoon_boxes`), in one pass
+    episode_spoon_pixels  the same for every crop of a list of episodes, one PyBullet world per file: `eval dcae`'s
+                       spoon-tip probe and spoon PSNR
+    episode_spoon_masks   its masks alone: the DCAE's spoon-weighted loss (`train dcae --spoon-weight`)
 
 The masks ignore occlusion (the spoon under the wrist is still marked): the spoon-weighted loss then
 weights a few wrist pixels too, and the spoon PSNR counts what covers the spoon, which the crop shows.
@@ -38,16 +39,6 @@ def _slave(env_args: dict) -> Iterator[tuple]:
         yield UR5Arm(client, "slave", SLAVE_BASE_XY), calibration
     finally:
         client.disconnect()
-
-
-def spoon_tip_pixels(joint_pos: np.ndarray, env_args: dict) -> np.ndarray:
-    """Crop pixel (u, v) of the spoon head (the slave's tool centre point) for each joint vector ``(N, 6)``."""
-    with _slave(env_args) as (arm, calibration):
-        tips = []
-        for q in np.asarray(joint_pos, dtype=np.float64):
-            arm.reset_q(q)
-            tips.append(arm.tcp_pose()[0])
-    return calibration.crop_pixel(np.asarray(tips).reshape(-1, 3))
 
 
 def _convex_hull(points: np.ndarray) -> np.ndarray:
@@ -95,21 +86,31 @@ def _arm_spoon_mask(arm, calibration, side: int) -> np.ndarray:
     return mask
 
 
-def spoon_masks(joint_pos: np.ndarray, env_args: dict, side: int) -> np.ndarray:
-    """bool ``(N, 1, side, side)``: the crop pixels the spoon covers for each joint vector ``(N, 6)``."""
+def spoon_pixels(joint_pos: np.ndarray, env_args: dict, side: int) -> tuple[np.ndarray, np.ndarray]:
+    """For each joint vector ``(N, 6)``: the crop pixel (u, v) of the spoon head ``(N, 2)`` and the crop pixels the
+    spoon covers, bool ``(N, 1, side, side)``."""
+    tips, masks = [], []
     with _slave(env_args) as (arm, calibration):
-        masks = []
         for q in np.asarray(joint_pos, dtype=np.float64).reshape(-1, 6):
             arm.reset_q(q)
+            tips.append(arm.tcp_pose()[0])
             masks.append(_arm_spoon_mask(arm, calibration, side))
-    return np.stack(masks)[:, None] if masks else np.zeros((0, 1, side, side), bool)
+        tip_pixels = calibration.crop_pixel(np.asarray(tips).reshape(-1, 3))
+    return tip_pixels.reshape(-1, 2), (np.stack(masks)[:, None] if masks else np.zeros((0, 1, side, side), bool))
+
+
+def episode_spoon_pixels(infos: Sequence, side: int) -> tuple[np.ndarray, np.ndarray]:
+    """`spoon_pixels` for every frame of ``infos`` (learners ``EpisodeInfo``), in their order: tips ``(sum of T, 2)``
+    and masks ``(sum of T, 1, side, side)``, aligned with ``learners.data.load_images(infos, ...)``'s images."""
+    from learners.data import file_env_args, read_joints
+
+    parts = [spoon_pixels(np.concatenate([read_joints(info) for info in group]), file_env_args(file), side)
+             for file, group in groupby(infos, key=lambda info: info.file)]  # a file's episodes share its camera
+    if not parts:
+        return np.zeros((0, 2)), np.zeros((0, 1, side, side), bool)
+    return np.concatenate([t for t, _ in parts]), np.concatenate([m for _, m in parts])
 
 
 def episode_spoon_masks(infos: Sequence, side: int) -> np.ndarray:
-    """`spoon_masks` for every frame of ``infos`` (learners ``EpisodeInfo``), in their order: one array
-    ``(sum of T, 1, side, side)`` aligned with ``learners.data.load_images(infos, ...)``'s images."""
-    from learners.data import file_env_args, read_joints
-
-    parts = [spoon_masks(np.concatenate([read_joints(info) for info in group]), file_env_args(file), side)
-             for file, group in groupby(infos, key=lambda info: info.file)]
-    return np.concatenate(parts) if parts else np.zeros((0, 1, side, side), bool)
+    """The masks of `episode_spoon_pixels`: ``train_dcae_job(..., spoon_masks=)``'s provider."""
+    return episode_spoon_pixels(infos, side)[1]

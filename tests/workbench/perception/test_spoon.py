@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from workbench.data.env_args import env_args_from_cell
-from workbench.perception.spoon import fill_convex, spoon_masks, spoon_tip_pixels
+from workbench.perception.spoon import fill_convex, spoon_pixels
 from workbench.sim.cell import CellConfig, ScoopCell
 
 SIDE = 130
@@ -39,9 +39,10 @@ def test_the_mask_covers_the_rendered_spoon(cell, target):
     rgb, _ = cell.camera.capture()
     q = cell.slave.get_q()[None]
     env_args = env_args_from_cell(cell.config)
-    mask = spoon_masks(q, env_args, SIDE)[0, 0]
+    tips, masks = spoon_pixels(q, env_args, SIDE)
+    mask = masks[0, 0]
     assert mask.shape == (SIDE, SIDE) and 60 < mask.sum() < 2500, mask.sum()
-    u, v = spoon_tip_pixels(q, env_args)[0]
+    u, v = tips[0]
     assert mask[int(v), int(u)], "the spoon head's pixel is not in the mask"
     # Wrong kinematics or camera put the mask on the table: measured, 1 % of it looks like table, the same mask
     # 8 px off 7-34 % (the wrist and arm lie along the handle), transposed 0-100 %.
@@ -50,4 +51,4 @@ def test_the_mask_covers_the_rendered_spoon(cell, target):
 
 def test_a_spoon_outside_the_crop_has_an_empty_mask(cell):
     assert cell.slave.reset_tcp(np.array((0.25, -0.35, 0.3)))
-    assert not spoon_masks(cell.slave.get_q()[None], env_args_from_cell(cell.config), SIDE).any()
+    assert not spoon_pixels(cell.slave.get_q()[None], env_args_from_cell(cell.config), SIDE)[1].any()
