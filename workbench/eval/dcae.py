@@ -11,8 +11,9 @@ For the crops of the given episode files, with a DCAE checkpoint:
   probe names the label on unseen positions (`scene_label_probes`);
 - the reconstructions' PSNR over the spoon's pixels alone (`workbench.perception.spoon`: its boxes'
   silhouettes through the same kinematics and camera), which the whole crop's PSNR hardly sees;
-- figures: a Fig.-7-style grid of originals against reconstructions at several bowl positions
-  (`reconstructions.png`) and the probes' predictions against the truth (`probe.png`).
+- figures: a Fig.-7-style grid of originals against reconstructions at several bowl positions, and a
+  second one of crops with the spoon in view (`reconstructions.png`), and the probes' predictions against the
+  truth (`probe.png`).
 Everything lands in `DIR/dcae_eval.json` (written last, atomically: a folder without it is unfinished).
 """
 
@@ -46,6 +47,17 @@ def _figure_picks(positions: np.ndarray, unseen: np.ndarray, count: int) -> np.n
         frames = pool[positions[pool] == name]
         picks.append(frames[len(picks) * 7 % len(frames)])  # a different phase of the scoop in each column
     return np.asarray(picks[:count], dtype=int)
+
+
+def _spoon_figure_picks(positions: np.ndarray, seen: np.ndarray, spoon_pixels: np.ndarray, count: int) -> np.ndarray:
+    """Frames for the figure's spoon panel: crops with the spoon in view (``spoon_pixels`` of it at least
+    `SPOON_IN_VIEW_PIXELS`), those not trained on where there are any, spread over bowl positions; none when
+    the spoon is in view nowhere."""
+    in_view = spoon_pixels >= SPOON_IN_VIEW_PIXELS
+    if not in_view.any():
+        return np.zeros(0, dtype=int)
+    pool = in_view & ~seen if (in_view & ~seen).any() else in_view
+    return _figure_picks(positions, pool, count)
 
 
 def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | os.PathLike], out: Path,
@@ -123,11 +135,16 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
 
     out.mkdir(parents=True, exist_ok=True)
     picks = _figure_picks(positions, ~seen, FIGURE_COLUMNS)
-    with torch.inference_mode():
-        x = torch.from_numpy(images.images[picks]).float() / 255.0
-        recon = loaded.model(x)[0].clamp(0, 1).numpy()
     label = "not trained on" if (~seen[picks]).all() else "crops"
-    figures = [plot_reconstructions(out / "reconstructions.png", {label: (x.numpy(), recon)},
+    panels = {label: _reconstruct(loaded.model, images.images[picks])}
+    if tip_probe:
+        # Fig. 7's bar is the bowl *and the spoon* in place: a second panel of crops in which the spoon is in view.
+        spoon_picks = _spoon_figure_picks(positions, seen, spoon_masks.reshape(len(spoon_masks), -1).sum(1),
+                                          FIGURE_COLUMNS)
+        if len(spoon_picks):
+            spoon_label = "spoon in view, not trained on" if (~seen[spoon_picks]).all() else "spoon in view"
+            panels[spoon_label] = _reconstruct(loaded.model, images.images[spoon_picks])
+    figures = [plot_reconstructions(out / "reconstructions.png", panels,
                                     f"DCAE {Path(dcae_path).name}: originals (upper) and reconstructions (lower), "
                                     f"PSNR {result['psnr_db']['not_trained_on'] or result['psnr_db']['all']:.1f} dB"),
                plot_probe(out / "probe.png", xy, bowl.predictions, 100 * bowl.median_error,
@@ -139,6 +156,19 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
     os.replace(tmp, out / "dcae_eval.json")
     return result
 
+
+def _reconstruct(model, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(originals, reconstructions) as float [0, 1] arrays for `plot_reconstructions`."""
+    import torch
+
+    with torch.inference_mode():
+        x = torch.from_numpy(crops).float() / 255.0
+        return x.numpy(), model(x)[0].clamp(0, 1).numpy()
+
+
+# The figure's spoon panel shows crops in which the spoon covers at least this many pixels (~1 % of a crop:
+# the handle and cup well in view, not a tip at the edge).
+SPOON_IN_VIEW_PIXELS = 150
 
 # A crop counts for the spoon's PSNR when at least this many of its pixels are the spoon's (a spoon half out of
 # the crop, or seen end on, is a handful of pixels whose error says little).

@@ -108,3 +108,18 @@ def test_an_episode_without_bowl_xy_is_one_line_naming_the_attribute(trained_dca
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "bowl_xy" in err and "missing" in err
     assert not (tmp_path / "o" / "dcae_eval.json").exists()
+
+
+def test_the_spoon_panel_shows_crops_with_the_spoon_in_view_not_trained_on_first():
+    import numpy as np
+
+    from workbench.eval.dcae import SPOON_IN_VIEW_PIXELS, _spoon_figure_picks
+
+    positions = np.repeat(np.array(["a", "b", "c", "d"]), 5)
+    seen = np.repeat([True, True, False, False], 5)
+    pixels = np.zeros(20)
+    pixels[[1, 6, 12, 17]] = SPOON_IN_VIEW_PIXELS  # one crop a position with the spoon well in view
+    pixels[13] = SPOON_IN_VIEW_PIXELS - 1  # the spoon at the crop's edge: not shown
+    assert sorted(_spoon_figure_picks(positions, seen, pixels, 8)) == [12, 17]
+    assert sorted(_spoon_figure_picks(positions, np.ones(20, bool), pixels, 8)) == [1, 6, 12, 17]
+    assert len(_spoon_figure_picks(positions, seen, np.zeros(20), 8)) == 0
