@@ -49,11 +49,12 @@ def _figure_picks(positions: np.ndarray, unseen: np.ndarray, count: int) -> np.n
     return np.asarray(picks[:count], dtype=int)
 
 
-def _spoon_figure_picks(positions: np.ndarray, seen: np.ndarray, spoon_pixels: np.ndarray, count: int) -> np.ndarray:
+def _spoon_figure_picks(positions: np.ndarray, seen: np.ndarray, spoon_pixels: np.ndarray, visible: np.ndarray,
+                        count: int) -> np.ndarray:
     """Frames for the figure's spoon panel: crops with the spoon in view (``spoon_pixels`` of it at least
-    `SPOON_IN_VIEW_PIXELS`), those not trained on where there are any, spread over bowl positions; none when
-    the spoon is in view nowhere."""
-    in_view = spoon_pixels >= SPOON_IN_VIEW_PIXELS
+    `SPOON_IN_VIEW_PIXELS`, and the whole spoon unhidden by the arm: ``visible`` share 1), those not trained
+    on where there are any, spread over bowl positions; none when the spoon is in view nowhere."""
+    in_view = (spoon_pixels >= SPOON_IN_VIEW_PIXELS) & (visible >= 1.0)
     if not in_view.any():
         return np.zeros(0, dtype=int)
     pool = in_view & ~seen if (in_view & ~seen).any() else in_view
@@ -122,7 +123,7 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
     }
     tip_probe_result = None
     if tip_probe:
-        tips, spoon_masks = episode_spoon_pixels(images.episodes, side)  # one kinematics pass for both
+        tips, spoon_masks, spoon_visible = episode_spoon_pixels(images.episodes, side)  # one kinematics pass
         inside = np.all((tips >= 0) & (tips < side), axis=1)
         if len(set(positions[inside])) >= 2:
             tip_probe_result = linear_probe(features[inside], tips[inside], positions[inside], folds=folds)
@@ -140,7 +141,7 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
     if tip_probe:
         # Fig. 7's bar is the bowl *and the spoon* in place: a second panel of crops in which the spoon is in view.
         spoon_picks = _spoon_figure_picks(positions, seen, spoon_masks.reshape(len(spoon_masks), -1).sum(1),
-                                          FIGURE_COLUMNS)
+                                          spoon_visible, FIGURE_COLUMNS)
         if len(spoon_picks):
             spoon_label = "spoon in view, not trained on" if (~seen[spoon_picks]).all() else "spoon in view"
             panels[spoon_label] = _reconstruct(loaded.model, images.images[spoon_picks])

@@ -3,14 +3,16 @@
 The slave's forward kinematics (a UR5 in a PyBullet world of its own) through the camera calibration of
 the episode file's `env_args`: no rendering, so it works on any recorded episode.
 
-    spoon_pixels       per joint vector, the spoon head's (tool centre point's) pixel and the pixels the spoon
-                       covers (the silhouettes of its handle and cup boxes, `UR5Arm.spoon_boxes`), in one pass
+    spoon_pixels       per joint vector, the spoon head's (tool centre point's) pixel, the pixels the spoon
+                       covers (the silhouettes of its handle and cup boxes, `UR5Arm.spoon_boxes`) and the share
+                       of the spoon the camera sees past the arm (rays from the eye), in one pass
     episode_spoon_pixels  the same for every crop of a list of episodes, one PyBullet world per file: `eval dcae`'s
                        spoon-tip probe and spoon PSNR
     episode_spoon_masks   its masks alone: the DCAE's spoon-weighted loss (`train dcae --spoon-weight`)
 
 The masks ignore occlusion (the spoon under the wrist is still marked): the spoon-weighted loss then
-weights a few wrist pixels too, and the spoon PSNR counts what covers the spoon, which the crop shows.
+weights a few wrist pixels too, and the spoon PSNR counts what covers the spoon, which the crop shows. The
+visible share says where the spoon is in view (`eval dcae`'s figure shows such crops).
 """
 
 from __future__ import annotations
@@ -86,29 +88,47 @@ def _arm_spoon_mask(arm, calibration, side: int) -> np.ndarray:
     return mask
 
 
-def spoon_pixels(joint_pos: np.ndarray, env_args: dict, side: int) -> tuple[np.ndarray, np.ndarray]:
-    """For each joint vector ``(N, 6)``: the crop pixel (u, v) of the spoon head ``(N, 2)`` and the crop pixels the
-    spoon covers, bool ``(N, 1, side, side)``."""
-    tips, masks = [], []
+def _visible_share(arm, eye: Sequence[float]) -> float:
+    """The share of the spoon's sample points (its handle's middle and outer part, its cup's centre) that the
+    camera at ``eye`` sees: a ray from the eye to the point meets the spoon first, or nothing (it enters the
+    hollow cup). The arm is the world's only body, so what hides the spoon is the arm's own links (the wrist
+    above a spoon that hangs down). The handle's inner part is left out: the wrist's collision hull, wider than
+    its picture, overhangs it where the crop shows it."""
+    (handle, R, half), (cup, _, _) = arm.spoon_boxes()
+    axis = R[:, 2] * half[2]  # the handle's +z runs from the wrist to the cup
+    points = [handle, handle + 0.6 * axis, cup]
+    spoon_links = {arm.tool_link, arm.tcp_link}
+    hits = arm.client.rayTestBatch([list(eye)] * len(points), [p.tolist() for p in points])
+    return float(np.mean([hit[0] != arm.body or hit[1] in spoon_links for hit in hits]))
+
+
+def spoon_pixels(joint_pos: np.ndarray, env_args: dict, side: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each joint vector ``(N, 6)``: the crop pixel (u, v) of the spoon head ``(N, 2)``, the crop pixels the
+    spoon covers, bool ``(N, 1, side, side)`` (occlusion ignored), and the share of the spoon the camera sees past
+    the arm, ``(N,)`` in [0, 1] (`_visible_share`)."""
+    tips, masks, visible = [], [], []
     with _slave(env_args) as (arm, calibration):
         for q in np.asarray(joint_pos, dtype=np.float64).reshape(-1, 6):
             arm.reset_q(q)
             tips.append(arm.tcp_pose()[0])
             masks.append(_arm_spoon_mask(arm, calibration, side))
+            visible.append(_visible_share(arm, calibration.config.eye))
         tip_pixels = calibration.crop_pixel(np.asarray(tips).reshape(-1, 3))
-    return tip_pixels.reshape(-1, 2), (np.stack(masks)[:, None] if masks else np.zeros((0, 1, side, side), bool))
+    return (tip_pixels.reshape(-1, 2), np.stack(masks)[:, None] if masks else np.zeros((0, 1, side, side), bool),
+            np.asarray(visible, dtype=float))
 
 
-def episode_spoon_pixels(infos: Sequence, side: int) -> tuple[np.ndarray, np.ndarray]:
-    """`spoon_pixels` for every frame of ``infos`` (learners ``EpisodeInfo``), in their order: tips ``(sum of T, 2)``
-    and masks ``(sum of T, 1, side, side)``, aligned with ``learners.data.load_images(infos, ...)``'s images."""
+def episode_spoon_pixels(infos: Sequence, side: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`spoon_pixels` for every frame of ``infos`` (learners ``EpisodeInfo``), in their order: tips ``(sum of T, 2)``,
+    masks ``(sum of T, 1, side, side)`` and visible shares ``(sum of T,)``, aligned with
+    ``learners.data.load_images(infos, ...)``'s images."""
     from learners.data import file_env_args, read_joints
 
     parts = [spoon_pixels(np.concatenate([read_joints(info) for info in group]), file_env_args(file), side)
              for file, group in groupby(infos, key=lambda info: info.file)]  # a file's episodes share its camera
     if not parts:
-        return np.zeros((0, 2)), np.zeros((0, 1, side, side), bool)
-    return np.concatenate([t for t, _ in parts]), np.concatenate([m for _, m in parts])
+        return np.zeros((0, 2)), np.zeros((0, 1, side, side), bool), np.zeros(0)
+    return tuple(np.concatenate(arrays) for arrays in zip(*parts, strict=True))
 
 
 def episode_spoon_masks(infos: Sequence, side: int) -> np.ndarray:

@@ -120,6 +120,9 @@ def test_the_spoon_panel_shows_crops_with_the_spoon_in_view_not_trained_on_first
     pixels = np.zeros(20)
     pixels[[1, 6, 12, 17]] = SPOON_IN_VIEW_PIXELS  # one crop a position with the spoon well in view
     pixels[13] = SPOON_IN_VIEW_PIXELS - 1  # the spoon at the crop's edge: not shown
-    assert sorted(_spoon_figure_picks(positions, seen, pixels, 8)) == [12, 17]
-    assert sorted(_spoon_figure_picks(positions, np.ones(20, bool), pixels, 8)) == [1, 6, 12, 17]
-    assert len(_spoon_figure_picks(positions, seen, np.zeros(20), 8)) == 0
+    visible = np.ones(20)
+    assert sorted(_spoon_figure_picks(positions, seen, pixels, visible, 8)) == [12, 17]
+    assert sorted(_spoon_figure_picks(positions, np.ones(20, bool), pixels, visible, 8)) == [1, 6, 12, 17]
+    assert len(_spoon_figure_picks(positions, seen, np.zeros(20), visible, 8)) == 0
+    visible[17] = 0.75  # the wrist hides part of the spoon: not shown
+    assert sorted(_spoon_figure_picks(positions, seen, pixels, visible, 8)) == [12]
