@@ -132,7 +132,7 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
         else:
             result["spoon_tip_probe_px"] = None
             result["notes"] = ["the spoon tip is inside the crop at fewer than two bowl positions: no tip probe"]
-        result["spoon_psnr_db"] = spoon_psnr(loaded.model, images.images, spoon_masks, seen)
+        result["spoon_psnr_db"] = spoon_psnr(loaded.model, images.images, spoon_masks, seen, spoon_visible)
 
     out.mkdir(parents=True, exist_ok=True)
     picks = _figure_picks(positions, ~seen, FIGURE_COLUMNS)
@@ -176,10 +176,14 @@ SPOON_IN_VIEW_PIXELS = 150
 MIN_SPOON_PIXELS = 40
 
 
-def spoon_psnr(model, images: np.ndarray, masks: np.ndarray, seen: np.ndarray, batch_size: int = 256) -> dict:
+def spoon_psnr(model, images: np.ndarray, masks: np.ndarray, seen: np.ndarray, visible: np.ndarray | None = None,
+               batch_size: int = 256) -> dict:
     """PSNR (dB) of the reconstructions over the spoon's pixels alone (``masks`` from `episode_spoon_masks`),
     on the crops not trained on and on those trained on: whether the DCAE draws the spoon where it is, which
-    the whole crop's PSNR hardly sees (the spoon is ~1 % of a crop's pixels)."""
+    the whole crop's PSNR hardly sees (the spoon is ~1 % of a crop's pixels). With ``visible`` (the share of
+    the spoon the camera sees past the arm, `episode_spoon_pixels`), the same again over the crops in which
+    nothing hides it (``in_view``): the masks ignore occlusion, so the first figures also score the wrist
+    drawn over a spoon that hangs under it."""
     import torch
 
     error, count = np.zeros(len(images)), masks.reshape(len(masks), -1).sum(1).astype(float)
@@ -194,8 +198,13 @@ def spoon_psnr(model, images: np.ndarray, masks: np.ndarray, seen: np.ndarray, b
         pick = pick & counted
         return None if not pick.any() else float(10 * np.log10(count[pick].sum() / max(error[pick].sum(), 1e-12)))
 
-    return {"not_trained_on": over(~seen), "trained_on": over(seen), "crops_counted": int(counted.sum()),
-            "min_spoon_pixels": MIN_SPOON_PIXELS}
+    result = {"not_trained_on": over(~seen), "trained_on": over(seen), "crops_counted": int(counted.sum()),
+              "min_spoon_pixels": MIN_SPOON_PIXELS}
+    if visible is not None:
+        unhidden = visible >= 1.0
+        result["in_view"] = {"not_trained_on": over(~seen & unhidden), "trained_on": over(seen & unhidden),
+                             "crops_counted": int((counted & unhidden).sum())}
+    return result
 
 
 # Bowl positions closer than this are one position (plan-dataset's grid cells are >= 1 cm apart).
@@ -248,6 +257,11 @@ def format_result(result: dict) -> str:
         lines.append("spoon PSNR (its pixels alone): " + ", ".join(
             f"{k.replace('_', ' ')} {spoon[k]:.1f} dB" for k in ("not_trained_on", "trained_on")
             if spoon[k] is not None))
+        in_view = spoon.get("in_view") or {}
+        if in_view.get("crops_counted"):
+            lines.append(f"  over the {in_view['crops_counted']} crops with the spoon unhidden by the arm: "
+                         + ", ".join(f"{k.replace('_', ' ')} {in_view[k]:.1f} dB"
+                                     for k in ("not_trained_on", "trained_on") if in_view[k] is not None))
     tip = result.get("spoon_tip_probe_px")
     if tip:
         lines.append(f"spoon tip probe: median {tip['median']:.1f} px (mean guess {tip['baseline_median']:.1f} px, "

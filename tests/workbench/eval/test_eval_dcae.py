@@ -50,7 +50,8 @@ def test_eval_dcae_writes_the_json_and_figures(trained_dcae, capsys):
     # The synthetic joints keep the spoon out of the crop: no crop to measure its PSNR on, said as None
     # (the masks themselves are checked against a rendered crop in tests/workbench/perception/test_spoon.py).
     assert result["spoon_psnr_db"] == {"not_trained_on": None, "trained_on": None, "crops_counted": 0,
-                                       "min_spoon_pixels": 40}
+                                       "min_spoon_pixels": 40,
+                                       "in_view": {"not_trained_on": None, "trained_on": None, "crops_counted": 0}}
 
 
 def test_train_dcae_spoon_weight_trains_on_the_spoon_masks_and_refuses_without_them(trained_dcae, tmp_path):
@@ -126,3 +127,18 @@ def test_the_spoon_panel_shows_crops_with_the_spoon_in_view_not_trained_on_first
     assert len(_spoon_figure_picks(positions, seen, np.zeros(20), visible, 8)) == 0
     visible[17] = 0.75  # the wrist hides part of the spoon: not shown
     assert sorted(_spoon_figure_picks(positions, seen, pixels, visible, 8)) == [12]
+
+
+def test_the_spoon_psnr_in_view_counts_only_the_crops_in_which_nothing_hides_the_spoon():
+    import numpy as np
+
+    from workbench.eval.dcae import spoon_psnr
+
+    images = np.zeros((2, 3, 8, 8), np.uint8)
+    images[1] = 255  # the second crop's spoon is drawn 0.5 off where the first's is right
+    masks = np.ones((2, 1, 8, 8), bool)
+    half_grey = lambda x: (x * 0 + (x.mean() > 0.4) * 0.5,)  # noqa: E731 - a decoder that misses crop 2 by 0.5
+    result = spoon_psnr(half_grey, images, masks, seen=np.array([False, False]), visible=np.array([1.0, 0.5]),
+                        batch_size=1)
+    assert result["not_trained_on"] == pytest.approx(10 * np.log10(128 / (64 * 0.25)))  # both crops
+    assert result["in_view"]["crops_counted"] == 1 and result["in_view"]["not_trained_on"] > 100  # crop 1 only
