@@ -143,11 +143,14 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
         spoon_picks = _spoon_figure_picks(positions, seen, spoon_masks.reshape(len(spoon_masks), -1).sum(1),
                                           spoon_visible, FIGURE_COLUMNS)
         if len(spoon_picks):
-            spoon_label = "spoon in view, not trained on" if (~seen[spoon_picks]).all() else "spoon in view"
+            # Short labels: a row label longer than the row's height runs into the next panel's.
+            spoon_label = "spoon in view" if (~seen[spoon_picks]).all() else "spoon (trained)"
             panels[spoon_label] = _reconstruct(loaded.model, images.images[spoon_picks])
     figures = [plot_reconstructions(out / "reconstructions.png", panels,
-                                    f"DCAE {Path(dcae_path).name}: originals (upper) and reconstructions (lower), "
-                                    f"PSNR {result['psnr_db']['not_trained_on'] or result['psnr_db']['all']:.1f} dB"),
+                                    f"DCAE {Path(dcae_path).name}: originals above their reconstructions, "
+                                    f"PSNR {result['psnr_db']['not_trained_on'] or result['psnr_db']['all']:.1f} dB"
+                                    + ("\nspoon in view: crops in which the arm hides none of the spoon"
+                                       if len(panels) > 1 else "")),
                plot_probe(out / "probe.png", xy, bowl.predictions, 100 * bowl.median_error,
                           None if tip_probe_result is None else (tips[inside], tip_probe_result.predictions),
                           None if tip_probe_result is None else tip_probe_result.median_error)]
