@@ -88,31 +88,17 @@ def _arm_spoon_mask(arm, calibration, side: int) -> np.ndarray:
     return mask
 
 
-def _visible_share(arm, eye: Sequence[float]) -> float:
-    """The share of the spoon's sample points (its handle's middle and outer part, its cup's centre) that the
-    camera at ``eye`` sees: a ray from the eye to the point meets the spoon first, or nothing (it enters the
-    hollow cup). The arm is the world's only body, so what hides the spoon is the arm's own links (the wrist
-    above a spoon that hangs down). The handle's inner part is left out: the wrist's collision hull, wider than
-    its picture, overhangs it where the crop shows it."""
-    (handle, R, half), (cup, _, _) = arm.spoon_boxes()
-    axis = R[:, 2] * half[2]  # the handle's +z runs from the wrist to the cup
-    points = [handle, handle + 0.6 * axis, cup]
-    spoon_links = {arm.tool_link, arm.tcp_link}
-    hits = arm.client.rayTestBatch([list(eye)] * len(points), [p.tolist() for p in points])
-    return float(np.mean([hit[0] != arm.body or hit[1] in spoon_links for hit in hits]))
-
-
 def spoon_pixels(joint_pos: np.ndarray, env_args: dict, side: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For each joint vector ``(N, 6)``: the crop pixel (u, v) of the spoon head ``(N, 2)``, the crop pixels the
     spoon covers, bool ``(N, 1, side, side)`` (occlusion ignored), and the share of the spoon the camera sees past
-    the arm, ``(N,)`` in [0, 1] (`_visible_share`)."""
+    the arm, ``(N,)`` in [0, 1] (`UR5Arm.spoon_visible_share`)."""
     tips, masks, visible = [], [], []
     with _slave(env_args) as (arm, calibration):
         for q in np.asarray(joint_pos, dtype=np.float64).reshape(-1, 6):
             arm.reset_q(q)
             tips.append(arm.tcp_pose()[0])
             masks.append(_arm_spoon_mask(arm, calibration, side))
-            visible.append(_visible_share(arm, calibration.config.eye))
+            visible.append(arm.spoon_visible_share(calibration.config.eye))
         tip_pixels = calibration.crop_pixel(np.asarray(tips).reshape(-1, 3))
     return (tip_pixels.reshape(-1, 2), np.stack(masks)[:, None] if masks else np.zeros((0, 1, side, side), bool),
             np.asarray(visible, dtype=float))

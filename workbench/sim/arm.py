@@ -197,6 +197,19 @@ class UR5Arm:
             boxes.append((position + R @ np.array(centre), R, np.array(half)))
         return boxes
 
+    def spoon_visible_share(self, eye) -> float:
+        """The share of the spoon's sample points (its handle's middle and outer part, its cup's centre) that a
+        camera at ``eye`` (world, m) sees: a ray from the eye to the point meets the spoon first, or nothing (it
+        enters the hollow cup). Meant for a world holding this arm alone (`workbench.perception.spoon`'s), where
+        what hides the spoon is the arm's own links: the wrist above a spoon that hangs down. The handle's inner
+        part is left out: the wrist's collision hull, wider than its picture, overhangs it where a crop shows it."""
+        (handle, R, half), (cup, _, _) = self.spoon_boxes()
+        axis = R[:, 2] * half[2]  # the handle's +z runs from the wrist to the cup
+        points = [handle, handle + 0.6 * axis, cup]
+        spoon_links = {self.tool_link, self.tcp_link}
+        hits = self.client.rayTestBatch([list(eye)] * len(points), [p.tolist() for p in points])
+        return float(np.mean([hit[0] != self.body or hit[1] in spoon_links for hit in hits]))
+
     def tcp_matrix(self) -> np.ndarray:
         pos, quat = self.tcp_pose()
         T = np.eye(4)
