@@ -54,6 +54,7 @@ from learners.train import (
     LSTMTrainConfig,
     evaluate_dcae,
     fit_dcae,
+    reconstruct_crops,
     resolve_device,
     seed_everything,
     thread_limit,
@@ -147,14 +148,12 @@ def train_dcae_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     }, f"DCAE ({modality}) reconstruction loss", "epoch")]
     panels = {}
     model.eval()
-    with torch.inference_mode():
-        for name, images in (("training", train_set.images), ("held-out", held_set.images if held_set else None)):
-            if images is None:
-                continue
-            x = torch.from_numpy(images[_pick(len(images), ccfg.figure_images)]).float() / 255.0
-            recon = model(x)[0].clamp(0, 1)
-            psnr = 10 * math.log10(1.0 / max(float(((recon - x) ** 2).mean()), 1e-12))  # images in [0, 1]
-            panels[f"{name} ({psnr:.1f} dB)"] = (x.numpy(), recon.numpy())
+    for name, images in (("training", train_set.images), ("held-out", held_set.images if held_set else None)):
+        if images is None:
+            continue
+        x, recon = reconstruct_crops(model, images[_pick(len(images), ccfg.figure_images)])
+        psnr = 10 * math.log10(1.0 / max(float(((recon - x) ** 2).mean()), 1e-12))  # images in [0, 1]
+        panels[f"{name} ({psnr:.1f} dB)"] = (x, recon)
     # The figure says which model it is and how it was trained: a blurred row means little without that.
     epochs = f"{tcfg.epochs} epoch{'' if tcfg.epochs == 1 else 's'}"
     figures.append(plot_reconstructions(sibling(out, "reconstruction"), panels,

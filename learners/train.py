@@ -89,6 +89,14 @@ def _batches(images: np.ndarray, batch_size: int) -> Iterator[torch.Tensor]:
         yield data[start:start + batch_size]
 
 
+def reconstruct_crops(model: DCAE, images: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """uint8 crops ``(N, C, H, W)`` -> (originals, reconstructions), float ``(N, C, H, W)`` in [0, 1]: a figure's
+    panel (`learners.figures.plot_reconstructions`). The model's mode is the caller's (eval for figures)."""
+    with torch.inference_mode():
+        x = torch.from_numpy(images).float() / 255.0
+        return x.numpy(), model(x)[0].clamp(0, 1).numpy()
+
+
 def evaluate_dcae(model: DCAE, images: np.ndarray, batch_size: int = 256, mc_samples: int = 0,
                   device: torch.device | str = "cpu") -> dict[str, np.ndarray]:
     """Per-image signals of uint8 images ``(N, C, H, W)`` in eval mode and float32.

@@ -75,7 +75,7 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
     from learners.data import list_episodes, load_images
     from learners.figures import plot_reconstructions
     from learners.probe import linear_probe
-    from learners.train import evaluate_dcae
+    from learners.train import evaluate_dcae, reconstruct_crops
     from workbench.viz.probe import plot_probe
 
     loaded = load_dcae(dcae_path)
@@ -137,7 +137,7 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
     out.mkdir(parents=True, exist_ok=True)
     picks = _figure_picks(positions, ~seen, FIGURE_COLUMNS)
     label = "not trained on" if (~seen[picks]).all() else "crops"
-    panels = {label: _reconstruct(loaded.model, images.images[picks])}
+    panels = {label: reconstruct_crops(loaded.model, images.images[picks])}
     if tip_probe:
         # Fig. 7's bar is the bowl *and the spoon* in place: a second panel of crops in which the spoon is in view.
         spoon_picks = _spoon_figure_picks(positions, seen, spoon_masks.reshape(len(spoon_masks), -1).sum(1),
@@ -145,7 +145,7 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
         if len(spoon_picks):
             # Short labels: a row label longer than the row's height runs into the next panel's.
             spoon_label = "spoon in view" if (~seen[spoon_picks]).all() else "spoon (trained)"
-            panels[spoon_label] = _reconstruct(loaded.model, images.images[spoon_picks])
+            panels[spoon_label] = reconstruct_crops(loaded.model, images.images[spoon_picks])
     figures = [plot_reconstructions(out / "reconstructions.png", panels,
                                     f"DCAE {Path(dcae_path).name}: originals above their reconstructions, "
                                     f"PSNR {result['psnr_db']['not_trained_on'] or result['psnr_db']['all']:.1f} dB"
@@ -159,15 +159,6 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
     tmp.write_text(json.dumps(result, indent=2))
     os.replace(tmp, out / "dcae_eval.json")
     return result
-
-
-def _reconstruct(model, crops: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(originals, reconstructions) as float [0, 1] arrays for `plot_reconstructions`."""
-    import torch
-
-    with torch.inference_mode():
-        x = torch.from_numpy(crops).float() / 255.0
-        return x.numpy(), model(x)[0].clamp(0, 1).numpy()
 
 
 # The figure's spoon panel shows crops in which the spoon covers at least this many pixels (~1 % of a crop:
