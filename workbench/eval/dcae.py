@@ -54,7 +54,7 @@ def _spoon_figure_picks(positions: np.ndarray, seen: np.ndarray, spoon_pixels: n
     """Frames for the figure's spoon panel: crops with the spoon in view (``spoon_pixels`` of it at least
     `SPOON_IN_VIEW_PIXELS`, and the whole spoon unhidden by the arm: ``visible`` share 1), those not trained
     on where there are any, spread over bowl positions; none when the spoon is in view nowhere."""
-    in_view = (spoon_pixels >= SPOON_IN_VIEW_PIXELS) & (visible >= 1.0)
+    in_view = (spoon_pixels >= SPOON_IN_VIEW_PIXELS) & (visible >= SPOON_UNHIDDEN_SHARE)
     if not in_view.any():
         return np.zeros(0, dtype=int)
     pool = in_view & ~seen if (in_view & ~seen).any() else in_view
@@ -161,6 +161,10 @@ def evaluate_dcae_checkpoint(dcae_path: str | os.PathLike, data: Sequence[str | 
     return result
 
 
+# The spoon counts as unhidden when the arm hides none of its sample points (`UR5Arm.spoon_visible_share`): the
+# spoon panel's crops and the in-view spoon PSNR.
+SPOON_UNHIDDEN_SHARE = 1.0
+
 # The figure's spoon panel shows crops in which the spoon covers at least this many pixels (~1 % of a crop:
 # the handle and cup well in view, not a tip at the edge).
 SPOON_IN_VIEW_PIXELS = 150
@@ -195,7 +199,7 @@ def spoon_psnr(model, images: np.ndarray, masks: np.ndarray, seen: np.ndarray, v
     result = {"not_trained_on": over(~seen), "trained_on": over(seen), "crops_counted": int(counted.sum()),
               "min_spoon_pixels": MIN_SPOON_PIXELS}
     if visible is not None:
-        unhidden = visible >= 1.0
+        unhidden = visible >= SPOON_UNHIDDEN_SHARE
         result["in_view"] = {"not_trained_on": over(~seen & unhidden), "trained_on": over(seen & unhidden),
                              "crops_counted": int((counted & unhidden).sum())}
     return result
