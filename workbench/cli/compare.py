@@ -9,7 +9,7 @@ from pathlib import Path
 from workbench.cli import arg_types
 from workbench.cli.help import examples
 from workbench.cli.paths import csv_list, input_file, output_dir
-from workbench.cli.safety_options import add_force_limit, safety_from_args
+from workbench.cli.safety_options import add_executor, add_force_limit, safety_from_args
 from workbench.errors import UserError
 from workbench.execution.build import policy_names
 from workbench.sim.layout import NAMED_POSITIONS
@@ -44,6 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=arg_types.seed, default=0,
                    help="base seed: trial k at the i-th position runs with seed + 1000 k + i (default: 0)")
     add_force_limit(p)
+    add_executor(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--rerun", metavar="POLICIES",
                    help="comma-separated policies whose finished cases are run again (after changing a policy's "
@@ -94,7 +95,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"note: {note}")
     started, code = time.perf_counter(), git_state()
     rows = run_cases(cases, args.out, args.dcae, args.lstm, workers=args.workers, progress=tqdm,
-                     overwrite=args.overwrite, safety=safety, backend=args.backend)
+                     overwrite=args.overwrite, safety=safety, backend=args.backend,
+                     executor=args.executor)
     seconds = time.perf_counter() - started
     summary = write_report(rows, args.out, notes=notes, eval_s=seconds, demonstrated_xy=_demonstrated(args.lstm))
     # The command, its commit and time, one entry per session (a resumed comparison keeps the earlier ones):

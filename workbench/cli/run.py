@@ -11,7 +11,7 @@ from pathlib import Path
 from workbench.cli.cell_options import add_cell_options, cell_config_from_args
 from workbench.cli.help import examples
 from workbench.cli.paths import input_file, number, output_file, require_display
-from workbench.cli.safety_options import add_force_limit, safety_from_args
+from workbench.cli.safety_options import add_executor, add_force_limit, safety_from_args
 from workbench.errors import UserError
 from workbench.execution.build import POLICIES
 from workbench.execution.gate import GATED_POLICIES, GATES
@@ -61,6 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--horizon", type=float, default=DEFAULT_HORIZON_S,
                    help="seconds the learned policy runs (default %(default)g)")
     add_force_limit(p)
+    add_executor(p)
     add_cell_options(p, free_placement=True)
     p.set_defaults(func=run)
 
@@ -91,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     from workbench.viz.cell_video import RunVideo
 
     loop = LoopConfig(tick_hz=args.tick_hz, policy_hz=args.policy_hz, max_seconds=args.max_seconds,
-                      safety=safety)
+                      safety=safety, executor=args.executor)
     with ScoopCell(config, gui=args.gui) as cell:
         settle_s = cell.sim_time
         policy = make_policy(args.policy, cell.camera, args.dcae, args.lstm, horizon_s=args.horizon, gate=args.gate)

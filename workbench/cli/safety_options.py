@@ -1,4 +1,4 @@
-"""`--force-limit`: the protective stop's limit, shared by `run`, `compare` and `teleop`."""
+"""`--force-limit` (the protective stop's limit: `run`, `compare`, `teleop`) and `--executor` (`run`, `compare`)."""
 
 from __future__ import annotations
 
@@ -16,3 +16,13 @@ def add_force_limit(parser: argparse.ArgumentParser) -> None:
 def safety_from_args(args: argparse.Namespace) -> SafetyConfig:
     """The `SafetyConfig` the flags name (a bad limit is a one-line UserError naming --force-limit)."""
     return SafetyConfig(force_limit=args.force_limit)
+
+
+def add_executor(parser: argparse.ArgumentParser) -> None:
+    from workbench.execution.loop import EXECUTORS, LoopConfig
+
+    parser.add_argument("--executor", choices=EXECUTORS, default=LoopConfig.executor,
+                        help="how targets reach the slave: bilateral (the default: through the force-reflecting "
+                             "teleoperation controller, the policy in the operator's place, as the demonstrations "
+                             "were made) or servo (the stiff joint servo stepped at --tick-hz, the executor of "
+                             "results before 2026-12-22); docs/execution.md")

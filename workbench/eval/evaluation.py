@@ -218,10 +218,12 @@ def _stored_stamp(path: Path) -> dict | None:
 def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | None, workers: int = 1,
               tick_hz: float = LoopConfig.tick_hz, horizon_s: float = DEFAULT_HORIZON_S, progress=None,
               overwrite: bool = False, safety: SafetyConfig | None = None, runner=None,
-              stamp_extra: dict | None = None, backend: str = "local") -> list[dict]:
+              stamp_extra: dict | None = None, backend: str = "local",
+              executor: str = LoopConfig.executor) -> list[dict]:
     """Run every case not yet in `out_dir/cases/`; returns the rows of `cases` (reused and new).
 
-    `safety`: the protective stop (default `SafetyConfig()`, 150 N); part of the loop, so of the stamp.
+    `safety`: the protective stop (default `SafetyConfig()`, 150 N); `executor`: how targets reach the slave
+    (`LoopConfig.executor`); both are part of the loop, so of the stamp.
     `runner`: what runs one case, `runner(case, out_dir, stamp) -> row`, writing the case file as
     `run_case` does (default `run_case`; a module-level function, so worker processes can import it);
     `stamp_extra`: what else determines such a runner's rows, added to every stamp (another evaluation's
@@ -246,7 +248,7 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
     # Checkpoints are read (and refused when bad) before anything is created or run.
     fingerprints = checkpoint_fingerprints(dcae, lstm)
     gate = load_settings(lstm, fingerprints.get("lstm")) if any(split_policy(c.policy)[1] for c in cases) else None
-    loop = LoopConfig(tick_hz=tick_hz, safety=safety or SafetyConfig())  # every loop parameter is in the stamp
+    loop = LoopConfig(tick_hz=tick_hz, safety=safety or SafetyConfig(), executor=executor)  # every loop parameter is in the stamp
     stamps = {c.name: case_stamp(c, loop, horizon_s, fingerprints, gate) for c in cases}
     if stamp_extra:
         stamps = {name: {**stamp, **normalized(stamp_extra)} for name, stamp in stamps.items()}

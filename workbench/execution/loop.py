@@ -29,16 +29,28 @@ from workbench.sim.outcome import ScoopOutcome, scoop_outcome
 from workbench.sim.safety import SafetyConfig
 
 
+EXECUTORS = ("bilateral", "servo")
+
+
 @dataclass(frozen=True)
 class LoopConfig:
-    """Rates (Hz) and limits of the loop; `safety`: the protective stop (force limit, N, and its reaction)."""
+    """Rates (Hz) and limits of the loop; `safety`: the protective stop (force limit, N, and its reaction).
+
+    `executor`: how a target reaches the slave. "bilateral" (the default): as the demonstrations were made,
+    the target pushing the master's handle through the force-reflecting bilateral controller, moved every
+    physics step (`workbench.teleop.follower.BilateralServo`); "servo": the stiff joint servo, the target
+    stepped every control tick (`workbench.sim.servo.JointServo`, how every run before 2026-12-22 executed).
+    """
 
     tick_hz: float = 30.0
     policy_hz: float = 10.0
     max_seconds: float = 15.0
     safety: SafetyConfig = SafetyConfig()
+    executor: str = "bilateral"
 
     def __post_init__(self):
+        if self.executor not in EXECUTORS:
+            raise UserError(f"executor {self.executor!r} is unknown: use {' or '.join(EXECUTORS)}")
         if self.tick_hz <= 0 or self.policy_hz <= 0 or self.policy_hz > self.tick_hz:
             raise UserError(f"rates must satisfy 0 < policy_hz ({self.policy_hz}) <= tick_hz ({self.tick_hz})")
         ratio = self.tick_hz / self.policy_hz
@@ -102,6 +114,17 @@ def _jsonable(value):
     raise TypeError(f"not JSON-serialisable: {type(value).__name__}")
 
 
+def make_servo(cell, config: LoopConfig):
+    """The slave's servo for `config.executor` (a `JointServo` or its bilateral subclass)."""
+    if config.executor == "bilateral":
+        from workbench.teleop.follower import BilateralServo
+
+        return BilateralServo(cell, config.tick_hz, config.policy_hz, safety=config.safety)
+    from workbench.sim.servo import JointServo
+
+    return JointServo(cell, config.tick_hz, config.policy_hz, safety=config.safety)
+
+
 def run_episode(cell, policy: Policy, config: LoopConfig | None = None,
                 hooks: Sequence[Callable[[object, float, object], None]] = ()) -> RunResult:
     """Execute one scoop in `cell` with `policy`; `hooks(cell, t, action)` run after every tick.
@@ -109,10 +132,8 @@ def run_episode(cell, policy: Policy, config: LoopConfig | None = None,
     The cell API `ScoopEnv` wraps does the work: `cell.sense()` at every prediction tick and a
     `JointServo` for the control ticks in between (the env's `step` is one such period).
     """
-    from workbench.sim.servo import JointServo
-
     config = config or LoopConfig()
-    servo = JointServo(cell, config.tick_hz, config.policy_hz, safety=config.safety)
+    servo = make_servo(cell, config)
     policy.reset()
     ticks_by_policy: Counter = Counter()
     latencies, log = [], []

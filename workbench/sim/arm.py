@@ -85,6 +85,9 @@ class UR5Arm:
         self._ft_payload = [j for j in range(client.getNumJoints(self.body)) if j >= self.ft_joint]
         self._ft_masses = np.array([client.getDynamicsInfo(self.body, j)[0] for j in self._ft_payload])
         self.reset_q(READY_Q)
+        # The TCP's fixed pose in the flange frame (the flange is the F/T sensor's frame, the DH model's
+        # end): what `tcp_matrix_at` adds to the DH forward kinematics.
+        self._flange_to_tcp = np.linalg.inv(self._base_to_flange(READY_Q)) @ self.tcp_matrix()
 
     # --- joints ----------------------------------------------------------------------------------
     def reset_q(self, q: np.ndarray) -> None:
@@ -209,6 +212,16 @@ class UR5Arm:
         spoon_links = {self.tool_link, self.tcp_link}
         hits = self.client.rayTestBatch([list(eye)] * len(points), [p.tolist() for p in points])
         return float(np.mean([hit[0] != self.body or hit[1] in spoon_links for hit in hits]))
+
+    def _base_to_flange(self, q: np.ndarray) -> np.ndarray:
+        T = dh_forward_kinematics(np.asarray(q, dtype=float))
+        T[:3, 3] += self.base_position  # the base faces the world's axes; the DH zero pose points along -x
+        return T
+
+    def tcp_matrix_at(self, q: np.ndarray) -> np.ndarray:
+        """The TCP's world pose (4x4) at joint angles q (rad, (6,)), by forward kinematics: the world is not
+        touched (what a joint target means for the spoon, before the arm gets there)."""
+        return self._base_to_flange(q) @ self._flange_to_tcp
 
     def tcp_matrix(self) -> np.ndarray:
         pos, quat = self.tcp_pose()

@@ -186,12 +186,12 @@ class ScoopEnv(gymnasium.Env):
 
     # --- internals ---------------------------------------------------------------------------------
     def _build(self, config) -> None:
+        from workbench.execution.loop import make_servo
         from workbench.sim.cell import ScoopCell
-        from workbench.sim.servo import JointServo
 
         self.close()
         self.cell = ScoopCell(config)
-        self._servo = JointServo(self.cell, self.loop.tick_hz, self.loop.policy_hz, safety=self.loop.safety)
+        self._servo = make_servo(self.cell, self.loop)
         self._n_ticks = max(1, int(self.max_seconds / self._servo.tick_dt))
         self._outcome = None
 

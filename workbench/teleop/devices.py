@@ -242,6 +242,37 @@ def rotation_vector(R: np.ndarray) -> np.ndarray:
     return axis * angle
 
 
+@dataclass(frozen=True)
+class HandGains:
+    """An operator's arm on the handle: a bounded spring-damper toward a target pose (N/m, N s/m, N;
+    N m/rad, N m s/rad, N m). The defaults are the scripted demonstrator's, so a model that takes its
+    place pushes as the demonstrations were pushed."""
+
+    stiffness: float = 700.0
+    damping: float = 15.0
+    max_force: float = 20.0
+    rot_stiffness: float = 5.0
+    rot_damping: float = 0.15
+    max_torque: float = 1.5
+
+
+def _bounded(vector: np.ndarray, limit: float) -> np.ndarray:
+    norm = np.linalg.norm(vector)
+    return vector * (limit / norm) if norm > limit else vector
+
+
+def hand_wrench(view: OperatorView, target: np.ndarray, R_target: np.ndarray, gains: HandGains = HandGains(),
+                feedforward: np.ndarray | None = None) -> np.ndarray:
+    """The wrench (6,) an operator's hand puts on the handle to bring the spoon (`view.tcp_pose`) to `target`
+    (3,) m with orientation `R_target` (3,3): spring on the error, damping on the spoon's velocity, plus
+    `feedforward` (6,) (the push that keeps a moving target's pace), force and torque each bounded."""
+    ff = np.zeros(6) if feedforward is None else np.asarray(feedforward, dtype=float)
+    force = gains.stiffness * (target - view.tcp_pose[:3, 3]) - gains.damping * view.tcp_velocity[:3] + ff[:3]
+    err = rotation_vector(R_target @ view.tcp_pose[:3, :3].T)
+    torque = gains.rot_stiffness * err - gains.rot_damping * view.tcp_velocity[3:] + ff[3:]
+    return np.concatenate([_bounded(force, gains.max_force), _bounded(torque, gains.max_torque)])
+
+
 class OrientationHold:
     """A hand holding the handle's orientation: while `active`, a bounded spring-damper torque toward the
     spoon's orientation at the moment it became active (N m / rad, N m s / rad, N m)."""

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.sim.geometry import SPOON_CUP_HALF_LENGTH
-from workbench.teleop.devices import DONE, Device, DeviceCommand, OperatorView, rotation_vector
+from workbench.teleop.devices import DONE, Device, DeviceCommand, HandGains, OperatorView, hand_wrench
 
 
 def min_jerk(s: float) -> float:
@@ -86,9 +86,8 @@ class ScriptedOperator(Device):
 
     name = "scripted"
 
-    # The operator's arm: a compliant push toward the target (N/m, N s/m, N m/rad, N m s/rad), bounded.
-    STIFFNESS, DAMPING, MAX_FORCE = 700.0, 15.0, 20.0
-    ROT_STIFFNESS, ROT_DAMPING, MAX_TORQUE = 5.0, 0.15, 1.5
+    # The operator's arm: a compliant push toward the target, bounded (`HandGains`' defaults are these).
+    GAINS = HandGains()
 
     def __init__(self, seed: int, floor_z: float, rim_z: float):
         if rim_z <= floor_z:
@@ -182,13 +181,4 @@ class ScriptedOperator(Device):
 
     def _push(self, view: OperatorView, target: np.ndarray, R_target: np.ndarray) -> np.ndarray:
         """The operator's wrench on the handle: a bounded spring-damper toward the target pose."""
-        force = self.STIFFNESS * (target - view.tcp_pose[:3, 3]) - self.DAMPING * view.tcp_velocity[:3]
-        norm = np.linalg.norm(force)
-        if norm > self.MAX_FORCE:
-            force *= self.MAX_FORCE / norm
-        err = rotation_vector(R_target @ view.tcp_pose[:3, :3].T)
-        torque = self.ROT_STIFFNESS * err - self.ROT_DAMPING * view.tcp_velocity[3:]
-        norm = np.linalg.norm(torque)
-        if norm > self.MAX_TORQUE:
-            torque *= self.MAX_TORQUE / norm
-        return np.concatenate([force, torque])
+        return hand_wrench(view, target, R_target, self.GAINS)
