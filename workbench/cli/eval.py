@@ -10,7 +10,7 @@ import importlib
 
 from workbench.cli.help import examples
 
-EVALUATIONS = ["eval_dcae", "eval_confidence", "eval_gate"]
+EVALUATIONS = ["eval_dcae", "eval_confidence", "eval_gate", "eval_replay"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -17,6 +17,7 @@ from workbench.execution.build import POLICIES
 from workbench.execution.gate import GATED_POLICIES, GATES
 from workbench.execution.learned import DEFAULT_HORIZON_S
 from workbench.execution.loop import LoopConfig
+from workbench.execution.replay import REPLAY_SIGNALS
 
 _IMPORTED = time.monotonic()
 
@@ -38,10 +39,18 @@ def register(sub: argparse._SubParsersAction) -> None:
                        **examples("workbench run --policy planner --position s4 --record runs/run_p4/p4.mp4",
                                   "workbench run --policy hybrid --lstm runs/demo/lstm.pt --position s4 "
                                   "--log runs/h4.json",
-                                  "workbench run --policy learned --lstm runs/demo/lstm.pt --bowl-xy 0.52,0.03"))
-    p.add_argument("--policy", choices=POLICIES, required=True,
-                   help="learned (DCAE + LSTM), planner (perceive, plan, follow) or hybrid (learned while "
-                        "confident, then the planner)")
+                                  "workbench run --policy learned --lstm runs/demo/lstm.pt --bowl-xy 0.52,0.03",
+                                  "workbench run --policy replay --data runs/demo/demos.h5 --episode 0"))
+    p.add_argument("--policy", choices=(*POLICIES, "replay"), required=True,
+                   help="learned (DCAE + LSTM), planner (perceive, plan, follow), hybrid (learned while "
+                        "confident, then the planner), mixed, or replay (a recorded episode's motion, open loop: "
+                        "--data, --episode)")
+    p.add_argument("--data", type=Path, metavar="DEMOS.h5", help="replay: the episode file")
+    p.add_argument("--episode", metavar="N|KEY",
+                   help="replay: the episode (N of demo_N, or its key); it runs in its own world (bowl, volume, "
+                        "position, seed), except for cell options given other than their defaults")
+    p.add_argument("--replay-joints", choices=REPLAY_SIGNALS, default=REPLAY_SIGNALS[0],
+                   help="replay: the recorded joints to play (default %(default)s, the slave's)")
     p.add_argument("--gate", choices=GATES, default=None,
                    help="what hands the hybrid over to the planner: confidence (the learned signals; the default), "
                         "placement (the bowl > 2 cm from every demonstration) or both; force and protective stops "
@@ -66,15 +75,39 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _replayed(args: argparse.Namespace):
+    """The recorded motion and its world, with the cell options given other than their defaults on top."""
+    from dataclasses import replace
+
+    from workbench.execution.replay import load_recorded_motion
+    from workbench.sim.cell import CellConfig
+
+    if args.data is None or args.episode is None:
+        raise UserError("the replay policy needs --data DEMOS.h5 and --episode N (see `workbench dataset info`)")
+    input_file(args.data, "--data", "record one with `workbench collect` or `workbench teleop`")
+    motion = load_recorded_motion(args.data, args.episode, args.replay_joints)
+    given = cell_config_from_args(args)
+    changed = {k: getattr(given, k) for k in ("bowl", "volume", "seed", "renderer")
+               if getattr(args, k) != getattr(CellConfig, k)}
+    if args.position or args.grid_cell or getattr(args, "bowl_xy", None):
+        changed.update(position=given.position, grid_cell=given.grid_cell, bowl_xy=given.bowl_xy)
+    return motion, replace(motion.cell_config, **changed) if changed else motion.cell_config
+
+
 def run(args: argparse.Namespace) -> int:
-    config = cell_config_from_args(args)
+    if args.policy == "replay":
+        motion, config = _replayed(args)
+    else:
+        if args.data is not None or args.episode is not None:
+            raise UserError(f"--data and --episode are for the replay policy, not {args.policy}: leave them out")
+        motion, config = None, cell_config_from_args(args)
     for flag in ("--tick-hz", "--policy-hz", "--max-seconds"):
         number(getattr(args, flag[2:].replace("-", "_")), flag, above=0)
     number(args.horizon, "--horizon", at_least=0)
     safety = safety_from_args(args)
     if args.gate is not None and args.policy not in GATED_POLICIES:
         raise UserError(f"--gate applies to the hybrid policy, not to {args.policy}: leave it out")
-    if args.policy != "planner" and args.lstm is None:
+    if args.policy not in ("planner", "replay") and args.lstm is None:
         raise UserError(f"the {args.policy} policy needs --lstm LSTM.pt (train one with `workbench train lstm`)")
     for name in ("dcae", "lstm"):
         input_file(getattr(args, name), f"--{name}", f"train it with `workbench train {name}`")
@@ -95,7 +128,13 @@ def run(args: argparse.Namespace) -> int:
                       safety=safety, executor=args.executor)
     with ScoopCell(config, gui=args.gui) as cell:
         settle_s = cell.sim_time
-        policy = make_policy(args.policy, cell.camera, args.dcae, args.lstm, horizon_s=args.horizon, gate=args.gate)
+        if motion is not None:
+            from workbench.execution.replay import ReplayPolicy
+
+            policy = ReplayPolicy(motion, period_s=1.0 / args.policy_hz)
+        else:
+            policy = make_policy(args.policy, cell.camera, args.dcae, args.lstm, horizon_s=args.horizon,
+                                 gate=args.gate)
         video = RunVideo(args.record, caption=f"{args.policy} {config.position_name}") if args.record else None
         bar = SimTimeBar(f"{args.policy} at {config.position_name}" + (" (recording)" if video else ""),
                          args.max_seconds, disable=args.no_progress)
@@ -108,6 +147,10 @@ def run(args: argparse.Namespace) -> int:
             if video is not None:
                 video.close()
         result.info["bowl_xy_true"] = list(cell.bowl_xy)
+        if motion is not None:
+            result.info["replay"] = {"data": str(args.data), "episode": motion.name, "key": motion.key,
+                                     "joints": motion.signal, "recorded_grains": motion.grains_scooped,
+                                     "recorded_success": motion.success}
         if "estimate" in result.info:
             est = result.info["estimate"]["xy"]
             result.info["perception_error_m"] = float(((est[0] - cell.bowl_xy[0]) ** 2
@@ -143,6 +186,9 @@ def run(args: argparse.Namespace) -> int:
               f"error {result.info['perception_error_m'] * 1000:.1f} mm")
     if "failure" in result.info:
         print(f"  planner: {result.info['failure']}")
+    if motion is not None:
+        print(f"  recorded: {motion.grains_scooped} grains ({'success' if motion.success else 'failure'}), "
+              f"{motion.name} ({motion.key}) of {args.data}")
     if video is not None:
         print(f"wrote {args.record}")
     print(f"wrote {log_path}")

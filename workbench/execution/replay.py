@@ -55,7 +55,7 @@ class RecordedMotion:
 
 
 def load_recorded_motion(path: str | Path, episode: int | str, signal: str = "joint_pos") -> RecordedMotion:
-    """Episode `episode` (its index N of demo_N, or its key) of an HDF5 episode file, ready to replay.
+    """Episode `episode` (its index N, its group name demo_N, or its key) of an HDF5 episode file, ready to replay.
 
     Raises:
         UserError: no such episode, a planner file (its frames are sampled poses, not a timed motion), or an
@@ -84,6 +84,8 @@ def load_recorded_motion(path: str | Path, episode: int | str, signal: str = "jo
 
 
 def _episode_name(data, names: list[str], episode: int | str, path) -> str:
+    if str(episode) in names:  # its group name, "demo_3"
+        return str(episode)
     if isinstance(episode, int) or str(episode).isdigit():
         name = f"demo_{int(episode)}"
         if name in names:

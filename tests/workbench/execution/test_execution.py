@@ -31,14 +31,14 @@ def tiny_models(tmp_path_factory):
     return root, plan
 
 
-def _run(policy_name, lstm, gate=None, **cell):
+def _run(policy_name, lstm, gate=None, executor=LoopConfig.executor, **cell):
     from workbench.execution.build import make_policy
     from workbench.sim.cell import CellConfig, ScoopCell
 
     with ScoopCell(CellConfig(**cell)) as c:
         policy = make_policy(policy_name, c.camera, None, lstm, gate=gate)
         try:
-            return run_episode(c, policy, LoopConfig(max_seconds=13.0)), c.slave
+            return run_episode(c, policy, LoopConfig(max_seconds=13.0, executor=executor)), c.slave
         finally:
             policy.close()
 
@@ -173,11 +173,22 @@ def _assert_heatmap_cell_colours(path):
         assert not (np.abs(panels[other] - colour).max(axis=-1) <= 3).any()
 
 
-def test_a_learned_policy_driving_into_the_bowl_wall_is_protectively_stopped(tiny_models):
-    # Taught at s1, with the bowl 8 cm nearer the robot the replayed dip lands on the rim: 170-268 N peak over
-    # seeds 1-3, the stop firing in each (7 cm nearer is on the edge: 134-207 N, half of them under the limit).
+def test_through_the_bilateral_executor_a_learned_dip_onto_the_bowl_wall_stays_under_the_limit(tiny_models):
+    # The same dip as below, the target pushed by the demonstrator's bounded hand: the rim pushes back and the
+    # reflected force stops the master before the slave presses anywhere near the limit.
     root, plan = tiny_models
     result, _ = _run("learned", root / "lstm.pt", bowl="yellow", volume="low", bowl_xy=(0.42, 0.0), seed=plan[0].seed)
+    safety = result.safety
+    assert not safety["protective_stops"] and safety["peak_force"] < 0.8 * safety["force_limit"], safety
+
+
+def test_a_learned_policy_driving_into_the_bowl_wall_is_protectively_stopped(tiny_models):
+    # Taught at s1, with the bowl 8 cm nearer the robot the replayed dip lands on the rim through the stiff servo:
+    # 170-268 N peak over seeds 1-3, the stop firing in each (7 cm nearer is on the edge: 134-207 N, half of them
+    # under the limit).
+    root, plan = tiny_models
+    result, _ = _run("learned", root / "lstm.pt", bowl="yellow", volume="low", bowl_xy=(0.42, 0.0), seed=plan[0].seed,
+                     executor="servo")
     safety = result.safety
     assert safety["protective_stops"], "the replay pressed into the rim without a protective stop"
     tick = 1.0 / LoopConfig().tick_hz

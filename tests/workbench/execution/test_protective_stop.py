@@ -31,12 +31,41 @@ class DownIntoTheTable(Policy):
         return Action(q + dq, "down", done=observation.t >= 3.0)
 
 
-@pytest.fixture
-def pressed(cell_factory):
+def _press(cell_factory, heights=None, **loop):
     # The bowl far from the ready spoon, so the spoon meets the table top under it.
     cell = cell_factory(bowl="yellow", volume="low", position="s4", seed=0)
-    result = run_episode(cell, DownIntoTheTable(cell.slave), LoopConfig(max_seconds=3.0))
-    return result, cell
+    hooks = [] if heights is None else [lambda c, _t, _a: heights.append(c.slave.tcp_pose()[0][2])]
+    return run_episode(cell, DownIntoTheTable(cell.slave), LoopConfig(max_seconds=3.0, **loop), hooks=hooks), cell
+
+
+@pytest.fixture
+def pressed(cell_factory):
+    return _press(cell_factory, executor="servo")
+
+
+def test_through_the_bilateral_executor_the_table_is_met_with_the_demonstrators_push(cell_factory):
+    # The policy's target goes 3 cm a tick into the table; the hand in the operator's place pushes at most 20 N
+    # toward it and the reflected force stops the master, as it stopped the demonstrator: no stop is needed.
+    heights = []
+    result, cell = _press(cell_factory, heights)
+    safety = result.safety
+    assert not safety["protective_stops"] and not safety["stopped"]
+    # It did press: the impact at 0.3 m/s peaks at ~83 N (the demonstrations' largest ~97 N), then the hand's 20 N.
+    assert 5.0 < safety["peak_force"] < 0.8 * SafetyConfig().force_limit, safety["peak_force"]
+    assert heights[-1] < 0.05 and heights[0] > 0.15  # and the spoon went down onto the table, not held off it
+
+
+def test_the_bilateral_executors_protective_stop_holds_backs_off_and_fails(cell_factory):
+    # Below the hand's push the limit trips: the controller holds and backs off, the policy presses again inside the
+    # recovery window, and the run ends a failure, as with the stiff servo.
+    result, _ = _press(cell_factory, safety=SafetyConfig(force_limit=8.0))
+    safety = result.safety
+    stops = safety["protective_stops"]
+    assert len(stops) >= 2 and safety["stopped"] and not result.outcome.success
+    assert stops[1]["t"] - stops[0]["t"] >= SafetyConfig().backoff_s
+    # The impact's filtered force outruns an 8 N limit (as it peaks at ~83 N unstopped): the stop cannot undo it.
+    assert safety["peak_force"] < 0.8 * SafetyConfig().force_limit
+    assert result.duration < 3.0  # the second stop ended the run
 
 
 def test_a_policy_driving_into_the_table_is_stopped_backed_off_and_failed(pressed):
@@ -66,7 +95,7 @@ def test_the_force_limit_is_validated():
 def test_the_env_terminates_a_pressing_episode_as_a_failure():
     from workbench.sim.env import ScoopEnv
 
-    env = ScoopEnv(bowl="yellow", volume="low", position="s4", max_seconds=3.0)
+    env = ScoopEnv(bowl="yellow", volume="low", position="s4", max_seconds=3.0, loop=LoopConfig(executor="servo"))
     try:
         obs, _ = env.reset(seed=0)
         policy = DownIntoTheTable(env.cell.slave)
