@@ -80,7 +80,21 @@ def _origin(prov: dict) -> str:
         took += f" over {len(runs)} sessions (the first {first['seconds']:.0f} s)"
     cores = first.get("cpu_cores")
     on = f" on {cores} CPU cores" if cores else ""
-    return f"`{command}` at commit {commit} ({when}){took}{on}"
+    return f"`{command}` at commit {commit} ({when}){took}{on}, {_executor(prov, when)}"
+
+
+BILATERAL_SINCE = "2026-12-22"  # the day the bilateral executor became the default (docs/execution.md)
+
+
+def _executor(prov: dict, when: str) -> str:
+    """Which executor moved the slave: the provenance's setting, else by date (every run before the bilateral
+    executor existed ran through the stiff joint servo)."""
+    executor = (prov.get("settings") or {}).get("executor")
+    if executor is None:
+        executor = "servo" if when < BILATERAL_SINCE else "bilateral"
+    if executor == "servo":
+        return "through the stiff joint-servo executor (`--executor servo`)"
+    return "through the bilateral executor (the default)"
 
 
 def _prose(text: str) -> str:

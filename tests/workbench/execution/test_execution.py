@@ -275,3 +275,32 @@ def test_mc_dropout_runs_in_the_loop_only_for_a_gate_that_watches_it(tiny_models
             "format": "scoop-workbench/gate", "lstm_fingerprint": read_checkpoint(lstm, "lstm")["fingerprint"],
             "margin": 1.5, "persistence": 1, "signals": signals, "validation": {"positions": ["grid4x4_0_0"]}}))
         assert samples(make_policy("hybrid", None, None, lstm)) == expected, signals
+
+
+def test_replaying_the_recorded_demonstrations_reproduces_them(tiny_models, tmp_path):
+    # robomimic's playback check: each successful demonstration, played open loop in its own world through the
+    # default (bilateral) executor, succeeds again with its grains within 20 %. Through the stiff servo stepped at
+    # 30 Hz the same motions shook the barley out (2 of 4 on the demo's data, 3-5 grains against 22-37).
+    from workbench.eval.replay import replay_episodes, summarize
+
+    root, _ = tiny_models
+    rows = replay_episodes([root / "demos.h5"], tmp_path / "replay", workers=2)
+    assert rows and all(r["recorded_grains"] >= 5 for r in rows)
+    summary = summarize(rows)["all"]
+    assert summary["success"] == summary["n"] and summary["grains_within_20pct"] == summary["n"], rows
+    assert summary["protective_stops"] == 0
+    # Resumed: the finished cases are kept, not run again.
+    again = replay_episodes([root / "demos.h5"], tmp_path / "replay", workers=1)
+    assert [r["grains"] for r in again] == [r["grains"] for r in rows]
+
+
+def test_replay_refuses_what_holds_no_timed_motion(tmp_path):
+    from learners.synthetic import write_episodes
+    from workbench.errors import UserError
+    from workbench.execution.replay import load_recorded_motion
+
+    planned = write_episodes(tmp_path / "planned.h5", [{"frames": 5, "source": "planner"}])
+    with pytest.raises(UserError, match="planner episode.*no motion to replay"):
+        load_recorded_motion(planned, 0)
+    with pytest.raises(UserError, match="has no episode 3"):
+        load_recorded_motion(planned, 3)
