@@ -142,6 +142,9 @@ class LSTMConfig:
     Attributes:
         feature_dim: DCAE features per step (10 in the paper); must match the DCAE.
         joint_dim: joint angles per step (6).
+        force_dim: contact-force components per step: 0 (the paper's LSTM, features + joints) or 3 (force-aware:
+            the slave's 5 Hz-filtered contact force, world frame, N, in the input and predicted with the next
+            joints, as bilateral-control imitation learning does; the episodes' ``obs/reflected_force``).
         hidden_size: LSTM units per layer.
         num_layers: stacked LSTM layers ("the model may contain multiple LSTM layers").
         dropout: dropout between stacked LSTM layers (0 with one layer).
@@ -152,6 +155,7 @@ class LSTMConfig:
 
     feature_dim: int = 10
     joint_dim: int = 6
+    force_dim: int = 0
     hidden_size: int = 100
     num_layers: int = 2
     dropout: float = 0.0
@@ -166,6 +170,9 @@ class LSTMConfig:
                 raise UserError(f"LSTMConfig.{name}={getattr(self, name)}: must be at least 1")
         if self.joint_dim < 0:
             raise UserError(f"LSTMConfig.joint_dim={self.joint_dim}: must be >= 0 (6 for the UR5)")
+        if self.force_dim not in (0, 3):
+            raise UserError(f"LSTMConfig.force_dim={self.force_dim}: use 0 (the paper's inputs) or 3 (the contact "
+                             f"force, N, world frame)")
         if not 0.0 <= self.dropout < 1.0:
             raise UserError(f"LSTMConfig.dropout={self.dropout}: must be in [0, 1)")
         if self.input_noise_std < 0:
@@ -177,7 +184,17 @@ class LSTMConfig:
 
     @property
     def input_dim(self) -> int:
-        return self.feature_dim + self.joint_dim
+        return self.feature_dim + self.joint_dim + self.force_dim
+
+    @property
+    def joints(self) -> slice:
+        """Where the joint angles sit in an input or output vector ``[features, joints, force]``."""
+        return slice(self.feature_dim, self.feature_dim + self.joint_dim)
+
+    @property
+    def force(self) -> slice:
+        """Where the contact force sits (empty with ``force_dim`` 0)."""
+        return slice(self.feature_dim + self.joint_dim, self.input_dim)
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}

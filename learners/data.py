@@ -291,6 +291,22 @@ def read_wrench(info: EpisodeInfo) -> np.ndarray:
     return _read(info, "ft").astype(np.float32)
 
 
+def read_contact_force(info: EpisodeInfo) -> np.ndarray:
+    """One episode's contact force as the master felt it: ``obs/reflected_force``'s force, float32 ``(T, 3)``
+    (N, world frame, 5 Hz low-passed). Recorded by teleoperation (scripted or human), not by the planner.
+
+    Raises:
+        UserError: the episode has none (a planner or imported episode); the fix names the data.
+    """
+    with open_episode_file(info.file) as f:
+        present = "reflected_force" in f["data"][info.name]["obs"]
+    if not present:
+        raise UserError(f"{info.file}:{info.name} has no obs/reflected_force, which a force-aware LSTM (--force) "
+                        f"reads: train it on teleoperated demonstrations (`workbench collect`, `workbench teleop`), "
+                        f"or drop --force")
+    return _read(info, "reflected_force")[:, :3].astype(np.float32)
+
+
 @dataclass
 class ImageSet:
     """Preloaded crops of some episodes.

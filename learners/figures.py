@@ -81,14 +81,15 @@ def plot_reconstructions(path: str | os.PathLike, panels: Mapping[str, tuple[np.
 
 def plot_joint_predictions(path: str | os.PathLike, actual: np.ndarray, predicted: np.ndarray,
                            title: str = "LSTM one-step joint predictions (held out)") -> Path:
-    """Actual joint angles ``(T, J)`` against the predictions for the same steps ``(T, J)``, radians."""
+    """Actual joint angles ``(T, J)`` against the predictions for the same steps ``(T, J)``, radians; with
+    ``J = 9`` the last three columns are a force-aware LSTM's contact force (N)."""
     joints = actual.shape[1]
     fig, axes = plt.subplots(joints, 1, figsize=(6, 1.1 * joints + 0.6), sharex=True, squeeze=False)
     for j in range(joints):
         ax = axes[j, 0]
         ax.plot(actual[:, j], color="k", lw=1.2, label="recorded")
         ax.plot(predicted[:, j], color="tab:orange", lw=1.0, ls="--", label="predicted")
-        ax.set_ylabel(f"q{j + 1} [rad]", fontsize=8)
+        ax.set_ylabel(f"q{j + 1} [rad]" if j < 6 else f"F{'xyz'[j - 6]} [N]", fontsize=8)
         ax.tick_params(labelsize=7)
     axes[0, 0].legend(fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("step (10 Hz)")

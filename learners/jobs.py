@@ -35,6 +35,7 @@ from learners.data import (
     EpisodeFilter,
     EpisodeInfo,
     list_episodes,
+    read_contact_force,
     load_images,
     load_sequences,
     provenance,
@@ -169,13 +170,15 @@ def train_dcae_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     return JobResult(Path(out), figures, summary)
 
 
-def _episode_inputs(dcae, sequences, batch_size: int, device: torch.device) -> list[np.ndarray]:
-    """Raw LSTM inputs ``(T, F + J)`` per episode: DCAE features then joint angles."""
+def _episode_inputs(dcae, sequences, batch_size: int, device: torch.device, forces=None) -> list[np.ndarray]:
+    """Raw LSTM inputs ``(T, F + J [+ 3])`` per episode: DCAE features, joint angles, and with ``forces`` (one
+    ``(T, 3)`` contact force per episode, N) the force."""
     out = []
     dcae.model.to(device)
-    for seq in sequences:
+    for k, seq in enumerate(sequences):
         feats = evaluate_dcae(dcae.model, seq.images, batch_size, device=device)["features"]
-        out.append(np.concatenate([feats, seq.joints.astype(np.float64)], axis=1))
+        parts = [feats, seq.joints.astype(np.float64)] + ([forces[k].astype(np.float64)] if forces else [])
+        out.append(np.concatenate(parts, axis=1))
     dcae.model.cpu()
     return out
 
@@ -193,12 +196,15 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     train_eps, held_eps = split_episodes(chosen, ccfg.holdout, tcfg.seed)
     modality = dcae.config.modality
     device = resolve_device(tcfg.device)
+    force_dim = model_config.force_dim if model_config is not None else 0
     with thread_limit(tcfg.threads):
+        train_forces = [read_contact_force(e) for e in train_eps] if force_dim else None
+        held_forces = [read_contact_force(e) for e in held_eps] if force_dim else None
         train_sequences = load_sequences(train_eps, modality, dcae.normaliser)
         held_sequences = load_sequences(held_eps, modality, dcae.normaliser)
-        train_raw = _episode_inputs(dcae, train_sequences, 256, device)
-        held_raw = _episode_inputs(dcae, held_sequences, 256, device)
-    joint_dim = train_raw[0].shape[1] - dcae.config.feature_dim
+        train_raw = _episode_inputs(dcae, train_sequences, 256, device, train_forces)
+        held_raw = _episode_inputs(dcae, held_sequences, 256, device, held_forces)
+    joint_dim = train_raw[0].shape[1] - dcae.config.feature_dim - force_dim
     if model_config is None:
         model_config = LSTMConfig(feature_dim=dcae.config.feature_dim, joint_dim=joint_dim)
     if (model_config.feature_dim, model_config.joint_dim) != (dcae.config.feature_dim, joint_dim):
@@ -216,7 +222,8 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
         preds = [queue_predictions(model, s, model_config.window) for s in calib_seqs]
     surprise = np.concatenate([feature_surprise(p[:-1, :f], s[1:, :f]) for p, s in zip(preds, calib_seqs, strict=True)])
     threshold = calibrate("surprise", surprise, ccfg.quantile, ccfg.low_quantile, source)
-    joint_err = np.concatenate([np.abs(normaliser.denormalise(p[:-1])[:, f:] - normaliser.denormalise(s[1:])[:, f:])
+    js = model_config.joints
+    joint_err = np.concatenate([np.abs(normaliser.denormalise(p[:-1])[:, js] - normaliser.denormalise(s[1:])[:, js])
                                 for p, s in zip(preds, calib_seqs, strict=True)])
     # The force signal: |filtered F| over every selected demonstration (the range the policy has felt).
     forces = np.concatenate([force_magnitudes(read_wrench(e), DEFAULT_RATE_HZ) for e in chosen])
@@ -297,7 +304,7 @@ def _learned_thresholds(members, bank: FeatureBank | None, calib_seqs, preds, co
         if np.isfinite(values).any():  # a single training episode, no held-out one: nothing to compare with
             out.append(calibrate("feature_novelty", values, ccfg.quantile, ccfg.low_quantile, source, bank.params()))
     if members:
-        joints = slice(config.feature_dim, None)
+        joints = config.joints
         every = [np.concatenate([p[None], ensemble_predictions(members, s, config.window)])  # (K, T, D)
                  for p, s in zip(preds, calib_seqs, strict=True)]
         values = np.concatenate([disagreement(e, joints) for e in every])

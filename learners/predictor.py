@@ -40,11 +40,13 @@ class Prediction(NamedTuple):
         next_joints: float64 ``(6,)``, the slave joint targets for t+1, radians.
         next_features: float64 ``(F,)``, the DCAE features predicted for t+1 (DCAE units).
         confidence: this step's signals against the calibrated thresholds.
+        next_force: float64 ``(3,)``, a force-aware LSTM's contact force for t+1 (N, world frame); None otherwise.
     """
 
     next_joints: np.ndarray
     next_features: np.ndarray
     confidence: Confidence
+    next_force: np.ndarray | None = None
 
 
 class QueuedLSTM:
@@ -172,7 +174,8 @@ class OnlinePredictor:
 
         Args:
             obs: one frame, keyed as the HDF5 ``obs`` group: ``"joint_pos"`` float ``(6,)`` radians and
-                the DCAE's modality, ``"rgb"`` uint8 ``(130, 130, 3)`` or ``"depth"`` float32 ``(130, 130)`` metres.
+                the DCAE's modality, ``"rgb"`` uint8 ``(130, 130, 3)`` or ``"depth"`` float32 ``(130, 130)`` metres;
+                for a force-aware LSTM also ``"reflected_force"`` ``(3,)`` or ``(6,)`` (N, world frame, filtered).
 
         Returns:
             ``Prediction(next_joints (6,) rad, next_features (F,), confidence)``. ``confidence.signals``
@@ -190,8 +193,15 @@ class OnlinePredictor:
             raise UserError(f"joint_pos has {joints.shape[0]} angles, the LSTM expects {self.lstm.config.joint_dim}")
         if not np.all(np.isfinite(joints)):
             raise ValueError(f"joint_pos must be finite angles (rad), got {np.round(joints, 4).tolist()}")
+        config = self.lstm.config
+        parts = [joints]
+        if config.force_dim:
+            if obs.get("reflected_force") is None:
+                raise UserError("this LSTM is force-aware (trained with --force): obs needs 'reflected_force', the "
+                                "slave's 5 Hz-filtered contact force (N, world frame), as the execution loop gives it")
+            parts.append(np.asarray(obs["reflected_force"], dtype=np.float64).reshape(-1)[: config.force_dim])
         features, novelty, mc = self.encode(obs[self.modality])
-        sensed = (np.concatenate([features, joints]) * self._scale + self._offset).astype(np.float32)
+        sensed = (np.concatenate([features, *parts]) * self._scale + self._offset).astype(np.float32)
         signals = {"novelty": novelty}
         if self._predicted is not None:
             f = self.feature_dim
@@ -207,9 +217,10 @@ class OnlinePredictor:
         self._predicted = self.queue.push(x)
         if self.members:
             every = np.stack([self._predicted] + [self.queue.run(m) for m in self.members])
-            signals["ensemble"] = float(disagreement(every, slice(self.feature_dim, None)))
+            signals["ensemble"] = float(disagreement(every, config.joints))
         raw = (self._predicted.astype(np.float64) - self._offset) / self._scale
-        return Prediction(raw[self.feature_dim:], raw[: self.feature_dim], self.calibration.assess(signals))
+        return Prediction(raw[config.joints], raw[: self.feature_dim], self.calibration.assess(signals),
+                          raw[config.force] if config.force_dim else None)
 
 
 def load_predictor(lstm_path: str | os.PathLike, dcae_path: str | os.PathLike | None = None,

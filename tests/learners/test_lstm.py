@@ -92,3 +92,22 @@ def test_lstm_training_is_reproducible_by_seed():
 
     a, b = run(1), run(1)
     assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_a_force_aware_config_places_the_force_after_the_joints_and_refuses_other_sizes():
+    cfg = LSTMConfig(force_dim=3)
+    assert cfg.input_dim == 19 and cfg.joints == slice(10, 16) and cfg.force == slice(16, 19)
+    assert LSTMConfig().force == slice(16, 16)  # the paper's LSTM: no force
+    assert LSTMConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ValueError, match="force_dim=2.*0 .*or 3"):
+        LSTMConfig(force_dim=2)
+
+
+def test_force_aware_training_on_episodes_without_the_force_names_the_fix(episode_file, trained, tmp_path):
+    from learners.data import EpisodeFilter
+    from learners.jobs import train_lstm_job
+
+    with pytest.raises(ValueError, match="no obs/reflected_force.*teleoperated demonstrations.*drop --force"):
+        train_lstm_job([episode_file], [EpisodeFilter(sources=("teleop",))], trained["dir"] / "DCAE.pt",
+                       tmp_path / "f.pt", model_config=LSTMConfig(force_dim=3),
+                       train_config=LSTMTrainConfig(iterations=2, progress=False, device="cpu", ensemble=1))

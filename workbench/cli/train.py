@@ -109,6 +109,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                       help="stacked LSTM layers (default %(default)s)")
     lstm.add_argument("--noise", type=float, default=LSTMConfig.input_noise_std,
                       help="input noise std, normalised units (default %(default)g)")
+    lstm.add_argument("--force", action="store_true",
+                      help="force-aware: the slave's filtered contact force (obs/reflected_force, N) in the input and "
+                           "predicted with the next joints; the bilateral executor pushes against the predicted "
+                           "force (default off: the paper's LSTM, features + joints)")
     lstm.add_argument("--ensemble", type=int, default=LSTMTrainConfig.ensemble, metavar="K",
                       help="LSTMs for the ensemble confidence signal, the main one included; the K-1 others train "
                            "on bootstrap resamples, each as long as the main one (default %(default)s; 1: off)")
@@ -224,7 +228,8 @@ def run_lstm(args: argparse.Namespace) -> int:
     result = train_lstm_job(
         args.data, filters, args.dcae, args.out,
         model_config=LSTMConfig(feature_dim=dcae.config.feature_dim, hidden_size=args.hidden_size,
-                                num_layers=args.layers, window=args.window, input_noise_std=args.noise),
+                                num_layers=args.layers, window=args.window, input_noise_std=args.noise,
+                                force_dim=3 if args.force else 0),
         train_config=LSTMTrainConfig(iterations=args.iterations, batch_size=args.batch_size, lr=args.lr,
                                      seed=args.seed, device=args.device, threads=threads,
                                      progress=not args.quiet, ensemble=args.ensemble,

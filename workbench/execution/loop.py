@@ -151,10 +151,11 @@ def run_episode(cell, policy: Policy, config: LoopConfig | None = None,
         t = servo.t
         # A policy that does not say (no Policy base) reads every crop.
         sensed = cell.sense(images=getattr(policy, "wants_images", lambda: True)())
-        action = policy.act(Observation(t=t, **sensed, protective_stops=len(servo.guard.stops)))
+        action = policy.act(Observation(t=t, **sensed, protective_stops=len(servo.guard.stops),
+                                        contact_force=servo.guard.filtered.copy()))
         latencies.append((time.perf_counter() - start) * 1000)
         ticks_by_policy[action.source] += 1
-        goal = servo.set_goal(action.joint_target)
+        goal = servo.set_goal(action.joint_target, action.contact_force)
         log.append({"t": round(t, 4), "source": action.source, "target": goal.round(5).tolist(),
                     **{k: v for k, v in action.info.items() if isinstance(v, (int, float, str))}})
         if action.done:

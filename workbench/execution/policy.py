@@ -27,6 +27,9 @@ class Observation:
         protective_stops: protective stops so far this episode (`workbench.sim.safety`): what a UR
             controller reports to its program. A stop between two prediction ticks (an impact is over
             within a tick, faster than any 10 Hz signal) shows here at the next tick.
+        contact_force: (3,) the slave's contact force, world frame, low-passed at 5 Hz (N): what the master
+            reflects to the operator in teaching (the episodes' `obs/reflected_force`); None where the caller
+            has none (the loop always gives it).
     """
 
     t: float
@@ -35,10 +38,12 @@ class Observation:
     joint_pos: np.ndarray
     ft: np.ndarray
     protective_stops: int = 0
+    contact_force: np.ndarray | None = None
 
     def as_obs_dict(self) -> dict[str, np.ndarray]:
         """Keyed like the HDF5 episode's `obs` group (what the learners read)."""
-        return {"rgb": self.rgb, "depth": self.depth, "joint_pos": self.joint_pos, "ft": self.ft}
+        return {"rgb": self.rgb, "depth": self.depth, "joint_pos": self.joint_pos, "ft": self.ft,
+                "reflected_force": self.contact_force}
 
 
 @dataclass(frozen=True)
@@ -50,12 +55,16 @@ class Action:
         source: which policy produced it ("learned", "planner").
         done: the policy considers the scoop finished.
         info: signals worth logging (confidence ratios, the planner's phase, ...).
+        contact_force: (3,) the contact force the policy expects at the target (N, world frame; a force-aware
+            learner's prediction), or None. The bilateral executor's hand pushes against it as the demonstrator
+            pushed against what they felt, so the spoon goes as deep as the force says; the servo ignores it.
     """
 
     joint_target: np.ndarray
     source: str
     done: bool = False
     info: dict = field(default_factory=dict)
+    contact_force: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

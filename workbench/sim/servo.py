@@ -64,8 +64,10 @@ class JointServo:
         """Seconds since `reset()`: control ticks run x tick_dt."""
         return self.tick * self.tick_dt
 
-    def set_goal(self, joint_target) -> np.ndarray:
-        """The target of the next period, clipped to the joint limits (rad, (6,)); returns the clipped goal."""
+    def set_goal(self, joint_target, contact_force=None) -> np.ndarray:
+        """The target of the next period, clipped to the joint limits (rad, (6,)); returns the clipped goal.
+        `contact_force` (a force-aware policy's expected contact force) means nothing to a stiff position servo:
+        the bilateral executor uses it."""
         target = np.asarray(joint_target, dtype=float).reshape(-1)
         if target.shape != (6,):
             raise ValueError(f"a joint target has 6 angles (rad), got shape {np.shape(joint_target)}")

@@ -48,6 +48,12 @@ class TargetHand(Device):
         self.slave, self.dt, self.gains, self.pace = slave, dt, gains, pace
         self.pose: np.ndarray | None = None
         self.velocity = np.zeros(6)
+        self.counter_force = np.zeros(3)  # N, world frame: the push against an expected contact force
+
+    def expect(self, contact_force: np.ndarray | None) -> None:
+        """Push against the contact force the target expects (N, world frame; None: none), as the demonstrator
+        pushed against what they felt: where the contact is not there yet, the spoon keeps going until it is."""
+        self.counter_force = np.zeros(3) if contact_force is None else -np.asarray(contact_force, dtype=float)[:3]
 
     def aim(self, q: np.ndarray) -> None:
         """This physics step's joint target (rad, (6,))."""
@@ -65,7 +71,8 @@ class TargetHand(Device):
     def read(self, view: OperatorView) -> DeviceCommand:
         if self.pose is None:
             return DeviceCommand.idle()
-        feedforward = np.concatenate([self.pace[0] * self.velocity[:3], self.pace[1] * self.velocity[3:]])
+        feedforward = np.concatenate([self.pace[0] * self.velocity[:3] + self.counter_force,
+                                      self.pace[1] * self.velocity[3:]])
         return DeviceCommand(hand_wrench(view, self.pose[:3, 3], self.pose[:3, :3], self.gains, feedforward))
 
 
@@ -106,6 +113,12 @@ class BilateralServo(JointServo):
         self.max_target_step = 0.0
         self.last_stop: dict | None = None
         self._resumed_at = -np.inf
+
+    def set_goal(self, joint_target, contact_force=None) -> np.ndarray:
+        """As `JointServo.set_goal`; `contact_force` (3,) N, world frame: the hand pushes against it (`TargetHand.expect`)."""
+        goal = super().set_goal(joint_target)
+        self.hand.expect(contact_force)
+        return goal
 
     def run_period(self, max_ticks: int | None = None, on_tick: Callable[[float], None] | None = None) -> int:
         """As `JointServo.run_period`: the period's ticks, ended early by a protective stop after its hold and
@@ -154,6 +167,7 @@ class BilateralServo(JointServo):
         held = self.controller.q_cmd.copy()
         self.hand.aim(held)
         self.hand.hold()
+        self.hand.expect(None)  # pressing on against what tripped the stop would trip it again
         self.command = held
         self.segment_start, self.goal = held.copy(), held.copy()
         self._resumed_at = self.t

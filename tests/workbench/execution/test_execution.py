@@ -304,3 +304,54 @@ def test_replay_refuses_what_holds_no_timed_motion(tmp_path):
         load_recorded_motion(planned, 0)
     with pytest.raises(UserError, match="has no episode 3"):
         load_recorded_motion(planned, 3)
+
+
+def test_a_force_aware_lstm_reads_and_predicts_the_contact_force_and_the_hand_pushes_against_it(tiny_models, tmp_path):
+    from learners.checkpoint import load_lstm
+    from learners.data import EpisodeFilter
+    from learners.jobs import train_lstm_job
+    from learners.lstm import LSTMConfig
+    from learners.predictor import load_predictor
+    from learners.train import LSTMTrainConfig
+    from workbench.errors import UserError
+    from workbench.execution.learned import LearnedPolicy
+    from workbench.execution.policy import Observation
+    from workbench.sim.cell import CellConfig, ScoopCell
+
+    root, plan = tiny_models
+    out = tmp_path / "lstm_force.pt"
+    train_lstm_job([root / "demos.h5"], [EpisodeFilter()], root / "dcae.pt", out,
+                   model_config=LSTMConfig(force_dim=3),
+                   train_config=LSTMTrainConfig(iterations=60, seed=0, progress=False, device="cpu", ensemble=1))
+    assert load_lstm(out).config.input_dim == 10 + 6 + 3
+    predictor = load_predictor(out)
+    with ScoopCell(CellConfig(bowl="yellow", volume="low", position="s1", seed=plan[0].seed)) as cell:
+        sensed = cell.sense()
+        with pytest.raises(UserError, match="force-aware.*reflected_force"):
+            predictor.step({k: v for k, v in sensed.items()})
+        policy = LearnedPolicy(predictor)
+        policy.reset()
+        action = policy.act(Observation(t=0.0, **sensed, contact_force=np.zeros(3)))
+        assert action.contact_force.shape == (3,) and np.isfinite(action.contact_force).all()
+        # Through the bilateral executor the hand pushes against the predicted force: a whole short run goes.
+        result = run_episode(cell, LearnedPolicy(load_predictor(out), horizon_s=1.0), LoopConfig(max_seconds=1.0))
+        assert result.duration >= 1.0 and not result.safety["stopped"]
+
+
+def test_the_target_hand_pushes_against_the_expected_contact_force():
+    from workbench.teleop.devices import HandGains, OperatorView
+    from workbench.teleop.follower import TargetHand
+
+    class _Kinematics:  # the spoon's pose for a joint target: here the identity, the spoon at the origin
+        def tcp_matrix_at(self, q):
+            return np.eye(4)
+
+    hand = TargetHand(_Kinematics(), dt=1 / 240, gains=HandGains())
+    view = OperatorView(t=0.0, tcp_pose=np.eye(4), tcp_velocity=np.zeros(6), reflected_wrench=np.zeros(6),
+                        bowl_xy=(0.5, 0.0))
+    hand.aim(np.zeros(6))
+    assert np.allclose(hand.read(view).wrench, 0.0)  # at the target, nothing expected: no push
+    hand.expect(np.array([0.0, 0.0, 8.0]))  # the bowl's floor is expected to push up 8 N
+    np.testing.assert_allclose(hand.read(view).wrench[:3], [0.0, 0.0, -8.0])  # so the hand pushes down 8 N
+    hand.expect(np.array([0.0, 0.0, 80.0]))
+    assert np.linalg.norm(hand.read(view).wrench[:3]) == pytest.approx(HandGains().max_force)  # bounded, as a hand
