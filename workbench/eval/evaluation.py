@@ -215,6 +215,15 @@ def _stored_stamp(path: Path) -> dict | None:
     return row.get("stamp") if isinstance(row, dict) else None
 
 
+def close_progress_and_pool(bar, pool) -> None:
+    """End a parallel evaluation: close its progress bar and stop its worker processes (either may be None)."""
+    if bar is not None:
+        bar.close()
+    if pool is not None:
+        pool.terminate()
+        pool.join()
+
+
 def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | None, workers: int = 1,
               tick_hz: float = LoopConfig.tick_hz, horizon_s: float = DEFAULT_HORIZON_S, progress=None,
               overwrite: bool = False, safety: SafetyConfig | None = None, runner=None,
@@ -248,7 +257,8 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
     # Checkpoints are read (and refused when bad) before anything is created or run.
     fingerprints = checkpoint_fingerprints(dcae, lstm)
     gate = load_settings(lstm, fingerprints.get("lstm")) if any(split_policy(c.policy)[1] for c in cases) else None
-    loop = LoopConfig(tick_hz=tick_hz, safety=safety or SafetyConfig(), executor=executor)  # every loop parameter is in the stamp
+    # Every loop parameter is in the stamp.
+    loop = LoopConfig(tick_hz=tick_hz, safety=safety or SafetyConfig(), executor=executor)
     stamps = {c.name: case_stamp(c, loop, horizon_s, fingerprints, gate) for c in cases}
     if stamp_extra:
         stamps = {name: {**stamp, **normalized(stamp_extra)} for name, stamp in stamps.items()}
@@ -290,11 +300,7 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
                                 last=f"{row['policy']}@{row['position']} {'success' if row['success'] else 'failure'}")
                 bar.update(1)
     finally:
-        if bar is not None:
-            bar.close()
-        if pool is not None:
-            pool.terminate()
-            pool.join()
+        close_progress_and_pool(bar, pool)
     wanted = {c.name for c in cases}
     return [json.loads(p.read_text()) for p in sorted((out_dir / "cases").glob("*.json")) if p.stem in wanted]
 

@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
 from workbench.errors import UserError
+from workbench.eval.evaluation import close_progress_and_pool
 from workbench.eval.report import wilson_interval
 from workbench.execution.loop import LoopConfig
 
@@ -95,11 +95,7 @@ def replay_episodes(paths: list[Path], out_dir: Path, executor: str = LoopConfig
                 bar.set_postfix(success=f"{sum(r['success'] for r in rows)}/{len(rows)}")
                 bar.update(1)
     finally:
-        if bar is not None:
-            bar.close()
-        if pool is not None:
-            pool.terminate()
-            pool.join()
+        close_progress_and_pool(bar, pool)
     return sorted(rows, key=lambda r: (r["file"], int(r["episode"].split("_")[1])))
 
 
@@ -173,4 +169,3 @@ def _plot(rows: list[dict], path: Path, stamp: dict) -> Path:
     return path
 
 
-__all__ = ["replay_episodes", "summarize", "write_report", "successful_episodes", "asdict"]

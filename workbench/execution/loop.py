@@ -28,7 +28,6 @@ from workbench.execution.policy import Observation, Policy
 from workbench.sim.outcome import ScoopOutcome, scoop_outcome
 from workbench.sim.safety import SafetyConfig
 
-
 EXECUTORS = ("bilateral", "servo")
 
 

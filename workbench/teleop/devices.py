@@ -256,12 +256,15 @@ class HandGains:
     max_torque: float = 1.5
 
 
+DEMONSTRATOR_HAND = HandGains()  # the scripted demonstrator's hand, and the default of a hand in its place
+
+
 def _bounded(vector: np.ndarray, limit: float) -> np.ndarray:
     norm = np.linalg.norm(vector)
     return vector * (limit / norm) if norm > limit else vector
 
 
-def hand_wrench(view: OperatorView, target: np.ndarray, R_target: np.ndarray, gains: HandGains = HandGains(),
+def hand_wrench(view: OperatorView, target: np.ndarray, R_target: np.ndarray, gains: HandGains = DEMONSTRATOR_HAND,
                 feedforward: np.ndarray | None = None) -> np.ndarray:
     """The wrench (6,) an operator's hand puts on the handle to bring the spoon (`view.tcp_pose`) to `target`
     (3,) m with orientation `R_target` (3,3): spring on the error, damping on the spoon's velocity, plus

@@ -27,7 +27,15 @@ import numpy as np
 from workbench.sim.safety import SafetyConfig
 from workbench.sim.servo import JointServo
 from workbench.teleop.bilateral import BilateralConfig, BilateralController
-from workbench.teleop.devices import Device, DeviceCommand, HandGains, OperatorView, hand_wrench, rotation_vector
+from workbench.teleop.devices import (
+    DEMONSTRATOR_HAND,
+    Device,
+    DeviceCommand,
+    HandGains,
+    OperatorView,
+    hand_wrench,
+    rotation_vector,
+)
 from workbench.teleop.session import operator_view
 
 
@@ -44,7 +52,7 @@ class TargetHand(Device):
 
     name = "target"
 
-    def __init__(self, slave, dt: float, gains: HandGains = HandGains(), pace: tuple[float, float] = (0.0, 0.0)):
+    def __init__(self, slave, dt: float, gains: HandGains = DEMONSTRATOR_HAND, pace: tuple[float, float] = (0.0, 0.0)):
         self.slave, self.dt, self.gains, self.pace = slave, dt, gains, pace
         self.pose: np.ndarray | None = None
         self.velocity = np.zeros(6)
@@ -93,7 +101,7 @@ class BilateralServo(JointServo):
     """
 
     def __init__(self, cell, tick_hz: float, policy_hz: float, safety: SafetyConfig | None = None,
-                 bilateral: BilateralConfig | None = None, gains: HandGains = HandGains(), pace: bool = True):
+                 bilateral: BilateralConfig | None = None, gains: HandGains = DEMONSTRATOR_HAND, pace: bool = True):
         self._bilateral = replace(bilateral or BilateralConfig(), safety=safety or SafetyConfig())
         self._gains = gains
         b = self._bilateral
@@ -115,7 +123,8 @@ class BilateralServo(JointServo):
         self._resumed_at = -np.inf
 
     def set_goal(self, joint_target, contact_force=None) -> np.ndarray:
-        """As `JointServo.set_goal`; `contact_force` (3,) N, world frame: the hand pushes against it (`TargetHand.expect`)."""
+        """As `JointServo.set_goal`; `contact_force` (3,) N, world frame: the hand pushes against it
+        (`TargetHand.expect`)."""
         goal = super().set_goal(joint_target)
         self.hand.expect(contact_force)
         return goal

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.sim.geometry import SPOON_CUP_HALF_LENGTH
-from workbench.teleop.devices import DONE, Device, DeviceCommand, HandGains, OperatorView, hand_wrench
+from workbench.teleop.devices import DEMONSTRATOR_HAND, DONE, Device, DeviceCommand, OperatorView, hand_wrench
 
 
 def min_jerk(s: float) -> float:
@@ -87,7 +87,7 @@ class ScriptedOperator(Device):
     name = "scripted"
 
     # The operator's arm: a compliant push toward the target, bounded (`HandGains`' defaults are these).
-    GAINS = HandGains()
+    GAINS = DEMONSTRATOR_HAND
 
     def __init__(self, seed: int, floor_z: float, rim_z: float):
         if rim_z <= floor_z:
