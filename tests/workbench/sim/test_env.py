@@ -62,8 +62,11 @@ def test_same_seed_same_first_observation_as_the_cell_itself():
     np.testing.assert_array_equal(a["depth"], depth)
 
 
-def test_targets_are_clipped_and_speed_limited_and_the_horizon_scores_the_scoop():
-    env = ScoopEnv(max_seconds=0.2, **FAST)  # two steps of 0.1 s
+@pytest.mark.parametrize("executor", ["bilateral", "servo"])
+def test_targets_are_clipped_and_speed_limited_and_the_horizon_scores_the_scoop(executor):
+    from workbench.execution.loop import LoopConfig
+
+    env = ScoopEnv(max_seconds=0.2, loop=LoopConfig(executor=executor), **FAST)  # two steps of 0.1 s
     try:
         obs, _ = env.reset(seed=0)
         target = np.asarray(obs["joint_pos"], dtype=float).copy()
@@ -72,7 +75,10 @@ def test_targets_are_clipped_and_speed_limited_and_the_horizon_scores_the_scoop(
         assert not truncated and not terminated and reward == 0.0 and "is_success" not in info
         assert info["joint_target"][0] == pytest.approx(env.cell.slave.UPPER[0], abs=1e-6)
         moved = obs["joint_pos"][0] - READY_Q[0]
-        assert 0.05 < moved <= np.pi * 0.1 + 1e-3  # it moved, at most 180 deg/s for 0.1 s
+        assert moved <= np.pi * 0.1 + 1e-3  # at most 180 deg/s for 0.1 s
+        # The stiff servo turns the base at full speed; the bilateral executor's hand pushes the spoon toward the
+        # far pose with at most 20 N, as a person would, and the base has barely begun to turn.
+        assert moved > (0.05 if executor == "servo" else 0.0)
         for bad in (np.full(6, np.nan), [0.0, 0.0, 0.0, 0.0, 0.0, np.inf]):  # refused, and the step not taken
             with pytest.raises(ValueError, match="must be finite"):
                 env.step(bad)
