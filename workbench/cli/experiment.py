@@ -27,6 +27,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--device", default="auto", help="training device: auto (CUDA when present), cpu, cuda")
     p.add_argument("--gate", choices=("confidence", "placement", "both"), default="confidence",
                    help="the hybrid rows' hand-over: the learned signals (default), the placement rule, or both")
+    p.add_argument("--force", action="store_true",
+                   help="force-aware LSTMs (`train lstm --force`: the contact force in input and output) in place "
+                        "of the paper's; its own --out folder")
     p.set_defaults(func=run)
 
 
@@ -39,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
     torch_device(args.device)
     output_dir(args.out)
     scale = replace(Scale.named(args.scale), workers=args.workers)
-    table = PaperReproduction(args.out, scale, seed=args.seed, device=args.device, gate=args.gate).run()
+    table = PaperReproduction(args.out, scale, seed=args.seed, device=args.device, gate=args.gate,
+                              force=args.force).run()
     print(table.read_text())
     return 0

@@ -131,13 +131,15 @@ COMMITTED = {"paper": "paper", "small": "paper_small"}
 class PaperReproduction:
     """Runs the steps into `out_dir` (see the module docstring)."""
 
-    def __init__(self, out_dir: Path, scale: Scale, seed: int = 0, device: str = "auto", gate: str | None = None):
+    def __init__(self, out_dir: Path, scale: Scale, seed: int = 0, device: str = "auto", gate: str | None = None,
+                 force: bool = False):
         from workbench.execution.gate import DEFAULT_GATE, check_gate
         from workbench.provenance import git_state
 
         self.out = Path(out_dir)
         self.scale, self.seed, self.device = scale, seed, device
         self.gate = check_gate(gate or DEFAULT_GATE)  # the hybrid rows' gate (their case stamps record it)
+        self.force = force  # force-aware LSTMs (LSTMConfig.force_dim 3) in place of the paper's
         self._started = time.perf_counter()  # the session's seconds in provenance.json count from here
         self._code = git_state()  # and its commit is the one it started on
         self._check_settings()
@@ -150,8 +152,10 @@ class PaperReproduction:
 
     def settings(self) -> dict:
         """What determines this reproduction's outputs (JSON-normalised): the scale but its workers, the seed."""
-        return normalized({"scale": {k: v for k, v in asdict(self.scale).items() if k != "workers"},
-                           "seed": self.seed})
+        settings = {"scale": {k: v for k, v in asdict(self.scale).items() if k != "workers"}, "seed": self.seed}
+        if self.force:  # absent for the paper's LSTMs, so folders made before the option stay valid
+            settings["lstm"] = "force-aware"
+        return normalized(settings)
 
     def _check_settings(self) -> None:
         """Refuse a folder made with other settings, or by an older workbench that did not record them."""
@@ -239,11 +243,12 @@ class PaperReproduction:
         return out
 
     def lstm(self, column: str, modality: str = "rgb") -> Path:
+        from learners.configs import LSTMConfig
         from learners.experiments import parse_experiment
         from learners.jobs import train_lstm_job
         from learners.train import LSTMTrainConfig
 
-        out = self.models / f"lstm_{column}_{modality}.pt"
+        out = self.models / f"lstm_{column}_{modality}{'_force' if self.force else ''}.pt"
         if out.exists():
             return out
         spec = parse_experiment(column)
@@ -251,6 +256,7 @@ class PaperReproduction:
         self.say(f"4/5 LSTM {column} ({modality})")
         with self.stage(f"4 LSTM {column} ({modality})"):
             train_lstm_job([self.demos], spec.lstm_filters(), dcae, out,
+                           model_config=LSTMConfig(force_dim=3) if self.force else None,
                            train_config=LSTMTrainConfig(iterations=self.scale.lstm_iterations, seed=self.seed,
                                                         device=self.device, threads=1, workers=self.scale.workers),
                            selection=column)

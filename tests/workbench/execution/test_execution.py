@@ -355,3 +355,15 @@ def test_the_target_hand_pushes_against_the_expected_contact_force():
     np.testing.assert_allclose(hand.read(view).wrench[:3], [0.0, 0.0, -8.0])  # so the hand pushes down 8 N
     hand.expect(np.array([0.0, 0.0, 80.0]))
     assert np.linalg.norm(hand.read(view).wrench[:3]) == pytest.approx(HandGains().max_force)  # bounded, as a hand
+
+
+def test_the_paper_reproduction_with_force_aware_lstms_is_its_own_setting(tmp_path):
+    from workbench.errors import UserError
+    from workbench.eval.paper import PaperReproduction, Scale
+
+    paper = PaperReproduction(tmp_path / "paper", Scale.named("small"))
+    assert "lstm" not in paper.settings()  # the paper's LSTMs: the settings of every folder made before the option
+    forced = PaperReproduction(tmp_path / "forced", Scale.named("small"), force=True)
+    assert forced.settings()["lstm"] == "force-aware"
+    with pytest.raises(UserError):  # a folder made with the paper's LSTMs is not continued with force-aware ones
+        PaperReproduction(tmp_path / "paper", Scale.named("small"), force=True)
