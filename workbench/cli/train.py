@@ -113,6 +113,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                       help="force-aware: the slave's filtered contact force (obs/reflected_force, N) in the input and "
                            "predicted with the next joints; the bilateral executor pushes against the predicted "
                            "force (default off: the paper's LSTM, features + joints)")
+    lstm.add_argument("--closed-loop", type=int, default=0, metavar="N",
+                      help="then run the learned policy N times at each position it was taught at (bowl and volume "
+                           "alternating) and report its closed-loop success beside the one-step error; cases in "
+                           "OUT_closed_loop/ (default 0: off)")
     lstm.add_argument("--ensemble", type=int, default=LSTMTrainConfig.ensemble, metavar="K",
                       help="LSTMs for the ensemble confidence signal, the main one included; the K-1 others train "
                            "on bootstrap resamples, each as long as the main one (default %(default)s; 1: off)")
@@ -135,6 +139,8 @@ def _check_before_training(args: argparse.Namespace) -> None:
         number(args.spoon_weight, "--spoon-weight", at_least=0)
     if getattr(args, "ensemble", None) is not None:
         number(args.ensemble, "--ensemble", at_least=1)
+    if getattr(args, "closed_loop", None) is not None:
+        number(args.closed_loop, "--closed-loop", at_least=0)
     if getattr(args, "workers", None) is not None:
         number(args.workers, "--workers", at_least=1)
     for path in args.data:
@@ -242,4 +248,12 @@ def run_lstm(args: argparse.Namespace) -> int:
     print(f"LSTM: {result.summary['train_episodes']} training and {result.summary['held_out_episodes']} held-out "
           f"episodes; one-step joint error {result.summary['one_step_joint_mae_rad']:.4f} rad{ensemble}")
     _report("LSTM", result)
+    if args.closed_loop:
+        from tqdm import tqdm
+
+        from workbench.eval.closed_loop import closed_loop_folder, closed_loop_success, format_summary
+
+        print(format_summary(closed_loop_success(args.out, args.closed_loop, workers=max(1, threads),
+                                                 progress=None if args.quiet else tqdm)))
+        print(f"wrote {closed_loop_folder(args.out) / 'closed_loop.json'}")
     return 0

@@ -367,3 +367,19 @@ def test_the_paper_reproduction_with_force_aware_lstms_is_its_own_setting(tmp_pa
     assert forced.settings()["lstm"] == "force-aware"
     with pytest.raises(UserError):  # a folder made with the paper's LSTMs is not continued with force-aware ones
         PaperReproduction(tmp_path / "paper", Scale.named("small"), force=True)
+
+
+def test_a_trained_lstm_is_judged_in_closed_loop_beside_its_one_step_error(tiny_models, tmp_path):
+    import shutil
+
+    from workbench.eval.closed_loop import closed_loop_folder, closed_loop_success, format_summary
+
+    root, _ = tiny_models
+    lstm = tmp_path / "lstm.pt"
+    shutil.copy(root / "lstm.pt", lstm)
+    shutil.copy(root / "dcae.pt", tmp_path / "dcae.pt")  # found beside the LSTM, as after committing the two
+    summary = closed_loop_success(lstm, seeds=1)
+    assert summary["closed_loop"]["n"] == 1 and list(summary["by_position"]) == ["s1"]
+    assert summary["one_step_joint_mae_rad"] > 0
+    assert json.loads((closed_loop_folder(lstm) / "closed_loop.json").read_text()) == summary
+    assert "closed loop: " in format_summary(summary) and "one-step joint error" in format_summary(summary)
