@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -33,8 +33,9 @@ from learners.episodes.errors import MissingFileError, UserError
 from learners.lstm import MinMaxNormaliser, SequenceLSTM
 
 
-class Prediction(NamedTuple):
-    """What ``OnlinePredictor.step`` returns.
+@dataclass(frozen=True)
+class Prediction:
+    """What ``OnlinePredictor.step`` returns; it unpacks as ``(next_joints, next_features, confidence)``.
 
     Attributes:
         next_joints: float64 ``(6,)``, the slave joint targets for t+1, radians.
@@ -47,6 +48,9 @@ class Prediction(NamedTuple):
     next_features: np.ndarray
     confidence: Confidence
     next_force: np.ndarray | None = None
+
+    def __iter__(self):  # the three it has always unpacked to; a force-aware LSTM's force is read by name
+        return iter((self.next_joints, self.next_features, self.confidence))
 
 
 class QueuedLSTM:

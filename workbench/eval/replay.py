@@ -53,7 +53,7 @@ def replay_case(job: tuple[str, str, str, dict]) -> dict:
         result = run_episode(cell, ReplayPolicy(motion, 1.0 / loop.policy_hz), loop)
     o, safety = result.outcome, result.safety
     row = {"file": path, "episode": name, "key": motion.key, "bowl": motion.cell_config.bowl,
-           "volume": motion.cell_config.volume, "position": motion.cell_config.position_name,
+           "volume": motion.cell_config.volume, "position": motion.position,
            "seed": motion.cell_config.seed, "recorded_grains": motion.grains_scooped, "success": bool(o.success),
            "grains": o.in_spoon, "spilled": o.spilled, "peak_force": safety["peak_force"],
            "protective_stops": len(safety["protective_stops"]), "stamp": stamp}

@@ -37,6 +37,7 @@ class RecordedMotion:
         name: the episode's group ("demo_3"); key, source: its attributes.
         success, grains_scooped: the recorded outcome.
         signal: which recorded joints (`REPLAY_SIGNALS`).
+        position: the episode's position name ("s4"; the world places the bowl by its bowl_xy).
     """
 
     joints: np.ndarray
@@ -48,6 +49,7 @@ class RecordedMotion:
     success: bool
     grains_scooped: int
     signal: str = "joint_pos"
+    position: str = "xy"
 
     @property
     def duration(self) -> float:
@@ -80,7 +82,7 @@ def load_recorded_motion(path: str | Path, episode: int | str, signal: str = "jo
         rate = float(env_args.get("rate_hz", 10.0))
     return RecordedMotion(joints=joints, rate_hz=rate, cell_config=cell_config_from_env_args(env_args, attrs),
                           name=name, key=attrs.key, source=attrs.source, success=bool(attrs.success),
-                          grains_scooped=int(attrs.grains_scooped), signal=signal)
+                          grains_scooped=int(attrs.grains_scooped), signal=signal, position=attrs.position)
 
 
 def _episode_name(data, names: list[str], episode: int | str, path) -> str:
