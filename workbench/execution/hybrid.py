@@ -182,7 +182,8 @@ class HybridPolicy(Policy):
     def _learned_action(self, observation: Observation, prediction) -> Action:
         info = {"confidence_ratio": prediction.confidence.ratio, "signals": dict(prediction.confidence.signals)}
         return Action(np.asarray(prediction.next_joints, dtype=float), "learned",
-                      done=observation.t >= self.learned.horizon_s, info=info, contact_force=prediction.next_force)
+                      done=observation.t >= self.learned.horizon_s, info=info,
+                      contact_force=getattr(prediction, "next_force", None))  # a force-aware LSTM's
 
     def act(self, observation: Observation) -> Action:
         if self.mode == "learned" and not self._checked_placement:

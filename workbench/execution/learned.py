@@ -39,4 +39,5 @@ class LearnedPolicy(Policy):
         prediction = self.predict(observation)
         info = {"confidence_ratio": prediction.confidence.ratio, "signals": dict(prediction.confidence.signals)}
         return Action(np.asarray(prediction.next_joints, dtype=float), self.name,
-                      done=observation.t >= self.horizon_s, info=info, contact_force=prediction.next_force)
+                      done=observation.t >= self.horizon_s, info=info,
+                      contact_force=getattr(prediction, "next_force", None))  # a force-aware LSTM's
