@@ -179,12 +179,6 @@ class HybridPolicy(Policy):
         if self.planner.failure:
             self.switches.append(Switch(observation.t, "planner", "none", self.planner.failure, "planner_failure"))
 
-    def _learned_action(self, observation: Observation, prediction) -> Action:
-        info = {"confidence_ratio": prediction.confidence.ratio, "signals": dict(prediction.confidence.signals)}
-        return Action(np.asarray(prediction.next_joints, dtype=float), "learned",
-                      done=observation.t >= self.learned.horizon_s, info=info,
-                      contact_force=getattr(prediction, "next_force", None))  # a force-aware LSTM's
-
     def act(self, observation: Observation) -> Action:
         if self.mode == "learned" and not self._checked_placement:
             self._checked_placement = True
@@ -218,7 +212,7 @@ class HybridPolicy(Policy):
                                             switch.signal))
                 self.mode = "learned"
             if self.mode == "learned":
-                return self._learned_action(observation, prediction)
+                return self.learned.action(observation, prediction)
         action = self.planner.act(observation)
         return Action(action.joint_target, "planner", action.done, action.info)
 

@@ -35,9 +35,13 @@ class LearnedPolicy(Policy):
         self.last_prediction = self.predictor.step(observation.as_obs_dict())
         return self.last_prediction
 
-    def act(self, observation: Observation) -> Action:
-        prediction = self.predict(observation)
+    def action(self, observation: Observation, prediction) -> Action:
+        """The learned policy's answer to `observation` from `prediction` (what `predict` returned for it): the
+        predicted joints, a force-aware LSTM's predicted contact force, the confidence to log; the hybrid's too."""
         info = {"confidence_ratio": prediction.confidence.ratio, "signals": dict(prediction.confidence.signals)}
         return Action(np.asarray(prediction.next_joints, dtype=float), self.name,
                       done=observation.t >= self.horizon_s, info=info,
-                      contact_force=getattr(prediction, "next_force", None))  # a force-aware LSTM's
+                      contact_force=getattr(prediction, "next_force", None))
+
+    def act(self, observation: Observation) -> Action:
+        return self.action(observation, self.predict(observation))
