@@ -109,18 +109,13 @@ class BilateralServo(JointServo):
         super().__init__(cell, tick_hz, policy_hz, safety=safety)
 
     def reset(self) -> None:
-        """A fresh controller from the slave's current joints (the master is put there), t = 0."""
+        """A fresh controller from the slave's current joints (the master is put there), then `JointServo.reset`."""
         self.cell.master.reset_q(self.arm.get_q())
         self.controller = BilateralController(self.cell, self._bilateral)
         self.hand = TargetHand(self.arm, self.cell.config.physics.time_step, self._gains, self._pace)
-        self.guard = self.controller.guard
+        self.guard = self.controller.guard  # the controller's protective stop is the one watched and reported
         self.cell.force_guard = self.guard
-        self.command = self.arm.get_q()
-        self.segment_start, self.goal = self.command.copy(), self.command.copy()
-        self.tick = 0
-        self.max_target_step = 0.0
-        self.last_stop: dict | None = None
-        self._resumed_at = -np.inf
+        super().reset()
 
     def set_goal(self, joint_target, contact_force=None) -> np.ndarray:
         """As `JointServo.set_goal`; `contact_force` (3,) N, world frame: the hand pushes against it
