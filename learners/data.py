@@ -260,9 +260,12 @@ class ImageNormaliser:
         return cls(str(d["modality"]), float(d["depth_near_m"]), float(d["depth_far_m"]))
 
 
-def _read(info: EpisodeInfo, key: str) -> np.ndarray:
+def _read(info: EpisodeInfo, key: str, missing: str | None = None) -> np.ndarray:
+    """``obs/<key>`` of one episode; an absent key is a UserError (``missing``, when given, is its whole message)."""
     with open_episode_file(info.file) as f:
         group = f["data"][info.name]["obs"]
+        if key not in group and missing is not None:
+            raise UserError(missing)
         if key not in group:
             hint = " (record with the depth camera on, or use modality 'rgb')" if key == "depth" else ""
             raise UserError(f"{info.file}:/data/{info.name}/obs has no {key!r}; present: "
@@ -298,13 +301,9 @@ def read_contact_force(info: EpisodeInfo) -> np.ndarray:
     Raises:
         UserError: the episode has none (a planner or imported episode); the fix names the data.
     """
-    with open_episode_file(info.file) as f:
-        present = "reflected_force" in f["data"][info.name]["obs"]
-    if not present:
-        raise UserError(f"{info.file}:{info.name} has no obs/reflected_force, which a force-aware LSTM (--force) "
-                        f"reads: train it on teleoperated demonstrations (`workbench collect`, `workbench teleop`), "
-                        f"or drop --force")
-    return _read(info, "reflected_force")[:, :3].astype(np.float32)
+    missing = (f"{info.file}:{info.name} has no obs/reflected_force, which a force-aware LSTM (--force) reads: "
+               f"train it on teleoperated demonstrations (`workbench collect`, `workbench teleop`), or drop --force")
+    return _read(info, "reflected_force", missing)[:, :3].astype(np.float32)
 
 
 @dataclass
