@@ -13,7 +13,7 @@ import json
 from pathlib import Path
 
 from workbench.errors import UserError
-from workbench.eval.report import wilson_interval
+from workbench.eval.report import summarize
 
 
 def closed_loop_folder(lstm: Path) -> Path:
@@ -40,17 +40,16 @@ def closed_loop_success(lstm: Path, seeds: int, workers: int = 1, progress=None)
                      progress=progress)
     training = loaded.meta.get("training", {})
     history = training.get("history", {})
+    figures = summarize(rows)["learned"]  # the comparison's own figures of these cases, per position and "all"
 
-    def block(rs: list[dict]) -> dict:
-        k, n = sum(r["success"] for r in rs), len(rs)
-        return {"success": k, "n": n, "wilson95": list(wilson_interval(k, n)),
-                "protective_stops": sum(r["protective_stops"] for r in rs),
-                "peak_force": max((r["peak_force"] for r in rs), default=0.0)}
+    def block(f: dict) -> dict:
+        return {"success": f["successes"], "n": f["trials"], "wilson95": f["success_ci95"],
+                "protective_stops": f["protective_stops"], "peak_force": f["peak_force"]}
 
     summary = {"lstm": str(lstm), "one_step_joint_mae_rad": training.get("one_step_joint_mae_rad"),
                "final_held_out_loss": (history.get("held_out_loss") or [None])[-1],
-               "closed_loop": block(rows),
-               "by_position": {p: block([r for r in rows if r["position"] == p]) for p in positions}}
+               "closed_loop": block(figures["all"]),
+               "by_position": {p: block(figures[p]) for p in positions}}
     (out / "closed_loop.json").write_text(json.dumps(summary, indent=1))
     return summary
 
