@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import shlex
-import sys
+import time
 from pathlib import Path
 
 from workbench.cli.help import examples
@@ -20,7 +19,8 @@ def register(actions: argparse._SubParsersAction) -> None:
         description="Play every successful episode of the files open loop (`run --policy replay`) in the world it "
                     "was recorded in, through the execution path every policy takes; report success (Wilson 95 %%), "
                     "grains against the recording, peak force and protective stops. Writes OUT/report.md, "
-                    "results.json and replay.png. Resumable: finished episodes are kept.",
+                    "results.json, replay.png and provenance.json (command, commit, machine). Resumable: finished "
+                    "episodes are kept.",
         **examples("workbench eval replay --data runs/demo/demos.h5 --out runs/replay --workers 2",
                    "workbench eval replay --data runs/paper/demos.h5 --executor servo --out runs/replay_servo"))
     p.add_argument("--data", type=Path, nargs="+", required=True, metavar="DEMOS.h5", help="episode files")
@@ -38,14 +38,16 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from workbench.eval.replay import replay_episodes, write_report
+    from workbench.provenance import PROVENANCE, append_session, command_line, git_state
 
     for path in args.data:
         input_file(path, "--data", "record demonstrations with `workbench collect`")
     out = output_dir(args.out, "--out")
+    started, code = time.perf_counter(), git_state()
     rows = replay_episodes(args.data, out, executor=args.executor, tick_hz=args.tick_hz, joints=args.joints,
                            workers=args.workers, progress=tqdm)
-    command = "workbench " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    for path in write_report(rows, out, command):
+    append_session(out, time.perf_counter() - started, code, workers=args.workers, episodes=len(rows))
+    for path in [*write_report(rows, out, command_line()), out / PROVENANCE]:
         print(f"wrote {path}")
     print((out / "report.md").read_text())
     return 0
