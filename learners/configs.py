@@ -17,6 +17,7 @@ from learners.episodes.errors import UserError
 
 _PRECISIONS = ("auto", "fp32", "bf16")
 _LR_SCHEDULES = ("constant", "cosine")
+JOINT_TARGETS = ("absolute", "increment")
 
 
 # The devices training accepts (the CLI checks --device against the same pattern before any work).
@@ -151,6 +152,19 @@ class LSTMConfig:
         window: the input queue's length, online and in training (steps of the 10 Hz recording).
         input_noise_std: std of the Gaussian noise added to normalised inputs in training (0 = off).
         norm_range: the interval min-max normalisation maps each input dimension into.
+        joint_target: what the head predicts for the joints: ``"absolute"`` (the paper's: the next angles,
+            normalised as the inputs) or ``"increment"`` (the change to the next angles, each joint's scaled by
+            ``increment_scale``; the next angles are the input's plus it). With absolute angles normalised over
+            their whole range one 10 Hz step is ~1 % of it, so "next = now" is nearly free in the loss and a fixed
+            point in closed loop; an increment's own scale makes standing still cost as much as any other error.
+        increment_scale: per joint, normalised increment -> target (fitted by the training job: 1 / (3 std) of
+            the training increments); empty unless ``joint_target`` is ``"increment"``.
+        phase_input: a last input dimension, the steps since the scoop began (0, 1, ... at 10 Hz; normalised as
+            the rest): the queue of ``window`` steps from a zero state otherwise has no clock, and "sitting in the
+            bowl" looks the same at every second of it.
+        force_input: with ``force_dim`` 3, False keeps the force out of the input (its slot held at the range's
+            middle) while the head still predicts it: the predicted force is fed forward to the executor with
+            no loop through the force sensed.
     """
 
     feature_dim: int = 10
@@ -162,9 +176,22 @@ class LSTMConfig:
     window: int = 30
     input_noise_std: float = 0.05
     norm_range: tuple[float, float] = (-0.9, 0.9)
+    joint_target: str = "absolute"
+    increment_scale: tuple[float, ...] = ()
+    phase_input: bool = False
+    force_input: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "norm_range", tuple(float(v) for v in self.norm_range))
+        object.__setattr__(self, "increment_scale", tuple(float(v) for v in self.increment_scale))
+        if self.joint_target not in JOINT_TARGETS:
+            raise UserError(f"LSTMConfig.joint_target={self.joint_target!r}: use one of {JOINT_TARGETS}")
+        if self.increment_scale and (self.joint_target != "increment" or len(self.increment_scale) != self.joint_dim
+                                     or not all(v > 0 for v in self.increment_scale)):
+            raise UserError(f"LSTMConfig.increment_scale={self.increment_scale}: give {self.joint_dim} positive "
+                             f"scales, and only with joint_target='increment'")
+        if not self.force_input and not self.force_dim:
+            raise UserError("LSTMConfig.force_input=False needs force_dim=3: there is no force to keep out of the input")
         for name in ("feature_dim", "hidden_size", "num_layers", "window"):
             if int(getattr(self, name)) < 1:
                 raise UserError(f"LSTMConfig.{name}={getattr(self, name)}: must be at least 1")
@@ -184,7 +211,7 @@ class LSTMConfig:
 
     @property
     def input_dim(self) -> int:
-        return self.feature_dim + self.joint_dim + self.force_dim
+        return self.feature_dim + self.joint_dim + self.force_dim + int(self.phase_input)
 
     @property
     def joints(self) -> slice:
@@ -194,7 +221,13 @@ class LSTMConfig:
     @property
     def force(self) -> slice:
         """Where the contact force sits (empty with ``force_dim`` 0)."""
-        return slice(self.feature_dim + self.joint_dim, self.input_dim)
+        start = self.feature_dim + self.joint_dim
+        return slice(start, start + self.force_dim)
+
+    @property
+    def phase(self) -> slice:
+        """Where the steps since the scoop began sit, the last slot (empty without ``phase_input``)."""
+        return slice(self.force.stop, self.input_dim)
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}

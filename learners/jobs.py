@@ -49,7 +49,7 @@ from learners.episodes.errors import UserError
 from learners.episodes.spec import DEFAULT_RATE_HZ
 from learners.feature_bank import FeatureBank
 from learners.figures import plot_joint_predictions, plot_loss_curves, plot_reconstructions
-from learners.lstm import LSTMConfig, MinMaxNormaliser, queue_predictions
+from learners.lstm import LSTMConfig, MinMaxNormaliser, fit_increment_scale, queue_predictions
 from learners.train import (
     DCAETrainConfig,
     LSTMTrainConfig,
@@ -170,14 +170,17 @@ def train_dcae_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     return JobResult(Path(out), figures, summary)
 
 
-def _episode_inputs(dcae, sequences, batch_size: int, device: torch.device, forces=None) -> list[np.ndarray]:
-    """Raw LSTM inputs ``(T, F + J [+ 3])`` per episode: DCAE features, joint angles, and with ``forces`` (one
-    ``(T, 3)`` contact force per episode, N) the force."""
+def _episode_inputs(dcae, sequences, batch_size: int, device: torch.device, forces=None,
+                    phase: bool = False) -> list[np.ndarray]:
+    """Raw LSTM inputs ``(T, F + J [+ 3] [+ 1])`` per episode: DCAE features, joint angles, with ``forces`` (one
+    ``(T, 3)`` contact force per episode, N) the force, with ``phase`` the step index 0 .. T-1."""
     out = []
     dcae.model.to(device)
     for k, seq in enumerate(sequences):
         feats = evaluate_dcae(dcae.model, seq.images, batch_size, device=device)["features"]
         parts = [feats, seq.joints.astype(np.float64)] + ([forces[k].astype(np.float64)] if forces else [])
+        if phase:
+            parts.append(np.arange(len(feats), dtype=np.float64)[:, None])
         out.append(np.concatenate(parts, axis=1))
     dcae.model.cpu()
     return out
@@ -197,14 +200,15 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     modality = dcae.config.modality
     device = resolve_device(tcfg.device)
     force_dim = model_config.force_dim if model_config is not None else 0
+    phase = model_config is not None and model_config.phase_input
     with thread_limit(tcfg.threads):
         train_forces = [read_contact_force(e) for e in train_eps] if force_dim else None
         held_forces = [read_contact_force(e) for e in held_eps] if force_dim else None
         train_sequences = load_sequences(train_eps, modality, dcae.normaliser)
         held_sequences = load_sequences(held_eps, modality, dcae.normaliser)
-        train_raw = _episode_inputs(dcae, train_sequences, 256, device, train_forces)
-        held_raw = _episode_inputs(dcae, held_sequences, 256, device, held_forces)
-    joint_dim = train_raw[0].shape[1] - dcae.config.feature_dim - force_dim
+        train_raw = _episode_inputs(dcae, train_sequences, 256, device, train_forces, phase)
+        held_raw = _episode_inputs(dcae, held_sequences, 256, device, held_forces, phase)
+    joint_dim = train_raw[0].shape[1] - dcae.config.feature_dim - force_dim - int(phase)
     if model_config is None:
         model_config = LSTMConfig(feature_dim=dcae.config.feature_dim, joint_dim=joint_dim)
     if (model_config.feature_dim, model_config.joint_dim) != (dcae.config.feature_dim, joint_dim):
@@ -214,6 +218,7 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     normaliser = MinMaxNormaliser.fit(train_raw, lo, hi)
     train_seqs = [normaliser.normalise(r) for r in train_raw]
     held_seqs = [normaliser.normalise(r) for r in held_raw]
+    model_config = fit_increment_scale(model_config, train_seqs)
     model, history, members, ensemble_info = fit_main_and_members(model_config, train_seqs, held_seqs, tcfg)
 
     calib_seqs, source = (held_seqs, "held-out") if held_seqs else (train_seqs, "training")
@@ -247,8 +252,9 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
         "held-out": (history["iteration"][: len(history["held_out_loss"])], history["held_out_loss"]),
     }, "LSTM-RNN next-step loss (normalised units)", "iteration")]
     seq0, pred0 = calib_seqs[0], preds[0]
-    figures.append(plot_joint_predictions(sibling(out, "prediction"), normaliser.denormalise(seq0[1:])[:, f:],
-                                          normaliser.denormalise(pred0[:-1])[:, f:],
+    shown = slice(f, model_config.force.stop)  # joints and force: the phase is a clock, not a prediction
+    figures.append(plot_joint_predictions(sibling(out, "prediction"), normaliser.denormalise(seq0[1:])[:, shown],
+                                          normaliser.denormalise(pred0[:-1])[:, shown],
                                           f"LSTM one-step joint predictions ({source} episode)"))
     summary = {"train_episodes": len(train_eps), "held_out_episodes": len(held_eps),
                "final_train_loss": history["train_loss"][-1],

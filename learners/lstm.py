@@ -13,7 +13,7 @@ Shapes: ``(B, T, D)`` with ``D = F + 6``.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -98,6 +98,54 @@ class SequenceLSTM(nn.Module):
         return self.head(out), state
 
 
+def step_targets(config: LSTMConfig, x_now, x_next):
+    """What the head learns to output after input ``x_now`` when ``x_next`` follows (normalised ``(..., D)``, numpy
+    or torch): ``x_next`` itself, with ``joint_target`` "increment" the joints' scaled change instead."""
+    y = x_next.clone() if isinstance(x_next, torch.Tensor) else np.array(x_next, copy=True)
+    if config.joint_target == "increment":
+        js = config.joints
+        y[..., js] = (x_next[..., js] - x_now[..., js]) * _scale_like(config, x_next)
+    return y
+
+
+def predicted_inputs(config: LSTMConfig, x_now, y):
+    """The normalised next input ``(..., D)`` a head output ``y`` stands for after input ``x_now``: ``y`` itself, with
+    ``joint_target`` "increment" the input's joints plus the unscaled increment (the inverse of ``step_targets``)."""
+    if config.joint_target != "increment":
+        return y
+    out = y.clone() if isinstance(y, torch.Tensor) else np.array(y, copy=True)
+    js = config.joints
+    out[..., js] = x_now[..., js] + y[..., js] / _scale_like(config, y)
+    return out
+
+
+def _scale_like(config: LSTMConfig, like):
+    if len(config.increment_scale) != config.joint_dim:
+        raise UserError(f"joint_target 'increment' needs increment_scale for {config.joint_dim} joints (fitted by "
+                        f"fit_increment_scale on the training sequences); this config has {config.increment_scale}")
+    if isinstance(like, torch.Tensor):
+        return torch.tensor(config.increment_scale, dtype=like.dtype, device=like.device)
+    return np.asarray(config.increment_scale, dtype=np.asarray(like).dtype)
+
+
+def fit_increment_scale(config: LSTMConfig, sequences: Sequence[np.ndarray]) -> LSTMConfig:
+    """``config`` with ``increment_scale`` fitted on normalised training sequences ``(T_i, D)`` (each joint's
+    1 / (3 std) of its one-step change: three standard deviations map to 1); unchanged for absolute targets."""
+    if config.joint_target != "increment":
+        return config
+    steps = np.concatenate([np.diff(np.asarray(s, dtype=np.float64)[:, config.joints], axis=0) for s in sequences])
+    std = steps.std(0)
+    return replace(config, increment_scale=tuple(float(1.0 / (3.0 * max(v, 1e-6))) for v in std))
+
+
+def mask_inputs(config: LSTMConfig, x):
+    """Normalised inputs ``(..., D)`` as the LSTM reads them: with ``force_input`` False the force slot held at the
+    normalised range's middle (in place for numpy and torch alike; returns ``x``)."""
+    if config.force_dim and not config.force_input:
+        x[..., config.force] = 0.5 * sum(config.norm_range)
+    return x
+
+
 def make_windows(sequences: Sequence[np.ndarray], window: int) -> list[tuple[int, int, int]]:
     """Training windows ``(sequence index, start, length)``: every start of a full window of ``window``
     inputs (each with its next-step target), or the whole sequence when it is shorter."""
@@ -113,9 +161,10 @@ def make_windows(sequences: Sequence[np.ndarray], window: int) -> list[tuple[int
     return out
 
 
-def window_batch(sequences: Sequence[np.ndarray], windows: Sequence[tuple[int, int, int]]
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(inputs (B, L, D), targets (B, L, D), mask (B, L))`` for the given windows, zero padded to the longest."""
+def window_batch(sequences: Sequence[np.ndarray], windows: Sequence[tuple[int, int, int]],
+                 config: LSTMConfig | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(inputs (B, L, D), targets (B, L, D), mask (B, L))`` for the given windows, zero padded to the longest;
+    the targets are ``step_targets`` under ``config`` (None: the next inputs themselves)."""
     length = max(w[2] for w in windows)
     dim = sequences[windows[0][0]].shape[1]
     x = np.zeros((len(windows), length, dim), np.float32)
@@ -123,7 +172,8 @@ def window_batch(sequences: Sequence[np.ndarray], windows: Sequence[tuple[int, i
     mask = np.zeros((len(windows), length), np.float32)
     for b, (k, s, n) in enumerate(windows):
         x[b, :n] = sequences[k][s:s + n]
-        y[b, :n] = sequences[k][s + 1:s + 1 + n]
+        following = sequences[k][s + 1:s + 1 + n]
+        y[b, :n] = following if config is None else step_targets(config, sequences[k][s:s + n], following)
         mask[b, :n] = 1.0
     return x, y, mask
 
@@ -135,10 +185,10 @@ def queue_predictions(model: SequenceLSTM, sequence: np.ndarray, window: int) ->
         sequence: normalised ``(T, D)``.
 
     Returns:
-        ``(T, D)``; row t is what the predictor outputs after pushing ``sequence[t]`` with a queue of
-        ``window`` (from a zero state over ``sequence[max(0, t - window + 1): t + 1]``).
+        ``(T, D)``; row t is the next input the predictor predicts after pushing ``sequence[t]`` with a queue of
+        ``window`` (from a zero state over ``sequence[max(0, t - window + 1): t + 1]``), as ``predicted_inputs``.
     """
-    x = torch.as_tensor(np.asarray(sequence, dtype=np.float32))
+    x = mask_inputs(model.config, torch.as_tensor(np.array(sequence, dtype=np.float32)))
     n = len(x)
     was = model.training
     model.eval()
@@ -150,4 +200,4 @@ def queue_predictions(model: SequenceLSTM, sequence: np.ndarray, window: int) ->
             y, _ = model(tails)
             parts.append(y[:, -1])
     model.train(was)
-    return torch.cat(parts).numpy()
+    return predicted_inputs(model.config, np.asarray(sequence, dtype=np.float32), torch.cat(parts).numpy())

@@ -30,7 +30,7 @@ from learners.checkpoint import LoadedDCAE, LoadedLSTM, check_pair, load_dcae, l
 from learners.confidence import Confidence
 from learners.ensemble import disagreement
 from learners.episodes.errors import MissingFileError, UserError
-from learners.lstm import MinMaxNormaliser, SequenceLSTM
+from learners.lstm import MinMaxNormaliser, SequenceLSTM, mask_inputs, predicted_inputs
 
 
 @dataclass(frozen=True)
@@ -75,14 +75,16 @@ class QueuedLSTM:
         return self._count
 
     def run(self, model: SequenceLSTM) -> np.ndarray:
-        """Another model's prediction ``(D,)`` over the current queue (an ensemble member; push first)."""
+        """Another model's predicted next input ``(D,)`` over the current queue (an ensemble member; push first)."""
         with torch.inference_mode():
             out, _ = model.lstm(self._queue[:, : self._count])
-            return model.head(out[0, -1]).numpy().copy()
+            y = model.head(out[0, -1]).numpy().copy()
+        return predicted_inputs(model.config, self._queue[0, self._count - 1].numpy(), y)
 
     def push(self, x: np.ndarray | torch.Tensor) -> np.ndarray:
-        """Append normalised input ``(D,)``; return the normalised prediction ``(D,)`` for the next step."""
-        x = torch.as_tensor(x, dtype=torch.float32)
+        """Append normalised input ``(D,)``; return the normalised next input ``(D,)`` it predicts
+        (``learners.lstm.predicted_inputs`` of the head's output)."""
+        x = mask_inputs(self.model.config, torch.as_tensor(x, dtype=torch.float32).clone())
         with torch.inference_mode():
             if self._count < self.window:
                 self._queue[0, self._count] = x
@@ -91,7 +93,8 @@ class QueuedLSTM:
                 self._queue[0, :-1] = self._queue[0, 1:].clone()
                 self._queue[0, -1] = x
             out, _ = self.model.lstm(self._queue[:, : self._count])
-            return self.model.head(out[0, -1]).numpy().copy()
+            y = self.model.head(out[0, -1]).numpy().copy()
+        return predicted_inputs(self.model.config, x.numpy(), y)
 
     def rollout(self, prefix: np.ndarray, steps: int) -> np.ndarray:
         """Closed loop: push the ``(P, D)`` normalised ``prefix``, then feed each prediction back ``steps`` times.
@@ -199,11 +202,15 @@ class OnlinePredictor:
             raise ValueError(f"joint_pos must be finite angles (rad), got {np.round(joints, 4).tolist()}")
         config = self.lstm.config
         parts = [joints]
-        if config.force_dim:
+        if config.force_dim and not config.force_input:
+            parts.append(np.zeros(config.force_dim))  # the LSTM never reads it (learners.lstm.mask_inputs)
+        elif config.force_dim:
             if obs.get("reflected_force") is None:
                 raise UserError("this LSTM is force-aware (trained with --force): obs needs 'reflected_force', the "
                                 "slave's 5 Hz-filtered contact force (N, world frame), as the execution loop gives it")
             parts.append(np.asarray(obs["reflected_force"], dtype=np.float64).reshape(-1)[: config.force_dim])
+        if config.phase_input:
+            parts.append(np.array([float(self._step)]))  # steps since reset(), as the training sequences count them
         features, novelty, mc = self.encode(obs[self.modality])
         sensed = (np.concatenate([features, *parts]) * self._scale + self._offset).astype(np.float32)
         signals = {"novelty": novelty}

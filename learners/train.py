@@ -33,7 +33,7 @@ from learners.confidence import mc_dropout_variance, reconstruction_error
 from learners.configs import DCAETrainConfig, LSTMTrainConfig  # noqa: F401 - re-exported: they lived here
 from learners.dcae import DCAE, to_float_images
 from learners.episodes.errors import UserError
-from learners.lstm import SequenceLSTM, make_windows, window_batch
+from learners.lstm import SequenceLSTM, make_windows, mask_inputs, window_batch
 from learners.training_state import EpochState, data_digest, restore_rng_states, rng_states
 
 
@@ -439,17 +439,19 @@ def fit_lstm(model: SequenceLSTM, train_sequences: Sequence[np.ndarray],
         opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         held = None
         if held_windows:
-            held = [torch.from_numpy(a).to(device) for a in window_batch(held_out_sequences, held_windows)]
+            held = [torch.from_numpy(a).to(device) for a in window_batch(held_out_sequences, held_windows, model.config)]
+            mask_inputs(model.config, held[0])
         running, count = 0.0, 0
         start = time.perf_counter()
         bar = tqdm(range(cfg.iterations), desc="LSTM", unit="it", disable=not cfg.progress, dynamic_ncols=True)
         for it in bar:
             model.train()
             pick = rng.integers(len(windows), size=cfg.batch_size)
-            x, y, mask = (torch.from_numpy(a).to(device) for a in window_batch(train_sequences,
-                                                                                [windows[i] for i in pick]))
+            x, y, mask = (torch.from_numpy(a).to(device) for a in window_batch(
+                train_sequences, [windows[i] for i in pick], model.config))
             if noise > 0:
                 x = x + noise * torch.randn(x.shape, generator=gen).to(device)
+            x = mask_inputs(model.config, x)
             loss = sequence_loss(model, x, y, mask)
             opt.zero_grad(set_to_none=True)
             loss.backward()

@@ -113,6 +113,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                       help="force-aware: the slave's filtered contact force (obs/reflected_force, N) in the input and "
                            "predicted with the next joints; the bilateral executor pushes against the predicted "
                            "force (default off: the paper's LSTM, features + joints)")
+    lstm.add_argument("--force-output-only", action="store_true",
+                      help="with --force: the force predicted but kept out of the input (no loop through the sensed "
+                           "force; the executor pushes against the prediction)")
+    lstm.add_argument("--joint-target", choices=("absolute", "increment"), default=LSTMConfig.joint_target,
+                      help="what the LSTM predicts for the joints: the next angles (default, the paper's) or their "
+                           "change, scaled per joint (standing still then costs as much as any other error)")
+    lstm.add_argument("--phase", action="store_true",
+                      help="give the LSTM a clock: the steps since the scoop began as a last input (default off)")
     lstm.add_argument("--closed-loop", type=int, default=0, metavar="N",
                       help="then run the learned policy N times at each position it was taught at (bowl and volume "
                            "alternating) and report its closed-loop success beside the one-step error; cases in "
@@ -133,6 +141,8 @@ def _check_before_training(args: argparse.Namespace) -> None:
     number(args.quantile, "--quantile", at_least=0, at_most=1)
     if getattr(args, "noise", None) is not None:
         number(args.noise, "--noise", at_least=0)
+    if getattr(args, "force_output_only", False) and not args.force:
+        raise UserError("--force-output-only needs --force: it keeps the predicted force out of the input")
     if getattr(args, "position_weight", None) is not None:
         number(args.position_weight, "--position-weight", at_least=0)
         number(args.volume_weight, "--volume-weight", at_least=0)
@@ -235,7 +245,8 @@ def run_lstm(args: argparse.Namespace) -> int:
         args.data, filters, args.dcae, args.out,
         model_config=LSTMConfig(feature_dim=dcae.config.feature_dim, hidden_size=args.hidden_size,
                                 num_layers=args.layers, window=args.window, input_noise_std=args.noise,
-                                force_dim=3 if args.force else 0),
+                                force_dim=3 if args.force else 0, force_input=not args.force_output_only,
+                                joint_target=args.joint_target, phase_input=args.phase),
         train_config=LSTMTrainConfig(iterations=args.iterations, batch_size=args.batch_size, lr=args.lr,
                                      seed=args.seed, device=args.device, threads=threads,
                                      progress=not args.quiet, ensemble=args.ensemble,
