@@ -191,7 +191,8 @@ class LSTMConfig:
             raise UserError(f"LSTMConfig.increment_scale={self.increment_scale}: give {self.joint_dim} positive "
                              f"scales, and only with joint_target='increment'")
         if not self.force_input and not self.force_dim:
-            raise UserError("LSTMConfig.force_input=False needs force_dim=3: there is no force to keep out of the input")
+            raise UserError("LSTMConfig.force_input=False needs force_dim=3: there is no force to keep out of the "
+                            "input")
         for name in ("feature_dim", "hidden_size", "num_layers", "window"):
             if int(getattr(self, name)) < 1:
                 raise UserError(f"LSTMConfig.{name}={getattr(self, name)}: must be at least 1")

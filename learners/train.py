@@ -439,7 +439,8 @@ def fit_lstm(model: SequenceLSTM, train_sequences: Sequence[np.ndarray],
         opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         held = None
         if held_windows:
-            held = [torch.from_numpy(a).to(device) for a in window_batch(held_out_sequences, held_windows, model.config)]
+            batch = window_batch(held_out_sequences, held_windows, model.config)
+            held = [torch.from_numpy(a).to(device) for a in batch]
             mask_inputs(model.config, held[0])
         running, count = 0.0, 0
         start = time.perf_counter()
