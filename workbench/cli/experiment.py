@@ -30,6 +30,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--force", action="store_true",
                    help="force-aware LSTMs (`train lstm --force`: the contact force in input and output) in place "
                         "of the paper's; its own --out folder")
+    p.add_argument("--phase", action="store_true",
+                   help="LSTMs with a clock (`train lstm --phase`: the steps since the scoop began as an input) in "
+                        "place of the paper's; with --force both; its own --out folder")
     p.set_defaults(func=run)
 
 
@@ -43,6 +46,6 @@ def run(args: argparse.Namespace) -> int:
     output_dir(args.out)
     scale = replace(Scale.named(args.scale), workers=args.workers)
     table = PaperReproduction(args.out, scale, seed=args.seed, device=args.device, gate=args.gate,
-                              force=args.force).run()
+                              force=args.force, phase=args.phase).run()
     print(table.read_text())
     return 0

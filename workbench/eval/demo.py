@@ -18,13 +18,15 @@ import time
 from pathlib import Path
 
 DEMO_POSITIONS = ("s1", "s2", "grid_9_0")  # demonstrated, never demonstrated, far corner of the grid
+TAUGHT_TRIALS = 4  # the learned policy's seeds at s1, one per bowl x volume
 
 
 def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, lstm_iterations: int = 3000,
              device: str = "auto", gate: str | None = None) -> Path:
     from tqdm import tqdm
 
-    from learners.configs import RECOMMENDED_POSITION_WEIGHT
+    from learners.checkpoint import load_dcae
+    from learners.configs import RECOMMENDED_POSITION_WEIGHT, LSTMConfig
     from learners.experiments import parse_experiment
     from learners.jobs import train_dcae_job, train_lstm_job
     from learners.train import DCAETrainConfig, LSTMTrainConfig
@@ -74,18 +76,23 @@ def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, 
         say("   eval dcae: PSNR, bowl-position probe on unseen positions, reconstructions")
         print(format_result(evaluate_dcae_checkpoint(dcae, [planned, demos, probe_set], dcae_eval)))
     if not lstm.exists():
-        say(f"4/5 LSTM-RNN on the demonstrations at s1 ({lstm_iterations} iterations)")
+        say(f"4/5 LSTM-RNN on the demonstrations at s1 ({lstm_iterations} iterations, with a clock input)")
+        # The clock (steps since the scoop began) is the demo's one departure from the paper's LSTM: without it the
+        # closed loop settles in the bowl (docs/learners.md, "Executing the learned skill where it was taught").
         train_lstm_job([demos], spec.lstm_filters(), dcae, lstm,
+                       model_config=LSTMConfig(feature_dim=load_dcae(dcae).config.feature_dim, phase_input=True),
                        train_config=LSTMTrainConfig(iterations=lstm_iterations, seed=seed, device=device,
                                                     threads=1, workers=workers),
                        selection="A1r_s1")
     else:
         say(f"4/5 LSTM-RNN: reusing {lstm} (delete it to train again)")
 
-    say(f"5/5 learned vs hybrid at {', '.join(DEMO_POSITIONS)}")
+    say(f"5/5 learned vs hybrid at {', '.join(DEMO_POSITIONS)}; learned at s1 over {TAUGHT_TRIALS} seeds")
     compare_dir = out / "compare"
     hybrid = gated_name("hybrid", gate)  # "hybrid" with the default (confidence) gate
-    cases = make_cases(["learned", hybrid], list(DEMO_POSITIONS), trials=1, base_seed=seed)
+    # The learned policy where it was taught, over every bowl x volume (the first of them is the table's s1 case).
+    cases = (make_cases(["learned", hybrid], list(DEMO_POSITIONS), trials=1, base_seed=seed)
+             + make_cases(["learned"], ["s1"], trials=TAUGHT_TRIALS, base_seed=seed)[1:])
     rows = run_cases(cases, compare_dir, None, lstm, workers=workers, progress=tqdm)
     summary = write_report(rows, compare_dir, title="Demo: learned vs hybrid execution")
     say(f"   wrote {compare_dir / 'report.md'}; videos of two of its runs next")
@@ -182,10 +189,12 @@ def _write_index(out: Path, summary: dict, videos: list[tuple[Path, str]], secon
                     f"{sessions[0]['seconds']:.0f} s; this one resumed from the finished steps and took "
                     f"{seconds:.0f} s.")
     lines = ["# Scoop Workbench demo", "", finished, "",
-             "| policy | success | grains/scoop | learned share | fallbacks |", "|---|---|---|---|---|"]
+             "| policy | success | by position (successes/seeds) | grains/scoop | learned share | fallbacks |",
+             "|---|---|---|---|---|---|"]
     for policy, by_pos in sorted(summary.items()):
         s = by_pos["all"]
-        lines.append(f"| {policy} | {100 * s['success_rate']:.0f} % | {s['grains']:.1f} | "
+        positions = ", ".join(f"{pos} {f['successes']}/{f['trials']}" for pos, f in by_pos.items() if pos != "all")
+        lines.append(f"| {policy} | {100 * s['success_rate']:.0f} % | {positions} | {s['grains']:.1f} | "
                      f"{100 * s['learned_share']:.0f} % | {s['fallbacks']} |")
     lines += ["", "Files:", "- `compare/report.md`, `compare/results.json`, `compare/heatmap.png`: the comparison",
               "- `dcae_reconstruction.png`: originals (top) and reconstructions (bottom) of the demo's DCAE "

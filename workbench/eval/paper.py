@@ -132,7 +132,7 @@ class PaperReproduction:
     """Runs the steps into `out_dir` (see the module docstring)."""
 
     def __init__(self, out_dir: Path, scale: Scale, seed: int = 0, device: str = "auto", gate: str | None = None,
-                 force: bool = False):
+                 force: bool = False, phase: bool = False):
         from workbench.execution.gate import DEFAULT_GATE, check_gate
         from workbench.provenance import git_state
 
@@ -140,6 +140,7 @@ class PaperReproduction:
         self.scale, self.seed, self.device = scale, seed, device
         self.gate = check_gate(gate or DEFAULT_GATE)  # the hybrid rows' gate (their case stamps record it)
         self.force = force  # force-aware LSTMs (LSTMConfig.force_dim 3) in place of the paper's
+        self.phase = phase  # LSTMs with a clock (LSTMConfig.phase_input) in place of the paper's
         self._started = time.perf_counter()  # the session's seconds in provenance.json count from here
         self._code = git_state()  # and its commit is the one it started on
         self._check_settings()
@@ -153,8 +154,9 @@ class PaperReproduction:
     def settings(self) -> dict:
         """What determines this reproduction's outputs (JSON-normalised): the scale but its workers, the seed."""
         settings = {"scale": {k: v for k, v in asdict(self.scale).items() if k != "workers"}, "seed": self.seed}
-        if self.force:  # absent for the paper's LSTMs, so folders made before the option stay valid
-            settings["lstm"] = "force-aware"
+        departures = [name for name, on in (("force-aware", self.force), ("phase", self.phase)) if on]
+        if departures:  # absent for the paper's LSTMs, so folders made before the options stay valid
+            settings["lstm"] = "+".join(departures)
         return normalized(settings)
 
     def _check_settings(self) -> None:
@@ -248,7 +250,8 @@ class PaperReproduction:
         from learners.jobs import train_lstm_job
         from learners.train import LSTMTrainConfig
 
-        out = self.models / f"lstm_{column}_{modality}{'_force' if self.force else ''}.pt"
+        variant = ("_force" if self.force else "") + ("_phase" if self.phase else "")
+        out = self.models / f"lstm_{column}_{modality}{variant}.pt"
         if out.exists():
             return out
         spec = parse_experiment(column)
@@ -256,7 +259,8 @@ class PaperReproduction:
         self.say(f"4/5 LSTM {column} ({modality})")
         with self.stage(f"4 LSTM {column} ({modality})"):
             train_lstm_job([self.demos], spec.lstm_filters(), dcae, out,
-                           model_config=LSTMConfig(force_dim=3) if self.force else None,
+                           model_config=(LSTMConfig(force_dim=3 if self.force else 0, phase_input=self.phase)
+                                         if variant else None),
                            train_config=LSTMTrainConfig(iterations=self.scale.lstm_iterations, seed=self.seed,
                                                         device=self.device, threads=1, workers=self.scale.workers),
                            selection=column)

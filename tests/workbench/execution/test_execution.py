@@ -357,7 +357,7 @@ def test_the_target_hand_pushes_against_the_expected_contact_force():
     assert np.linalg.norm(hand.read(view).wrench[:3]) == pytest.approx(HandGains().max_force)  # bounded, as a hand
 
 
-def test_the_paper_reproduction_with_force_aware_lstms_is_its_own_setting(tmp_path):
+def test_the_paper_reproduction_with_other_lstms_is_its_own_setting(tmp_path):
     from workbench.errors import UserError
     from workbench.eval.paper import PaperReproduction, Scale
 
@@ -367,6 +367,10 @@ def test_the_paper_reproduction_with_force_aware_lstms_is_its_own_setting(tmp_pa
     assert forced.settings()["lstm"] == "force-aware"
     with pytest.raises(UserError):  # a folder made with the paper's LSTMs is not continued with force-aware ones
         PaperReproduction(tmp_path / "paper", Scale.named("small"), force=True)
+    clocked = PaperReproduction(tmp_path / "clocked", Scale.named("small"), force=True, phase=True)
+    assert clocked.settings()["lstm"] == "force-aware+phase"
+    with pytest.raises(UserError):
+        PaperReproduction(tmp_path / "clocked", Scale.named("small"), phase=True)
 
 
 def test_a_trained_lstm_is_judged_in_closed_loop_beside_its_one_step_error(tiny_models, tmp_path):
