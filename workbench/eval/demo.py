@@ -6,8 +6,9 @@
 3. a DCAE on the demonstrations + planned images with the paper's 50 epochs and the bowl-position
    objective, measured by `eval dcae` (PSNR, a linear probe of the bowl position on positions neither the
    probe nor the DCAE trained on, reconstructions);
-   an LSTM-RNN (and its ensemble) on the demonstrations;
-4. learned against hybrid at the demonstrated position and at two it never saw;
+   an LSTM-RNN (and its ensemble) on the demonstrations, with a clock input and the contact force predicted;
+4. learned against hybrid at the demonstrated position and at two it never saw, and the learned policy at the
+   demonstrated position over every bowl x volume;
 5. videos of a learned and a hybrid run; the report, figures and an index in DIR/README.md.
 Every step is resumable: rerunning the command reuses what is finished.
 """
@@ -17,16 +18,19 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from learners.configs import LSTMConfig
+
 DEMO_POSITIONS = ("s1", "s2", "grid_9_0")  # demonstrated, never demonstrated, far corner of the grid
 TAUGHT_TRIALS = 4  # the learned policy's seeds at s1, one per bowl x volume
+# The demo's LSTM: `train lstm --phase --force --force-output-only` (a clock; the contact force predicted, not read).
+DEMO_LSTM = LSTMConfig(phase_input=True, force_dim=3, force_input=False)
 
 
 def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, lstm_iterations: int = 3000,
              device: str = "auto", gate: str | None = None) -> Path:
     from tqdm import tqdm
 
-    from learners.checkpoint import load_dcae
-    from learners.configs import RECOMMENDED_POSITION_WEIGHT, LSTMConfig
+    from learners.configs import RECOMMENDED_POSITION_WEIGHT
     from learners.experiments import parse_experiment
     from learners.jobs import train_dcae_job, train_lstm_job
     from learners.train import DCAETrainConfig, LSTMTrainConfig
@@ -76,11 +80,12 @@ def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, 
         say("   eval dcae: PSNR, bowl-position probe on unseen positions, reconstructions")
         print(format_result(evaluate_dcae_checkpoint(dcae, [planned, demos, probe_set], dcae_eval)))
     if not lstm.exists():
-        say(f"4/5 LSTM-RNN on the demonstrations at s1 ({lstm_iterations} iterations, with a clock input)")
-        # The clock (steps since the scoop began) is the demo's one departure from the paper's LSTM: without it the
-        # closed loop settles in the bowl (docs/learners.md, "Executing the learned skill where it was taught").
-        train_lstm_job([demos], spec.lstm_filters(), dcae, lstm,
-                       model_config=LSTMConfig(feature_dim=load_dcae(dcae).config.feature_dim, phase_input=True),
+        say(f"4/5 LSTM-RNN on the demonstrations at s1 ({lstm_iterations} iterations; with a clock, predicting the "
+            f"contact force)")
+        # The demo's departures from the paper's LSTM, each measured (docs/learners.md, "Executing the learned skill
+        # where it was taught"): a clock input (steps since the scoop began; without it the closed loop settles in the
+        # bowl) and the contact force predicted, not read, which the executor's hand pushes against.
+        train_lstm_job([demos], spec.lstm_filters(), dcae, lstm, model_config=DEMO_LSTM,
                        train_config=LSTMTrainConfig(iterations=lstm_iterations, seed=seed, device=device,
                                                     threads=1, workers=workers),
                        selection="A1r_s1")
