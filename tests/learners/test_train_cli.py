@@ -67,6 +67,14 @@ def test_train_dcae_then_lstm_end_to_end(tiny, tmp_path, capsys):
     assert "wrote" in out and "thresholds novelty" in out and "thresholds surprise" in out
     assert "ensemble of 2 LSTMs" in out and "feature_novelty" in out
 
+    levers = tmp_path / "LSTM_levers.pt"
+    rc = cli.main(["train", "lstm", "--data", str(tiny), "--experiment", "A1-A7r_s1s4", "--dcae", str(dcae_out),
+                   "--out", str(levers), "--iterations", "5", "--window", "5", "--hidden-size", "8", "--layers", "1",
+                   "--ensemble", "1", "--phase", "--joint-target", "increment", "--quiet"])
+    config = load_lstm(levers).config
+    assert rc == 0 and config.phase_input and config.joint_target == "increment"
+    assert len(config.increment_scale) == 6 and config.input_dim == 17  # 10 features, 6 joints, the clock
+
 
 @pytest.mark.parametrize(("extra", "message"), [
     (["--positions", "s9"], "no episodes in .* match positions=s9"),
@@ -89,6 +97,13 @@ def test_train_lstm_refuses_an_empty_ensemble_before_any_work(tiny, tmp_path, ca
                    "--out", str(tmp_path / "l.pt"), "--ensemble", "0", "--quiet"])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and "--ensemble must be at least 1 (got 0)" in err
+
+
+def test_train_lstm_refuses_a_force_kept_out_of_an_lstm_without_force(tiny, tmp_path, capsys):
+    rc = cli.main(["train", "lstm", "--data", str(tiny), "--dcae", str(tmp_path / "none.pt"),
+                   "--out", str(tmp_path / "l.pt"), "--force-output-only", "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "--force-output-only needs --force" in err
 
 
 def test_train_lstm_missing_files_are_named(tiny, tmp_path, capsys):
