@@ -30,3 +30,10 @@ def test_a_video_names_the_reports_case_and_says_when_its_outcome_differs(tmp_pa
                      f"success, 34 grains)")
     index = _write_index(tmp_path, SUMMARY, [(tmp_path / "learned_s1.mp4", other)], 10.0).read_text()
     assert f"- `learned_s1.mp4`: video of {other}; the bar is the slave's contact force" in index
+
+
+def test_the_index_gives_each_policys_successes_per_position(tmp_path):
+    summary = {"learned": {"s1": {"successes": 4, "trials": 4}, "s2": {"successes": 0, "trials": 1},
+                           "all": {"success_rate": 0.8, "grains": 20.0, "learned_share": 1.0, "fallbacks": 0}}}
+    text = _write_index(tmp_path, summary, [], 10.0).read_text()
+    assert "| learned | 80 % | s1 4/4, s2 0/1 | 20.0 | 100 % | 0 |" in text
