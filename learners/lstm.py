@@ -94,8 +94,19 @@ class SequenceLSTM(nn.Module):
 
     def forward(self, x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor] | None = None
                 ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
-        out, state = self.lstm(x, state)
+        out, state = self.lstm(self.read(x), state)
         return self.head(out), state
+
+    def read(self, x: torch.Tensor) -> torch.Tensor:
+        """The inputs as the LSTM reads them (``mask_inputs``: a force kept out of the input is held constant);
+        ``x`` itself is left as it is."""
+        cfg = self.config
+        return mask_inputs(cfg, x.clone()) if cfg.force_dim and not cfg.force_input else x
+
+    def last_output(self, x: torch.Tensor) -> torch.Tensor:
+        """The head's output after the last step of ``x`` ``(1, T, D)`` from a zero state: ``(D,)``."""
+        out, _ = self.lstm(self.read(x))
+        return self.head(out[0, -1])
 
 
 def step_targets(config: LSTMConfig, x_now, x_next):
@@ -188,7 +199,7 @@ def queue_predictions(model: SequenceLSTM, sequence: np.ndarray, window: int) ->
         ``(T, D)``; row t is the next input the predictor predicts after pushing ``sequence[t]`` with a queue of
         ``window`` (from a zero state over ``sequence[max(0, t - window + 1): t + 1]``), as ``predicted_inputs``.
     """
-    x = mask_inputs(model.config, torch.as_tensor(np.array(sequence, dtype=np.float32)))
+    x = torch.as_tensor(np.asarray(sequence, dtype=np.float32))
     n = len(x)
     was = model.training
     model.eval()

@@ -30,7 +30,7 @@ from learners.checkpoint import LoadedDCAE, LoadedLSTM, check_pair, load_dcae, l
 from learners.confidence import Confidence
 from learners.ensemble import disagreement
 from learners.episodes.errors import MissingFileError, UserError
-from learners.lstm import MinMaxNormaliser, SequenceLSTM, mask_inputs, predicted_inputs
+from learners.lstm import MinMaxNormaliser, SequenceLSTM, predicted_inputs
 
 
 @dataclass(frozen=True)
@@ -77,14 +77,13 @@ class QueuedLSTM:
     def run(self, model: SequenceLSTM) -> np.ndarray:
         """Another model's predicted next input ``(D,)`` over the current queue (an ensemble member; push first)."""
         with torch.inference_mode():
-            out, _ = model.lstm(self._queue[:, : self._count])
-            y = model.head(out[0, -1]).numpy().copy()
+            y = model.last_output(self._queue[:, : self._count]).numpy().copy()
         return predicted_inputs(model.config, self._queue[0, self._count - 1].numpy(), y)
 
     def push(self, x: np.ndarray | torch.Tensor) -> np.ndarray:
         """Append normalised input ``(D,)``; return the normalised next input ``(D,)`` it predicts
         (``learners.lstm.predicted_inputs`` of the head's output)."""
-        x = mask_inputs(self.model.config, torch.as_tensor(x, dtype=torch.float32).clone())
+        x = torch.as_tensor(x, dtype=torch.float32)
         with torch.inference_mode():
             if self._count < self.window:
                 self._queue[0, self._count] = x
@@ -92,8 +91,7 @@ class QueuedLSTM:
             else:
                 self._queue[0, :-1] = self._queue[0, 1:].clone()
                 self._queue[0, -1] = x
-            out, _ = self.model.lstm(self._queue[:, : self._count])
-            y = self.model.head(out[0, -1]).numpy().copy()
+            y = self.model.last_output(self._queue[:, : self._count]).numpy().copy()
         return predicted_inputs(self.model.config, x.numpy(), y)
 
     def rollout(self, prefix: np.ndarray, steps: int) -> np.ndarray:
@@ -203,7 +201,7 @@ class OnlinePredictor:
         config = self.lstm.config
         parts = [joints]
         if config.force_dim and not config.force_input:
-            parts.append(np.zeros(config.force_dim))  # the LSTM never reads it (learners.lstm.mask_inputs)
+            parts.append(np.zeros(config.force_dim))  # the LSTM never reads it (SequenceLSTM.read)
         elif config.force_dim:
             if obs.get("reflected_force") is None:
                 raise UserError("this LSTM is force-aware (trained with --force): obs needs 'reflected_force', the "

@@ -33,7 +33,7 @@ from learners.confidence import mc_dropout_variance, reconstruction_error
 from learners.configs import DCAETrainConfig, LSTMTrainConfig  # noqa: F401 - re-exported: they lived here
 from learners.dcae import DCAE, to_float_images
 from learners.episodes.errors import UserError
-from learners.lstm import SequenceLSTM, make_windows, mask_inputs, window_batch
+from learners.lstm import SequenceLSTM, make_windows, window_batch
 from learners.training_state import EpochState, data_digest, restore_rng_states, rng_states
 
 
@@ -441,7 +441,6 @@ def fit_lstm(model: SequenceLSTM, train_sequences: Sequence[np.ndarray],
         if held_windows:
             batch = window_batch(held_out_sequences, held_windows, model.config)
             held = [torch.from_numpy(a).to(device) for a in batch]
-            mask_inputs(model.config, held[0])
         running, count = 0.0, 0
         start = time.perf_counter()
         bar = tqdm(range(cfg.iterations), desc="LSTM", unit="it", disable=not cfg.progress, dynamic_ncols=True)
@@ -452,7 +451,6 @@ def fit_lstm(model: SequenceLSTM, train_sequences: Sequence[np.ndarray],
                 train_sequences, [windows[i] for i in pick], model.config))
             if noise > 0:
                 x = x + noise * torch.randn(x.shape, generator=gen).to(device)
-            x = mask_inputs(model.config, x)
             loss = sequence_loss(model, x, y, mask)
             opt.zero_grad(set_to_none=True)
             loss.backward()
