@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
 from workbench.cli import arg_types
@@ -25,9 +26,10 @@ def register(actions: argparse._SubParsersAction) -> None:
         description="Run the learned policy alone at validation positions (recorded as `eval confidence` records "
                     "them; its folder's cases are reused), replay the recorded signals through the hybrid's gate "
                     "for every signal set and (margin, persistence), and pick the one whose hand-overs best match "
-                    "the failed runs (balanced accuracy). Writes DIR/gate.json and DIR/gate.md; --save also writes "
-                    "LSTM.gate.json beside the checkpoint, which `run`, `compare` and `demo` then use for the "
-                    "hybrid. Keep the validation positions out of the comparison.",
+                    "the failed runs (balanced accuracy). Writes DIR/gate.json, DIR/gate.md and DIR/provenance.json "
+                    "(command, commit, machine); --save also writes LSTM.gate.json beside the checkpoint, which "
+                    "`run`, `compare` and `demo` then use for the hybrid. Keep the validation positions out of the "
+                    "comparison.",
         **examples("workbench eval gate --lstm runs/demo/lstm.pt --out runs/gate --workers 2 --save",
                    "# then compare the gates on positions the selection never saw:",
                    "workbench compare --lstm runs/demo/lstm.pt --policies learned,planner,hybrid,hybrid-placement,"
@@ -58,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
 
     from workbench.eval import gate
     from workbench.execution.gate import settings_path
+    from workbench.provenance import PROVENANCE, append_session, git_state
 
     input_file(args.lstm, "--lstm", "train it with `workbench train lstm`")
     input_file(args.dcae, "--dcae", "train it with `workbench train dcae`, or leave --dcae out")
@@ -72,14 +75,17 @@ def run(args: argparse.Namespace) -> int:
     else:
         positions = csv_list(args.positions, "--positions", "grid4x4_0_0,xy_0.51_0")
     output_dir(args.out)
+    started, code = time.perf_counter(), git_state()
     print(f"{len(positions) * args.seeds} learned runs at {len(positions)} validation positions x {args.seeds} "
           f"seed(s) -> {args.out}")
     report = gate.evaluate_gate(args.lstm, args.dcae, positions, args.out, trials=args.seeds, seed=args.seed,
                                 workers=args.workers, progress=tqdm, overwrite=args.overwrite,
                                 safety=safety_from_args(args), save=args.save, margins=margins,
                                 persistences=persistences, backend=args.backend)
+    append_session(args.out, time.perf_counter() - started, code, workers=args.workers,
+                   runs=len(positions) * args.seeds)
     print((args.out / "gate.md").read_text(), end="")
-    for name in ("gate.json", "gate.md"):
+    for name in ("gate.json", "gate.md", PROVENANCE):
         print(f"wrote {args.out / name}")
     if args.save:
         print(f"wrote {report['saved']}: the hybrid's confidence gate for this LSTM")

@@ -119,6 +119,8 @@ def test_the_command_chooses_writes_and_saves(tmp_path, lstm, stub, capsys):
     assert not settings_path(lstm).exists()
     assert main(["eval", "gate", "--lstm", str(lstm), "--out", str(out), "--save"]) == 0
     assert len(stub) == 20  # resumed: every run reused
+    sessions = json.loads((out / "provenance.json").read_text())["sessions"]  # each run's command, commit, machine
+    assert len(sessions) == 2 and all({"command", "commit", "machine", "seconds"} <= set(s) for s in sessions)
     settings = load_settings(lstm, json.loads((out / "gate.json").read_text())["lstm_fingerprint"])
     assert settings.signals == ("novelty",) and settings.persistence == 1
     assert settings.margin == report["chosen"]["margin"] and settings.selected_on[0] == "grid4x4_0_0"
