@@ -111,6 +111,15 @@ def force_magnitudes(ft: np.ndarray, rate_hz: float, cutoff_hz: float = 5.0) -> 
     return out
 
 
+def demonstrated_peak(force: Threshold) -> float:
+    """The largest filtered |F| (N) among the calibration values of a ``force`` threshold: the hardest press
+    of the demonstrations, which a learned scoop is held to. ``force.high`` where the checkpoint predates
+    ``maximum`` (stored as 0)."""
+    if force.signal != "force":
+        raise UserError(f"demonstrated_peak needs the force threshold, got {force.signal!r}")
+    return force.maximum if force.maximum > 0 else force.high
+
+
 def calibrate(signal: str, values: np.ndarray, quantile: float = 0.99, low_quantile: float = 0.90,
               source: str = "held-out", params: Mapping | None = None) -> Threshold:
     """Thresholds for ``signal`` from in-distribution ``values`` (finite ones only).

@@ -6,7 +6,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from learners.confidence import SIGNALS, Confidence, HandoverGate, force_magnitudes
+from learners.confidence import SIGNALS, Confidence, HandoverGate, demonstrated_peak, force_magnitudes
 from learners.episodes.spec import DEFAULT_RATE_HZ
 from workbench.errors import UserError
 from workbench.execution.gate import DEFAULT_GATE, DEFAULT_MARGIN, DEFAULT_PERSISTENCE, check_gate
@@ -20,7 +20,11 @@ __all__ = ["DEFAULT_MARGIN", "DEFAULT_MAX_OFFSET", "DEFAULT_FORCE_MARGIN", "Hybr
 DEFAULT_MAX_OFFSET = 0.02
 # The force check: |filtered F| above this x the demonstrations' 0.99 quantile hands over at once (a
 # contact harder than any demonstrated one is unfamiliar, and the protective stop is not far off).
-DEFAULT_FORCE_MARGIN = 2.0
+# The force check's limit is this multiple of the largest filtered force in the LSTM's demonstrations: the
+# bound the learned scoop is held to (issue 29's safety goal, peak <= 1.2x the demonstrations' largest).
+# A quantile over every frame (most of them in free motion) lay below 16 of 140 demonstrations' own peaks
+# and handed over 23 of 40 scoops the learner finished (docs/execution.md, "Hybrid").
+DEFAULT_FORCE_MARGIN = 1.2
 
 
 class HybridPolicy(Policy):
@@ -37,8 +41,8 @@ class HybridPolicy(Policy):
        novelty, surprise, feature_novelty, ensemble; all the predictor emits by default) above `margin` x
        its calibrated threshold for `persistence` consecutive ticks (one noisy tick does not flip it).
     3. force, every tick: the observation's wrist force, low-passed (`learners.confidence.force_magnitudes`),
-       above `force_margin` x the demonstrations' force threshold (the LSTM checkpoint's "force"
-       calibration) for one tick: the learned policy presses harder than it was shown, before the
+       above `force_margin` x the largest the demonstrations reached (the LSTM checkpoint's "force"
+       calibration, its `maximum`) for one tick: the learned policy presses harder than it was shown, before the
        protective stop (150 N) triggers. A checkpoint without it (trained before it existed) skips
        this check and says so in `notes` and `diagnostics()`.
     4. protective stop: a stop tripped while the learned policy was in control (an impact, faster than
@@ -60,7 +64,7 @@ class HybridPolicy(Policy):
             once handed over, the planner finishes.
         locate: the placement check's bowl estimate, `locate(observation) -> (x, y) m or None` (not
             found); None: perception (`workbench.perception.bowl.locate_bowl`) through the planner's camera.
-        force_margin: the force check's multiple of the calibrated force threshold.
+        force_margin: the force check's multiple of the demonstrations' largest filtered force.
         gate: "confidence", "placement" or "both" (see above).
         signals: the signals check 2 watches; None: every calibrated one the predictor emits.
         gate_source: where margin, persistence and signals came from (a gate file, "default"), for the log.
@@ -77,6 +81,9 @@ class HybridPolicy(Policy):
         super().__init__()
         if max_offset <= 0:
             raise UserError(f"max_offset must be positive (got {max_offset} m); e.g. {DEFAULT_MAX_OFFSET}")
+        if not force_margin > 0:
+            raise UserError(f"force_margin must be positive (got {force_margin}); e.g. {DEFAULT_FORCE_MARGIN}")
+        self.force_margin = force_margin
         self.gate_mode = check_gate(gate)
         calibration = learned.predictor.calibration
         self.signals = None if signals is None else tuple(signals)
@@ -89,7 +96,7 @@ class HybridPolicy(Policy):
         self.max_offset = max_offset
         self.locate = locate or self._perceive_bowl
         force = calibration.get("force")
-        self.force_limit = None if force is None else force_margin * force.high  # N
+        self.force_limit = None if force is None else force_margin * demonstrated_peak(force)  # N
         self.notes = [] if force is not None else [
             "the LSTM checkpoint has no force calibration (trained before it existed): the hybrid's force "
             "hand-over is off; retrain it with `workbench train lstm` to turn it on"]
@@ -232,7 +239,8 @@ class HybridPolicy(Policy):
         force = float(force_magnitudes(np.array(self._wrenches), DEFAULT_RATE_HZ)[-1])
         if force <= self.force_limit:
             return None
-        return f"wrist force {force:.0f} N above {self.force_limit:.0f} N, the demonstrations' range"
+        return (f"wrist force {force:.0f} N above {self.force_limit:.0f} N ({self.force_margin:g}x the "
+                f"demonstrations' largest)")
 
     def gate_info(self) -> dict:
         """The gate's mode and parameters, as logged."""
@@ -240,8 +248,9 @@ class HybridPolicy(Policy):
                 "signals": None if self.signals is None else list(self.signals), "source": self.gate_source}
 
     def diagnostics(self) -> dict:
-        """The planner's (its bowl estimate and failure, when it perceived or planned), the `gate` and `notes`."""
-        info = {**self.planner.diagnostics(), "gate": self.gate_info()}
+        """The planner's (its bowl estimate and failure, when it perceived or planned), the `gate`, the force
+        check's `force_limit` (N, None when off) and `notes`."""
+        info = {**self.planner.diagnostics(), "gate": self.gate_info(), "force_limit": self.force_limit}
         return {**info, "notes": list(self.notes)} if self.notes else info
 
     def close(self) -> None:

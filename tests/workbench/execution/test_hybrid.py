@@ -265,3 +265,33 @@ def test_hand_back_is_refused_for_a_policy_without_a_hand_over():
 
     with pytest.raises(UserError, match="hand-back applies to the hybrid policy, not to planner"):
         make_policy("planner", camera=None, hand_back_patience=3)
+
+
+def _pressing(k: int, newtons: float) -> Observation:
+    """A tick whose wrist feels a steady vertical ``newtons`` (sensor frame; the check takes |F|)."""
+    return Observation(k / RATE_HZ, None, None, np.zeros(6), np.array([0.0, 0.0, newtons, 0.0, 0.0, 0.0]))
+
+
+@pytest.mark.parametrize("newtons,hands_over", [(50.0, False), (80.0, True)])
+def test_the_force_check_holds_the_learner_to_its_demonstrations_largest_press(newtons, hands_over):
+    # Calibrated as train lstm does: the 0.99 quantile of every frame's filtered |F| (7.2 N: most frames are free
+    # motion) and the largest, 60 N. The limit is 1.2x the largest (72 N): an ordinary 50 N scoop, 7x the
+    # quantile, stays learned; 80 N hands over at once, on force.
+    hybrid, planner, predictor = _hybrid([0.5] * 80)
+    predictor.calibration = CALIBRATION.merged(Calibration(
+        (Threshold("force", 7.2, 3.0, 0.99, 0.9, 5000, "training", 4.0, 5.0, 60.0),)))
+    hybrid = HybridPolicy(LearnedPolicy(predictor), planner)
+    assert hybrid.force_limit == pytest.approx(72.0) and hybrid.diagnostics()["force_limit"] == pytest.approx(72.0)
+    hybrid.reset()
+    sources = [hybrid.act(_pressing(k, newtons)).source for k in range(60)]  # 2 s: the 5 Hz filter settles
+    if not hands_over:
+        assert hybrid.switches == [] and set(sources) == {"learned"}
+        return
+    (switch,) = hybrid.switches
+    assert switch.kind == "force" and "above 72 N (1.2x the demonstrations' largest)" in switch.reason
+    assert sources[-1] == "planner" and planner.starts
+
+
+def test_a_force_margin_that_is_not_positive_is_refused():
+    with pytest.raises(UserError, match="force_margin must be positive"):
+        _hybrid([0.5], force_margin=0.0)
