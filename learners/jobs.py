@@ -170,6 +170,18 @@ def train_dcae_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     return JobResult(Path(out), figures, summary)
 
 
+def _demonstrated_forces(episodes) -> tuple[np.ndarray, str]:
+    """The force calibration's values, N per frame, and which quantity they are. "contact_force": the slave's
+    contact force as recorded by teleoperation (``obs/reflected_force``, low-passed at 5 Hz every physics step:
+    what the protective stop watches and a run's ``peak_force`` reports). "wrist_ft" where an episode lacks it
+    (planner or imported data): |F| of ``obs/ft`` low-passed at the recording rate, raw F/T samples whose contact
+    spikes and tool dynamics read up to 5x the contact force (68.6 N against 17.0 N on the paper's 140)."""
+    try:
+        return np.concatenate([np.linalg.norm(read_contact_force(e), axis=1) for e in episodes]), "contact_force"
+    except UserError:
+        return np.concatenate([force_magnitudes(read_wrench(e), DEFAULT_RATE_HZ) for e in episodes]), "wrist_ft"
+
+
 def _episode_inputs(dcae, sequences, batch_size: int, device: torch.device, forces=None,
                     phase: bool = False) -> list[np.ndarray]:
     """Raw LSTM inputs ``(T, F + J [+ 3] [+ 1])`` per episode: DCAE features, joint angles, with ``forces`` (one
@@ -230,9 +242,10 @@ def train_lstm_job(data: Sequence[str | os.PathLike], filters: Sequence[EpisodeF
     js = model_config.joints
     joint_err = np.concatenate([np.abs(normaliser.denormalise(p[:-1])[:, js] - normaliser.denormalise(s[1:])[:, js])
                                 for p, s in zip(preds, calib_seqs, strict=True)])
-    # The force signal: |filtered F| over every selected demonstration (the range the policy has felt).
-    forces = np.concatenate([force_magnitudes(read_wrench(e), DEFAULT_RATE_HZ) for e in chosen])
-    force_threshold = calibrate("force", forces, ccfg.quantile, ccfg.low_quantile, "training")
+    # The force signal: over every selected demonstration (the range the policy has felt).
+    forces, quantity = _demonstrated_forces(chosen)
+    force_threshold = calibrate("force", forces, ccfg.quantile, ccfg.low_quantile, "training",
+                                {"quantity": quantity})
     bank = (FeatureBank.build(train_seqs, ccfg.feature_k, ccfg.feature_window, ccfg.feature_bank_size)
             if ccfg.feature_bank_size else None)
     with thread_limit(tcfg.threads):

@@ -18,7 +18,7 @@ from learners.checkpoint import (
     save_dcae,
 )
 from learners.confidence import Calibration, calibrate
-from learners.data import ImageNormaliser, list_episodes
+from learners.data import ImageNormaliser, list_episodes, read_contact_force
 from learners.dcae import DCAE, DCAEConfig
 from learners.synthetic import BOWL_XY, ENV_ARGS
 
@@ -58,9 +58,16 @@ def test_lstm_round_trip_records_its_dcae(trained):
     dcae = load_dcae(trained["dcae"].checkpoint)
     assert lstm.dcae["fingerprint"] == dcae.fingerprint
     assert lstm.config.window == 8 and lstm.normaliser.dim == 16
-    # force: the demonstrations' wrist force; feature_novelty and ensemble: tests/learners/test_learned_signals.py
+    # force: the demonstrations' contact force; feature_novelty and ensemble: tests/learners/test_learned_signals.py
     assert lstm.calibration.signals == ("surprise", "feature_novelty", "ensemble", "force", "novelty", "mc_variance")
     check_pair(dcae, lstm)
+    # Calibrated on the contact force the teleoperation recorded (what the protective stop watches), its largest
+    # the largest of the training demonstrations' recorded frames.
+    force = lstm.calibration.get("force")
+    infos = {i.uid: i for i in list_episodes([trained["data"]])}
+    used = [infos[u] for u in lstm.meta["provenance"]["train_episodes"] + lstm.meta["provenance"]["held_out_episodes"]]
+    largest = max(float(np.linalg.norm(read_contact_force(i), axis=1).max()) for i in used)
+    assert force.params == {"quantity": "contact_force"} and force.maximum == pytest.approx(largest, rel=1e-6)
 
 
 def test_corrupt_file_is_rejected(trained, tmp_path):

@@ -40,8 +40,9 @@ class HybridPolicy(Policy):
     2. confidence, every tick, through a `learners.confidence.HandoverGate`: a watched signal (`signals`:
        novelty, surprise, feature_novelty, ensemble; all the predictor emits by default) above `margin` x
        its calibrated threshold for `persistence` consecutive ticks (one noisy tick does not flip it).
-    3. force, every tick: the observation's wrist force, low-passed (`learners.confidence.force_magnitudes`),
-       above `force_margin` x the largest the demonstrations reached (the LSTM checkpoint's "force"
+    3. force, every tick: the slave's contact force as the loop filters it (`Observation.contact_force`, what the
+       protective stop watches; the wrist F/T low-passed for a checkpoint calibrated on it) above `force_margin`
+       x the largest the demonstrations reached (the LSTM checkpoint's "force"
        calibration, its `maximum`) for one tick: the learned policy presses harder than it was shown, before the
        protective stop (150 N) triggers. A checkpoint without it (trained before it existed) skips
        this check and says so in `notes` and `diagnostics()`.
@@ -97,9 +98,17 @@ class HybridPolicy(Policy):
         self.locate = locate or self._perceive_bowl
         force = calibration.get("force")
         self.force_limit = None if force is None else force_margin * demonstrated_peak(force)  # N
+        # What the limit is on: the loop's filtered contact force (the protective stop's, a run's peak_force), or
+        # in a checkpoint calibrated before that, its own quantity: the wrist F/T filtered at the policy's rate.
+        self.force_quantity = None if force is None else force.params.get("quantity", "wrist_ft")
         self.notes = [] if force is not None else [
             "the LSTM checkpoint has no force calibration (trained before it existed): the hybrid's force "
             "hand-over is off; retrain it with `workbench train lstm` to turn it on"]
+        if self.force_quantity == "wrist_ft":
+            self.notes.append(
+                "the LSTM checkpoint's force calibration is on the raw wrist F/T (its contact spikes read up to 5x the "
+                "contact force): the force hand-over compares the wrist F/T; retrain it with `workbench train lstm` "
+                "(teleoperated data) to check the contact force, as the protective stop does")
         if self.watches_placement and self.demonstrated_xy is None:
             self.notes.append("the LSTM checkpoint records no demonstrated bowl position: the placement check is off")
         missing = [s for s in ("feature_novelty", "ensemble") if calibration.get(s) is None]
@@ -233,10 +242,17 @@ class HybridPolicy(Policy):
 
     def _force_reason(self, observation: Observation) -> str | None:
         """Why the wrist force is outside the demonstrations' range (None: inside, or not calibrated)."""
-        if self.force_limit is None or observation.ft is None:
+        if self.force_limit is None:
             return None
-        self._wrenches.append(np.asarray(observation.ft, dtype=float))
-        force = float(force_magnitudes(np.array(self._wrenches), DEFAULT_RATE_HZ)[-1])
+        if self.force_quantity == "contact_force":
+            if observation.contact_force is None:
+                return None
+            force = float(np.linalg.norm(observation.contact_force[:3]))
+        else:
+            if observation.ft is None:
+                return None
+            self._wrenches.append(np.asarray(observation.ft, dtype=float))
+            force = float(force_magnitudes(np.array(self._wrenches), DEFAULT_RATE_HZ)[-1])
         if force <= self.force_limit:
             return None
         return (f"wrist force {force:.0f} N above {self.force_limit:.0f} N ({self.force_margin:g}x the "

@@ -249,7 +249,8 @@ def test_notes_name_the_learned_signals_an_old_checkpoint_lacks():
     hybrid, _, predictor = _hybrid([0.5])  # the stub's calibration has surprise and novelty only
     assert any("no feature_novelty or ensemble calibration" in n for n in hybrid.notes), hybrid.notes
     predictor.calibration = CALIBRATION.merged(Calibration(tuple(
-        Threshold(s, 1.0, 0.5, 0.99, 0.9, 10) for s in ("feature_novelty", "ensemble", "force"))))
+        Threshold(s, 1.0, 0.5, 0.99, 0.9, 10, params={"quantity": "contact_force"} if s == "force" else {})
+        for s in ("feature_novelty", "ensemble", "force"))))
     assert HybridPolicy(LearnedPolicy(predictor), StubPlanner()).notes == []
 
 
@@ -267,23 +268,32 @@ def test_hand_back_is_refused_for_a_policy_without_a_hand_over():
         make_policy("planner", camera=None, hand_back_patience=3)
 
 
-def _pressing(k: int, newtons: float) -> Observation:
-    """A tick whose wrist feels a steady vertical ``newtons`` (sensor frame; the check takes |F|)."""
-    return Observation(k / RATE_HZ, None, None, np.zeros(6), np.array([0.0, 0.0, newtons, 0.0, 0.0, 0.0]))
+def _pressing(k: int, newtons: float, quantity: str) -> Observation:
+    """A tick whose slave feels a steady vertical ``newtons``: on its contact force as the loop filters it, or on
+    the raw wrist F/T (sensor frame; the check takes |F|)."""
+    force = np.array([0.0, 0.0, newtons])
+    if quantity == "contact_force":
+        return Observation(k / RATE_HZ, None, None, np.zeros(6), np.zeros(6), contact_force=force)
+    return Observation(k / RATE_HZ, None, None, np.zeros(6), np.concatenate([force, np.zeros(3)]))
 
 
+@pytest.mark.parametrize("quantity", ["contact_force", "wrist_ft"])
 @pytest.mark.parametrize("newtons,hands_over", [(50.0, False), (80.0, True)])
-def test_the_force_check_holds_the_learner_to_its_demonstrations_largest_press(newtons, hands_over):
+def test_the_force_check_holds_the_learner_to_its_demonstrations_largest_press(newtons, hands_over, quantity):
     # Calibrated as train lstm does: the 0.99 quantile of every frame's filtered |F| (7.2 N: most frames are free
     # motion) and the largest, 60 N. The limit is 1.2x the largest (72 N): an ordinary 50 N scoop, 7x the
-    # quantile, stays learned; 80 N hands over at once, on force.
+    # quantile, stays learned; 80 N hands over at once, on force. The check reads the quantity the checkpoint
+    # was calibrated on (a checkpoint from before the contact force's calibration says it reads the wrist F/T).
     hybrid, planner, predictor = _hybrid([0.5] * 80)
+    params = {"quantity": quantity} if quantity == "contact_force" else {}
     predictor.calibration = CALIBRATION.merged(Calibration(
-        (Threshold("force", 7.2, 3.0, 0.99, 0.9, 5000, "training", 4.0, 5.0, 60.0),)))
+        (Threshold("force", 7.2, 3.0, 0.99, 0.9, 5000, "training", 4.0, 5.0, 60.0, params),)))
     hybrid = HybridPolicy(LearnedPolicy(predictor), planner)
     assert hybrid.force_limit == pytest.approx(72.0) and hybrid.diagnostics()["force_limit"] == pytest.approx(72.0)
+    assert hybrid.force_quantity == quantity
+    assert any("raw wrist F/T" in n for n in hybrid.notes) == (quantity == "wrist_ft")
     hybrid.reset()
-    sources = [hybrid.act(_pressing(k, newtons)).source for k in range(60)]  # 2 s: the 5 Hz filter settles
+    sources = [hybrid.act(_pressing(k, newtons, quantity)).source for k in range(60)]  # 2 s: the filter settles
     if not hands_over:
         assert hybrid.switches == [] and set(sources) == {"learned"}
         return
