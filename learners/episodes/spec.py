@@ -28,7 +28,9 @@ DEFAULT_RATE_HZ = 10.0
 CROP_SIZE = 130
 DOF = 6
 
-SOURCES = ("teleop", "scripted", "planner", "replay")  # replay: a device log played back
+# replay: a device log played back; generated: a recorded scoop moved to another bowl and executed
+# (`workbench generate`)
+SOURCES = ("teleop", "scripted", "planner", "replay", "generated")
 POSITION_RE = re.compile(r"^(s[1-7]|grid(\d+x\d+)?_\d+_\d+|xy)$")  # gridNxN_I_J: a cell of an N x N grid
 
 # name -> (dtype, per-frame shape); every array has a leading T axis.
@@ -119,7 +121,8 @@ class EpisodeAttrs:
         bowl_xy: bowl centre on the table, metres, world frame.
         seed: the cell / operator seed.
         key: the episode's unique name in its collection plan, e.g. "exp2/s3/yellow/high/03".
-        source: "teleop" | "scripted" | "planner" | "replay" (a recorded device log played back).
+        source: "teleop" | "scripted" | "planner" | "replay" (a recorded device log played back) | "generated"
+            (a recorded scoop moved to another bowl and executed, ``extra["from_episode"]`` naming it).
         success: the scoop outcome (workbench.sim.outcome).
         grains_scooped: grains resting in the spoon after lift-and-hold.
     """

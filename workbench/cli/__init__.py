@@ -30,6 +30,7 @@ COMMAND_MODULES = [
     "train",
     "eval",
     "plan_dataset",
+    "generate",
     "run",
     "compare",
     "experiment",

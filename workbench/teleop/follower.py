@@ -29,6 +29,7 @@ from workbench.sim.servo import JointServo
 from workbench.teleop.bilateral import BilateralConfig, BilateralController
 from workbench.teleop.devices import (
     DEMONSTRATOR_HAND,
+    DONE,
     Device,
     DeviceCommand,
     HandGains,
@@ -82,6 +83,45 @@ class TargetHand(Device):
         feedforward = np.concatenate([self.pace[0] * self.velocity[:3] + self.counter_force,
                                       self.pace[1] * self.velocity[3:]])
         return DeviceCommand(hand_wrench(view, self.pose[:3, 3], self.pose[:3, :3], self.gains, feedforward))
+
+
+class TrajectoryOperator(Device):
+    """An operator that moves the master's handle along a timed joint trajectory (`planners.Trajectory`): at
+    each physics step a `TargetHand` pushes toward the spoon's pose at the trajectory's time, then holds its last
+    pose for `hold_s` and presses DONE, as the demonstrator ends a scoop holding the spoon still. Recorded with
+    `workbench.teleop.session.record_demonstration`, a planned or retargeted motion becomes a demonstration made
+    the way teleoperated ones are: through the force-reflecting controller, the depth set where the bounded
+    push meets the bowl (`workbench generate`).
+
+    Args:
+        slave: the slave `UR5Arm` (forward kinematics of the trajectory's joints).
+        trajectory: the motion, its time 0 the demonstration's start; its first sample should be the slave's
+            joints then (the hand pulls there otherwise).
+        dt: seconds per physics step; hold_s: the closing hold, s.
+        gains, pace: the hand's, as `TargetHand` (default the demonstrator's, with the admittance's damping as
+            the pace feed-forward, as `BilateralServo`).
+    """
+
+    name = "trajectory"
+
+    def __init__(self, slave, trajectory, dt: float, hold_s: float = 1.0, gains: HandGains = DEMONSTRATOR_HAND,
+                 pace: tuple[float, float] | None = None):
+        if hold_s < 0:
+            raise ValueError(f"hold_s must be >= 0 (got {hold_s})")
+        if pace is None:
+            b = BilateralConfig()
+            pace = (b.damping, b.angular_damping)
+        self.trajectory, self.hold_s = trajectory, hold_s
+        self.hand = TargetHand(slave, dt, gains, pace)
+
+    def read(self, view: OperatorView) -> DeviceCommand:
+        end = self.trajectory.duration
+        if view.t > end + self.hold_s:
+            return DeviceCommand(np.zeros(6), frozenset({DONE}))
+        self.hand.aim(self.trajectory.sample(min(view.t, end)))
+        if view.t >= end:
+            self.hand.hold()
+        return self.hand.read(view)
 
 
 class BilateralServo(JointServo):

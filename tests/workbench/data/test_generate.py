@@ -1,0 +1,80 @@
+"""`workbench generate`: a recorded scoop moved to new bowl positions, executed through the bilateral controller,
+kept when it succeeds, resumable, and its refusals."""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from learners.data import list_episodes, read_contact_force
+from learners.episodes.inspect import validate
+from workbench.cli import main
+from workbench.data.collection import collect, experiment_plan
+from workbench.data.generate import GenerateConfig, run_generate
+from workbench.errors import UserError
+from workbench.sim.layout import grid_cell_xy
+
+TARGETS = ("grid_3_7", "xy_0.55_0.05")
+
+
+@pytest.fixture(scope="module")
+def source(tmp_path_factory):
+    """One scripted demonstration at s1 (yellow bowl, low barley)."""
+    out = tmp_path_factory.mktemp("gen") / "demos.h5"
+    summary = collect([p for p in experiment_plan(1) if p.bowl == "yellow" and p.volume == "low"][:1], out)
+    assert summary.successes == 1
+    return out
+
+
+def test_generate_moves_a_demonstration_to_new_bowls_and_records_what_succeeds(source, tmp_path, capsys):
+    out = tmp_path / "generated.h5"
+    args = ["generate", "--from", str(source), "--positions", ",".join(TARGETS), "--bowl", "yellow", "--volume", "low",
+            "--out", str(out), "--no-progress"]
+    assert main(args) == 0
+    printed = capsys.readouterr().out
+    report = json.loads((tmp_path / "generated.h5.report.json").read_text())
+    assert report["attempted"] == 2 and f"kept {report['kept']} of 2" in printed
+    assert report["kept"] >= 1, report["attempts"]  # the scoop as demonstrated, 20 cm and more from where it was
+    checked = validate(out)
+    assert checked.problems == [] and checked.episodes == report["kept"]
+    (demo,) = list_episodes([source])
+    episodes = list_episodes([out])
+    assert len(episodes) == report["kept"] == report["episodes_in_file"]
+    expected = {"grid_3_7": grid_cell_xy(3, 7), "xy_0.55_0.05": (0.55, 0.05)}
+    for info in episodes:
+        with h5py.File(out, "r") as f:
+            attrs = dict(f["data"][info.name].attrs)
+        target = attrs["target"]
+        assert info.source == "generated" and info.success and info.grains_scooped >= 5
+        assert attrs["from_episode"].endswith(demo.name) and (info.bowl, info.volume) == ("yellow", "low")
+        np.testing.assert_allclose(info.bowl_xy, expected[target], atol=1e-9)
+        # Recorded as teleoperation records: the master's joints and the contact force the master felt, and a
+        # scoop that reached the barley (some contact).
+        assert read_contact_force(info).shape == (info.num_samples, 3)
+        assert np.linalg.norm(read_contact_force(info), axis=1).max() > 0.2
+    for attempt in report["attempts"].values():
+        assert attempt["status"] == "kept" or attempt["status"] in ("missed", "too few grains", "protective stop") \
+            or attempt["status"].startswith("retarget: "), attempt
+    # Rerun: nothing is done again.
+    assert main(args) == 0
+    again = json.loads((tmp_path / "generated.h5.report.json").read_text())
+    assert all(a["skipped"] for a in again["attempts"].values()) and again["kept"] == report["kept"]
+
+
+def test_generate_refuses_what_it_cannot_do(source, tmp_path):
+    out = str(tmp_path / "g.h5")
+    with pytest.raises(UserError, match="no successful green/high demonstration to transform"):
+        run_generate(GenerateConfig((str(source),), out, ("grid_3_7",), bowl="green", volume="high"))
+    with pytest.raises(UserError, match="off the table"):
+        GenerateConfig((str(source),), out, ("xy_2.0_0.0",))
+    with pytest.raises(UserError, match="unknown position"):
+        GenerateConfig((str(source),), out, ("s9",))
+    # A file generated with other settings is refused before any work (the report holds them).
+    config = GenerateConfig((str(source),), out, ("grid_3_7",), bowl="yellow", volume="low", seed=1)
+    (tmp_path / "g.h5.report.json").write_text(json.dumps({"settings": {**json.loads(json.dumps(
+        {"repetitions": 1, "bowl": "yellow", "volume": "low", "seed": 0, "rate_hz": 10.0, "sources": {}}))}}))
+    with pytest.raises(UserError, match="generated with other settings .*seed"):
+        run_generate(config)

@@ -1,0 +1,286 @@
+"""Generated demonstrations: recorded scoops moved to new bowl positions and executed the way teleoperation is.
+
+MimicGen's recipe (Mandlekar et al. 2023) for the LSTM's data: a few demonstrations, transformed to new object
+poses and executed in simulation, keeping the successes. For every target position x bowl/volume combination x
+repetition (key ``generated/<position>/<bowl>/<volume>/<rr>``, seeded from the key like `collect`'s):
+
+1. a successful source demonstration of the same bowl and volume is drawn (seeded: any source fits any bowl);
+2. its spoon-head path is retargeted to the bowl (`workbench.planning.retarget.plan_retargeted`, as the
+   ``mixed`` policy does: moved with the bowl, IK along it, collision-checked, turned about the bowl's axis where
+   the arm needs it, its time law 1.75x slower, an OMPL transit to its entry), for the bowl where it really is
+   (the cell knows it, as the scripted demonstrator does);
+3. a `TrajectoryOperator` pushes the master's handle along it through the force-reflecting bilateral controller,
+   recorded by `record_demonstration` exactly as a teleoperated episode (RGB-D crops, joints, master joints,
+   wrench, reflected force, outcome);
+4. a success is stored in OUT (source "generated"; ``extra``: ``from_episode`` and the retargeting's yaw, shift
+   and lift); a failure is counted by reason (the retargeting's stage, or the outcome: "protective stop",
+   "missed", "too few grains") in ``OUT.report.json``.
+
+Resumable: a stored episode and a failure in the report are not redone; a report made with other settings (the
+sources' digests included) is refused before any work. ``workers`` processes, or Ray actors.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+import zlib
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+
+from learners.episodes.spec import DEFAULT_RATE_HZ
+from workbench.errors import UserError
+from workbench.resume import describe, differences, normalized
+from workbench.sim.layout import BOWL_NAMES, VOLUMES
+
+BOTH = "both"
+_SEED_MODULUS = 2**31 - 1  # as collection's: a stable seed per key, in every process and Python version
+_SEED_STEP = 7919
+RETARGET_STAGES = ("ik", "collision", "planner", "timing", "demonstration")
+
+
+@dataclass(frozen=True)
+class GenerateTask:
+    key: str
+    position: str
+    bowl: str
+    volume: str
+    seed: int
+
+
+@dataclass(frozen=True)
+class GenerateConfig:
+    """What `workbench generate` makes.
+
+    Args:
+        sources: episode files holding the demonstrations to transform (their successes are the sources).
+        out: the episode file to write (shards in ``<out>.parts/``).
+        positions: target bowl positions: s1..s7, grid_I_J, gridNxN_I_J or xy_X_Y (metres).
+        repetitions: episodes per position and bowl/volume combination.
+        bowl, volume: "yellow"/"green", "high"/"low", or "both" (every combination at every position).
+        seed: the generation seed (each episode's derives from it and its key).
+        rate_hz: the recording rate, Hz (the sources' is the usual choice).
+    """
+
+    sources: tuple[str, ...]
+    out: str
+    positions: tuple[str, ...]
+    repetitions: int = 1
+    bowl: str = BOTH
+    volume: str = BOTH
+    seed: int = 0
+    rate_hz: float = DEFAULT_RATE_HZ
+
+    def __post_init__(self) -> None:
+        from workbench.eval.evaluation import position_cell
+        from workbench.sim.cell import CellConfig
+
+        if not self.sources:
+            raise UserError("give at least one demonstrations file to transform (--from DEMOS.h5)")
+        if not self.positions:
+            raise UserError("give at least one target position (--positions grid_3_4,xy_0.55_0.05)")
+        if self.repetitions < 1:
+            raise UserError(f"repetitions must be at least 1 (got {self.repetitions})")
+        if self.bowl not in (*BOWL_NAMES, BOTH):
+            raise UserError(f"unknown bowl {self.bowl!r}: use {', '.join(BOWL_NAMES)} or both")
+        if self.volume not in (*VOLUMES, BOTH):
+            raise UserError(f"unknown volume {self.volume!r}: use {', '.join(VOLUMES)} or both")
+        for position in self.positions:  # off the table, into an arm's base, or no known form: refused now
+            for bowl in BOWL_NAMES:
+                CellConfig(bowl=bowl, **position_cell(position))
+
+    def combinations(self) -> list[tuple[str, str]]:
+        bowls = BOWL_NAMES if self.bowl == BOTH else (self.bowl,)
+        volumes = VOLUMES if self.volume == BOTH else (self.volume,)
+        return [(b, v) for b in bowls for v in volumes]
+
+    def tasks(self) -> list[GenerateTask]:
+        out = []
+        for position in self.positions:
+            for bowl, volume in self.combinations():
+                for rep in range(self.repetitions):
+                    key = f"generated/{position}/{bowl}/{volume}/{rep:02d}"
+                    seed = (zlib.crc32(key.encode()) + _SEED_STEP * self.seed) % _SEED_MODULUS
+                    out.append(GenerateTask(key, position, bowl, volume, seed))
+        return out
+
+
+@dataclass
+class GeneratedResult:
+    """One task's outcome: ``status`` "kept" or the reason it was rejected; the source it came from."""
+
+    key: str
+    position: str
+    bowl: str
+    volume: str
+    status: str
+    source: str = ""
+    reason: str = ""
+    grains: int = 0
+    peak_force: float = 0.0
+    frames: int = 0
+    seconds: float = 0.0
+    skipped: bool = False
+    retarget: dict = field(default_factory=dict)
+
+
+def source_digests(sources) -> dict[str, str]:
+    """{file name: the content digest of each of its episodes, joined}: what a resume checks the sources by."""
+    from learners.data import list_episodes
+    from learners.episodes.read import open_episode_file
+
+    out = {}
+    for path in sources:
+        infos = list_episodes([path])
+        with open_episode_file(path) as f:
+            digests = [str(f["data"][i.name].attrs.get("digest", "")) for i in infos]
+        out[os.path.basename(str(path))] = zlib.crc32("".join(digests).encode()).to_bytes(4, "big").hex()
+    return out
+
+
+def _settings(config: GenerateConfig, digests: dict[str, str]) -> dict:
+    """What decides the episodes of a generation: everything but `out` and `positions` (more positions may be
+    added to a file), with the sources' digests in place of their paths."""
+    kept = {k: v for k, v in asdict(config).items() if k not in ("out", "positions", "sources")}
+    return normalized({**kept, "sources": digests})
+
+
+def check_resumable(config: GenerateConfig, previous: dict, digests: dict[str, str]) -> None:
+    if "settings" not in previous:
+        return
+    diffs = differences(previous["settings"], _settings(config, digests))
+    if diffs:
+        raise UserError(f"{config.out} was generated with other settings ({describe(diffs)}): use another --out, "
+                        f"or the settings and source files it was generated with to resume it")
+
+
+def run_generate(config: GenerateConfig, workers: int = 1, backend: str = "local", progress: bool = True,
+                 remove_parts: bool = False) -> dict:
+    """Generate (or resume) the episodes of ``config``; returns the report (also ``<out>.report.json``)."""
+    from tqdm import tqdm
+
+    from learners.episodes.store import EpisodeStore
+    from workbench.data.env_args import env_args_from_cell
+    from workbench.data.generate_cell import check_sources
+    from workbench.sim.cell import CellConfig
+
+    if workers < 1:
+        raise UserError(f"workers must be at least 1 (got {workers})")
+    if backend not in ("local", "ray"):
+        raise UserError(f"unknown backend {backend!r}: use local or ray")
+    check_sources(config)  # every combination has a successful source, before any work
+    digests = source_digests(config.sources)
+    report_path = config.out + ".report.json"
+    previous = _load(report_path)
+    check_resumable(config, previous, digests)
+    store = EpisodeStore(config.out, env_args_from_cell(CellConfig(), rate_hz=config.rate_hz, source="generated",
+                                                        generation_seed=config.seed))
+    store.remove_stale_temporaries()
+    results: dict[str, GeneratedResult] = {}
+    todo = []
+    for task in config.tasks():
+        before = previous.get("attempts", {}).get(task.key)
+        stored = store.stored_attrs(task.key)
+        if stored is not None and before is None:  # stored, then killed before the report was written
+            before = asdict(GeneratedResult(task.key, task.position, task.bowl, task.volume, "kept",
+                                            str(stored.extra.get("from_episode", "")), grains=stored.grains_scooped))
+        if stored is not None or (before is not None and before["status"] != "kept"):
+            results[task.key] = GeneratedResult(**{**before, "skipped": True})
+        else:
+            todo.append(task)
+    start = time.perf_counter()
+    bar = tqdm(total=len(results) + len(todo), initial=len(results), desc="generate", unit="demo",
+               disable=not progress)
+    done = kept = 0
+    try:
+        for result in _results(config, todo, workers, backend):
+            results[result.key] = result
+            done, kept = done + 1, kept + (result.status == "kept")
+            bar.set_postfix_str(f"kept={kept}/{done}, last={result.position} {result.status}")
+            bar.update(1)
+            _write(report_path, config, digests, results, time.perf_counter() - start)
+    finally:
+        bar.close()
+    episodes = store.consolidate(remove_parts=remove_parts) if store.keys() else 0
+    return _write(report_path, config, digests, results, time.perf_counter() - start,
+                  final={"episodes_in_file": episodes})
+
+
+def _results(config: GenerateConfig, todo: list[GenerateTask], workers: int, backend: str):
+    from workbench.data.generate_cell import GenerateWorker
+
+    if not todo:
+        return
+    if backend == "ray":
+        from workbench.raypool import actor_results
+
+        yield from actor_results(GenerateWorker, (config,), todo, workers, close=True)
+        return
+    if workers == 1:
+        worker = GenerateWorker(config)
+        try:
+            yield from map(worker.run, todo)
+        finally:
+            worker.close()
+        return
+    import multiprocessing as mp
+
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):  # one BLAS thread per worker process
+        os.environ.setdefault(name, "1")
+    with mp.get_context("spawn").Pool(min(workers, len(todo)), initializer=_init_worker, initargs=(config,)) as pool:
+        yield from pool.imap_unordered(_run_task, todo)
+
+
+_WORKER = None
+
+
+def _init_worker(config: GenerateConfig) -> None:
+    from workbench.data.generate_cell import GenerateWorker
+
+    global _WORKER
+    _WORKER = GenerateWorker(config)
+
+
+def _run_task(task: GenerateTask) -> GeneratedResult:
+    assert _WORKER is not None, "worker not initialised"
+    return _WORKER.run(task)
+
+
+def _load(path: str) -> dict:
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (FileNotFoundError, json.JSONDecodeError):
+        return {}
+
+
+def summarise(results: dict[str, GeneratedResult]) -> dict:
+    """Kept and rejected, overall, by reason, by bowl/volume and by source."""
+    rows = list(results.values())
+    by_scene: dict[str, list[int]] = {}
+    for r in rows:
+        counts = by_scene.setdefault(f"{r.bowl}/{r.volume}", [0, 0])
+        counts[0] += r.status == "kept"
+        counts[1] += 1
+    kept = [r for r in rows if r.status == "kept"]
+    return {"attempted": len(rows), "kept": len(kept),
+            "rejected": dict(sorted(Counter(r.status for r in rows if r.status != "kept").items())),
+            "by_scene": {k: f"{v[0]}/{v[1]}" for k, v in sorted(by_scene.items())},
+            "grains_per_kept": round(sum(r.grains for r in kept) / len(kept), 2) if kept else None,
+            "sources_used": len({r.source for r in kept})}
+
+
+def _write(path: str, config: GenerateConfig, digests: dict[str, str], results: dict[str, GeneratedResult],
+           seconds: float, final: dict | None = None) -> dict:
+    report = {**summarise(results), **(final or {}),
+              "seconds_this_run": round(seconds, 1),
+              "seconds_per_attempt_this_run": round(sum(r.seconds for r in results.values() if not r.skipped)
+                                                    / max(1, sum(not r.skipped for r in results.values())), 2),
+              "settings": _settings(config, digests), "config": asdict(config),
+              "attempts": {k: asdict(r) for k, r in sorted(results.items())}}
+    tmp = f"{path}.{os.getpid()}.tmp"
+    with open(tmp, "w") as f:
+        json.dump(report, f, indent=1)
+    os.replace(tmp, path)
+    return report
