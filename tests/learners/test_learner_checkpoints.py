@@ -17,9 +17,10 @@ from learners.checkpoint import (
     read_checkpoint,
     save_dcae,
 )
-from learners.confidence import Calibration, calibrate
-from learners.data import ImageNormaliser, list_episodes, read_contact_force
+from learners.confidence import Calibration, calibrate, force_magnitudes
+from learners.data import ImageNormaliser, list_episodes, read_wrench
 from learners.dcae import DCAE, DCAEConfig
+from learners.episodes.spec import DEFAULT_RATE_HZ
 from learners.synthetic import BOWL_XY, ENV_ARGS
 
 
@@ -61,13 +62,14 @@ def test_lstm_round_trip_records_its_dcae(trained):
     # force: the demonstrations' contact force; feature_novelty and ensemble: tests/learners/test_learned_signals.py
     assert lstm.calibration.signals == ("surprise", "feature_novelty", "ensemble", "force", "novelty", "mc_variance")
     check_pair(dcae, lstm)
-    # Calibrated on the contact force the teleoperation recorded (what the protective stop watches), its largest
-    # the largest of the training demonstrations' recorded frames.
+    # These synthetic episodes hold no recorded contact force (obs/reflected_force): the calibration says it is on
+    # the wrist F/T, its largest the training demonstrations' largest filtered |F|. (Teleoperated data:
+    # tests/workbench/execution/test_execution.py, on the contact force.)
     force = lstm.calibration.get("force")
     infos = {i.uid: i for i in list_episodes([trained["data"]])}
     used = [infos[u] for u in lstm.meta["provenance"]["train_episodes"] + lstm.meta["provenance"]["held_out_episodes"]]
-    largest = max(float(np.linalg.norm(read_contact_force(i), axis=1).max()) for i in used)
-    assert force.params == {"quantity": "contact_force"} and force.maximum == pytest.approx(largest, rel=1e-6)
+    largest = max(float(force_magnitudes(read_wrench(i), DEFAULT_RATE_HZ).max()) for i in used)
+    assert force.params == {"quantity": "wrist_ft"} and force.maximum == pytest.approx(largest, rel=1e-6)
 
 
 def test_corrupt_file_is_rejected(trained, tmp_path):

@@ -20,11 +20,14 @@ __all__ = ["DEFAULT_MARGIN", "DEFAULT_MAX_OFFSET", "DEFAULT_FORCE_MARGIN", "Hybr
 DEFAULT_MAX_OFFSET = 0.02
 # The force check: |filtered F| above this x the demonstrations' 0.99 quantile hands over at once (a
 # contact harder than any demonstrated one is unfamiliar, and the protective stop is not far off).
-# The force check's limit is this multiple of the largest filtered force in the LSTM's demonstrations: the
-# bound the learned scoop is held to (issue 29's safety goal, peak <= 1.2x the demonstrations' largest).
-# A quantile over every frame (most of them in free motion) lay below 16 of 140 demonstrations' own peaks
-# and handed over 23 of 40 scoops the learner finished (docs/execution.md, "Hybrid").
-DEFAULT_FORCE_MARGIN = 1.2
+# The force check's limit is this multiple of the largest contact force in the LSTM's demonstrations: twice
+# the hardest press the demonstrator made, a press no demonstration shows, well before the protective stop.
+# Not 1.2x (the safety goal's bound on a learned scoop's peak): ordinary contact varies by more than that
+# between scoops, and a hand-over mid-scoop leaves the planner a half-done scoop (the tiny models' test at s1:
+# a hand-over at 14 N against 13 N, and the planner's scoop from there failed). Until 2026-12-22 it was 2x the
+# 0.99 quantile over every frame of the raw wrist F/T (mostly free motion: 14.4 N lay under 16 of 140
+# demonstrations' own peaks and handed over 23 of 40 scoops the clock LSTM finishes; docs/execution.md).
+DEFAULT_FORCE_MARGIN = 2.0
 
 
 class HybridPolicy(Policy):

@@ -58,6 +58,20 @@ def test_tiny_end_to_end_learned_run_respects_the_limits(tiny_models):
     assert 0.1 < result.latency_ms["mean"] <= result.latency_ms["max"] and result.latency_ms["mean"] < 100.0
 
 
+def test_the_force_calibration_of_teleoperated_data_is_on_the_contact_force(tiny_models):
+    # What the hybrid's force check and the protective stop compare: the slave's contact force, recorded by the
+    # teleoperation as obs/reflected_force; its largest is the demonstrations' largest recorded frame.
+    from learners.checkpoint import load_lstm
+    from learners.data import list_episodes, read_contact_force
+
+    root, _ = tiny_models
+    force = load_lstm(root / "lstm.pt").calibration.get("force")
+    episodes = list_episodes([root / "demos.h5"])
+    largest = max(float(np.linalg.norm(read_contact_force(e), axis=1).max()) for e in episodes)
+    assert force.params == {"quantity": "contact_force"}
+    assert force.maximum == pytest.approx(largest, rel=1e-6) and 0.5 < largest < 50.0
+
+
 def test_hybrid_keeps_the_learned_policy_at_a_demonstrated_position(tiny_models):
     root, plan = tiny_models
     result, _ = _run("hybrid", root / "lstm.pt", gate="placement", bowl="yellow", volume="low", position="s1",

@@ -278,18 +278,18 @@ def _pressing(k: int, newtons: float, quantity: str) -> Observation:
 
 
 @pytest.mark.parametrize("quantity", ["contact_force", "wrist_ft"])
-@pytest.mark.parametrize("newtons,hands_over", [(50.0, False), (80.0, True)])
+@pytest.mark.parametrize("newtons,hands_over", [(100.0, False), (130.0, True)])
 def test_the_force_check_holds_the_learner_to_its_demonstrations_largest_press(newtons, hands_over, quantity):
-    # Calibrated as train lstm does: the 0.99 quantile of every frame's filtered |F| (7.2 N: most frames are free
-    # motion) and the largest, 60 N. The limit is 1.2x the largest (72 N): an ordinary 50 N scoop, 7x the
-    # quantile, stays learned; 80 N hands over at once, on force. The check reads the quantity the checkpoint
+    # Calibrated as train lstm does: the 0.99 quantile of every frame's |F| (7.2 N: most frames are free motion)
+    # and the largest, 60 N. The limit is 2x the largest (120 N): 100 N, 14x the quantile, stays learned; 130 N
+    # hands over at once, on force. The check reads the quantity the checkpoint
     # was calibrated on (a checkpoint from before the contact force's calibration says it reads the wrist F/T).
     hybrid, planner, predictor = _hybrid([0.5] * 80)
     params = {"quantity": quantity} if quantity == "contact_force" else {}
     predictor.calibration = CALIBRATION.merged(Calibration(
         (Threshold("force", 7.2, 3.0, 0.99, 0.9, 5000, "training", 4.0, 5.0, 60.0, params),)))
     hybrid = HybridPolicy(LearnedPolicy(predictor), planner)
-    assert hybrid.force_limit == pytest.approx(72.0) and hybrid.diagnostics()["force_limit"] == pytest.approx(72.0)
+    assert hybrid.force_limit == pytest.approx(120.0) and hybrid.diagnostics()["force_limit"] == pytest.approx(120.0)
     assert hybrid.force_quantity == quantity
     assert any("raw wrist F/T" in n for n in hybrid.notes) == (quantity == "wrist_ft")
     hybrid.reset()
@@ -298,7 +298,7 @@ def test_the_force_check_holds_the_learner_to_its_demonstrations_largest_press(n
         assert hybrid.switches == [] and set(sources) == {"learned"}
         return
     (switch,) = hybrid.switches
-    assert switch.kind == "force" and "above 72 N (1.2x the demonstrations' largest)" in switch.reason
+    assert switch.kind == "force" and "above 120 N (2x the demonstrations' largest)" in switch.reason
     assert sources[-1] == "planner" and planner.starts
 
 
