@@ -209,42 +209,9 @@ def run_generate(config: GenerateConfig, workers: int = 1, backend: str = "local
 
 def _results(config: GenerateConfig, todo: list[GenerateTask], workers: int, backend: str):
     from workbench.data.generate_cell import GenerateWorker
+    from workbench.workerpool import worker_results
 
-    if not todo:
-        return
-    if backend == "ray":
-        from workbench.raypool import actor_results
-
-        yield from actor_results(GenerateWorker, (config,), todo, workers, close=True)
-        return
-    if workers == 1:
-        worker = GenerateWorker(config)
-        try:
-            yield from map(worker.run, todo)
-        finally:
-            worker.close()
-        return
-    import multiprocessing as mp
-
-    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):  # one BLAS thread per worker process
-        os.environ.setdefault(name, "1")
-    with mp.get_context("spawn").Pool(min(workers, len(todo)), initializer=_init_worker, initargs=(config,)) as pool:
-        yield from pool.imap_unordered(_run_task, todo)
-
-
-_WORKER = None
-
-
-def _init_worker(config: GenerateConfig) -> None:
-    from workbench.data.generate_cell import GenerateWorker
-
-    global _WORKER
-    _WORKER = GenerateWorker(config)
-
-
-def _run_task(task: GenerateTask) -> GeneratedResult:
-    assert _WORKER is not None, "worker not initialised"
-    return _WORKER.run(task)
+    yield from worker_results(GenerateWorker, (config,), todo, workers, backend)
 
 
 def _load(path: str) -> dict:

@@ -224,21 +224,6 @@ def _env_args(config: PlanDatasetConfig) -> dict:
 
 
 # --- running -------------------------------------------------------------------------------------
-_WORKER = None  # this process's CellWorker (multiprocessing pool)
-
-
-def _init_worker(config: PlanDatasetConfig) -> None:
-    from workbench.data.plan_cell import CellWorker
-
-    global _WORKER
-    _WORKER = CellWorker(config)
-
-
-def _run_task(task: tuple[str, float, float]) -> CellResult:
-    assert _WORKER is not None, "worker not initialised"
-    return _WORKER.run(task)
-
-
 def run_dataset(config: PlanDatasetConfig, workers: int = 1, backend: str = "local",
                 progress: bool = True, remove_parts: bool = False) -> dict:
     """Build (or resume) the dataset; returns the report (also written to `<out>.report.json`).
@@ -301,38 +286,12 @@ def run_dataset(config: PlanDatasetConfig, workers: int = 1, backend: str = "loc
 
 
 def _results(config: PlanDatasetConfig, todo: list, workers: int, backend: str):
-    if not todo:
-        return
-    if backend == "ray":
-        yield from _ray_results(config, todo, workers)
-        return
+    """Cells as they finish, each planned by a `CellWorker` (its own planner and cells) per process or Ray actor
+    (with Ray, the cluster of RAY_ADDRESS when set, whose nodes must share the output folder)."""
     from workbench.data.plan_cell import CellWorker
+    from workbench.workerpool import worker_results
 
-    if workers == 1:
-        worker = CellWorker(config)
-        try:
-            for task in todo:
-                yield worker.run(task)
-        finally:
-            worker.close()
-        return
-    import multiprocessing as mp
-
-    # Spawned workers import numpy afresh: one BLAS/OpenMP thread each (2 workers on 2 cores).
-    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-        os.environ.setdefault(name, "1")
-    ctx = mp.get_context("spawn")
-    with ctx.Pool(workers, initializer=_init_worker, initargs=(config,)) as pool:
-        yield from pool.imap_unordered(_run_task, todo)
-
-
-def _ray_results(config: PlanDatasetConfig, todo: list, workers: int):
-    """Cells as Ray tasks on `workers` actors (each its own planner and cells). Uses the cluster named by
-    RAY_ADDRESS when set (the output folder must then be shared by every node), else a local instance."""
-    from workbench.data.plan_cell import CellWorker
-    from workbench.raypool import actor_results
-
-    yield from actor_results(CellWorker, (config,), todo, workers, close=True)
+    yield from worker_results(CellWorker, (config,), todo, workers, backend)
 
 
 def _load_report(path: str) -> dict:
