@@ -108,15 +108,16 @@ ROW_SETS = (("learned", "Learned (DCAE + LSTM-RNN), the paper's method"),
             ("mixed", "Mixed (the demonstrated scoop retargeted to the perceived bowl)"))
 
 
-def write_table(counts: dict[str, dict], out: Path, notes: list[str]) -> Path:
+def write_table(counts: dict[str, dict], out: Path, notes: list[str], titles: dict[str, str] | None = None) -> Path:
     """table.md: the paper's Table I, then ours for each policy in ROW_SETS present in ``counts``
-    ({policy: {(row, column): (successes, trials)}})."""
+    ({policy: {(row, column): (successes, trials)}}); ``titles`` replaces a row set's heading."""
     paper = {k: (1.0 if v == "○" else 0.0) for k, v in PAPER_TABLE.items()}
     lines = ["# Results of scooping using DCAE and LSTM-RNN (Table I, reproduced)", "",
              "Cells: ○ when at least half of the trials succeed (>= 5 grains in the spoon after lifting "
              "5 cm and holding 1 s), × otherwise, – not tested (as in the paper); then successes/trials, the "
              "success rate and its Wilson 95 % interval.", "", "## Paper", "", *format_table(paper, "paper")]
     for policy, title in ROW_SETS:
+        title = (titles or {}).get(policy, title)
         if policy in counts:
             lines += ["", f"## {title}", "", *format_table(counts[policy], policy)]
     lines += ["", "## Notes", "", *[f"- {n}" for n in notes], ""]
@@ -181,6 +182,34 @@ class PaperReproduction:
         tmp = self.out / f"paper.json.{os.getpid()}.tmp"
         tmp.write_text(json.dumps(self.settings(), indent=1))
         os.replace(tmp, self.out / "paper.json")
+
+    def lstm_name(self) -> str:
+        """The learned rows' LSTM in words: the paper's, or what it adds."""
+        adds = [what for what, on in (("the contact force in input and output (--force)", self.force),
+                                      ("a clock, the steps since the scoop began, as an input (--phase)", self.phase))
+                if on]
+        return "the paper's LSTM-RNN" + (" with " + " and ".join(adds) if adds else "")
+
+    def titles(self) -> dict[str, str]:
+        """The learned row set's heading, naming its LSTM when it is not the paper's."""
+        if not (self.force or self.phase):
+            return {}
+        added = " and ".join(name for name, on in (("force", self.force), ("a clock", self.phase)) if on)
+        return {"learned": f"Learned (DCAE + LSTM-RNN with {added}), departing from the paper's method"}
+
+    def departures(self, trials: list[dict]) -> str:
+        """The table's note on what every row departs from the paper by. The executor is the trials' own (a trial
+        row without one ran before the bilateral executor existed: through the stiff joint servo)."""
+        executors = sorted({t.get("executor", "servo") for t in trials})
+        how = {"bilateral": "the learned target pushes the master's handle through the force-reflecting bilateral "
+                            "controller every physics step, as the demonstrations were made (executor bilateral; the "
+                            "paper's slave followed the predicted joints)",
+               "servo": "as in the paper, the slave's stiff joint servo steps to each predicted target (executor "
+                        "servo, 30 Hz)"}
+        execution = "; ".join(how.get(e, f"executor {e}") for e in executors)
+        return ("departures from the paper, every row: the DCAE is the paper's (reconstruction only, no bowl-position "
+                f"head); the LSTM is {self.lstm_name()}; {execution}; a protective stop (150 N) stands behind every "
+                "run")
 
     def say(self, text: str) -> None:
         print(f"[paper/{self.scale.name}] {text}", flush=True)
@@ -272,6 +301,7 @@ class PaperReproduction:
         from tqdm import tqdm
 
         from workbench.eval.evaluation import make_cases, run_cases
+        from workbench.execution.loop import LoopConfig
 
         rows = [r for (r, c) in TESTED if c == column]
         lstm = self.lstm(column, modality)
@@ -280,6 +310,7 @@ class PaperReproduction:
         with self.stage(f"5 trials {column} ({modality}) {policy}"):
             results = run_cases(cases, out, None, lstm, workers=self.scale.workers, progress=tqdm)
         return [{"column": column, "modality": modality, "row": r["position"], "position": r["position"],
+                 "executor": LoopConfig.executor,
                  "policy": r["policy"], "bowl": r["bowl"], "volume": r["volume"], "seed": r["seed"],
                  "success": bool(r["success"]), "grains": int(r["grains"]),
                  "learned_share": float(r["learned_share"]), "fallbacks": int(r["fallbacks"])} for r in results]
@@ -304,7 +335,8 @@ class PaperReproduction:
 
     def write_outputs(self, trials: list[dict]) -> Path:
         counts = count_cells(trials)
-        table = write_table(counts, self.out / "table.md", table_notes(self.scale, self.gate, counts))
+        table = write_table(counts, self.out / "table.md",
+                            [*table_notes(self.scale, self.gate, counts), self.departures(trials)], self.titles())
         (self.out / "table.json").write_text(json.dumps(
             {policy: {f"{r}|{c}": {"successes": k, "trials": n, "success_rate": k / n,
                                    "success_ci95": list(wilson_interval(k, n))} for (r, c), (k, n) in cells.items()}

@@ -228,6 +228,17 @@ def test_paper_outputs_and_the_check_against_committed_results(tmp_path):
     table = run.write_outputs(trials)
     text = table.read_text()
     assert "○ 2/3 (67 %" in text and "## Mixed" in text and "## Hybrid" not in text
+    # The notes name what every row departs from the paper by; the paper's LSTM keeps the paper's heading.
+    assert "departures from the paper, every row" in text and "the LSTM is the paper's LSTM-RNN;" in text
+    # _trial's rows carry no executor: trials from before the bilateral executor, through the stiff servo.
+    assert "as in the paper, the slave's stiff joint servo steps to each predicted target (executor servo" in text
+    assert "## Learned (DCAE + LSTM-RNN), the paper's method" in text
+    trials = [{**t, "executor": "bilateral"} for t in trials]
+    clocked = PaperReproduction(tmp_path / "clocked", Scale.named("small"), seed=0, phase=True).write_outputs(trials)
+    text = clocked.read_text()
+    assert "## Learned (DCAE + LSTM-RNN with a clock), departing from the paper's method" in text
+    assert "the LSTM is the paper's LSTM-RNN with a clock, the steps since the scoop began, as an input" in text
+    assert "bilateral controller every physics step, as the demonstrations were made (executor bilateral" in text
     prov = json.loads((tmp_path / "run" / "provenance.json").read_text())
     assert prov["settings"] == run.settings() and prov["sessions"][0]["command"]
     # A committed copy of the same settings: identical trials reproduce; a changed grain count is named.
