@@ -62,6 +62,7 @@ class _Recorder(Policy):
         self.learned.reset()
         self.ticks: list[dict] = []
         self.wrenches: list[np.ndarray] = []
+        self.contact: list[float | None] = []
         self.perceived_xy = None
 
     def act(self, observation: Observation) -> Action:
@@ -71,13 +72,19 @@ class _Recorder(Policy):
         self.ticks.append({"t": round(float(observation.t), 4), "tip": np.round(self.tip(), 4).tolist(),
                            "signals": {k: float(v) for k, v in action.info["signals"].items()}})
         self.wrenches.append(np.asarray(observation.ft, dtype=float))
+        self.contact.append(None if observation.contact_force is None
+                            else float(np.linalg.norm(observation.contact_force[:3])))
         return action
 
     def finished_ticks(self) -> list[dict]:
-        """The ticks, with `force` (N) added as the hybrid computes it when the predictor has none."""
+        """The ticks, with `force` (N) added as the hybrid's force check reads it when the predictor has none: the
+        loop's filtered contact force for a checkpoint calibrated on it, else the wrist F/T low-passed."""
         if self.ticks and not any("force" in tick["signals"] for tick in self.ticks):
-            for tick, force in zip(self.ticks, force_magnitudes(np.array(self.wrenches), DEFAULT_RATE_HZ),
-                                   strict=True):
+            calibrated = self.learned.predictor.calibration.get("force")
+            on_contact = (calibrated is not None and calibrated.params.get("quantity") == "contact_force"
+                          and None not in self.contact)
+            forces = self.contact if on_contact else force_magnitudes(np.array(self.wrenches), DEFAULT_RATE_HZ)
+            for tick, force in zip(self.ticks, forces, strict=True):
                 tick["signals"]["force"] = float(force)
         return self.ticks
 
