@@ -4,12 +4,15 @@ A name is ``<DCAE data>_<LSTM data>`` (section V-C, Table I):
 
 * the DCAE part lists bowl positions as ``A<n>`` tokens or ``A<n>-A<m>`` ranges, concatenated
   (``A1``, ``A1A4``, ``A1-A7``); a trailing ``r`` adds the planner's extra images (experiment 3);
-* the LSTM part lists positions as ``s<n>`` tokens or ``s<n>-s<m>`` ranges (``s1``, ``s1s4``).
+* the LSTM part lists positions as ``s<n>`` tokens or ``s<n>-s<m>`` ranges (``s1``, ``s1s4``); a trailing
+  ``g`` adds every generated demonstration (`workbench generate`: recorded scoops moved to other bowl
+  positions), and ``grid`` is ``s1-s7g``, the LSTM over the grid (not a name of the paper's).
 
 ``A1-A7r_s1s4`` therefore trains the DCAE on the demonstrations at s1..s7 plus every planner image
-episode, and the LSTM on the demonstrations at s1 and s4. Demonstrations are the episodes whose
-``source`` is ``teleop`` or ``scripted``; the planner's images are those whose ``source`` is
-``planner``. No torch here: the CLI parses names before it imports anything heavy.
+episode, and the LSTM on the demonstrations at s1 and s4; ``A1-A7r_grid`` the same DCAE, and the LSTM on
+s1..s7 and every generated episode. Demonstrations are the episodes whose ``source`` is ``teleop``,
+``scripted`` or ``replay``; the planner's images are those whose ``source`` is ``planner``; generated ones
+``generated``. No torch here: the CLI parses names before it imports anything heavy.
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ from learners.episodes.errors import UserError
 
 DEMONSTRATION_SOURCES: tuple[str, ...] = ("teleop", "scripted", "replay")
 PLANNER_SOURCE = "planner"
+GENERATED_SOURCE = "generated"
+GRID = "grid"  # the LSTM part standing for s1-s7g
 
 _TOKEN = re.compile(r"(?P<a>{p}\d+)(?:-(?P<b>{p}\d+))?")
 
@@ -35,12 +40,14 @@ class ExperimentSpec:
         dcae_positions: bowl positions of the demonstrations the DCAE is trained on (``"s1"`` ...).
         dcae_planner_images: whether the planner's image episodes are added (the ``r`` suffix).
         lstm_positions: bowl positions of the demonstrations the LSTM is trained on.
+        lstm_generated: whether every generated demonstration is added to them (the ``g`` suffix, ``grid``).
     """
 
     name: str
     dcae_positions: tuple[str, ...]
     dcae_planner_images: bool
     lstm_positions: tuple[str, ...]
+    lstm_generated: bool = False
 
     def dcae_filters(self, sources: tuple[str, ...] = DEMONSTRATION_SOURCES) -> tuple[EpisodeFilter, ...]:
         """Filters (combined with OR) selecting the DCAE's training episodes."""
@@ -50,8 +57,9 @@ class ExperimentSpec:
         return tuple(filters)
 
     def lstm_filters(self, sources: tuple[str, ...] = DEMONSTRATION_SOURCES) -> tuple[EpisodeFilter, ...]:
-        """Filters selecting the LSTM's training episodes."""
-        return (EpisodeFilter(positions=self.lstm_positions, sources=sources),)
+        """Filters (combined with OR) selecting the LSTM's training episodes."""
+        generated = (EpisodeFilter(sources=(GENERATED_SOURCE,)),) if self.lstm_generated else ()
+        return (EpisodeFilter(positions=self.lstm_positions, sources=sources), *generated)
 
 
 def _positions(part: str, letter: str, name: str) -> tuple[str, ...]:
@@ -63,7 +71,7 @@ def _positions(part: str, letter: str, name: str) -> tuple[str, ...]:
         if not match:
             raise UserError(
                 f"experiment name {name!r}: cannot read {part[pos:]!r}; write positions as "
-                f"{letter}<n> or {letter}<n>-{letter}<m>, e.g. 'A1-A7r_s1s4' or 'A1A4_s1s4'"
+                f"{letter}<n> or {letter}<n>-{letter}<m>, e.g. 'A1-A7r_s1s4', 'A1A4_s1s4' or 'A1-A7r_grid'"
             )
         first = int(match["a"][1:])
         last = int(match["b"][1:]) if match["b"] else first
@@ -93,9 +101,15 @@ def parse_experiment(name: str) -> ExperimentSpec:
     planner = dcae_part.endswith("r")
     if planner:
         dcae_part = dcae_part[:-1]
+    if lstm_part == GRID:
+        lstm_part = "s1-s7g"
+    generated = lstm_part.endswith("g")
+    if generated:
+        lstm_part = lstm_part[:-1]
     return ExperimentSpec(
         name=text,
         dcae_positions=_positions(dcae_part, "A", name),
         dcae_planner_images=planner,
         lstm_positions=_positions(lstm_part, "s", name),
+        lstm_generated=generated,
     )

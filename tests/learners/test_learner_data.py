@@ -8,6 +8,7 @@ import pytest
 
 from learners.data import (
     EpisodeFilter,
+    EpisodeInfo,
     ImageNormaliser,
     list_episodes,
     load_images,
@@ -121,6 +122,19 @@ def test_sequences_and_provenance(episode_file):
 def test_parse_experiment(name, dcae, planner, lstm):
     spec = parse_experiment(name)
     assert (spec.dcae_positions, spec.dcae_planner_images, spec.lstm_positions) == (dcae, planner, lstm)
+
+
+def test_the_grid_lstm_adds_every_generated_demonstration():
+    grid = parse_experiment("A1-A7r_grid")
+    assert (grid.dcae_positions, grid.dcae_planner_images) == (parse_experiment("A1-A7r_s1").dcae_positions, True)
+    assert grid.lstm_positions == tuple(f"s{n}" for n in range(1, 8)) and grid.lstm_generated
+    assert parse_experiment("A1-A7r_s1-s7g").lstm_filters() == grid.lstm_filters()
+    assert parse_experiment("A1_s1g").lstm_generated and not parse_experiment("A1_s1").lstm_generated
+    generated = EpisodeInfo("f.h5", "demo_0", 10, "grid_3_4", "generated", "yellow", "low", 1, True, 20, (0.5, 0.0),
+                            "generated/grid_3_4/yellow/low/00")
+    assert any(f.matches(generated) for f in grid.lstm_filters())
+    assert not any(f.matches(generated) for f in parse_experiment("A1-A7r_s1s4").lstm_filters())
+    assert not any(f.matches(generated) for f in grid.dcae_filters())  # the DCAE is A1-A7r's either way
 
 
 def test_experiment_maps_onto_selections(episode_file):
