@@ -53,3 +53,12 @@ def describe(diffs: list[str], limit: int = 3) -> str:
     more = f" (and {len(diffs) - limit} more)" if len(diffs) > limit else ""
     return "; ".join(diffs[:limit]) + more
 
+
+
+def read_report(path) -> dict:
+    """A job's JSON report as a dict; {} when there is none yet or it is unreadable (a kill while writing it)."""
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (FileNotFoundError, json.JSONDecodeError):
+        return {}

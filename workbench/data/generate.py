@@ -31,7 +31,7 @@ from dataclasses import asdict, dataclass, field
 
 from learners.episodes.spec import DEFAULT_RATE_HZ
 from workbench.errors import UserError
-from workbench.resume import describe, differences, normalized
+from workbench.resume import describe, differences, normalized, read_report
 from workbench.sim.layout import BOWL_NAMES, VOLUMES
 
 BOTH = "both"
@@ -172,7 +172,7 @@ def run_generate(config: GenerateConfig, workers: int = 1, backend: str = "local
     check_sources(config)  # every combination has a successful source, before any work
     digests = source_digests(config.sources)
     report_path = config.out + ".report.json"
-    previous = _load(report_path)
+    previous = read_report(report_path)
     check_resumable(config, previous, digests)
     store = EpisodeStore(config.out, env_args_from_cell(CellConfig(), rate_hz=config.rate_hz, source="generated",
                                                         generation_seed=config.seed))
@@ -212,14 +212,6 @@ def _results(config: GenerateConfig, todo: list[GenerateTask], workers: int, bac
     from workbench.workerpool import worker_results
 
     yield from worker_results(GenerateWorker, (config,), todo, workers, backend)
-
-
-def _load(path: str) -> dict:
-    try:
-        with open(path) as f:
-            return json.load(f)
-    except (FileNotFoundError, json.JSONDecodeError):
-        return {}
 
 
 def summarise(results: dict[str, GeneratedResult]) -> dict:

@@ -35,7 +35,7 @@ import numpy as np
 
 from workbench.data.plan_combinations import by_combination, combination_index, combinations
 from workbench.errors import UserError
-from workbench.resume import describe, differences, normalized
+from workbench.resume import describe, differences, normalized, read_report
 from workbench.sim.layout import grid_cell_name, grid_cell_xy, parse_grid_name
 
 REASONS = ("ik", "collision", "planner", "timing", "limits", "cell")
@@ -245,7 +245,7 @@ def run_dataset(config: PlanDatasetConfig, workers: int = 1, backend: str = "loc
         raise UserError(f"unknown backend {backend!r}: use local or ray")
     tasks = config.tasks()
     report_path = config.out + ".report.json"
-    previous = _load_report(report_path)
+    previous = read_report(report_path)
     check_resumable(config, previous)  # before any work: never mix two configurations in one file
     store = EpisodeStore(config.out, _env_args(config))  # validates the path and env_args up front
     check_resumable(config, {}, store)
@@ -292,14 +292,6 @@ def _results(config: PlanDatasetConfig, todo: list, workers: int, backend: str):
     from workbench.workerpool import worker_results
 
     yield from worker_results(CellWorker, (config,), todo, workers, backend)
-
-
-def _load_report(path: str) -> dict:
-    try:
-        with open(path) as f:
-            return json.load(f)
-    except (FileNotFoundError, json.JSONDecodeError):
-        return {}
 
 
 def _write_report(path: str, config: PlanDatasetConfig, results: dict[str, CellResult], seconds: float,
