@@ -264,16 +264,6 @@ class ScoopCell:
         """The GUI window's key events since the last call (PyBullet's `getKeyboardEvents`)."""
         return self.client.getKeyboardEvents()
 
-    def debug_line(self, start, end, color, width: float = 1.0, replace: int = -1) -> int:
-        """Draw (or move, with `replace` = an earlier id) a line in the GUI window; returns its id."""
-        return self.client.addUserDebugLine(list(start), list(end), list(color), lineWidth=width,
-                                            replaceItemUniqueId=replace)
-
-    def debug_text(self, text: str, position, color, size: float = 1.0, replace: int = -1) -> int:
-        """Draw (or move, with `replace` = an earlier id) a label in the GUI window; returns its id."""
-        return self.client.addUserDebugText(text, list(position), list(color), textSize=size,
-                                            replaceItemUniqueId=replace)
-
     def close(self) -> None:
         if self.client is not None:
             with contextlib.suppress(self.client.error), quiet_c_output():
