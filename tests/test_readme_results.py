@@ -142,7 +142,7 @@ def test_from_takes_a_comparison_under_its_name_and_the_section_tabulates_it(too
     rows = [{"policy": p, "position": pos, "trial": k, "bowl": "yellow", "volume": "high", "seed": k,
              "success": ok, "grains": g, "duration": 8.0, "learned_share": 1.0 if p == "learned" else 0.0,
              "fallbacks": 0, "switches": [], "bowl_xy": xy, "stamp": {"case": "stamped"}}
-            for p, pos, k, ok, g, xy in [("learned", "s1", 0, True, 30, [0.5, 0.0]),
+            for p, pos, k, ok, g, xy in [*(("learned", "s1", k, True, 30, [0.5, 0.0]) for k in range(5)),
                                          ("learned", "grid_0_0", 0, False, 0, [0.41, -0.09]),
                                          ("planner", "s1", 0, True, 10, [0.5, 0.0]),
                                          ("planner", "grid_0_0", 0, False, 2, [0.41, -0.09]),
@@ -163,7 +163,7 @@ def test_from_takes_a_comparison_under_its_name_and_the_section_tabulates_it(too
     section = tool.compare_section(dest.parent, root=tmp_path)
     prose = " ".join(section.split())
     assert "#### demo_models" in section and "at commit 468025b (2026-12-15), 3600 s on 2 CPU cores" in prose
-    assert "30.0 grains per successful learned scoop at the LSTM's demonstrated positions" in prose
+    assert "30.0 grains per successful learned scoop at the LSTM's demonstrated positions (over 5)" in prose
     # mixed: 2/2 (Wilson 34-100 %), 24 grains a success = 80 % of the learned 30, won grid_0_0 from the planner
     assert "| mixed | 2/2 = 100 % (34–100 %) | 24.0; 24 [23–25] | 80 % | 1 / 0 | 0 % | – |" in section
     assert "| planner | 1/2 = 50 % (9–91 %) | 10.0; 10 [10–10] | 33 % | 0 / 0 | 0 % | – |" in section

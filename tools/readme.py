@@ -193,21 +193,28 @@ def compare_section(folder: Path, root: Path = ROOT) -> str:
         goals = results.get("goals") or {}
         positions = {r["position"] for r in results["cases"]}
         seeds = {r["trial"] for r in results["cases"]}
-        learned_yield = next((g["learned_grains_at_demonstrated"] for g in goals.values()
-                              if g.get("learned_grains_at_demonstrated")), None)
-        yield_note = (f"{learned_yield:.1f} grains per successful learned scoop at the LSTM's demonstrated "
-                      f"positions" if learned_yield else "no successful learned scoop at a demonstrated position")
+        # The yield is a yardstick only over enough learned successes (report.MIN_YIELD_SUCCESSES); results written
+        # before that rule hold ratios over fewer, which are left out here too.
+        from workbench.eval.report import MIN_YIELD_SUCCESSES
+
+        g0 = next(iter(goals.values()), {})
+        n_yield = g0.get("learned_successes_at_demonstrated", 0)
+        learned_yield = g0.get("learned_grains_at_demonstrated") if n_yield >= MIN_YIELD_SUCCESSES else None
+        yield_note = (f"against {learned_yield:.1f} grains per successful learned scoop at the LSTM's demonstrated "
+                      f"positions (over {n_yield})" if learned_yield else
+                      f"none, {n_yield} successful learned scoop{'' if n_yield == 1 else 's'} at a demonstrated "
+                      f"position, fewer than the {MIN_YIELD_SUCCESSES} a ratio needs")
         lines = [f"#### {run.name}", "",
                  _prose(f"Regenerated from [`{rel}/report.md`]({rel}/report.md) ({len(results['cases'])} scoops: "
                         f"{len(positions)} positions x {len(seeds)} seeds, the bowl and volume alternating), the "
                         f"output of {_origin(prov)}. Success: its Wilson 95 % interval; grains per successful scoop: "
-                        f"mean; median [IQR]; yield: against {yield_note}; reach: cases won / lost against the "
+                        f"mean; median [IQR]; yield: {yield_note}; reach: cases won / lost against the "
                         f"planner on the same cells and seeds."),
                  "| policy | success | grains per successful scoop | of the learned yield | won / lost vs planner | "
                  "learned share | hand-overs by reason |", "|---|---|---|---|---|---|---|"]
         for policy, by_pos in sorted(results["summary"].items()):
             s, g = by_pos["all"], goals.get(policy, {})
-            ratio = "–" if g.get("grains_ratio") is None else _pct(g["grains_ratio"])
+            ratio = "–" if g.get("grains_ratio") is None or learned_yield is None else _pct(g["grains_ratio"])
             reasons = ", ".join(f"{r} {n}" for r, n in s["fallback_reasons"].items()) or "–"
             lines.append(f"| {policy} | {_interval(s)} | {_grains_per_success(s, g)} | {ratio} | "
                          f"{g.get('won_vs_planner', '–')} / {g.get('lost_vs_planner', '–')} | "

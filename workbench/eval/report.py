@@ -111,6 +111,9 @@ def failures(rows: list[dict]) -> dict[str, dict]:
 DEMONSTRATED_WITHIN_M = 0.001  # a compared bowl this close to a demonstrated position counts as "at" it
 
 
+MIN_YIELD_SUCCESSES = 5  # learned successes at demonstrated positions the yield ratio needs
+
+
 def mixing_goals(rows: list[dict], demonstrated_xy: list[tuple[float, float]] | None) -> dict[str, dict]:
     """Each policy against the two halves a mix should keep: the planner's reach (its success rate over the
     same cases, and the cases one won and the other lost) and the learned policy's yield (grains per
@@ -118,13 +121,15 @@ def mixing_goals(rows: list[dict], demonstrated_xy: list[tuple[float, float]] | 
 
     {policy: {"success_rate", "planner_success_rate", "won_vs_planner", "lost_vs_planner",
     "grains_per_success", "learned_grains_at_demonstrated", "grains_ratio"}}; a figure that cannot be
-    computed (no planner rows, no learned success at a demonstrated position) is None.
+    computed (no planner rows, fewer than `MIN_YIELD_SUCCESSES` learned successes at a demonstrated position) is
+    None.
     """
     by_case = {(r["policy"], r["position"], r["trial"]): r for r in rows}
     near = [r for r in rows if r["policy"] == "learned" and r["success"] and demonstrated_xy and r.get("bowl_xy")
             and min(np.hypot(r["bowl_xy"][0] - x, r["bowl_xy"][1] - y) for x, y in demonstrated_xy)
             <= DEMONSTRATED_WITHIN_M]
-    learned_yield = float(np.mean([r["grains"] for r in near])) if near else None
+    # A yield over fewer learned successes than this is no yardstick (one scoop's grains): no ratio then.
+    learned_yield = float(np.mean([r["grains"] for r in near])) if len(near) >= MIN_YIELD_SUCCESSES else None
     out = {}
     for policy in sorted({r["policy"] for r in rows}):
         mine = [r for r in rows if r["policy"] == policy]
@@ -219,9 +224,11 @@ def _num_or_dash(x: float | None) -> str:
 
 def _goal_lines(goals: dict[str, dict]) -> list[str]:
     g = next(iter(goals.values()), {})
-    yield_note = ("no learned success at a demonstrated position was run" if not g.get("learned_grains_at_demonstrated")
-                  else f"{g['learned_grains_at_demonstrated']:.1f} grains, over the learned policy's "
-                       f"{g['learned_successes_at_demonstrated']} successful scoops at its demonstrated positions")
+    n = g.get("learned_successes_at_demonstrated", 0)
+    yield_note = (f"{g['learned_grains_at_demonstrated']:.1f} grains, over the learned policy's {n} successful scoops "
+                  f"at its demonstrated positions" if g.get("learned_grains_at_demonstrated")
+                  else f"the learned policy succeeded {n} time{'' if n == 1 else 's'} at its demonstrated positions, "
+                       f"fewer than the {MIN_YIELD_SUCCESSES} a yield ratio needs")
     lines = ["## Reach and yield", "",
              "Each policy against the planner on the same cases (reach) and its grains per successful scoop against "
              f"the learned policy's at its demonstrated positions (yield: {yield_note}).", "",

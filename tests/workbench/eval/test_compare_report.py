@@ -198,19 +198,26 @@ def test_reach_and_yield_pair_each_policy_with_the_planner_and_the_learned_yield
     from workbench.eval.report import mixing_goals
 
     at_s1, away = {"bowl_xy": [0.5, 0.0]}, {"bowl_xy": [0.41, -0.09]}
-    rows = [_row("learned", "s1", 0, True, 30, **at_s1), _row("learned", "s1", 1, True, 20, **at_s1),
-            _row("learned", "grid_0_0", 0, True, 90, **away),  # a success away from s1 is not the learned yield
+    learned_at_s1 = [_row("learned", "s1", k, True, grains, **at_s1) for k, grains in enumerate((30, 20, 25, 25, 25))]
+    rows = [*learned_at_s1, _row("learned", "grid_0_0", 0, True, 90, **away),  # away from s1: not the learned yield
             _row("planner", "s1", 0, True, 10, **at_s1), _row("planner", "s1", 1, False, 2, **at_s1),
             _row("planner", "grid_0_0", 0, True, 12, **away),
             _row("mixed", "s1", 0, True, 24, **at_s1), _row("mixed", "s1", 1, True, 16, **at_s1),
             _row("mixed", "grid_0_0", 0, False, 0, **away)]
     goals = mixing_goals(rows, [(0.5, 0.0)])
     mixed = goals["mixed"]
-    assert mixed["learned_grains_at_demonstrated"] == 25.0 and mixed["learned_successes_at_demonstrated"] == 2
+    assert mixed["learned_grains_at_demonstrated"] == 25.0 and mixed["learned_successes_at_demonstrated"] == 5
     assert mixed["grains_per_success"] == 20.0 and mixed["grains_ratio"] == pytest.approx(0.8)
     assert mixed["success_rate"] == pytest.approx(2 / 3) and mixed["planner_success_rate"] == pytest.approx(2 / 3)
     assert (mixed["won_vs_planner"], mixed["lost_vs_planner"]) == (1, 1)  # s1 seed 1 won, grid_0_0 lost
     assert mixing_goals(rows, None)["mixed"]["grains_ratio"] is None  # no demonstrated positions: no yield
+    # Fewer learned successes than MIN_YIELD_SUCCESSES (one scoop's grains) are no yardstick: no ratio, and the
+    # report says how many there were.
+    from workbench.eval.report import MIN_YIELD_SUCCESSES, _goal_lines
+
+    few = mixing_goals(rows[MIN_YIELD_SUCCESSES - 1:], [(0.5, 0.0)])
+    assert few["mixed"]["grains_ratio"] is None and few["mixed"]["learned_successes_at_demonstrated"] == 1
+    assert "succeeded 1 time at its demonstrated positions, fewer than the 5" in "\n".join(_goal_lines(few))
 
 
 def test_failures_say_where_and_why_each_policy_fails():
