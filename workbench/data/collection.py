@@ -57,10 +57,14 @@ def experiment_plan(experiment: int, base_seed: int = 0, positions: list[str] | 
     plan = []
     for position, bowl, volume, rep in itertools.product(positions, BOWL_NAMES, VOLUMES, range(repetitions)):
         key = f"exp{experiment}/{position}/{bowl}/{volume}/{rep:02d}"
-        # A stable seed per key (crc32 is the same in every process and Python version).
-        seed = (zlib.crc32(key.encode()) + _SEED_STEP * base_seed) % _SEED_MODULUS
-        plan.append(EpisodePlan(key, bowl, volume, position, seed))
+        plan.append(EpisodePlan(key, bowl, volume, position, key_seed(key, base_seed)))
     return plan
+
+
+def key_seed(key: str, base_seed: int) -> int:
+    """An episode's seed from its plan key and the collection's base seed: stable (crc32 is the same in every
+    process and Python version), and invertible (`_base_seed`)."""
+    return (zlib.crc32(key.encode()) + _SEED_STEP * base_seed) % _SEED_MODULUS
 
 
 def _base_seed(key: str, seed: int) -> int | None:

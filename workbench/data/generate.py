@@ -35,9 +35,6 @@ from workbench.resume import describe, differences, normalized, read_report
 from workbench.sim.layout import BOWL_NAMES, VOLUMES
 
 BOTH = "both"
-_SEED_MODULUS = 2**31 - 1  # as collection's: a stable seed per key, in every process and Python version
-_SEED_STEP = 7919
-RETARGET_STAGES = ("ik", "collision", "planner", "timing", "demonstration")
 
 
 @dataclass(frozen=True)
@@ -96,13 +93,14 @@ class GenerateConfig:
         return [(b, v) for b in bowls for v in volumes]
 
     def tasks(self) -> list[GenerateTask]:
+        from workbench.data.collection import key_seed
+
         out = []
         for position in self.positions:
             for bowl, volume in self.combinations():
                 for rep in range(self.repetitions):
                     key = f"generated/{position}/{bowl}/{volume}/{rep:02d}"
-                    seed = (zlib.crc32(key.encode()) + _SEED_STEP * self.seed) % _SEED_MODULUS
-                    out.append(GenerateTask(key, position, bowl, volume, seed))
+                    out.append(GenerateTask(key, position, bowl, volume, key_seed(key, self.seed)))
         return out
 
 
@@ -139,6 +137,14 @@ def source_digests(sources) -> dict[str, str]:
     return out
 
 
+def env_args(config: GenerateConfig) -> dict:
+    """The output file's env_args (the run and every worker open the same store)."""
+    from workbench.data.env_args import env_args_from_cell
+    from workbench.sim.cell import CellConfig
+
+    return env_args_from_cell(CellConfig(), rate_hz=config.rate_hz, source="generated", generation_seed=config.seed)
+
+
 def _settings(config: GenerateConfig, digests: dict[str, str]) -> dict:
     """What decides the episodes of a generation: everything but `out` and `positions` (more positions may be
     added to a file), with the sources' digests in place of their paths."""
@@ -161,9 +167,7 @@ def run_generate(config: GenerateConfig, workers: int = 1, backend: str = "local
     from tqdm import tqdm
 
     from learners.episodes.store import EpisodeStore
-    from workbench.data.env_args import env_args_from_cell
     from workbench.data.generate_cell import check_sources
-    from workbench.sim.cell import CellConfig
 
     if workers < 1:
         raise UserError(f"workers must be at least 1 (got {workers})")
@@ -174,8 +178,7 @@ def run_generate(config: GenerateConfig, workers: int = 1, backend: str = "local
     report_path = config.out + ".report.json"
     previous = read_report(report_path)
     check_resumable(config, previous, digests)
-    store = EpisodeStore(config.out, env_args_from_cell(CellConfig(), rate_hz=config.rate_hz, source="generated",
-                                                        generation_seed=config.seed))
+    store = EpisodeStore(config.out, env_args(config))
     store.remove_stale_temporaries()
     results: dict[str, GeneratedResult] = {}
     todo = []

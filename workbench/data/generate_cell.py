@@ -9,7 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from workbench.data.generate import GenerateConfig, GeneratedResult, GenerateTask
+from workbench.data.generate import GenerateConfig, GeneratedResult, GenerateTask, env_args
 from workbench.errors import MissingFileError, UserError
 from workbench.planning.retarget import Demonstration
 
@@ -22,10 +22,15 @@ def read_sources(sources) -> list[Demonstration]:
     for path in sources:
         rate = float(file_env_args(path).get("rate_hz", 10.0))
         for info in list_episodes([path]):
-            if info.success and info.source != "planner":  # a planner episode holds sampled poses, not a motion
+            if _is_source(info):
                 out.append(Demonstration(info.uid, info.bowl, info.volume, tuple(info.bowl_xy), info.grains_scooped,
                                          True, read_joints(info).astype(float), rate))
     return sorted(out, key=lambda d: d.uid)
+
+
+def _is_source(info) -> bool:
+    """A successful recorded motion (a planner episode holds sampled poses, not a motion)."""
+    return info.success and info.source != "planner"
 
 
 def check_sources(config: GenerateConfig) -> None:
@@ -34,7 +39,9 @@ def check_sources(config: GenerateConfig) -> None:
         if not os.path.isfile(path):
             raise MissingFileError(f"the demonstrations file {path} does not exist: record one with "
                                    f"`workbench collect` or `workbench teleop`")
-    have = {(d.bowl, d.volume) for d in read_sources(config.sources)}
+    from learners.data import list_episodes
+
+    have = {(i.bowl, i.volume) for i in list_episodes(list(config.sources)) if _is_source(i)}  # attributes only
     missing = [f"{b}/{v}" for b, v in config.combinations() if (b, v) not in have]
     if missing:
         verb = "holds" if len(config.sources) == 1 else "hold"
@@ -48,14 +55,11 @@ class GenerateWorker:
 
     def __init__(self, config: GenerateConfig):
         from learners.episodes.store import EpisodeStore
-        from workbench.data.env_args import env_args_from_cell
-        from workbench.sim.cell import CellConfig
 
         self.config = config
         self.sources = read_sources(config.sources)
         self.planners: dict = {}
-        self.store = EpisodeStore(config.out, env_args_from_cell(CellConfig(), rate_hz=config.rate_hz,
-                                                                 source="generated", generation_seed=config.seed))
+        self.store = EpisodeStore(config.out, env_args(config))
 
     def _planner(self, bowl: str):
         from workbench.planning.scoop import ScoopPlanner
@@ -84,7 +88,7 @@ class GenerateWorker:
         with ScoopCell(cell_config) as cell:
             try:
                 scoop = plan_retargeted(self._planner(task.bowl), source, cell_config.resolved_bowl_xy,
-                                        cell.slave.get_q(), seed=task.seed % 2**31)
+                                        cell.slave.get_q(), seed=task.seed)
             except ScoopPlanningError as err:
                 return replace(result, status=f"retarget: {err.stage}", reason=str(err),
                                seconds=time.perf_counter() - start)
@@ -94,7 +98,7 @@ class GenerateWorker:
         stops = len(demo.safety.get("protective_stops", []))
         result = replace(result, grains=int(demo.outcome.in_spoon), peak_force=round(peak, 2),
                          frames=demo.num_frames, retarget=scoop.summary())
-        if not demo.outcome.success:
+        if not demo.outcome.success:  # the causes of compare's report (`workbench.eval.report.failure_cause`)
             status = "protective stop" if stops else ("missed" if demo.outcome.in_spoon == 0 else "too few grains")
             return replace(result, status=status, seconds=time.perf_counter() - start)
         attrs = {"bowl": task.bowl, "volume": task.volume, "position": cell_config.position_name,
