@@ -40,6 +40,12 @@ from workbench.teleop.devices import (
 from workbench.teleop.session import operator_view
 
 
+def admittance_pace(bilateral: BilateralConfig) -> tuple[float, float]:
+    """The pace feed-forward that keeps a moving target's pace in free motion: the admittance's own damping
+    (translational N s/m, rotational N m s/rad)."""
+    return bilateral.damping, bilateral.angular_damping
+
+
 class TargetHand(Device):
     """A hand on the master's handle that brings the slave's spoon to a joint target's pose.
 
@@ -108,11 +114,8 @@ class TrajectoryOperator(Device):
                  pace: tuple[float, float] | None = None):
         if hold_s < 0:
             raise ValueError(f"hold_s must be >= 0 (got {hold_s})")
-        if pace is None:
-            b = BilateralConfig()
-            pace = (b.damping, b.angular_damping)
         self.trajectory, self.hold_s = trajectory, hold_s
-        self.hand = TargetHand(slave, dt, gains, pace)
+        self.hand = TargetHand(slave, dt, gains, admittance_pace(BilateralConfig()) if pace is None else pace)
 
     def read(self, view: OperatorView) -> DeviceCommand:
         end = self.trajectory.duration
@@ -145,7 +148,7 @@ class BilateralServo(JointServo):
         self._bilateral = replace(bilateral or BilateralConfig(), safety=safety or SafetyConfig())
         self._gains = gains
         b = self._bilateral
-        self._pace = (b.damping, b.angular_damping) if pace else (0.0, 0.0)
+        self._pace = admittance_pace(b) if pace else (0.0, 0.0)
         super().__init__(cell, tick_hz, policy_hz, safety=safety)
 
     def reset(self) -> None:
