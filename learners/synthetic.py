@@ -17,10 +17,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import h5py
 import numpy as np
 
-from learners.episodes.digest import seal
+from learners.episodes.masks import write_masks
 from learners.episodes.spec import DEFAULT_RATE_HZ, actions_from_joint_pos, make_env_args
 from learners.episodes.store import EpisodeStore
 
@@ -93,7 +92,7 @@ def store_episodes(path: str | os.PathLike, episodes: Sequence[tuple[Mapping[str
         path: the episode file (replaced if it exists; its parent folder must exist).
         episodes: (arrays, attrs) per episode: arrays {rgb (T,H,W,3) uint8, depth (T,H,W) m, joint_pos (T,6)
             rad}; attrs as in `EpisodeAttrs` without ``key`` and ``seed`` (the episode index when left out).
-        valid: optional ``/mask/valid`` demo names (the rest go to ``/mask/train``).
+        valid: optional ``/mask/valid`` demo names (the rest go to ``/mask/train``), written by ``write_masks``.
     """
     path = Path(path)
     for old in (path, path.with_name(path.name + ".parts")):
@@ -111,12 +110,8 @@ def store_episodes(path: str | os.PathLike, episodes: Sequence[tuple[Mapping[str
         store.put(f"synthetic/{n}", obs, actions_from_joint_pos(q), {"seed": n, **attrs})
     store.consolidate(remove_parts=True)
     if valid is not None:
-        with h5py.File(path, "a") as f:  # the masks only: the episodes were written by the store
-            mask = f.create_group("mask")
-            mask.create_dataset("valid", data=np.array([v.encode() for v in valid]))
-            mask.create_dataset("train", data=np.array([f"demo_{n}".encode() for n in range(len(episodes))
-                                                        if f"demo_{n}" not in valid]))
-        seal(path)  # the masks are part of the file now: seal it again (learners.episodes.digest)
+        train = [f"demo_{n}" for n in range(len(episodes)) if f"demo_{n}" not in valid]
+        write_masks(path, {"train": train, "valid": list(valid)})
     return path
 
 

@@ -18,6 +18,7 @@ from learners.data import (
     split_episodes,
 )
 from learners.episodes.digest import seal
+from learners.episodes.masks import read_masks
 from learners.experiments import parse_experiment
 from learners.synthetic import STANDARD, disk_frames, write_episodes
 
@@ -74,6 +75,7 @@ def test_split_is_by_episode_and_seeded(episode_file):
 
 def test_split_uses_valid_mask(tmp_path):
     path = write_episodes(tmp_path / "masked.h5", STANDARD[:4], valid=["demo_2"])
+    assert read_masks(path) == {"train": ["demo_0", "demo_1", "demo_3"], "valid": ["demo_2"]}  # via write_masks
     train, held = split_episodes(list_episodes([path]), holdout=0.5, seed=0)
     assert [i.name for i in held] == ["demo_2"] and len(train) == 3
 
