@@ -123,11 +123,6 @@ class ScoopPlanner:
         """A planner for a `ScoopCell`'s bowl, placement and control period (kwargs: see the class)."""
         return cls(bowl=cell.config.bowl, bowl_xy=cell.bowl_xy, dt=cell.config.physics.time_step, **kwargs)
 
-    def plan_for_cell(self, cell, params: ScoopParams = ScoopParams(), seed: int = 0) -> ScoopPlan:
-        """Plan from the cell's current slave joints, for its bowl position and barley surface."""
-        surface = true_barley_surface_z(cell.grain_positions(), cell.bowl_xy, self.bowl)
-        return self.plan(cell.slave.get_q(), params, surface_z=surface, bowl_xy=cell.bowl_xy, seed=seed)
-
     @property
     def bowl_xy(self) -> tuple[float, float]:
         return self.world.scene.bowl_xy
