@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planners import JointLimits, Trajectory, densify, plan_joint_path, time_parameterize
+from planners import JointLimits, TimeParameterizationError, Trajectory, densify, plan_joint_path, time_parameterize
 from workbench.planning.collision import CollisionWorld, PlanningScene
 from workbench.planning.ik import IKConfig, SpoonIK
 from workbench.planning.scoop_params import (  # the scoop's data: moved, re-exported here
@@ -251,7 +251,7 @@ class ScoopPlanner:
                 last = first + len(part) - 1 - (1 if phases else 0)
                 phases.append((name, first, last))
             trajectory = Trajectory.concatenate(parts, dt=self.dt)
-        except Exception as err:
+        except TimeParameterizationError as err:  # TOPP-RA found no timing; anything else is a bug and propagates
             raise ScoopPlanningError("timing", str(err)) from err
         timings["timing"] = time.perf_counter() - t
         timings["total"] = time.perf_counter() - t0

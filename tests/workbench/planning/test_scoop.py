@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from planners import JointLimits
+from planners import JointLimits, TimeParameterizationError
 from workbench.planning.collision import check_trajectory
 from workbench.planning.scoop import (
     ScoopParams,
@@ -98,6 +98,25 @@ def test_colliding_start_is_reported(planner):
     with pytest.raises(ScoopPlanningError) as err:
         planner.plan(down, ScoopParams(), surface_z=0.04)
     assert err.value.stage == "collision" and "table" in str(err.value)
+
+
+def test_no_timing_is_a_timing_failure_and_a_bug_propagates(planner, monkeypatch):
+    import workbench.planning.scoop as scoop
+
+    def no_timing(*args, **kwargs):
+        raise TimeParameterizationError("TOPP-RA found no feasible timing for a 12-knot path")
+
+    monkeypatch.setattr(scoop, "time_parameterize", no_timing)
+    with pytest.raises(ScoopPlanningError) as err:
+        planner.plan(READY_Q, ScoopParams(), surface_z=0.045, seed=0)
+    assert err.value.stage == "timing" and "no feasible timing" in str(err.value)
+
+    def bug(*args, **kwargs):
+        raise TypeError("time_parameterize() got an unexpected keyword argument")
+
+    monkeypatch.setattr(scoop, "time_parameterize", bug)
+    with pytest.raises(TypeError, match="unexpected keyword"):  # not a domain outcome: the README's "a bug"
+        planner.plan(READY_Q, ScoopParams(), surface_z=0.045, seed=0)
 
 
 def test_params_are_validated_with_a_fix():
