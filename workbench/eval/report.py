@@ -24,29 +24,25 @@ from pathlib import Path
 
 import numpy as np
 
-Z95 = 1.959963984540054  # the standard normal's 97.5 % quantile
 REASON_LABELS = {"placement": "placement", "force": "force", "protective_stop": "protective stop",
                  "planner_failure": "planner failure"}
 
 
-def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
     """Wilson score interval of a success rate k / n (95 % by default); (0, 1) when n is 0.
 
     Unlike the normal approximation p +- z sqrt(p (1 - p) / n) it stays inside [0, 1] and is not
-    zero-width at 0 / n or n / n: 10 / 10 gives (0.72, 1.0), not (1, 1).
+    zero-width at 0 / n or n / n: 10 / 10 gives (0.72, 1.0), not (1, 1). scipy's
+    `binomtest(k, n).proportion_ci(method="wilson")`: exactly 0 (1) at k = 0 (k = n).
     """
     if n < 0 or not 0 <= k <= n:
         raise ValueError(f"need 0 <= k <= n, got k={k}, n={n}")
     if n == 0:
         return 0.0, 1.0
-    p, z2 = k / n, z * z
-    denominator = 1.0 + z2 / n
-    centre = (p + z2 / (2 * n)) / denominator
-    half = z * np.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / denominator
-    # At k = 0 (k = n) the lower (upper) bound is exactly 0 (1); rounding would leave 1e-17 off it.
-    lo = 0.0 if k == 0 else max(0.0, centre - half)
-    hi = 1.0 if k == n else min(1.0, centre + half)
-    return float(lo), float(hi)
+    from scipy.stats import binomtest  # here, not at the top: scipy.stats takes ~1 s to import
+
+    ci = binomtest(k, n).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def switch_reason(switch: dict) -> str:

@@ -4,6 +4,7 @@ heatmap's panel per policy, the Ray backend's refusal. The scoops are stubs (row
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict
 from pathlib import Path
 
@@ -26,6 +27,21 @@ def test_wilson_interval_matches_the_hand_computed_values():
     assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(0, 0) == (0.0, 1.0)
     with pytest.raises(ValueError):
         wilson_interval(3, 2)
+
+
+def test_wilson_interval_from_scipy_gives_the_hand_written_formulas_numbers():
+    """scipy's interval against the formula the report computed before it used scipy, for every k of n <= 40."""
+    z = 1.959963984540054  # the standard normal's 97.5 % quantile
+
+    def hand_written(k: int, n: int) -> tuple[float, float]:
+        p, z2 = k / n, z * z
+        centre = (p + z2 / (2 * n)) / (1.0 + z2 / n)
+        half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1.0 + z2 / n)
+        return (0.0 if k == 0 else max(0.0, centre - half)), (1.0 if k == n else min(1.0, centre + half))
+
+    for n in range(1, 41):
+        for k in range(n + 1):
+            assert wilson_interval(k, n) == pytest.approx(hand_written(k, n), abs=1e-15, rel=0), (k, n)
 
 
 def _row(policy, position, trial, success, grains, switches=(), **extra) -> dict:
