@@ -96,7 +96,7 @@ def check_recorded(plan: EpisodePlan, stored, out: Path) -> None:
 def record_one(plan: EpisodePlan, out: str, rate_hz: float) -> dict:
     """Record one planned demonstration into the store at `out`; returns its summary. Runs in workers."""
     from learners.episodes.store import EpisodeStore
-    from workbench.data.env_args import env_args_from_cell
+    from workbench.data.env_args import env_args_from_cell, episode_attrs
     from workbench.sim.cell import CellConfig, ScoopCell
     from workbench.teleop.scripted import ScriptedOperator
     from workbench.teleop.session import record_demonstration
@@ -106,10 +106,7 @@ def record_one(plan: EpisodePlan, out: str, rate_hz: float) -> dict:
     with ScoopCell(config) as cell:
         demo = record_demonstration(cell, ScriptedOperator.for_cell(cell, plan.seed), record_hz=rate_hz)
     store = EpisodeStore(out, env_args_from_cell(config, rate_hz=rate_hz))
-    attrs = {"bowl": plan.bowl, "volume": plan.volume, "position": plan.position, "bowl_xy": config.resolved_bowl_xy,
-             "seed": plan.seed, "source": "scripted", "success": demo.outcome.success,
-             "grains_scooped": demo.outcome.in_spoon}
-    store.put(plan.key, demo.obs, demo.actions, attrs)
+    store.put(plan.key, demo.obs, demo.actions, episode_attrs(config, demo.outcome, "scripted"))
     return {"key": plan.key, "position": plan.position, "success": demo.outcome.success,
             "grains": demo.outcome.in_spoon, "frames": demo.num_frames, "seconds": time.perf_counter() - start}
 

@@ -1,4 +1,4 @@
-"""`env_args` <-> `CellConfig`: the workbench side of the episode contract, both ways.
+"""`env_args` <-> `CellConfig`, and an episode's attributes: the workbench side of the episode contract.
 
 An episode file's `data.attrs["env_args"]` holds what every episode of a collection shares (the camera,
 the physics, the renderer, the recording rate); each episode's attributes hold what is its own (bowl,
@@ -6,6 +6,7 @@ volume, bowl_xy, seed). Together they rebuild the cell an episode was recorded i
 (robomimic's `create_env_from_metadata`):
 
     env = env_args_from_cell(cell.config, rate_hz=10.0)          # -> EpisodeStore(path, env)
+    attrs = episode_attrs(cell.config, outcome, "scripted")       # -> store.put(key, obs, actions, attrs)
     config = cell_config_from_env_args(env, episode.attrs)        # the same cell, the same first frame
 
 `learners.episodes` (numpy + h5py) keeps only the generic part (env name, format version, JSON).
@@ -22,6 +23,7 @@ from learners.episodes.spec import DEFAULT_RATE_HZ, EpisodeAttrs, env_args_probl
 from workbench.errors import UserError
 from workbench.sim.camera import CameraCalibration, KinectConfig
 from workbench.sim.cell import CellConfig, PhysicsConfig
+from workbench.sim.outcome import ScoopOutcome
 
 
 def env_args_from_cell(config: CellConfig, rate_hz: float = DEFAULT_RATE_HZ, **extra: Any) -> dict[str, Any]:
@@ -30,6 +32,18 @@ def env_args_from_cell(config: CellConfig, rate_hz: float = DEFAULT_RATE_HZ, **e
     in. Bowl, volume, position and seed are per-episode attributes, not env_args."""
     return make_env_args(rate_hz=rate_hz, camera=asdict(config.camera), physics=asdict(config.physics),
                          renderer=config.renderer, **extra)
+
+
+def episode_attrs(config: CellConfig, outcome: ScoopOutcome, source: str, position: str | None = None,
+                  **extra: Any) -> dict[str, Any]:
+    """The attributes of an episode recorded in `config`'s cell (docs/episode_format.md; the store adds its
+    key): bowl, volume, position, bowl_xy, seed, `source` and the scoop's outcome. `position` defaults to
+    `config.position_name`; the plan dataset places the bowl by `bowl_xy` and names it by its grid cell.
+    `extra` (scalars or tuples) are a collection's own attributes, e.g. the plan dataset's wrist rotation."""
+    return {"bowl": config.bowl, "volume": config.volume,
+            "position": config.position_name if position is None else position,
+            "bowl_xy": config.resolved_bowl_xy, "seed": config.seed, "source": source,
+            "success": bool(outcome.success), "grains_scooped": int(outcome.in_spoon), **extra}
 
 
 def _dataclass_from(cls, values: Any, what: str):

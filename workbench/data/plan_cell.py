@@ -84,7 +84,8 @@ class CellWorker:
         params = ScoopParams().varied(rng) if cfg.vary else ScoopParams()
         planner = self.planner(bowl)
         planner.set_bowl(bowl_xy)
-        with ScoopCell(CellConfig(bowl=bowl, volume=volume, bowl_xy=bowl_xy, seed=seed)) as cell:
+        config = CellConfig(bowl=bowl, volume=volume, bowl_xy=bowl_xy, seed=seed)
+        with ScoopCell(config) as cell:
             if abs(cell.config.physics.time_step - planner.dt) > 1e-12:
                 planner.dt = cell.config.physics.time_step
             surface = true_barley_surface_z(cell.grain_positions(), bowl_xy, bowl)
@@ -103,7 +104,7 @@ class CellWorker:
 
             cell.step(int(round(cfg.hold_seconds / cell.config.physics.time_step)))
             outcome = count_grains(cell)
-        kept = self._store(position, (bowl, volume), bowl_xy, seed, plan, params, frames, outcome)
+        kept = self._store(position, config, plan, params, frames, outcome)
         return CellResult(position, "ok", kept=kept, rejected=rejected, success=outcome.success,
                           grains_scooped=outcome.in_spoon, plan_seconds=plan_seconds)
 
@@ -153,8 +154,9 @@ class CellWorker:
             arm.set_joint_state(wrist, wrist_angle, wrist_speed)
         return frames, rejected
 
-    def _store(self, position, combination, bowl_xy, seed, plan, params, frames, outcome) -> int:
+    def _store(self, position, config, plan, params, frames, outcome) -> int:
         from learners.episodes.store import actions_from_joint_pos
+        from workbench.data.env_args import episode_attrs
         from workbench.planning.scoop import params_to_dict
 
         cfg = self.config
@@ -168,13 +170,11 @@ class CellWorker:
                    "depth": np.stack([f["depth"] for f in fs]).astype(np.float32),
                    "joint_pos": joint_pos, "master_joint_pos": joint_pos.copy(),
                    "ft": np.array([f["ft"] for f in fs], dtype=np.float32)}
-            attrs = {"bowl": combination[0], "volume": combination[1],
-                     "position": "xy" if parse_grid_name(position) is None else position,
-                     "bowl_xy": bowl_xy, "seed": seed, "source": "planner",
-                     "success": bool(outcome.success), "grains_scooped": int(outcome.in_spoon),
-                     "wrist_rotation": float(offset), "rotation_index": r, "place": position,
-                     "scoop_params": json.dumps(params_to_dict(params), sort_keys=True),
-                     "surface_z": float(plan.surface_z)}
+            attrs = episode_attrs(config, outcome, "planner",
+                                  position="xy" if parse_grid_name(position) is None else position,
+                                  wrist_rotation=float(offset), rotation_index=r, place=position,
+                                  scoop_params=json.dumps(params_to_dict(params), sort_keys=True),
+                                  surface_z=float(plan.surface_z))
             self.store.put(cfg.episode_key(position, r), obs, actions_from_joint_pos(joint_pos), attrs,
                            trajectory=trajectory)
             kept += len(fs)

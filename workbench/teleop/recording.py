@@ -79,7 +79,7 @@ def record_teleop(settings: TeleopSettings) -> int:
     """Record `settings.episodes` takes into `settings.out` (skipping those already there, but never a
     person's) and consolidate the file; returns the number of episodes in it."""
     from learners.episodes.store import EpisodeStore
-    from workbench.data.env_args import env_args_from_cell
+    from workbench.data.env_args import env_args_from_cell, episode_attrs
 
     s = settings
     store = EpisodeStore(s.out, env_args_from_cell(s.cell, rate_hz=s.rate_hz))
@@ -102,10 +102,7 @@ def record_teleop(settings: TeleopSettings) -> int:
             print(f"    {pacer.summary()}")
         if s.source == "teleop":
             key = f"{key}/{len(store)}"  # people repeat the same cell: keep every take
-        attrs = {"bowl": config.bowl, "volume": config.volume, "position": config.position_name,
-                 "bowl_xy": config.resolved_bowl_xy, "seed": config.seed, "source": s.source,
-                 "success": demo.outcome.success, "grains_scooped": demo.outcome.in_spoon}
-        store.put(key, demo.obs, demo.actions, attrs)
+        store.put(key, demo.obs, demo.actions, episode_attrs(config, demo.outcome, s.source))
         _report_take(s, k, demo, video, log)
     store.consolidate(remove_parts=s.remove_parts)
     return len(store)

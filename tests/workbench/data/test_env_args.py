@@ -11,9 +11,10 @@ import pytest
 from learners.episodes.read import open_episode_file, read_attrs, read_env_args, read_obs
 from learners.episodes.spec import EpisodeAttrs
 from learners.episodes.store import EpisodeStore
-from workbench.data.env_args import cell_config_from_env_args, env_args_from_cell
+from workbench.data.env_args import cell_config_from_env_args, env_args_from_cell, episode_attrs
 from workbench.sim.camera import KinectConfig
 from workbench.sim.cell import CellConfig, PhysicsConfig, ScoopCell
+from workbench.sim.outcome import ScoopOutcome
 from workbench.teleop.bilateral import BilateralConfig, BilateralController
 from workbench.teleop.scripted import ScriptedOperator
 from workbench.teleop.session import record_demonstration
@@ -29,6 +30,20 @@ def test_env_args_round_trip_through_json():
     assert env["rate_hz"] == 5.0 and env["source"] == "test" and env["env_name"] == "ScoopCell"
     rebuilt = cell_config_from_env_args(env, ATTRS)
     assert rebuilt == replace(config, bowl="green", volume="low", bowl_xy=(0.47, 0.05), seed=7)
+
+
+def test_episode_attrs_are_the_cells_and_the_outcomes_and_read_back_as_recorded():
+    outcome = ScoopOutcome(in_spoon=31, in_bowl=120, spilled=9, total=160, success=True)
+    named = episode_attrs(CellConfig(bowl="green", volume="low", position="s4", seed=7), outcome, "scripted")
+    assert named == {"bowl": "green", "volume": "low", "position": "s4",
+                     "bowl_xy": CellConfig(position="s4").resolved_bowl_xy, "seed": 7, "source": "scripted",
+                     "success": True, "grains_scooped": 31}
+    placed = CellConfig(bowl="yellow", bowl_xy=(0.47, 0.05), seed=3)  # the plan dataset's: placed, named by its cell
+    attrs = episode_attrs(placed, outcome, "planner", position="grid_0_0", wrist_rotation=0.25)
+    assert episode_attrs(placed, outcome, "planner")["position"] == "xy"
+    read = EpisodeAttrs.from_mapping({"key": "planner/grid_0_0/rot1", **attrs})
+    assert (read.position, read.bowl_xy, read.extra) == ("grid_0_0", (0.47, 0.05), {"wrist_rotation": 0.25})
+    assert cell_config_from_env_args(env_args_from_cell(placed), read) == placed
 
 
 def test_a_recording_from_before_grain_freezing_rebuilds_with_every_grain_dynamic():
