@@ -40,6 +40,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from learners.episodes.errors import UserError
+from learners.episodes.force import FORCE_CUTOFF_HZ, LowPass
 
 if TYPE_CHECKING:  # torch only for the signals' type hints: the gate and calibration import without it
     import torch
@@ -100,14 +101,13 @@ class Threshold:
         return {k: (dict(v) if isinstance(v, dict) else v) for k, v in self.__dict__.items()}
 
 
-def force_magnitudes(ft: np.ndarray, rate_hz: float, cutoff_hz: float = 5.0) -> np.ndarray:
+def force_magnitudes(ft: np.ndarray, rate_hz: float, cutoff_hz: float = FORCE_CUTOFF_HZ) -> np.ndarray:
     """The ``force`` signal: |F| of wrist wrenches ``ft`` ``(T, 6)`` (N, N m) sampled at ``rate_hz``,
-    low-passed at ``cutoff_hz`` (first order, the protective stop's filter), N ``(T,)``."""
-    alpha = (1.0 / rate_hz) / (1.0 / (2 * np.pi * cutoff_hz) + 1.0 / rate_hz)
-    out, filtered = np.zeros(len(ft)), np.zeros(3)
+    low-passed at ``cutoff_hz`` (the protective stop's filter, ``learners.episodes.force.LowPass``), N ``(T,)``."""
+    dt, contact = 1.0 / rate_hz, LowPass(cutoff_hz)
+    out = np.zeros(len(ft))
     for k, wrench in enumerate(np.asarray(ft, dtype=np.float64)):
-        filtered += alpha * (wrench[:3] - filtered)
-        out[k] = np.linalg.norm(filtered)
+        out[k] = np.linalg.norm(contact.update(wrench[:3], dt))
     return out
 
 

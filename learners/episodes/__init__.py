@@ -11,6 +11,8 @@
     inspect  the checker behind `workbench dataset validate`
     summary  the summary behind `workbench dataset info`
     errors   `UserError`, `MissingFileError`
+    force    `LowPass`: the contact force's 5 Hz low-pass (the protective stop, the reflected force, the
+             `force` signal and the videos share it; it defines `obs/reflected_force`)
 
 It imports only the standard library, numpy and h5py (tests/test_import_boundaries.py): the conversion
 between `env_args` and the cell's configuration lives on the workbench side (`workbench.data.env_args`).

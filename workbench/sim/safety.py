@@ -2,11 +2,11 @@
 
 `ForceGuard` low-passes the slave's gravity-compensated wrist force (world frame, N) at `cutoff_hz`
 after every physics step: the raw reading also carries the payload's inertial forces while the arm
-accelerates (the 5 Hz filter is the teleoperation's). Above `force_limit` it trips a protective stop:
-the caller holds the arm (commanded motion stops within the control tick it trips in), then backs
-the spoon off `backoff_m` along the contact force, i.e. away from what it pressed into, with
-`backoff_target`. The guard records every stop (time, force, where) and the run's peak force and
-time above the limit.
+accelerates (the filter is the teleoperation's: `learners.episodes.force.LowPass`, 5 Hz). Above
+`force_limit` it trips a protective stop: the caller holds the arm (commanded motion stops within the
+control tick it trips in), then backs the spoon off `backoff_m` along the contact force, i.e. away from
+what it pressed into, with `backoff_target`. The guard records every stop (time, force, where) and the
+run's peak force and time above the limit.
 
 What happens after the back-off (the recovery window) is the caller's: `JointServo` hands control
 back to the policy and ends the run as a failure when a second stop comes within `recovery_s` of the
@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from learners.episodes.force import FORCE_CUTOFF_HZ, LowPass
 from workbench.errors import UserError
 
 DEFAULT_FORCE_LIMIT_N = 150.0  # Universal Robots' default protective-stop force limit
@@ -32,7 +33,7 @@ class SafetyConfig:
     """The protective stop's limit and its reaction. Units: N, Hz, m, s."""
 
     force_limit: float = DEFAULT_FORCE_LIMIT_N
-    cutoff_hz: float = 5.0  # low-pass on |F|; the teleoperation's filter
+    cutoff_hz: float = FORCE_CUTOFF_HZ  # low-pass on |F|; the teleoperation's filter
     backoff_m: float = 0.03  # how far the spoon backs off along the contact force
     backoff_s: float = 0.3  # the back-off's duration (0.1 m/s)
     recovery_s: float = 2.0  # a second stop this soon after a back-off ends the run as a failure
@@ -70,16 +71,21 @@ class ForceGuard:
     def __init__(self, arm, dt: float, config: SafetyConfig | None = None):
         self.arm, self.dt = arm, dt
         self.config = config or SafetyConfig()
-        self._alpha = dt / (1.0 / (2 * math.pi * self.config.cutoff_hz) + dt)
+        self._low_pass = LowPass(self.config.cutoff_hz)
         self.reset()
 
     def reset(self) -> None:
         """Forget the filter state, the peak and the stops."""
-        self.filtered = np.zeros(3)
+        self._low_pass.reset()
         self.peak_force = 0.0
         self.time_above_limit = 0.0
         self.stops: list[dict] = []
         self.failed = False
+
+    @property
+    def filtered(self) -> np.ndarray:
+        """The low-passed force now, world frame, N (3,)."""
+        return self._low_pass.value
 
     @property
     def magnitude(self) -> float:
@@ -89,7 +95,7 @@ class ForceGuard:
     def update(self, force: np.ndarray | None = None) -> bool:
         """Filter one physics step's force (world frame, N; None: read the arm's sensor); True above the limit."""
         f = self.arm.ft_world()[:3] if force is None else np.asarray(force, dtype=float)[:3]
-        self.filtered += self._alpha * (f - self.filtered)
+        self._low_pass.update(f, self.dt)
         magnitude = self.magnitude
         self.peak_force = max(self.peak_force, magnitude)
         above = magnitude > self.config.force_limit

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from learners.episodes.force import FORCE_CUTOFF_HZ, LowPass
 from workbench.errors import UserError
 from workbench.sim.safety import ForceGuard, SafetyConfig
 from workbench.teleop.devices import ESTOP, DeviceCommand
@@ -53,7 +54,7 @@ class BilateralConfig:
     # ... and relaxes over this time constant when the contact ends, so a push that built up against
     # the contact does not fling the arm away the moment it comes free.
     contact_release_s: float = 0.3
-    ft_cutoff_hz: float = 5.0  # low-pass on the slave F/T: at 15 Hz the stiff spoon-bowl contact chattered
+    ft_cutoff_hz: float = FORCE_CUTOFF_HZ  # low-pass on the slave F/T: at 15 Hz the stiff spoon-bowl contact chattered
     # Deadband on the admittance's input (operator + reflected wrench): smaller pushes do not move the
     # master, so sensor noise and a resting hand are not integrated into a drift. Soft: a push just above
     # it moves as if it were that much smaller (no jump).
@@ -96,9 +97,7 @@ class BilateralController:
         self.master_offset = self.master.base_position - self.slave.base_position
         self.twist = np.zeros(6)  # master TCP twist (v, w), world frame
         self.q_cmd = self.master.get_q()
-        self.filtered_fe = np.zeros(6)
-        alpha_rc = 1.0 / (2 * np.pi * config.ft_cutoff_hz)
-        self._alpha = self.dt / (alpha_rc + self.dt)
+        self._contact = LowPass(config.ft_cutoff_hz, size=6)  # the slave's contact wrench, what is reflected
         self.estopped = False
         self.last_qd_cmd = np.zeros(6)
         self._stiffen = 1.0
@@ -141,7 +140,7 @@ class BilateralController:
     @property
     def reflected_wrench(self) -> np.ndarray:
         """What the master renders: k_f times the filtered slave wrench (N, N m, world frame)."""
-        return self.config.force_reflection * self.filtered_fe
+        return self.config.force_reflection * self._contact.value
 
     # --- control -------------------------------------------------------------------------------------
     def _apply_operator(self, wrench: np.ndarray) -> None:
@@ -165,7 +164,7 @@ class BilateralController:
         """
         cfg = self.config
         fe = self.slave_wrench()
-        self.filtered_fe += self._alpha * (fe - self.filtered_fe)
+        self._contact.update(fe, self.dt)
         self._t += self.dt
         if self.guard.update(fe[:3]) and not self._backoff:
             self._protective_stop()

@@ -9,10 +9,11 @@ a bar over simulated seconds (rendering a frame takes ~30 ms, a scoop's video ~3
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
+
+from learners.episodes.force import LowPass
 
 VIDEO_FPS = 15
 OVERVIEW_SIZE = (624, 468)  # fills the width of the strip of crops below it
@@ -73,19 +74,17 @@ class DemoVideo(CellVideo):
 
 
 class ContactForceFilter:
-    """|F| of the slave's wrist force through the protective stop's first-order low-pass (`SafetyConfig.
-    cutoff_hz`, the filter of `learners.confidence.force_magnitudes`), fed once per call at time `t`."""
+    """|F| of the slave's wrist force through the protective stop's low-pass (`learners.episodes.force.LowPass`
+    at `SafetyConfig.cutoff_hz`), fed once per call at time `t` (s): the step is the time since the last call."""
 
     def __init__(self, cutoff_hz: float):
-        self.tau = 1.0 / (2 * math.pi * cutoff_hz)
-        self.filtered = np.zeros(3)
+        self.low_pass = LowPass(cutoff_hz)
         self.t = 0.0
 
     def update(self, force: np.ndarray, t: float) -> float:
         dt = max(t - self.t, 0.0)
         self.t = t
-        self.filtered += dt / (self.tau + dt) * (np.asarray(force, dtype=float)[:3] - self.filtered)
-        return float(np.linalg.norm(self.filtered))
+        return float(np.linalg.norm(self.low_pass.update(np.asarray(force)[:3], dt)))
 
 
 class RunVideo(CellVideo):
