@@ -24,7 +24,7 @@ def _cell_cpu(cells: list[tuple[int, int]], layered: bool, out: Path) -> tuple[l
     import workbench.sim.cell as cell_module
     from learners.episodes.store import EpisodeStore
     from workbench.data.plan_cell import CellWorker
-    from workbench.data.plan_dataset import PlanDatasetConfig, _env_args
+    from workbench.data.plan_config import PlanDatasetConfig
 
     original = cell_module.ScoopCell.__init__
 
@@ -44,7 +44,7 @@ def _cell_cpu(cells: list[tuple[int, int]], layered: bool, out: Path) -> tuple[l
         worker.close()
     finally:
         cell_module.ScoopCell.__init__ = original
-    store = EpisodeStore(str(out), _env_args(config))
+    store = EpisodeStore(str(out), config.env_args())
     return times, {key: store.get(key).obs["rgb"] for key in store.keys()}  # noqa: SIM118 - a store, not a dict
 
 

@@ -157,7 +157,7 @@ def bench_ompl_vs_peer(n: int, timeout: float = 5.0, resolution: float = 0.01) -
 # --- 3. dataset throughput ---------------------------------------------------------------------------
 def bench_dataset(cells: int) -> list[dict]:
     from workbench.data.plan_cell import CellWorker
-    from workbench.data.plan_dataset import PlanDatasetConfig
+    from workbench.data.plan_config import PlanDatasetConfig
 
     with tempfile.TemporaryDirectory() as tmp:
         config = PlanDatasetConfig(out=os.path.join(tmp, "P.h5"), grid=10, poses=45, rotations=3, seed=0)

@@ -11,7 +11,8 @@ import sys
 from pathlib import Path
 
 from learners.episodes.summary import format_summary, summarize
-from workbench.data.plan_dataset import PlanDatasetConfig, run_dataset
+from workbench.data.plan_config import PlanDatasetConfig
+from workbench.data.plan_dataset import run_dataset
 from workbench.viz.preview import preview
 
 

@@ -9,7 +9,7 @@ from workbench.cli import arg_types
 from workbench.cli.help import examples
 from workbench.cli.parts import add_remove_parts, shards_line
 from workbench.data.plan_combinations import BOTH
-from workbench.data.plan_dataset import PlanDatasetConfig
+from workbench.data.plan_config import PlanDatasetConfig
 from workbench.sim.layout import BOWL_NAMES, VOLUMES
 
 D = PlanDatasetConfig  # the defaults live on the config: class attributes of the frozen dataclass
@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):  # before numpy is imported: one thread
         os.environ.setdefault(name, "1")
     from workbench.cli.paths import number, output_file
-    from workbench.data.plan_dataset import PlanDatasetConfig, run_dataset
+    from workbench.data.plan_dataset import run_dataset
     from workbench.text import plural
 
     number(args.rotation_step, "--rotation-step")

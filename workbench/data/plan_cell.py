@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from workbench.data.plan_dataset import CellResult, PlanDatasetConfig, _env_args
+from workbench.data.plan_config import CellResult, PlanDatasetConfig
 from workbench.sim.geometry import GRAIN_RADIUS
 from workbench.sim.layout import parse_grid_name
 
@@ -37,7 +37,7 @@ class CellWorker:
         from learners.episodes.store import EpisodeStore
 
         self.config = config
-        self.store = EpisodeStore(config.out, _env_args(config))
+        self.store = EpisodeStore(config.out, config.env_args())
         self.planners: dict = {}  # bowl name -> ScoopPlanner
 
     def planner(self, bowl: str):

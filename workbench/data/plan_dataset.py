@@ -13,8 +13,9 @@ ONE scoop, with the combination `workbench.data.plan_combinations` assigns it (a
 (i + floor(5 j / 2)) mod 4 for four; extra positions cycle), spread evenly over the grid, so the total
 stays the paper's grid² x poses x rotations instead of being multiplied by the number of combinations.
 
-The per-cell work (build, plan, re-check, play, record, store) is `workbench.data.plan_cell.CellWorker`;
-this module holds the configuration, the runner (local processes or Ray) and the report.
+The configuration and a cell's result are `workbench.data.plan_config`; the per-cell work (build, plan,
+re-check, play, record, store) is `workbench.data.plan_cell.CellWorker`; this module holds the resume
+checks, the runner (local processes or Ray) and the report.
 
 A resume reuses finished work only when it was done with the same configuration: the report
 `<out>.report.json` records it (everything but `out` and `cells`, which only picks the cells to do),
@@ -26,148 +27,15 @@ the field and its flag: use another `--out`, or the settings the file was built 
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 
-import numpy as np
-
-from workbench.data.plan_combinations import by_combination, combination_index, combinations
+from workbench.data.plan_cell import CellWorker
+from workbench.data.plan_combinations import by_combination
+from workbench.data.plan_config import CellResult, PlanDatasetConfig
 from workbench.errors import UserError
 from workbench.resume import describe, differences, normalized, read_report
-from workbench.sim.layout import grid_cell_name, grid_cell_xy, parse_grid_name
-
-REASONS = ("ik", "collision", "planner", "timing", "limits", "cell")
-
-
-@dataclass(frozen=True)
-class PlanDatasetConfig:
-    """What `workbench plan-dataset` builds.
-
-    Args:
-        out: the consolidated episode file (its shards go to `<out>.parts/`).
-        grid: the grid is grid x grid cells over layout.GRID_X x GRID_Y.
-        poses: recorded instants per scoop.
-        rotations: wrist rotation angles per instant (0, +step, -step, +2 step, ...).
-        rotation_step: spacing of the wrist rotation angles, rad.
-        bowl, volume: the bowl ("yellow", "green") and barley volume ("high", "low"), or "both": then each
-            cell gets one of the combinations (`combination`, `workbench.data.plan_combinations`).
-        seed: the collection seed (each cell's seed derives from it and the cell).
-        vary: vary the scoop parameters per cell (`ScoopParams.varied`).
-        hold_seconds: hold after the scoop before counting grains, s.
-        extra_positions: additional (name, x, y) bowl placements (name used in keys and reports).
-        cells: only these grid cells (None: all).
-    """
-
-    out: str
-    grid: int = 10
-    poses: int = 45
-    rotations: int = 3
-    rotation_step: float = math.radians(15)
-    bowl: str = "yellow"
-    volume: str = "high"
-    seed: int = 0
-    vary: bool = True
-    hold_seconds: float = 0.1
-    extra_positions: tuple[tuple[str, float, float], ...] = ()
-    cells: tuple[tuple[int, int], ...] | None = None
-
-    def __post_init__(self) -> None:
-        if self.grid < 1:
-            raise UserError(f"grid must be at least 1, got {self.grid}")
-        if self.poses < 1 or self.rotations < 1:
-            raise UserError(f"poses and rotations must be at least 1, got {self.poses}, {self.rotations}")
-        widest = self.rotation_step * (self.rotations // 2)
-        if self.rotations > 1 and not 0 < widest <= 0.6:
-            raise UserError(f"wrist rotations reach {widest:.2f} rad: keep rotation_step * (rotations // 2) "
-                             "within (0, 0.6] rad")
-        object.__setattr__(self, "out", os.fspath(self.out))
-        if self.cells is not None:
-            object.__setattr__(self, "cells", tuple((int(i), int(j)) for i, j in self.cells))
-            bad = [c for c in self.cells if not (0 <= c[0] < self.grid and 0 <= c[1] < self.grid)]
-            if bad:
-                raise UserError(f"cells {bad} are outside the {self.grid}x{self.grid} grid")
-        object.__setattr__(self, "extra_positions",
-                           tuple((str(n), float(x), float(y)) for n, x, y in self.extra_positions))
-        combinations(self.bowl, self.volume)  # raises for an unknown bowl or volume
-        if self.hold_seconds < 0:
-            raise UserError("hold_seconds must be >= 0")
-
-    def rotation_angles(self) -> list[float]:
-        """Wrist rotation offsets, rad: 0, +step, -step, +2 step, -2 step, ..."""
-        out = [0.0]
-        k = 1
-        while len(out) < self.rotations:
-            out.append(k * self.rotation_step)
-            if len(out) < self.rotations:
-                out.append(-k * self.rotation_step)
-            k += 1
-        return out
-
-    def tasks(self) -> list[tuple[str, float, float]]:
-        """(position name, bowl x, bowl y) of every cell to do, in order."""
-        cells = self.cells if self.cells is not None else [(i, j) for i in range(self.grid) for j in range(self.grid)]
-        # named by the layout, so a name means one place whatever the grid size ('grid2x2_1_1' on a 2x2 grid)
-        out = [(grid_cell_name(i, j, self.grid), *grid_cell_xy(i, j, self.grid)) for i, j in cells]
-        return out + [(str(n), float(x), float(y)) for n, x, y in self.extra_positions]
-
-    def combinations(self) -> list[tuple[str, str]]:
-        """The (bowl, volume) pairs this dataset plans, in assignment order."""
-        return combinations(self.bowl, self.volume)
-
-    def combination(self, position: str) -> tuple[str, str]:
-        """The (bowl, volume) of a grid cell or extra position (see `workbench.data.plan_combinations`)."""
-        combos = self.combinations()
-        if len(combos) == 1:
-            return combos[0]
-        extras = [name for name, _, _ in self.extra_positions]
-        if position in extras:
-            return combos[extras.index(position) % len(combos)]
-        cell = parse_grid_name(position)
-        if cell is None or cell[2] != self.grid:
-            raise UserError(f"{position!r} is neither a cell of the {self.grid}x{self.grid} grid nor an extra position")
-        return combos[combination_index(cell[0], cell[1], len(combos))]
-
-    def episode_key(self, position: str, rotation: int) -> str:
-        return f"planner/{position}/rot{rotation}"
-
-    def cell_seed(self, position: str) -> int:
-        """The cell's seed: a deterministic function of the collection seed and the position name."""
-        digest = np.random.SeedSequence([self.seed, *position.encode()]).generate_state(1)[0]
-        return int(digest % 1_000_000_007)
-
-
-@dataclass
-class CellResult:
-    """What one grid cell gave.
-
-    Attributes:
-        position: the cell's name, "grid_I_J" / "gridNxN_I_J" (`layout.grid_cell_name`), or an extra
-            position's name.
-        bowl, volume: the cell's combination ("" in reports written before there could be several).
-        status: "ok", or the failure stage (see REASONS) when the cell gave no episode.
-        reason: the failure message ("" when ok).
-        kept: images recorded (frames x rotations over its episodes).
-        rejected: images not recorded, by reason.
-        success, grains_scooped: the scoop outcome (ok cells only).
-        seconds: wall time of the cell.
-        skipped: already in the store (resumed).
-    """
-
-    position: str
-    status: str
-    reason: str = ""
-    kept: int = 0
-    rejected: dict[str, int] = field(default_factory=dict)
-    success: bool = False
-    grains_scooped: int = 0
-    plan_seconds: float = 0.0
-    seconds: float = 0.0
-    skipped: bool = False
-    bowl: str = ""
-    volume: str = ""
-
 
 _FLAGS = {"grid": "--grid", "poses": "--poses", "rotations": "--rotations", "rotation_step": "--rotation-step",
           "rotation_angles": "--rotation-step", "bowl": "--bowl", "volume": "--volume", "seed": "--seed",
@@ -213,16 +81,6 @@ def check_resumable(config: PlanDatasetConfig, previous: dict, store=None) -> No
                                 f"settings ({describe(diffs)}): use another --out, or the settings it was built with")
 
 
-def _env_args(config: PlanDatasetConfig) -> dict:
-    from workbench.data.env_args import env_args_from_cell
-    from workbench.sim.cell import CellConfig
-
-    bowl, volume = config.combinations()[0]  # env_args hold no bowl or volume: those are per episode
-    return env_args_from_cell(CellConfig(bowl=bowl, volume=volume), source="planner",
-                              frames="planner poses", poses=config.poses, rotations=config.rotation_angles(),
-                              grid=config.grid, collection_seed=config.seed, vary=config.vary)
-
-
 # --- running -------------------------------------------------------------------------------------
 def run_dataset(config: PlanDatasetConfig, workers: int = 1, backend: str = "local",
                 progress: bool = True, remove_parts: bool = False) -> dict:
@@ -247,7 +105,7 @@ def run_dataset(config: PlanDatasetConfig, workers: int = 1, backend: str = "loc
     report_path = config.out + ".report.json"
     previous = read_report(report_path)
     check_resumable(config, previous)  # before any work: never mix two configurations in one file
-    store = EpisodeStore(config.out, _env_args(config))  # validates the path and env_args up front
+    store = EpisodeStore(config.out, config.env_args())  # validates the path and env_args up front
     check_resumable(config, {}, store)
     store.remove_stale_temporaries()
     failed_before = {p for p, r in previous.get("cells", {}).items() if r["status"] != "ok"}
@@ -288,7 +146,6 @@ def run_dataset(config: PlanDatasetConfig, workers: int = 1, backend: str = "loc
 def _results(config: PlanDatasetConfig, todo: list, workers: int, backend: str):
     """Cells as they finish, each planned by a `CellWorker` (its own planner and cells) per process or Ray actor
     (with Ray, the cluster of RAY_ADDRESS when set, whose nodes must share the output folder)."""
-    from workbench.data.plan_cell import CellWorker
     from workbench.workerpool import worker_results
 
     yield from worker_results(CellWorker, (config,), todo, workers, backend)

@@ -36,7 +36,8 @@ def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, 
     from learners.train import DCAETrainConfig, LSTMTrainConfig
     from workbench.cores import free_cores
     from workbench.data.collection import collect, experiment_plan
-    from workbench.data.plan_dataset import PlanDatasetConfig, run_dataset
+    from workbench.data.plan_config import PlanDatasetConfig
+    from workbench.data.plan_dataset import run_dataset
     from workbench.eval.dcae import evaluate_dcae_checkpoint, format_result
     from workbench.eval.evaluation import make_cases, run_cases, write_report
     from workbench.execution.gate import gated_name

@@ -242,7 +242,8 @@ class PaperReproduction:
         self.say(summary.format().splitlines()[0])
 
     def plan_images(self) -> None:
-        from workbench.data.plan_dataset import PlanDatasetConfig, run_dataset
+        from workbench.data.plan_config import PlanDatasetConfig
+        from workbench.data.plan_dataset import run_dataset
 
         s = self.scale
         self.say(f"2/5 planned images: {s.grid}x{s.grid} cells x {s.poses} poses x {s.rotations} rotations, "

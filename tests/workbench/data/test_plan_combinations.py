@@ -14,7 +14,8 @@ import pytest
 
 from workbench.cli import main
 from workbench.data.plan_combinations import combination_index, combinations
-from workbench.data.plan_dataset import PlanDatasetConfig, run_dataset
+from workbench.data.plan_config import PlanDatasetConfig
+from workbench.data.plan_dataset import run_dataset
 
 ALL4 = [("yellow", "high"), ("yellow", "low"), ("green", "high"), ("green", "low")]
 

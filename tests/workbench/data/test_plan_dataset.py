@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from learners.episodes.inspect import validate
-from workbench.data.plan_dataset import PlanDatasetConfig, run_dataset
+from workbench.data.plan_config import PlanDatasetConfig
+from workbench.data.plan_dataset import run_dataset
 from workbench.sim.layout import position_xy
 
 POSES, ROTATIONS = 4, 2

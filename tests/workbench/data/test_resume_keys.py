@@ -64,7 +64,8 @@ FAR = ("far", 0.35, -1.25)  # out of reach: a cell that fails
 
 
 def test_plan_dataset_does_not_reuse_failed_cells_of_another_configuration(tmp_path):
-    from workbench.data.plan_dataset import PlanDatasetConfig, run_dataset
+    from workbench.data.plan_config import PlanDatasetConfig
+    from workbench.data.plan_dataset import run_dataset
 
     out = tmp_path / "P.h5"
     before = PlanDatasetConfig(out=str(out), grid=1, cells=(), poses=2, rotations=1, seed=0, extra_positions=(FAR,))
@@ -84,12 +85,12 @@ def test_plan_dataset_does_not_reuse_failed_cells_of_another_configuration(tmp_p
 
 def test_plan_dataset_refuses_episodes_recorded_with_another_bowl(tmp_path, capsys):
     from learners.episodes.store import EpisodeStore
-    from workbench.data.plan_dataset import PlanDatasetConfig, _env_args
+    from workbench.data.plan_config import PlanDatasetConfig
 
     out = tmp_path / "P.h5"
     yellow = PlanDatasetConfig(out=str(out), grid=1, poses=2, rotations=1)
     (position, x, y), = yellow.tasks()
-    store = EpisodeStore(out, _env_args(yellow))
+    store = EpisodeStore(out, yellow.env_args())
     obs, actions = _tiny_episode()
     store.put(yellow.episode_key(position, 0), obs, actions,
               {"bowl": "yellow", "volume": "high", "position": position, "bowl_xy": (x, y),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from learners.episodes.spec import POSITION_RE
-from workbench.data.plan_dataset import PlanDatasetConfig
+from workbench.data.plan_config import PlanDatasetConfig
 from workbench.execution.build import demonstrated_positions
 from workbench.sim.layout import (
     GRID_SIZE,
