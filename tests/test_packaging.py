@@ -14,6 +14,7 @@ import shutil
 import subprocess
 import sys
 import sysconfig
+import tomllib
 import zipfile
 from importlib import metadata
 from pathlib import Path
@@ -65,6 +66,21 @@ def test_the_wheel_holds_every_package_module_and_asset(wheel):
     info = next(n for n in names if n.endswith(".dist-info/entry_points.txt"))
     entry_points = zipfile.ZipFile(wheel).read(info).decode()
     assert re.search(r"^workbench = workbench\.cli:main$", entry_points, re.M)
+
+
+def test_the_version_has_one_home_that_the_wheel_and_the_installed_copy_carry(wheel):
+    import learners
+    import workbench
+    from learners.version import __version__
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    assert "version" not in project["project"] and "version" in project["project"]["dynamic"]
+    assert project["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "learners.version.__version__"}
+    assert workbench.__version__ is learners.__version__ is __version__
+    info = next(n for n in zipfile.ZipFile(wheel).namelist() if n.endswith(".dist-info/METADATA"))
+    assert re.search(r"^Version: (.+)$", zipfile.ZipFile(wheel).read(info).decode(), re.M)[1] == __version__
+    # `workbench --version` prints the installed metadata's (README's line: tests/test_readme_commands.py)
+    assert metadata.version(DIST) == __version__, "the installed metadata is stale: pip install -e . again"
 
 
 def test_the_unpacked_wheel_imports_and_loads_its_urdfs_outside_the_checkout(wheel, tmp_path):

@@ -3,8 +3,7 @@
 Submodules import PyBullet on use; torch and OMPL are imported only by the commands that need them.
 """
 
-__version__ = "0.1.0"
-
-from workbench.sim.registration import register as _register_env  # noqa: E402 - after the version
+from learners.version import __version__ as __version__  # the distribution's one version
+from workbench.sim.registration import register as _register_env
 
 _register_env()  # gymnasium.make("scoop_workbench/Scoop-v0") once workbench is imported
