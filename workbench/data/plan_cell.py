@@ -23,6 +23,7 @@ import time
 import numpy as np
 
 from workbench.data.plan_config import CellResult, PlanDatasetConfig
+from workbench.errors import UserError
 from workbench.sim.geometry import GRAIN_RADIUS
 from workbench.sim.layout import parse_grid_name
 
@@ -58,40 +59,46 @@ class CellWorker:
         return all(self.store.has(cfg.episode_key(position, r)) for r in range(cfg.rotations))
 
     def run(self, task: tuple[str, float, float]) -> CellResult:
+        """Do one cell (position name, bowl x, bowl y). A cell that cannot be built where asked (an extra
+        position off the table or on an arm's base: `CellConfig` refuses it with a UserError) or whose scoop
+        cannot be planned is reported with its reason, not fatal; any other exception is a bug and propagates."""
+        from workbench.sim.cell import CellConfig
+
         position, x, y = task
         start = time.perf_counter()
         bowl, volume = self.config.combination(position)
         if self.done(position):
             return CellResult(position, "ok", skipped=True, bowl=bowl, volume=volume)
         try:
-            result = self._run(position, (x, y), bowl, volume)
-        except Exception as err:  # a cell that cannot be built or played is reported, not fatal
+            cell_config = CellConfig(bowl=bowl, volume=volume, bowl_xy=(x, y), seed=self.config.cell_seed(position))
+        except UserError as err:
             result = CellResult(position, "cell", f"{type(err).__name__}: {err}")
+        else:
+            result = self._run(position, cell_config)
         if result.status != "ok":
             result.rejected = {result.status: self.config.poses * self.config.rotations}
         result.seconds = time.perf_counter() - start
         result.bowl, result.volume = bowl, volume
         return result
 
-    def _run(self, position: str, bowl_xy: tuple[float, float], bowl: str, volume: str) -> CellResult:
+    def _run(self, position: str, cell_config) -> CellResult:
+        """Plan, re-check, play, record and store the cell `cell_config` (a `CellConfig`) at `position`."""
         from workbench.planning.collision import check_trajectory
         from workbench.planning.scoop import ScoopParams, ScoopPlanningError, true_barley_surface_z
-        from workbench.sim.cell import CellConfig, ScoopCell
+        from workbench.sim.cell import ScoopCell
 
         cfg = self.config
-        seed = cfg.cell_seed(position)
-        rng = np.random.default_rng(seed)
+        rng = np.random.default_rng(cell_config.seed)
         params = ScoopParams().varied(rng) if cfg.vary else ScoopParams()
-        planner = self.planner(bowl)
-        planner.set_bowl(bowl_xy)
-        config = CellConfig(bowl=bowl, volume=volume, bowl_xy=bowl_xy, seed=seed)
-        with ScoopCell(config) as cell:
+        planner = self.planner(cell_config.bowl)
+        planner.set_bowl(cell_config.bowl_xy)
+        with ScoopCell(cell_config) as cell:
             if abs(cell.config.physics.time_step - planner.dt) > 1e-12:
                 planner.dt = cell.config.physics.time_step
-            surface = true_barley_surface_z(cell.grain_positions(), bowl_xy, bowl)
+            surface = true_barley_surface_z(cell.grain_positions(), cell_config.bowl_xy, cell_config.bowl)
             t0 = time.perf_counter()
             try:
-                plan = planner.plan(cell.slave.get_q(), params, surface_z=surface, seed=seed)
+                plan = planner.plan(cell.slave.get_q(), params, surface_z=surface, seed=cell_config.seed)
             except ScoopPlanningError as err:
                 return CellResult(position, err.stage, err.message)
             plan_seconds = time.perf_counter() - t0
@@ -104,7 +111,7 @@ class CellWorker:
 
             cell.step(int(round(cfg.hold_seconds / cell.config.physics.time_step)))
             outcome = count_grains(cell)
-        kept = self._store(position, config, plan, params, frames, outcome)
+        kept = self._store(position, cell_config, plan, params, frames, outcome)
         return CellResult(position, "ok", kept=kept, rejected=rejected, success=outcome.success,
                           grains_scooped=outcome.in_spoon, plan_seconds=plan_seconds)
 
@@ -154,7 +161,7 @@ class CellWorker:
             arm.set_joint_state(wrist, wrist_angle, wrist_speed)
         return frames, rejected
 
-    def _store(self, position, config, plan, params, frames, outcome) -> int:
+    def _store(self, position, cell_config, plan, params, frames, outcome) -> int:
         from learners.episodes.store import actions_from_joint_pos
         from workbench.data.env_args import episode_attrs
         from workbench.planning.scoop import params_to_dict
@@ -170,7 +177,7 @@ class CellWorker:
                    "depth": np.stack([f["depth"] for f in fs]).astype(np.float32),
                    "joint_pos": joint_pos, "master_joint_pos": joint_pos.copy(),
                    "ft": np.array([f["ft"] for f in fs], dtype=np.float32)}
-            attrs = episode_attrs(config, outcome, "planner",
+            attrs = episode_attrs(cell_config, outcome, "planner",
                                   position="xy" if parse_grid_name(position) is None else position,
                                   wrist_rotation=float(offset), rotation_index=r, place=position,
                                   scoop_params=json.dumps(params_to_dict(params), sort_keys=True),

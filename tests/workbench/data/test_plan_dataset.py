@@ -127,6 +127,26 @@ def test_killed_run_resumes_to_the_same_dataset(reference, tmp_path):
         assert episode["attrs"]["grains_scooped"] == ref[key]["attrs"]["grains_scooped"]
 
 
+def test_a_cell_that_cannot_be_built_is_reported_and_a_bug_in_one_propagates(tmp_path, monkeypatch):
+    from workbench.data.plan_cell import CellWorker
+    from workbench.planning.scoop import ScoopParams
+
+    worker = CellWorker(PlanDatasetConfig(out=str(tmp_path / "P.h5"), grid=1, poses=2, rotations=1,
+                                          extra_positions=(("off", 5.0, 5.0),)))
+    try:
+        off = worker.run(("off", 5.0, 5.0))  # CellConfig refuses a bowl off the table: no cell, no planner
+        assert (off.status, off.rejected, off.kept) == ("cell", {"cell": 2}, 0) and "off the table" in off.reason
+
+        def broken(self, rng):
+            raise TypeError("a bug, not a cell's outcome")
+
+        monkeypatch.setattr(ScoopParams, "varied", broken)
+        with pytest.raises(TypeError, match="a bug"):
+            worker.run(worker.config.tasks()[0])
+    finally:
+        worker.close()
+
+
 def test_config_errors_say_what_to_change(tmp_path):
     with pytest.raises(ValueError, match="poses and rotations"):
         PlanDatasetConfig(out=str(tmp_path / "x.h5"), poses=0)
