@@ -8,8 +8,9 @@ import pytest
 import torch
 
 from learners.dcae import DCAE, DCAEConfig
+from learners.dcae_objectives import reconstruction_loss
 from learners.episodes.errors import UserError
-from learners.train import DCAETrainConfig, fit_dcae, reconstruction_loss, seed_everything
+from learners.train import DCAETrainConfig, fit_dcae, seed_everything
 
 SIDE = 32
 
