@@ -180,7 +180,7 @@ def latency_figures(quick: bool) -> list[dict]:
 def predictor_figure(quick: bool, workdir: Path) -> list[dict]:
     from learners.checkpoint import load_dcae, save_dcae, save_lstm
     from learners.confidence import Calibration, calibrate
-    from learners.data import ImageNormaliser
+    from learners.image_normaliser import ImageNormaliser
     from learners.lstm import MinMaxNormaliser
     from learners.predictor import OnlinePredictor
 

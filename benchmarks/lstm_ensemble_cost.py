@@ -192,9 +192,9 @@ def training(iterations: int, members: int, rounds: int) -> dict:
 def online(steps: int, members: int) -> dict:
     from learners.checkpoint import load_dcae, save_dcae, save_lstm
     from learners.confidence import Calibration
-    from learners.data import ImageNormaliser
     from learners.dcae import DCAE
     from learners.feature_bank import FeatureBank
+    from learners.image_normaliser import ImageNormaliser
     from learners.lstm import MinMaxNormaliser
     from learners.predictor import OnlinePredictor, load_predictor
     from learners.synthetic import disk_frames, sinusoid_joints

@@ -39,11 +39,11 @@ import numpy as np
 import torch
 
 from learners.confidence import Calibration
-from learners.data import ImageNormaliser
 from learners.dcae import DCAE, DCAEConfig
 from learners.ensemble import stack_states
 from learners.episodes.errors import MissingFileError, UserError
 from learners.feature_bank import FeatureBank
+from learners.image_normaliser import ImageNormaliser
 from learners.lstm import LSTMConfig, MinMaxNormaliser, SequenceLSTM
 from learners.version import __version__
 

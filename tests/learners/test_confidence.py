@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from learners.confidence import Calibration, Confidence, GateSwitch, HandoverGate, Threshold, calibrate
-from learners.data import ImageNormaliser
 from learners.dcae import DCAE, DCAEConfig
+from learners.image_normaliser import ImageNormaliser
 from learners.synthetic import disk_frames
 from learners.train import DCAETrainConfig, evaluate_dcae, fit_dcae, seed_everything
 

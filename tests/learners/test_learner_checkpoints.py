@@ -18,9 +18,10 @@ from learners.checkpoint import (
     save_dcae,
 )
 from learners.confidence import Calibration, calibrate, force_magnitudes
-from learners.data import ImageNormaliser, list_episodes, read_wrench
+from learners.data import list_episodes, read_wrench
 from learners.dcae import DCAE, DCAEConfig
 from learners.episodes.spec import DEFAULT_RATE_HZ
+from learners.image_normaliser import ImageNormaliser
 from learners.synthetic import BOWL_XY, ENV_ARGS
 
 

@@ -9,7 +9,6 @@ import pytest
 from learners.data import (
     EpisodeFilter,
     EpisodeInfo,
-    ImageNormaliser,
     list_episodes,
     load_images,
     load_sequences,
@@ -20,6 +19,7 @@ from learners.data import (
 from learners.episodes.digest import seal
 from learners.episodes.masks import read_masks
 from learners.experiments import parse_experiment
+from learners.image_normaliser import ImageNormaliser
 from learners.synthetic import STANDARD, disk_frames, write_episodes
 
 
