@@ -11,7 +11,8 @@ from learners.episodes.inspect import validate
 from learners.episodes.read import demo_names, open_episode_file, read_env_args, text
 from learners.episodes.spec import read_episode
 from workbench.interop import lerobot_format as fmt
-from workbench.interop.lerobot_import import import_lerobot, video_frames
+from workbench.interop.lerobot_import import import_lerobot
+from workbench.interop.lerobot_read import video_frames
 
 pq = pytest.importorskip("pyarrow.parquet")
 
