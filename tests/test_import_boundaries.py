@@ -85,3 +85,120 @@ def test_the_episode_contract_imports_only_stdlib_numpy_h5py_and_itself(tmp_path
     sample.write_text("import json, h5py\nfrom learners.episodes.spec import OBS_SPEC\n"
                       "def f():\n    import torch\n    from learners.data import EpisodeInfo\n")
     assert sorted(contract_offences([sample])) == ["sample.py:4 imports torch", "sample.py:5 imports learners.data"]
+
+
+# --- workbench's layers: every sub-package imports only those below it (and the top-level helpers) --------
+# The order, lowest first (README "Layout"). "base" is workbench's top-level modules (errors, text, progress,
+# cores, provenance, resume, workerpool, raypool): every layer may use them, they use no layer.
+LAYERS = ("base", "sim", "planning", "teleop", "data", "perception", "execution", "viz", "eval", "interop", "cli")
+WORKBENCH = ROOT / "workbench"
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def workbench_imports(path: Path) -> list[tuple[str, int]]:
+    """The workbench modules `path` imports (inside functions too, relative imports resolved), with lines;
+    `from workbench.sim import cell` names workbench.sim.cell where that is a module."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    package = module_name(path).split(".") if path.name == "__init__.py" else module_name(path).split(".")[:-1]
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found += [(alias.name, node.lineno) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = ".".join(package[:len(package) - node.level + 1] + ([node.module] if node.module else [])) \
+                if node.level else node.module
+            for alias in node.names:
+                sub = f"{base}.{alias.name}"
+                is_module = (ROOT / Path(*sub.split("."))).with_suffix(".py").exists() or \
+                    (ROOT / Path(*sub.split(".")) / "__init__.py").exists()
+                found.append((sub if is_module else base, node.lineno))
+    return [(name, line) for name, line in found if name == "workbench" or name.startswith("workbench.")]
+
+
+def layer_of(module: str) -> str | None:
+    """The layer of a workbench module; None for the package root (`workbench/__init__.py`, which only
+    registers the env and names the version)."""
+    parts = module.split(".")
+    if len(parts) == 1:
+        return None
+    return parts[1] if (WORKBENCH / parts[1]).is_dir() else "base"
+
+
+def layer_offences(files: list[Path]) -> list[str]:
+    offences = []
+    for path in files:
+        own = layer_of(module_name(path))
+        if own is None:
+            continue
+        for name, line in workbench_imports(path):
+            target = layer_of(name) or "base"  # `import workbench` (its version) is the root's, allowed to all
+            if target not in LAYERS or own not in LAYERS:
+                offences.append(f"{path.relative_to(ROOT)}:{line} imports {name}: "
+                                f"{target if target not in LAYERS else own} is in no layer (add it to LAYERS)")
+            elif LAYERS.index(target) > LAYERS.index(own):
+                offences.append(f"{path.relative_to(ROOT)}:{line} ({own}) imports {name} ({target}), a layer above")
+    return offences
+
+
+def import_cycles(files: list[Path]) -> list[list[str]]:
+    """The cycles of the module graph (Tarjan's strongly connected components of more than one module)."""
+    graph = {module_name(p): {name for name, _ in workbench_imports(p)} for p in files}
+    index, low, stack, on_stack, cycles = {}, {}, [], set(), []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph.get(v, ()):
+            if w not in graph:
+                continue
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return cycles
+
+
+def test_workbench_sub_packages_import_only_the_layers_below_them():
+    offences = layer_offences(modules("workbench"))
+    assert not offences, "\n".join(offences) + f"\n(the layers, lowest first: {', '.join(LAYERS)})"
+
+
+def test_no_two_workbench_modules_import_each_other():
+    cycles = import_cycles(modules("workbench"))
+    assert not cycles, "import cycles (function-level imports count):\n" + "\n".join(" <-> ".join(c) for c in cycles)
+
+
+def test_the_layer_checker_sees_function_level_and_relative_imports(tmp_path, monkeypatch):
+    package = tmp_path / "workbench"
+    for sub in ("sim", "eval"):
+        (package / sub).mkdir(parents=True)
+        (package / sub / "__init__.py").write_text("")
+    (package / "errors.py").write_text("")
+    (package / "sim" / "env.py").write_text("from workbench.errors import UserError\n"
+                                            "def f():\n    from workbench.eval import report\n")
+    (package / "eval" / "report.py").write_text("from ..sim import env\n")
+    monkeypatch.setattr(sys.modules[__name__], "ROOT", tmp_path)
+    monkeypatch.setattr(sys.modules[__name__], "WORKBENCH", package)
+    files = sorted(package.rglob("*.py"))
+    assert layer_offences(files) == ["workbench/sim/env.py:3 (sim) imports workbench.eval.report (eval), a layer above"]
+    assert import_cycles(files) == [["workbench.eval.report", "workbench.sim.env"]]

@@ -15,7 +15,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from workbench.eval.report import wilson_interval  # noqa: E402
+from workbench.eval.stats import wilson_interval  # noqa: E402
 
 LEVERS = ROOT / "docs" / "results" / "execution" / "levers"
 # folder -> label, in the order of docs/learners.md's table

@@ -10,7 +10,7 @@ from workbench.cli import arg_types
 from workbench.cli.help import examples
 from workbench.cli.parts import add_remove_parts, shards_line
 from workbench.cli.paths import csv_list, input_file, number, output_file
-from workbench.data.generate import BOTH
+from workbench.data.generate_config import BOTH
 from workbench.sim.layout import BOWL_NAMES, GRID_SIZE, VOLUMES, grid_cell_name
 
 
@@ -67,7 +67,8 @@ def run(args: argparse.Namespace) -> int:
 
     for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):  # before numpy is imported: one thread
         os.environ.setdefault(name, "1")
-    from workbench.data.generate import GenerateConfig, run_generate
+    from workbench.data.generate import run_generate
+    from workbench.data.generate_config import GenerateConfig
     from workbench.text import plural
 
     for path in args.sources:

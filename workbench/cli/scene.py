@@ -34,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         output_dir(args.out)
     from workbench.sim.cell import ScoopCell
-    from workbench.sim.render import save_scene_images
+    from workbench.viz.scene import save_scene_images
 
     start = time.perf_counter()
     if args.gui:

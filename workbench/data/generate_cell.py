@@ -1,5 +1,6 @@
 """One generated demonstration: draw a source, retarget it to the bowl, execute it through teleoperation's path,
-store it when it succeeds (`workbench.data.generate` holds the configuration, the runner and the report)."""
+store it when it succeeds (`workbench.data.generate_config` holds the configuration, `workbench.data.generate`
+the runner and the report)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from workbench.data.generate import GenerateConfig, GeneratedResult, GenerateTask, env_args
+from workbench.data.generate_config import GenerateConfig, GeneratedResult, GenerateTask, env_args
 from workbench.errors import MissingFileError, UserError
 from workbench.planning.retarget import Demonstration
 
@@ -74,10 +75,10 @@ class GenerateWorker:
         return fitting[int(np.random.default_rng(task.seed).integers(len(fitting)))]
 
     def run(self, task: GenerateTask) -> GeneratedResult:
-        from workbench.eval.evaluation import position_cell
         from workbench.planning.retarget import plan_retargeted
         from workbench.planning.scoop import ScoopPlanningError
         from workbench.sim.cell import CellConfig, ScoopCell
+        from workbench.sim.layout import position_cell
         from workbench.teleop.follower import TrajectoryOperator
         from workbench.teleop.session import record_demonstration
 

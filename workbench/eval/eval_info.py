@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from workbench.eval.report import wilson_interval
+from workbench.eval.stats import wilson_interval
 
 
 def _episode_wall_s(row: dict) -> float | None:

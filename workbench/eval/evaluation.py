@@ -20,7 +20,6 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import os
-import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -33,30 +32,12 @@ from workbench.execution.learned import DEFAULT_HORIZON_S
 from workbench.execution.loop import LoopConfig
 from workbench.raypool import actor_results, import_ray
 from workbench.resume import describe, differences, normalized
-from workbench.sim.layout import GRID_SIZE, NAMED_POSITIONS, parse_grid_name, position_xy
+from workbench.sim.layout import GRID_SIZE, position_cell
 from workbench.sim.safety import SafetyConfig
 from workbench.viz.heatmap import write_heatmap  # noqa: F401 - its home before the split
 
 COMBINATIONS = (("yellow", "high"), ("green", "low"), ("yellow", "low"), ("green", "high"))
 BACKENDS = ("local", "ray")
-# A free placement, "xy_X_Y" in metres (e.g. xy_0.515_-0.02): validation positions off every grid.
-_FREE = re.compile(r"^xy_(-?\d+(?:\.\d+)?)_(-?\d+(?:\.\d+)?)$")
-POSITION_FORMS = "s1..s7, grid_I_J (the 10x10 grid), gridNxN_I_J (an N x N grid over it) or xy_X_Y (metres)"
-
-
-def position_cell(position: str) -> dict:
-    """The `CellConfig` placement of a position name: {"position": "s3"}, {"grid_cell": (i, j)} for the 10x10
-    grid, {"bowl_xy": (x, y)} for another grid's cell or a free placement. UserError for any other name."""
-    if position in NAMED_POSITIONS:
-        return {"position": position}
-    cell = parse_grid_name(position)
-    if cell is not None:
-        i, j, size = cell
-        return {"grid_cell": (i, j)} if size == GRID_SIZE else {"bowl_xy": position_xy(position)}
-    free = _FREE.match(position)
-    if free:
-        return {"bowl_xy": (float(free[1]), float(free[2]))}
-    raise UserError(f"unknown position {position!r}: use {POSITION_FORMS}")
 
 
 @dataclass(frozen=True)

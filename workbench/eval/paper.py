@@ -34,7 +34,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from workbench.errors import UserError
-from workbench.eval.report import wilson_interval
+from workbench.eval.stats import wilson_interval
 from workbench.resume import describe, differences, normalized
 
 COLUMNS = ("A1-A7r_s1", "A1-A7r_s1s4", "A1-A7r_s4", "A1_s1", "A4_s4", "A1A4_s1s4")

@@ -17,7 +17,7 @@ import numpy as np
 
 from workbench.errors import UserError
 from workbench.eval.evaluation import close_progress_and_pool
-from workbench.eval.report import wilson_interval
+from workbench.eval.stats import wilson_interval
 from workbench.execution.loop import LoopConfig
 
 GRAIN_TOLERANCE = 0.2  # "grains within 20 % of what was recorded"

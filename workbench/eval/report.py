@@ -2,8 +2,8 @@
 
 Per policy and position (and over all positions, "all"):
 
-- success rate with its Wilson 95 % interval (`wilson_interval`): with 2-20 runs a cell, a rate alone
-  says little; the interval says how little;
+- success rate with its Wilson 95 % interval (`workbench.eval.stats.wilson_interval`): with 2-20 runs a
+  cell, a rate alone says little; the interval says how little;
 - grains per scoop: the mean over every run (a failure counts its grains, often 0) and, over the
   successful scoops only, the median and the interquartile range (the spread of what a success scoops);
 - learned share (prediction ticks under the learned policy), duration;
@@ -24,25 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.eval.eval_info import eval_info, write_eval_info
+from workbench.eval.stats import wilson_interval
+from workbench.viz.heatmap import write_heatmap
+
 REASON_LABELS = {"placement": "placement", "force": "force", "protective_stop": "protective stop",
                  "planner_failure": "planner failure"}
-
-
-def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
-    """Wilson score interval of a success rate k / n (95 % by default); (0, 1) when n is 0.
-
-    Unlike the normal approximation p +- z sqrt(p (1 - p) / n) it stays inside [0, 1] and is not
-    zero-width at 0 / n or n / n: 10 / 10 gives (0.72, 1.0), not (1, 1). scipy's
-    `binomtest(k, n).proportion_ci(method="wilson")`: exactly 0 (1) at k = 0 (k = n).
-    """
-    if n < 0 or not 0 <= k <= n:
-        raise ValueError(f"need 0 <= k <= n, got k={k}, n={n}")
-    if n == 0:
-        return 0.0, 1.0
-    from scipy.stats import binomtest  # here, not at the top: scipy.stats takes ~1 s to import
-
-    ci = binomtest(k, n).proportion_ci(confidence_level=confidence, method="wilson")
-    return float(ci.low), float(ci.high)
 
 
 def switch_reason(switch: dict) -> str:
@@ -261,8 +248,6 @@ def write_report(rows: list[dict], out_dir: Path, title: str = "Learned vs hybri
     """Write report.md, results.json, eval_info.json and heatmap.png; returns the summary. `notes`: lines for the
     report's top; `eval_s`: the evaluation's wall time for eval_info (`workbench.eval.eval_info`);
     `demonstrated_xy`: the LSTM's demonstrated bowl positions, for the learned yield in `mixing_goals`."""
-    from workbench.eval.eval_info import eval_info, write_eval_info
-    from workbench.viz.heatmap import write_heatmap
 
     out_dir = Path(out_dir)
     summary = summarize(rows)

@@ -1,1 +1,2 @@
-"""Executing scoops: the policy interface, the learned / planner / hybrid policies, the real-time loop."""
+"""Executing scoops: the policy interface, the learned / planner / hybrid policies, the env (Gymnasium's API)
+and the real-time loop that drives it."""

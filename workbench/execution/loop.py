@@ -18,45 +18,15 @@ import json
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from workbench.errors import UserError
+from workbench.execution.env import ScoopEnv
+from workbench.execution.loop_config import EXECUTORS, LoopConfig, make_servo  # noqa: F401 - the loop's API
 from workbench.execution.policy import Observation, Policy
-from workbench.sim.outcome import ScoopOutcome, scoop_outcome
-from workbench.sim.safety import SafetyConfig
-
-EXECUTORS = ("bilateral", "servo")
-
-
-@dataclass(frozen=True)
-class LoopConfig:
-    """Rates (Hz) and limits of the loop; `safety`: the protective stop (force limit, N, and its reaction).
-
-    `executor`: how a target reaches the slave. "bilateral" (the default): as the demonstrations were made,
-    the target pushing the master's handle through the force-reflecting bilateral controller, moved every
-    physics step (`workbench.teleop.follower.BilateralServo`); "servo": the stiff joint servo, the target
-    stepped every control tick (`workbench.sim.servo.JointServo`, how every run before 2026-12-22 executed).
-    """
-
-    tick_hz: float = 30.0
-    policy_hz: float = 10.0
-    max_seconds: float = 15.0
-    safety: SafetyConfig = SafetyConfig()
-    executor: str = "bilateral"
-
-    def __post_init__(self):
-        if self.executor not in EXECUTORS:
-            raise UserError(f"executor {self.executor!r} is unknown: use {' or '.join(EXECUTORS)}")
-        if self.tick_hz <= 0 or self.policy_hz <= 0 or self.policy_hz > self.tick_hz:
-            raise UserError(f"rates must satisfy 0 < policy_hz ({self.policy_hz}) <= tick_hz ({self.tick_hz})")
-        ratio = self.tick_hz / self.policy_hz
-        if abs(ratio - round(ratio)) > 1e-9:
-            raise UserError(f"tick_hz ({self.tick_hz}) must be a whole multiple of policy_hz ({self.policy_hz})")
-        if self.max_seconds <= 0:
-            raise UserError(f"max_seconds must be positive (got {self.max_seconds})")
+from workbench.sim.outcome import ScoopOutcome
 
 
 @dataclass
@@ -113,26 +83,17 @@ def _jsonable(value):
     raise TypeError(f"not JSON-serialisable: {type(value).__name__}")
 
 
-def make_servo(cell, config: LoopConfig):
-    """The slave's servo for `config.executor` (a `JointServo` or its bilateral subclass)."""
-    if config.executor == "bilateral":
-        from workbench.teleop.follower import BilateralServo
-
-        return BilateralServo(cell, config.tick_hz, config.policy_hz, safety=config.safety)
-    from workbench.sim.servo import JointServo
-
-    return JointServo(cell, config.tick_hz, config.policy_hz, safety=config.safety)
-
-
 def run_episode(cell, policy: Policy, config: LoopConfig | None = None,
                 hooks: Sequence[Callable[[object, float, object], None]] = ()) -> RunResult:
     """Execute one scoop in `cell` with `policy`; `hooks(cell, t, action)` run after every tick.
 
-    The cell API `ScoopEnv` wraps does the work: `cell.sense()` at every prediction tick and a
-    `JointServo` for the control ticks in between (the env's `step` is one such period).
+    The loop drives the cell's env (`ScoopEnv.around(cell)`), the same stepping, protective stop and
+    scoring as Gymnasium's `step`: at every prediction tick it senses, asks the policy and aims the
+    executor (`env.apply`), then runs the period (`env.run_period`) unless the policy is done.
     """
     config = config or LoopConfig()
-    servo = make_servo(cell, config)
+    env = ScoopEnv.around(cell, loop=config)
+    guard = env.servo.guard
     policy.reset()
     ticks_by_policy: Counter = Counter()
     latencies, log = [], []
@@ -144,37 +105,30 @@ def run_episode(cell, policy: Policy, config: LoopConfig | None = None,
             hook(cell, t, action)
 
     wall_start = time.perf_counter()
-    n_ticks = int(config.max_seconds / servo.tick_dt)
-    while servo.tick < n_ticks:
+    while env.running:
         start = time.perf_counter()
-        t = servo.t
+        t = env.t
         # A policy that does not say (no Policy base) reads every crop.
         sensed = cell.sense(images=getattr(policy, "wants_images", lambda: True)())
-        action = policy.act(Observation(t=t, **sensed, protective_stops=len(servo.guard.stops),
-                                        contact_force=servo.guard.filtered.copy()))
+        action = policy.act(Observation(t=t, **sensed, protective_stops=len(guard.stops),
+                                        contact_force=guard.filtered.copy()))
         latencies.append((time.perf_counter() - start) * 1000)
         ticks_by_policy[action.source] += 1
-        goal = servo.set_goal(action.joint_target, action.contact_force)
+        goal = env.apply(action.joint_target, action.contact_force)
         log.append({"t": round(t, 4), "source": action.source, "target": goal.round(5).tolist(),
                     **{k: v for k, v in action.info.items() if isinstance(v, (int, float, str))}})
         if action.done:
             done = True
             break
-        servo.run_period(max_ticks=n_ticks - servo.tick, on_tick=after_tick)
-        if servo.guard.failed:
-            break  # a second stop inside the recovery window: the run ends here, a failure
+        env.run_period(on_tick=after_tick)
     # As before the servo existed: a policy that finishes at tick k reports k + 1 ticks.
-    duration = (servo.tick + 1 if done else servo.tick) * servo.tick_dt
+    duration = (env.servo.tick + 1 if done else env.servo.tick) * env.servo.tick_dt
     wall = time.perf_counter() - wall_start
-    outcome = scoop_outcome(cell)
-    if servo.guard.failed:
-        outcome = replace(outcome, success=False)
+    env.finish()  # lift, hold, count; a protective stop that ended the run scores a failure
     lat = np.array(latencies) if latencies else np.zeros(1)
-    info = policy.diagnostics()
-    max_target_step = servo.max_target_step
-    return RunResult(outcome=outcome, duration=duration, ticks_by_policy=dict(ticks_by_policy),
+    return RunResult(outcome=env.outcome, duration=duration, ticks_by_policy=dict(ticks_by_policy),
                      switches=[asdict(s) for s in policy.switches],
                      latency_ms={"mean": float(lat.mean()), "p95": float(np.percentile(lat, 95)),
                                  "max": float(lat.max())},
-                     real_time_factor=duration / wall, max_target_step=max_target_step, log=log, info=info,
-                     safety=servo.guard.summary())
+                     real_time_factor=duration / wall, max_target_step=env.servo.max_target_step, log=log,
+                     info=policy.diagnostics(), safety=guard.summary())

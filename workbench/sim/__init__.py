@@ -2,15 +2,15 @@
 
     geometry   every dimension (bowls, spoon, table, grains) and the UR5's DH parameters
     layout     where things stand: arm bases, the 7 named positions, the 10x10 grid, position names
+               and the `CellConfig` placement of each (`position_cell`)
     assets     the one place that resolves `urdf/`
     arm        one UR5: joints, servo commands, the wrist F/T sensor, the tool frame
     barley     grains poured into the bowl and settled
     camera     the Kinect above the slave and its 130x130 RGB-D crop
     cell       `CellConfig` and `ScoopCell`: the built world
     outcome    lift, hold and count the grains in the spoon
-    render     a third-person overview and the images `workbench scene` writes
+    render     a third-person overview of the cell
     servo      the joint-target servo: a prediction period's interpolated, speed-limited control ticks
-    env        `ScoopEnv`: the cell behind Gymnasium's API (`registration`: the id scoop_workbench/Scoop-v0)
     gui        the PyBullet window's loop
     asset_builder  a tool (trimesh): regenerates `urdf/` from `geometry`
 

@@ -12,7 +12,8 @@ at x = GRID_X[0] + (i + 0.5) * dx, y = GRID_Y[0] + (j + 0.5) * dy, with i, j = 0
 
 Position names say where they are, whatever grid produced them: `grid_cell_name` names a cell
 (`grid_I_J` on the 10x10 grid, `gridNxN_I_J` on an N x N grid over the same extent) and
-`position_xy` resolves any name ('s1'..'s7' or a grid cell) to its (x, y).
+`position_xy` resolves any name ('s1'..'s7' or a grid cell) to its (x, y); `position_cell` turns any position
+name (those, or a free placement `xy_X_Y`) into the `CellConfig` keywords that place the bowl there.
 """
 
 from __future__ import annotations
@@ -43,6 +44,9 @@ GRID_X = (0.40, 0.60)  # metres, world x extent of the grid (cell centres 2 cm a
 GRID_Y = (-0.10, 0.10)
 
 _GRID_NAME = re.compile(r"^grid(?:(\d+)x(\d+))?_(\d+)_(\d+)$")
+# A free placement, "xy_X_Y" in metres (e.g. xy_0.515_-0.02): validation positions off every grid.
+_FREE = re.compile(r"^xy_(-?\d+(?:\.\d+)?)_(-?\d+(?:\.\d+)?)$")
+POSITION_FORMS = "s1..s7, grid_I_J (the 10x10 grid), gridNxN_I_J (an N x N grid over it) or xy_X_Y (metres)"
 
 
 def grid_cell_xy(i: int, j: int, size: int = GRID_SIZE) -> tuple[float, float]:
@@ -101,3 +105,18 @@ def position_xy(name: str) -> tuple[float, float]:
     if name == "xy":
         raise UserError("position 'xy' is a free placement and names no place: use the episode's bowl_xy")
     return named_position_xy(name)
+
+
+def position_cell(position: str) -> dict:
+    """The `CellConfig` placement of a position name: {"position": "s3"}, {"grid_cell": (i, j)} for the 10x10
+    grid, {"bowl_xy": (x, y)} for another grid's cell or a free placement. UserError for any other name."""
+    if position in NAMED_POSITIONS:
+        return {"position": position}
+    cell = parse_grid_name(position)
+    if cell is not None:
+        i, j, size = cell
+        return {"grid_cell": (i, j)} if size == GRID_SIZE else {"bowl_xy": position_xy(position)}
+    free = _FREE.match(position)
+    if free:
+        return {"bowl_xy": (float(free[1]), float(free[2]))}
+    raise UserError(f"unknown position {position!r}: use {POSITION_FORMS}")

@@ -13,7 +13,8 @@ from learners.data import list_episodes, read_contact_force
 from learners.episodes.inspect import validate
 from workbench.cli import main
 from workbench.data.collection import collect, experiment_plan
-from workbench.data.generate import GenerateConfig, run_generate
+from workbench.data.generate import run_generate
+from workbench.data.generate_config import GenerateConfig
 from workbench.errors import UserError
 from workbench.sim.layout import grid_cell_xy
 

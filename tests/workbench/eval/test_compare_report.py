@@ -13,7 +13,8 @@ import pytest
 from workbench.cli import main
 from workbench.eval import evaluation
 from workbench.eval.evaluation import make_cases
-from workbench.eval.report import fallback_reasons, summarize, wilson_interval
+from workbench.eval.report import fallback_reasons, summarize
+from workbench.eval.stats import wilson_interval
 from workbench.viz.heatmap import heatmap_figure
 
 

@@ -93,7 +93,7 @@ def test_the_force_limit_is_validated():
 
 
 def test_the_env_terminates_a_pressing_episode_as_a_failure():
-    from workbench.sim.env import ScoopEnv
+    from workbench.execution.env import ScoopEnv
 
     env = ScoopEnv(bowl="yellow", volume="low", position="s4", max_seconds=3.0, loop=LoopConfig(executor="servo"))
     try:

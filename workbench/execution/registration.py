@@ -15,4 +15,4 @@ def register() -> None:
     import gymnasium
 
     if ENV_ID not in gymnasium.registry:
-        gymnasium.register(id=ENV_ID, entry_point="workbench.sim.env:ScoopEnv")
+        gymnasium.register(id=ENV_ID, entry_point="workbench.execution.env:ScoopEnv")

@@ -10,17 +10,22 @@
     info["is_success"], info["grains_in_spoon"]
 
 One `step` is one prediction period of the execution loop (`LoopConfig.policy_hz`, default 10 Hz): the
-joint target is clipped to the UR5's limits, and `LoopConfig.tick_hz / policy_hz` control ticks
-(default 3 at 30 Hz) interpolate towards it at no more than 180 deg/s (`workbench.sim.servo`), the
-same servo `run_episode` uses, with its protective stop (`workbench.sim.safety`: above
-`LoopConfig.safety.force_limit` the arm holds, backs off, and a second stop within the recovery window
-terminates the episode as a failure). At the horizon (`max_seconds`) the episode is truncated and the scoop
-is scored by lifting, holding and counting grains (`workbench.sim.outcome.scoop_outcome`); `finish()`
-scores it earlier.
+joint target is clipped to the UR5's limits and reaches the slave through the loop's executor
+(`LoopConfig.executor`: the bilateral controller by default, or the stiff joint servo), with its
+protective stop (`workbench.sim.safety`: above `LoopConfig.safety.force_limit` the arm holds, backs off,
+and a second stop within the recovery window terminates the episode as a failure). At the horizon
+(`max_seconds`) the episode is truncated and the scoop is scored by lifting, holding and counting grains
+(`workbench.sim.outcome.scoop_outcome`); `finish()` scores it earlier.
+
+The one rollout path: `workbench.execution.loop.run_episode` drives a policy through this env
+(`ScoopEnv.around(cell)` wraps a cell a caller built; `apply` and `run_period` are `step`'s two halves, so
+the loop can log the target and stop on a finished policy between them), so `run`, `compare`, `eval`,
+the demo and this Gymnasium API step, stop and score a scoop in the same code.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -30,8 +35,11 @@ from gymnasium import spaces
 
 from learners.episodes.spec import CROP_SIZE
 from workbench.errors import UserError
+from workbench.execution.loop_config import LoopConfig, make_servo
+from workbench.execution.registration import ENV_ID
+from workbench.sim.cell import CellConfig, ScoopCell
 from workbench.sim.geometry import UR5_LIMIT_LOWER, UR5_LIMIT_UPPER
-from workbench.sim.registration import ENV_ID
+from workbench.sim.outcome import scoop_outcome
 
 
 class ScoopEnv(gymnasium.Env):
@@ -65,9 +73,6 @@ class ScoopEnv(gymnasium.Env):
                  grid_cell: tuple[int, int] | None = None, bowl_xy: tuple[float, float] | None = None,
                  seed: int = 0, renderer: str = "auto", max_seconds: float | None = None, loop=None,
                  cell_config=None, render_mode: str | None = None):
-        from workbench.execution.loop import LoopConfig
-        from workbench.sim.cell import CellConfig
-
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise UserError(f"render_mode {render_mode!r} is unknown: use None or 'rgb_array'")
         self.loop = loop or LoopConfig()
@@ -93,6 +98,16 @@ class ScoopEnv(gymnasium.Env):
         self._n_ticks = 0
         self._resets = 0
         self._outcome = None
+        self._owns_cell = True
+
+    @classmethod
+    def around(cls, cell: ScoopCell, loop: LoopConfig | None = None, max_seconds: float | None = None) -> ScoopEnv:
+        """The env of a cell a caller built and keeps (its renderer, its settled barley): no reset needed,
+        and `close()` leaves the cell open. `run_episode`'s view of the cell it was given."""
+        env = cls(cell_config=cell.config, loop=loop, max_seconds=max_seconds)
+        env._attach(cell)
+        env._owns_cell = False
+        return env
 
     # --- Gymnasium's API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
@@ -132,9 +147,8 @@ class ScoopEnv(gymnasium.Env):
                 on the last step also
                 `is_success`, `grains_in_spoon`, `grains_in_bowl`, `grains_spilled`, `grains_total`.
         """
-        self._require_running()
-        goal = self._servo.set_goal(action)
-        self._servo.run_period(max_ticks=self._n_ticks - self._servo.tick)
+        goal = self.apply(action)
+        self.run_period()
         terminated = self._servo.guard.failed
         truncated = not terminated and self._servo.tick >= self._n_ticks
         observation, info = self._observe(), self._info()
@@ -158,8 +172,42 @@ class ScoopEnv(gymnasium.Env):
     def close(self) -> None:
         """Disconnect the cell's physics world (safe to call twice)."""
         if self.cell is not None:
-            self.cell.close()
+            if self._owns_cell:
+                self.cell.close()
             self.cell = None
+
+    # --- step's two halves (the loop's API) -------------------------------------------------------
+    def apply(self, joint_target, contact_force=None) -> np.ndarray:
+        """Aim the executor at `joint_target` (rad; `contact_force`: the force the policy expects, for the
+        bilateral executor's hand); returns the clipped target. Raises ValueError on a NaN or infinite angle."""
+        self._require_running()
+        return self._servo.set_goal(joint_target, contact_force)
+
+    def run_period(self, on_tick: Callable[[float], None] | None = None) -> None:
+        """Run one prediction period towards the target (to the horizon at most); `on_tick(t)` after each
+        control tick. A protective stop that ends the run sets `failed`."""
+        self._require_running()
+        self._servo.run_period(max_ticks=self._n_ticks - self._servo.tick, on_tick=on_tick)
+
+    @property
+    def running(self) -> bool:
+        """Time is left and no protective stop ended the run."""
+        return self._servo.tick < self._n_ticks and not self._servo.guard.failed
+
+    @property
+    def failed(self) -> bool:
+        """A second protective stop inside the recovery window ended the run (scored a failure)."""
+        return self._servo.guard.failed
+
+    @property
+    def t(self) -> float:
+        """Simulated seconds since the episode began."""
+        return self._servo.t
+
+    @property
+    def servo(self):
+        """The executor (`JointServo` or `BilateralServo`): its guard holds the protective stop's record."""
+        return self._servo
 
     # --- the end of an episode ---------------------------------------------------------------------
     def finish(self) -> dict:
@@ -169,8 +217,6 @@ class ScoopEnv(gymnasium.Env):
         Returns:
             is_success (bool), grains_in_spoon, grains_in_bowl, grains_spilled, grains_total (int).
         """
-        from workbench.sim.outcome import scoop_outcome
-
         self._require_running()
         self._outcome = scoop_outcome(self.cell)
         if self._servo.guard.failed:  # a protective stop ended the run
@@ -186,11 +232,12 @@ class ScoopEnv(gymnasium.Env):
 
     # --- internals ---------------------------------------------------------------------------------
     def _build(self, config) -> None:
-        from workbench.execution.loop import make_servo
-        from workbench.sim.cell import ScoopCell
-
         self.close()
-        self.cell = ScoopCell(config)
+        self._owns_cell = True
+        self._attach(ScoopCell(config))
+
+    def _attach(self, cell: ScoopCell) -> None:
+        self.cell = cell
         self._servo = make_servo(self.cell, self.loop)
         self._n_ticks = max(1, int(self.max_seconds / self._servo.tick_dt))
         self._outcome = None
