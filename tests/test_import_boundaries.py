@@ -90,7 +90,8 @@ def test_the_episode_contract_imports_only_stdlib_numpy_h5py_and_itself(tmp_path
 # --- workbench's layers: every sub-package imports only those below it (and the top-level helpers) --------
 # The order, lowest first (README "Layout"). "base" is workbench's top-level modules (errors, text, progress,
 # cores, provenance, resume, workerpool, raypool): every layer may use them, they use no layer.
-LAYERS = ("base", "sim", "planning", "teleop", "data", "perception", "execution", "viz", "eval", "interop", "cli")
+# viz sits just above sim: pictures of a cell or an episode, which every layer above may draw.
+LAYERS = ("base", "sim", "viz", "planning", "teleop", "data", "perception", "execution", "eval", "interop", "cli")
 WORKBENCH = ROOT / "workbench"
 
 

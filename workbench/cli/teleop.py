@@ -1,6 +1,6 @@
 """`workbench teleop`: drive the master with a keyboard, a SpaceMouse or the scripted operator.
 
-The options, checked before anything is built; the session is `workbench.teleop.recording`."""
+The options, checked before anything is built; the session is `workbench.data.recording`."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ from workbench.cli.help import examples
 from workbench.cli.parts import add_remove_parts, shards_line
 from workbench.cli.paths import input_file, number, output_file, require_display
 from workbench.cli.safety_options import add_force_limit, safety_from_args
+from workbench.data.recording import DEVICES, PEOPLE, TeleopSettings, record_teleop
 from workbench.errors import UserError
-from workbench.teleop.recording import DEVICES, PEOPLE, TeleopSettings, record_teleop
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -34,7 +34,6 @@ from workbench.raypool import actor_results, import_ray
 from workbench.resume import describe, differences, normalized
 from workbench.sim.layout import GRID_SIZE, position_cell
 from workbench.sim.safety import SafetyConfig
-from workbench.viz.heatmap import write_heatmap  # noqa: F401 - its home before the split
 
 COMBINATIONS = (("yellow", "high"), ("green", "low"), ("yellow", "low"), ("green", "high"))
 BACKENDS = ("local", "ray")

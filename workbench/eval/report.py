@@ -1,4 +1,4 @@
-"""The comparison's figures and files: summary, report.md, results.json (the heatmap: `workbench.viz.heatmap`).
+"""The comparison's figures and files: summary, report.md, results.json (the heatmap: `workbench.eval.heatmap`).
 
 Per policy and position (and over all positions, "all"):
 
@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from workbench.eval.eval_info import eval_info, write_eval_info
+from workbench.eval.heatmap import write_heatmap
 from workbench.eval.stats import wilson_interval
-from workbench.viz.heatmap import write_heatmap
 
 REASON_LABELS = {"placement": "placement", "force": "force", "protective_stop": "protective stop",
                  "planner_failure": "planner failure"}

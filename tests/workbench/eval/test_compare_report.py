@@ -13,9 +13,9 @@ import pytest
 from workbench.cli import main
 from workbench.eval import evaluation
 from workbench.eval.evaluation import make_cases
+from workbench.eval.heatmap import heatmap_figure
 from workbench.eval.report import fallback_reasons, summarize
 from workbench.eval.stats import wilson_interval
-from workbench.viz.heatmap import heatmap_figure
 
 
 def test_wilson_interval_matches_the_hand_computed_values():
