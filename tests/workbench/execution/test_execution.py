@@ -8,7 +8,7 @@ import re
 import numpy as np
 import pytest
 
-from workbench.eval.paper import COLUMNS, PAPER_TABLE, format_table, write_table
+from workbench.eval.paper_table import COLUMNS, PAPER_TABLE, format_table, write_table
 from workbench.execution.loop import LoopConfig, run_episode
 
 
@@ -148,7 +148,7 @@ def test_table_writer_has_the_papers_layout(tmp_path):
 
 
 def test_cells_are_counted_per_row_set_row_and_column():
-    from workbench.eval.paper import count_cells
+    from workbench.eval.paper_table import count_cells
 
     trials = [{"row_set": "learned", "row": "s1", "column": "A1_s1", "success": ok} for ok in (True, False, True)]
     trials.append({"row_set": "mixed", "row": "s4", "column": "A4_s4", "success": False})
