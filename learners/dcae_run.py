@@ -8,6 +8,7 @@ the loop was split into these steps.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -20,6 +21,8 @@ from learners.dcae import DCAE, to_float_images
 from learners.dcae_objectives import SceneHead, background_image, reconstruction_loss, scene_masks, shift_with_masks
 from learners.episodes.errors import UserError
 from learners.training_state import data_digest, restore_rng_states, rng_states
+
+logger = logging.getLogger(__name__)
 
 
 def _lr_factor(schedule: str, total_steps: int) -> Callable[[int], float]:
@@ -153,8 +156,7 @@ def resume_dcae(state, run: DCAERun, history: dict) -> int:
     saved = state.load(run.device) if state is not None else None
     if saved is None:
         if state is not None and state.path.exists():
-            print(f"DCAE: {state.path} is from other settings or data (or cut off): training from the start",
-                  flush=True)
+            logger.warning(f"DCAE: {state.path} is from other settings or data (or cut off): training from the start")
         return 0
     run.model.load_state_dict(saved["model"])
     if run.head is not None and saved["head"] is not None:
@@ -164,5 +166,5 @@ def resume_dcae(state, run: DCAERun, history: dict) -> int:
     run.gen.set_state(saved["gen"].cpu())
     restore_rng_states(saved["rng"], run.device)
     history.update({k: v for k, v in saved["history"].items() if k not in ("device", "precision", "threads")})
-    print(f"DCAE: resuming after epoch {saved['epoch']} of {state.path}", flush=True)
+    logger.info(f"DCAE: resuming after epoch {saved['epoch']} of {state.path}")
     return int(saved["epoch"])

@@ -2,7 +2,8 @@
 
 Each subcommand lives in `workbench/cli/<name>.py` and exposes `register(subparsers)`, which
 adds its parser and sets `func`. Heavy imports (PyBullet, torch, OMPL) happen inside `func`, so
-`workbench --help` is instant.
+`workbench --help` is instant. While `func` runs, the library's log messages are shown on stdout
+(`workbench.cli.console`).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import os
 import sys
 
 from workbench.cli import paths
+from workbench.cli.console import console_logging
 from workbench.cli.help import examples
 from workbench.errors import UserError
 
@@ -94,7 +96,8 @@ def main(argv: list[str] | None = None) -> int:
         os.environ[VERBOSE_ENV] = "1"  # in the environment, so worker processes inherit it
     paths.forget_created()
     try:
-        result = args.func(args)
+        with console_logging():
+            result = args.func(args)
     except UserError as err:
         # Bad input, with a message that names the fix. Anything else is a bug: its traceback shows.
         print(f"workbench {args.command}: error: {err}", file=sys.stderr)

@@ -8,10 +8,14 @@ resumable) and says what it gave.
 Episode keys are `SOURCE/POSITION/BOWL/VOLUME/seedN`. A replayed log adds `/logDIGEST`, so the same log
 replayed in the same cell is stored once; a person's take adds `/INDEX`, since people repeat the same cell
 and every take is kept.
+
+What the session says goes to this module's logger (`workbench teleop` shows it on stdout); the keyboard's
+key map is printed, since it is the person's instructions, not a report.
 """
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -24,6 +28,8 @@ if TYPE_CHECKING:  # imported where used: they load the simulator, and `workbenc
 
 DEVICES = ("keyboard", "spacemouse", "scripted", "replay")
 PEOPLE = ("keyboard", "spacemouse")  # devices a person holds: a window, real time, every take kept
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -94,12 +100,12 @@ def record_teleop(settings: TeleopSettings) -> int:
         if log_digest is not None:
             key = f"{key}/log{log_digest}"
         if s.source != "teleop" and store.has(key):
-            print(f"[{k + 1}/{s.episodes}] {key}: already recorded, skipped")
+            logger.info(f"[{k + 1}/{s.episodes}] {key}: already recorded, skipped")
             continue
         demo, video, pacer, log = _record_take(s, config, key, k)
         if pacer is not None:
             demo.notes.append(pacer.summary())
-            print(f"    {pacer.summary()}")
+            logger.info(f"    {pacer.summary()}")
         if s.source == "teleop":
             key = f"{key}/{len(store)}"  # people repeat the same cell: keep every take
         store.put(key, demo.obs, demo.actions, episode_attrs(config, demo.outcome, s.source))
@@ -130,15 +136,15 @@ def _record_take(s: TeleopSettings, config: CellConfig, key: str, k: int):
                 hooks.append(video.on_step)
             pacer = None
             if s.people and s.pacing:
-                pacer = RealTimePacer(log=lambda line: print(f"    {line}", flush=True))
+                pacer = RealTimePacer(log=lambda line: logger.warning(f"    {line}"))  # the physics fell behind
             if window is not None:
                 hooks.append(_overlay(s, window, device, pacer).on_step)
             if pacer is not None:  # sleeps until the wall clock catches up with the physics
                 dt = config.physics.time_step
                 hooks.append(lambda _cell, _controller, t, pacer=pacer, dt=dt: pacer.pace(t + dt))
             log = DeviceLog(s.device) if s.device_log else None
-            print(f"[{k + 1}/{s.episodes}] {key}: recording{' with video' if video else ''}"
-                  f"{' in real time' if pacer else ''} ...", flush=True)
+            logger.info(f"[{k + 1}/{s.episodes}] {key}: recording{' with video' if video else ''}"
+                     f"{' in real time' if pacer else ''} ...")
             # A person at the keyboard sees the window; a scripted run (30 s with a video) gets a bar.
             bar = SimTimeBar("    recording", s.max_seconds, disable=not s.progress or s.people)
             hooks.append(lambda _cell, _controller, t, bar=bar: bar.update_to(t))
@@ -162,8 +168,8 @@ def _open_window(s: TeleopSettings, cell):
     from workbench.teleop.devices import KeyMap
 
     if s.device == "keyboard":
-        print(KeyMap().describe(), flush=True)
-    print("    opening the PyBullet window (~20 s; PyBullet's own key shortcuts are off in it) ...", flush=True)
+        print(KeyMap().describe(), flush=True)  # the person's instructions: always shown
+    logger.info("    opening the PyBullet window (~20 s; PyBullet's own key shortcuts are off in it) ...")
     return TeleopWindow(cell)
 
 
@@ -201,15 +207,15 @@ def _overlay(s: TeleopSettings, window, device, pacer):
 def _report_take(s: TeleopSettings, k: int, demo, video, log) -> None:
     """Say what the take gave; save its device log."""
     o = demo.outcome
-    print(f"    {'success' if o.success else 'failure'}: {o.in_spoon} grains in the spoon, {o.spilled} spilled, "
-          f"{demo.num_frames} frames over {demo.duration:.1f} s; peak reflected force "
-          f"{abs(demo.reflected[:, 2]).max():.1f} N")
+    logger.info(f"    {'success' if o.success else 'failure'}: {o.in_spoon} grains in the spoon, {o.spilled} spilled, "
+             f"{demo.num_frames} frames over {demo.duration:.1f} s; peak reflected force "
+             f"{abs(demo.reflected[:, 2]).max():.1f} N")
     if video is not None:
-        print(f"    wrote video {video.path}")
+        logger.info(f"    wrote video {video.path}")
     if log is not None:
         log_path = _numbered(s.device_log, k, s.episodes)
         log.save(log_path)
-        print(f"    wrote device log {log_path}")
+        logger.info(f"    wrote device log {log_path}")
 
 
 def _numbered(base: Path, episode: int, episodes: int) -> Path:

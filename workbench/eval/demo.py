@@ -15,10 +15,13 @@ Every step is resumable: rerunning the command reuses what is finished.
 
 from __future__ import annotations
 
+import logging
 import time
 from pathlib import Path
 
 from learners.configs import LSTMConfig
+
+logger = logging.getLogger(__name__)  # each step's line (`workbench demo` shows them on stdout)
 
 DEMO_POSITIONS = ("s1", "s2", "grid_9_0")  # demonstrated, never demonstrated, far corner of the grid
 TAUGHT_TRIALS = 4  # the learned policy's seeds at s1, one per bowl x volume
@@ -48,11 +51,12 @@ def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, 
     start, code = time.perf_counter(), git_state()
 
     def say(text: str) -> None:
-        print(f"[demo {time.perf_counter() - start:5.0f} s] {text}", flush=True)
+        logger.info(f"[demo {time.perf_counter() - start:5.0f} s] {text}")
 
     demos, planned = out / "demos.h5", out / "planned.h5"
     say("1/5 scripted bilateral demonstrations at s1 (yellow/green x high/low)")
-    print(collect(experiment_plan(1, base_seed=seed, repetitions=1), demos, workers=workers, progress=tqdm).format())
+    logger.info(collect(experiment_plan(1, base_seed=seed, repetitions=1), demos, workers=workers,
+                        progress=tqdm).format())
 
     say("2/5 planned augmentation images: 6x6 grid cells (both bowls, both volumes) x 10 poses")
     run_dataset(PlanDatasetConfig(out=str(planned), grid=6, poses=10, rotations=1, bowl="both", volume="both",
@@ -79,7 +83,7 @@ def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, 
     dcae_eval = out / "dcae_eval"
     if not (dcae_eval / "dcae_eval.json").exists():
         say("   eval dcae: PSNR, bowl-position probe on unseen positions, reconstructions")
-        print(format_result(evaluate_dcae_checkpoint(dcae, [planned, demos, probe_set], dcae_eval)))
+        logger.info(format_result(evaluate_dcae_checkpoint(dcae, [planned, demos, probe_set], dcae_eval)))
     if not lstm.exists():
         say(f"4/5 LSTM-RNN on the demonstrations at s1 ({lstm_iterations} iterations; with a clock, predicting the "
             f"contact force)")

@@ -28,6 +28,7 @@ cells, table.md, the trial rows counted and compared with the committed ones).
 from __future__ import annotations
 
 import json
+import logging
 import os
 import time
 from contextlib import contextmanager
@@ -38,6 +39,8 @@ from workbench.errors import UserError
 from workbench.eval.paper_table import COLUMNS, TESTED, count_cells, trial_differences, write_table
 from workbench.eval.stats import wilson_interval
 from workbench.resume import describe, differences, normalized
+
+logger = logging.getLogger(__name__)  # each step's line (`workbench experiment paper` shows them on stdout)
 
 
 @dataclass(frozen=True)
@@ -152,7 +155,7 @@ class PaperReproduction:
                 "run")
 
     def say(self, text: str) -> None:
-        print(f"[paper/{self.scale.name}] {text}", flush=True)
+        logger.info(f"[paper/{self.scale.name}] {text}")
 
     @contextmanager
     def stage(self, name: str):
