@@ -1,7 +1,8 @@
 """Self-describing checkpoints and the loaders that check them.
 
-A checkpoint is one ``torch.save``d dict of plain values and tensors (loaded with
-``weights_only=True``, so loading never runs code):
+A checkpoint is one dict of plain values and tensors, in a `.pt` file (``torch.save``, loaded with
+``weights_only=True``) or a `.safetensors` file (its tensors as the file's, the rest as JSON in its metadata:
+``learners.checkpoint_file``); loading either never runs code, and gives the same dict and fingerprint:
 
     format, format_version   "scoop-workbench/learners", 1
     kind                     "dcae" | "lstm"
@@ -23,6 +24,7 @@ The optional keys came after format version 1 and leave it unchanged: a checkpoi
 with no members and no bank (those two signals are then off), and an older reader ignores them.
 
 Loaders raise ``CheckpointError`` (a ValueError) naming what does not match and what to do.
+``convert_checkpoint`` writes a checkpoint again in the other format (the same dict, checked first).
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ import h5py
 import numpy as np
 import torch
 
+from learners.checkpoint_file import read_payload, write_payload
 from learners.confidence import Calibration
 from learners.dcae import DCAE, DCAEConfig
 from learners.ensemble import stack_states
@@ -88,18 +91,6 @@ def state_fingerprint(state_dict: dict[str, torch.Tensor]) -> str:
     return h.hexdigest()
 
 
-def _save(path: str | os.PathLike, payload: dict) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        torch.save(payload, tmp)
-        os.replace(tmp, path)  # a killed writer never leaves a half checkpoint under the real name
-    except BaseException:
-        tmp.unlink(missing_ok=True)  # a failed save (the name is a folder, the disk is full) leaves no temporary
-        raise
-
-
 def _payload(kind: str, model: torch.nn.Module, config: dict, normalisation: dict, calibration: Calibration,
              provenance: dict, training: dict) -> dict:
     state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
@@ -144,7 +135,7 @@ def save_dcae(path: str | os.PathLike, model: DCAE, normaliser: ImageNormaliser,
     """Write a DCAE checkpoint; returns its weights' fingerprint."""
     payload = _payload("dcae", model, model.config.to_dict(), normaliser.to_dict(), calibration, provenance,
                        training)
-    _save(path, payload)
+    write_payload(path, payload)  # .pt: torch.save, as training writes; .safetensors: safetensors
     return payload["fingerprint"]
 
 
@@ -171,7 +162,7 @@ def save_lstm(path: str | os.PathLike, model: SequenceLSTM, normaliser: MinMaxNo
     if bank is not None:
         arrays = {k: torch.from_numpy(v.copy()) for k, v in bank.arrays().items()}
         payload["feature_bank"] = plain({**arrays, **bank.params(), "fingerprint": state_fingerprint(arrays)})
-    _save(path, payload)
+    write_payload(path, payload)  # .pt: torch.save, as training writes; .safetensors: safetensors
     return payload["fingerprint"]
 
 
@@ -179,13 +170,14 @@ def read_checkpoint(path: str | os.PathLike, kind: str) -> dict:
     """The raw checkpoint dict of ``kind`` (``"dcae"`` or ``"lstm"``), with its envelope checked."""
     p = Path(path)
     if p.is_dir():
-        raise MissingFileError(f"{kind.upper()} checkpoint {p} is a folder, not a file: give the .pt file inside it")
+        raise MissingFileError(f"{kind.upper()} checkpoint {p} is a folder, not a file: give the .pt or .safetensors "
+                               f"file inside it")
     if not p.is_file():
         raise MissingFileError(f"{kind.upper()} checkpoint {p} does not exist; train one with "
                                 f"`workbench train {kind}` (or learners.jobs) and save it as {p}")
     try:
-        raw = torch.load(p, map_location="cpu", weights_only=True)
-    except Exception as err:  # torch raises many types for truncated / foreign files
+        raw = read_payload(p)
+    except Exception as err:  # torch and safetensors raise many types for truncated / foreign files
         raise CheckpointError(f"{p} is not a readable checkpoint (truncated or corrupt: {type(err).__name__}: "
                               f"{str(err).splitlines()[0] if str(err) else ''}); retrain it or copy it again") from err
     if not isinstance(raw, dict) or raw.get("format") != FORMAT:
@@ -206,6 +198,30 @@ def read_checkpoint(path: str | os.PathLike, kind: str) -> dict:
         raise CheckpointError(f"{p}: the weights do not match the recorded fingerprint "
                               f"{raw['fingerprint'][:12]}; the file was altered or damaged, retrain or copy it again")
     return raw
+
+
+def convert_checkpoint(src: str | os.PathLike, dst: str | os.PathLike) -> str:
+    """Write checkpoint ``src`` again as ``dst`` (`.safetensors` or `.pt`, by its name): the same dict, checked
+    as the loaders check it (envelope, config, every fingerprint) before writing and after reading ``dst`` back.
+    Returns the weights' fingerprint, the same in both files.
+
+    Raises:
+        MissingFileError, CheckpointError.
+    """
+    loaders = {"dcae": load_dcae, "lstm": load_lstm}
+    try:
+        kind = read_payload(src).get("kind")
+    except Exception:  # missing, corrupt or foreign: read_checkpoint below says which
+        kind = None
+    kind = kind if kind in loaders else "dcae"
+    raw = read_checkpoint(src, kind)
+    loaders[kind](src)
+    write_payload(dst, raw)
+    again = loaders[kind](dst)
+    if again.fingerprint != raw["fingerprint"]:
+        raise CheckpointError(f"{dst}: written with fingerprint {again.fingerprint[:12]}, not {src}'s "
+                              f"{raw['fingerprint'][:12]}; delete it and convert again")
+    return raw["fingerprint"]
 
 
 def _load_state(p: str, model: torch.nn.Module, state: dict) -> None:

@@ -249,15 +249,18 @@ def load_predictor(lstm_path: str | os.PathLike, dcae_path: str | os.PathLike | 
 
 def recorded_dcae(lstm_path: str | os.PathLike, recorded: str) -> Path:
     """The DCAE an LSTM checkpoint records: at its recorded (absolute) path, else a file of that name beside the
-    LSTM, as after moving or committing the two together (``check_pair`` then checks its fingerprint).
+    LSTM, as after moving or committing the two together; at either place the name may end in the other
+    format's suffix (`.pt` / `.safetensors`: a converted copy holds the same weights). ``check_pair`` then
+    checks its fingerprint.
 
     Raises:
-        FileNotFoundError: neither exists.
+        FileNotFoundError: none exists.
     """
     beside = Path(lstm_path).parent / Path(recorded).name
-    for candidate in (Path(recorded), beside):
-        if recorded and candidate.is_file():
-            return candidate
+    for place in (Path(recorded), beside):
+        for candidate in (place, *(place.with_suffix(s) for s in (".safetensors", ".pt") if s != place.suffix)):
+            if recorded and candidate.is_file():
+                return candidate
     raise MissingFileError(f"LSTM {lstm_path} was trained on DCAE {recorded}, which does not exist (nor beside the "
                            f"LSTM); pass the DCAE checkpoint explicitly (--dcae DCAE.pt on the command line, "
                            f"dcae_path= in Python)")
