@@ -10,6 +10,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from workbench.data.env_args import episode_attrs
 from workbench.data.generate_config import GenerateConfig, GeneratedResult, GenerateTask, env_args
 from workbench.errors import MissingFileError, UserError
 from workbench.planning.retarget import Demonstration
@@ -102,11 +103,9 @@ class GenerateWorker:
         if not demo.outcome.success:  # the causes of compare's report (`workbench.eval.report.failure_cause`)
             status = "protective stop" if stops else ("missed" if demo.outcome.in_spoon == 0 else "too few grains")
             return replace(result, status=status, seconds=time.perf_counter() - start)
-        attrs = {"bowl": task.bowl, "volume": task.volume, "position": cell_config.position_name,
-                 "bowl_xy": cell_config.resolved_bowl_xy, "seed": task.seed, "source": "generated", "success": True,
-                 "grains_scooped": int(demo.outcome.in_spoon),  # the rest land in `extra`:
-                 "from_episode": source.uid, "target": task.position,
-                 **{f"retarget_{k}": v for k, v in scoop.summary().items() if k != "demonstration"}}
+        retarget = {f"retarget_{k}": v for k, v in scoop.summary().items() if k != "demonstration"}
+        attrs = episode_attrs(cell_config, demo.outcome, "generated", from_episode=source.uid, target=task.position,
+                              **retarget)  # the generation's own attributes land in the episode's `extra`
         self.store.put(task.key, demo.obs, demo.actions, attrs)
         return replace(result, status="kept", seconds=time.perf_counter() - start)
 
