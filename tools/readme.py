@@ -10,14 +10,17 @@ A marked section is everything between `<!-- results:NAME -->` and `<!-- /result
     demo         docs/results/demo/         `workbench demo`: its time, and learned vs hybrid per position
     paper-small  docs/results/paper_small/  `workbench experiment paper --scale small`: Table I
     paper        docs/results/paper/        `workbench experiment paper --scale paper`: Table I at the paper's scale
+    paper-phase  docs/results/paper_phase/  the same with `--phase` (the LSTMs with a clock), its own table
     compare      docs/results/compare/NAME/ `workbench compare` runs (`--from runs/X --name NAME`): per policy
                                             over every position, one table per model set
 
     python tools/readme.py --from runs/compare_demo --name demo   # a finished `workbench compare` folder
 
 Each folder holds what `--from` copied (the run's own report files and figures under 300 kB; never
-checkpoints, episode files or videos) and `provenance.json`: the command, its commit, its time, and where
-and when it was copied. Without the folder a section says "not yet regenerated". The default test suite
+checkpoints, episode files or videos), `provenance.json`: the command, its commit, its time, and where
+and when it was copied, and a `README.md` saying what it shows (the run's own; for an `experiment paper`
+folder, which writes none, one written here: tests/test_results_of_record.py asks every results folder for
+both). Without the folder a section says "not yet regenerated". The default test suite
 (tests/test_readme_results.py) fails when the README differs from what this script writes.
 """
 
@@ -42,13 +45,18 @@ MARK = re.compile(r"(<!-- results:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- /res
 KINDS = {
     "demo": (("README.md", "compare/report.md", "compare/results.json", "dcae_eval/dcae_eval.json"),
              ("*.png", "compare/*.png", "dcae_eval/*.png")),
-    "paper_small": (("table.md", "paper.json"), ("*.png", "*/*.png")),
-    "paper": (("table.md", "table.json", "results.json", "paper.json", "stages.json", "reproduces.json"),
+    "paper_small": (("README.md", "table.md", "paper.json"), ("*.png", "*/*.png")),
+    "paper": (("README.md", "table.md", "table.json", "results.json", "paper.json", "stages.json", "reproduces.json"),
               ("*.png", "models/*.png")),
     "compare": (("report.md", "results.json", "eval_info.json"), ("*.png",)),
 }
 # The paper's Fig.-7-style reconstruction figures are results of record: allowed up to this size.
 MAX_PAPER_FIGURE_BYTES = 600_000
+# What a copied folder shows, for the README.md written into it when the run has none (a demo writes its own).
+SHOWS = {
+    "paper_small": ("Table I at the small scale", "`workbench experiment paper --scale small`"),
+    "paper": ("Table I at the paper's scale", "`workbench experiment paper --scale paper`"),
+}
 
 
 class ReadmeError(Exception):
@@ -230,6 +238,7 @@ def compare_section(folder: Path, root: Path = ROOT) -> str:
 SECTIONS = {"demo": lambda: demo_section(RESULTS / "demo"),
             "paper-small": lambda: paper_small_section(RESULTS / "paper_small"),
             "paper": lambda: paper_section(RESULTS / "paper"),
+            "paper-phase": lambda: paper_section(RESULTS / "paper_phase"),
             "compare": lambda: compare_section(RESULTS / "compare")}
 
 
@@ -271,6 +280,15 @@ def _kind(run: Path) -> str:
                       f"(report.md, results.json, provenance.json): let the run finish, or give its folder")
 
 
+def _folder(run: Path, kind: str) -> str:
+    """The results folder of a demo or `experiment paper` run: a paper-scale run whose LSTMs depart from the
+    paper's (`paper.json`'s "lstm": "phase", "force-aware", ...) gets its own (docs/results/paper_phase/)."""
+    if kind != "paper":
+        return kind
+    lstm = json.loads((run / "paper.json").read_text()).get("lstm")
+    return kind if not lstm else f"paper_{lstm.replace('-', '_').replace('+', '_')}"
+
+
 def copy_run(run: Path, results: Path = RESULTS, name: str | None = None) -> Path:
     """Copy a finished run folder's small files into `results/<kind>/` (a comparison: `results/compare/<name>/`,
     by default the run folder's name), replacing what was there, with provenance.json; returns that folder."""
@@ -286,7 +304,7 @@ def copy_run(run: Path, results: Path = RESULTS, name: str | None = None) -> Pat
                           f"leave --name out")
     if name is not None and not re.fullmatch(r"[\w.-]+", name):
         raise ReadmeError(f"--name {name!r}: use letters, digits, '_', '-' or '.' (a folder name)")
-    dest = results / "compare" / (name or run.name) if kind == "compare" else results / kind
+    dest = results / "compare" / (name or run.name) if kind == "compare" else results / _folder(run, kind)
     if dest.exists():
         shutil.rmtree(dest)
     copied, skipped = [], []
@@ -315,8 +333,29 @@ def copy_run(run: Path, results: Path = RESULTS, name: str | None = None) -> Pat
     prov.update(copied_from=str(run), copied=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
                 copied_at_commit=git_state(ROOT)["commit"], files=copied, skipped=skipped)
     dest.mkdir(parents=True, exist_ok=True)
+    if kind in SHOWS and "README.md" not in copied:
+        (dest / "README.md").write_text(results_readme(kind, prov, dest.name))
+        prov["written"] = ["README.md"]
     (dest / "provenance.json").write_text(json.dumps(prov, indent=1) + "\n")
     return dest
+
+
+def results_readme(kind: str, prov: dict, folder: str) -> str:
+    """The README.md of a copied `experiment paper` folder: what it shows, which command and commit made it."""
+    title, command = SHOWS[kind]
+    section = folder.replace("_", "-")
+    if folder != kind:  # a paper-scale run with other LSTMs (`_folder`)
+        variant = folder.removeprefix(f"{kind}_")
+        title, command = f"{title}, the LSTMs with --{variant}", command[:-1] + f" --{variant}`"
+    return (f"# {title}\n\n"
+            + _prose(f"What {command} wrote: Table I (`table.md`, `table.json` where the run wrote one), one row "
+                     f"per trial (`results.json`), the settings (`paper.json`), each stage's wall time "
+                     f"(`stages.json`) and the models' training figures (`models/*.png`; the checkpoints are not "
+                     f"copied). The README's section `results:{section}` is regenerated from this folder by "
+                     f"`python tools/readme.py`, and docs/paper.md says how to read the table.") + "\n"
+            + _prose(f"The output of {_origin(prov)}; copied into docs/results/{folder}/ by `python tools/readme.py "
+                     f"--from {prov.get('copied_from', '?')}`, which wrote this file (provenance.json holds the "
+                     f"command, commit and machine of every session)."))
 
 
 def main(argv: list[str] | None = None) -> int:
