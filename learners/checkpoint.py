@@ -173,6 +173,10 @@ def read_checkpoint(path: str | os.PathLike, kind: str) -> dict:
         raise MissingFileError(f"{kind.upper()} checkpoint {p} is a folder, not a file: give the .pt or .safetensors "
                                f"file inside it")
     if not p.is_file():
+        other = p.with_suffix(".pt" if p.suffix == ".safetensors" else ".safetensors")
+        if other.is_file():  # a command written before its checkpoint was converted (docs/results/ holds .safetensors)
+            raise MissingFileError(f"{kind.upper()} checkpoint {p} does not exist, but {other} does (the same "
+                                   f"checkpoint in the other file format): pass {other}")
         raise MissingFileError(f"{kind.upper()} checkpoint {p} does not exist; train one with "
                                 f"`workbench train {kind}` (or learners.jobs) and save it as {p}")
     try:

@@ -130,3 +130,10 @@ def test_the_conversion_tool(trained, tmp_path, capsys):
     assert load_dcae(tmp_path / "DCAE.safetensors").fingerprint == fingerprint
     assert tool.main([str(tmp_path / "none.pt"), str(tmp_path / "x.safetensors")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_a_command_naming_the_pt_of_a_converted_checkpoint_is_told_the_new_name(converted):
+    from learners.episodes.errors import MissingFileError
+
+    with pytest.raises(MissingFileError, match=r"DCAE.pt does not exist, but .*DCAE.safetensors does.*pass"):
+        load_dcae(converted["dir"] / "DCAE.pt")
