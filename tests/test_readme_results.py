@@ -127,6 +127,9 @@ def test_from_takes_a_paper_reproduction_of_either_scale_into_its_own_folder(too
     (run / "provenance.json").write_text(json.dumps({"sessions": [], "stages_s": {"1": 600.0, "2": 1200.0}}))
     dest = tool.copy_run(run, results=tmp_path / "docs" / "results")
     assert dest.name == "paper" and (dest / "table.md").is_file()
+    # The run writes no README.md: the copy gets one saying what it shows and where it came from.
+    assert json.loads((dest / "provenance.json").read_text())["written"] == ["README.md"]
+    assert "`workbench experiment paper --scale paper`" in (dest / "README.md").read_text()
     section = " ".join(tool.paper_section(dest, root=tmp_path).split())
     assert "| position s1 | ○ 3/5 |" in section and "summed to 30 min" in section and "Table I" not in section
     (run / "paper.json").write_text(json.dumps({"scale": {"name": "huge"}, "seed": 0}))
