@@ -220,13 +220,17 @@ class VideoWriter:
         path: the .mp4 to write (overwritten); its folder must exist.
         fps: frames per second, > 0.
         quality: libx264 quality 0-10 as imageio-ffmpeg defines it (10 = best, default 7).
+        keyframe_interval: at most this many frames from one keyframe to the next (ffmpeg's `-g`; None: x264's
+            default, 250). Small values make random access fast (a reader seeks to the keyframe before the
+            frame it wants and decodes from there) and the file bigger.
 
     Every frame must have the size of the first; odd widths/heights are padded to even by repeating
     the last row/column. Raises FileNotFoundError (missing folder), ValueError (not .mp4, bad fps,
     bad frame), RuntimeError (ffmpeg failed, with its reason).
     """
 
-    def __init__(self, path: str | os.PathLike, fps: float, quality: float = 7.0):
+    def __init__(self, path: str | os.PathLike, fps: float, quality: float = 7.0,
+                 keyframe_interval: int | None = None):
         self.path = Path(path)
         if self.path.suffix.lower() != ".mp4":
             raise UserError(f"video path {self.path} must end in .mp4")
@@ -239,8 +243,11 @@ class VideoWriter:
             raise PermissionError(f"cannot write video {self.path}: its folder is not writable")
         if not (math.isfinite(fps) and fps > 0):
             raise UserError(f"fps must be > 0 (got {fps})")
+        if keyframe_interval is not None and not (isinstance(keyframe_interval, int) and keyframe_interval >= 1):
+            raise UserError(f"keyframe_interval must be a whole number >= 1 (got {keyframe_interval})")
         self.fps = float(fps)
         self.quality = quality
+        self.keyframe_interval = keyframe_interval
         self.frames_written = 0
         self.size: tuple[int, int] | None = None  # (W, H) of the input frames
         self._gen = None
@@ -252,6 +259,7 @@ class VideoWriter:
         self._gen = imageio_ffmpeg.write_frames(
             str(self.path), (width + width % 2, height + height % 2), pix_fmt_in="rgb24", pix_fmt_out="yuv420p",
             fps=self.fps, codec="libx264", quality=self.quality, macro_block_size=1, ffmpeg_log_level="error",
+            output_params=[] if self.keyframe_interval is None else ["-g", str(self.keyframe_interval)],
         )
         self._gen.send(None)
 

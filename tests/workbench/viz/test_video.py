@@ -62,6 +62,8 @@ def test_bad_paths_and_frames_get_clear_errors(tmp_path):
         VideoWriter(tmp_path / "a.avi", fps=10)
     with pytest.raises(ValueError, match="fps must be > 0"):
         VideoWriter(tmp_path / "a.mp4", fps=0)
+    with pytest.raises(ValueError, match="keyframe_interval must be a whole number >= 1"):
+        VideoWriter(tmp_path / "a.mp4", fps=10, keyframe_interval=0)
     video = VideoWriter(tmp_path / "a.mp4", fps=10)
     with pytest.raises(ValueError, match=r"expected \(H,W,3\) uint8"):
         video.append(np.zeros((20, 20, 3), dtype=np.float32))
