@@ -11,7 +11,6 @@ mapping: docs/interop.md.
 
 from __future__ import annotations
 
-import io
 import json
 import os
 import time
@@ -24,7 +23,7 @@ import numpy as np
 
 from workbench.errors import UserError
 from workbench.interop import lerobot_format as fmt
-from workbench.interop.stats import aggregate, feature_stats, to_json
+from workbench.interop.stats import aggregate, image_stats, numeric_stats, to_json
 from workbench.text import plural
 
 # yuv420p keeps colour at half resolution, which on 130x130 crops of coloured bowls caps the PSNR at ~34.6 dB
@@ -33,6 +32,10 @@ from workbench.text import plural
 # (imageio-ffmpeg's 0-10 scale, libx264 crf 15), 170 kB per 109-frame episode.
 VIDEO_SCALE = 2
 VIDEO_QUALITY = 7.0
+# A keyframe every 2 frames, as LeRobot encodes (`encode_video_frames(g=2)`): its loader decodes a frame by
+# seeking to the keyframe before it, so random access (a DataLoader's shuffled frames) decodes at most one
+# frame more. x264's default (250) left 3 keyframes in 405 frames. The cost in size: docs/interop.md.
+VIDEO_KEYFRAME_INTERVAL = 2
 VECTORS = {  # feature -> (obs key or "actions", names)
     fmt.STATE: ("joint_pos", fmt.JOINT_NAMES),
     fmt.ACTION: ("actions", fmt.JOINT_NAMES),
@@ -51,19 +54,19 @@ class ExportResult:
     files: list[str] = field(default_factory=list)  # dataset-relative paths of the data and video files
 
 
-def task_of(bowl: str) -> str:
-    """The episode's task string (meta/tasks.parquet)."""
-    return f"scoop barley from the {bowl} bowl"
+def task_of(bowl: str, volume: str) -> str:
+    """The episode's task string (meta/tasks.parquet): the bowl and the barley level."""
+    return f"scoop barley from the {bowl} bowl, {volume} barley level"
 
 
-def encode_depth_png(depth_m: np.ndarray) -> bytes:
-    """A depth crop (H, W) metres as a 16-bit grayscale PNG in units of `DEPTH_SCALE_M` (0 = no reading)."""
-    from PIL import Image
-
-    units = np.clip(np.rint(np.asarray(depth_m, np.float64) / fmt.DEPTH_SCALE_M), 0, 65535).astype(np.uint16)
-    buffer = io.BytesIO()
-    Image.fromarray(units).save(buffer, format="PNG")
-    return buffer.getvalue()
+def depth_column(pa, depth_m: np.ndarray):
+    """Depth crops (T, H, W) metres as the column of a float32 [H, W, 1] feature: nested lists, the storage of
+    the `datasets.Array3D` that LeRobot's `get_hf_features_from_features` makes of the feature."""
+    T, H, W = depth_m.shape
+    values = pa.array(np.ascontiguousarray(depth_m, dtype=np.float32).reshape(-1), pa.float32())
+    pixels = pa.ListArray.from_arrays(pa.array(np.arange(T * H * W + 1, dtype=np.int32)), values)
+    rows = pa.ListArray.from_arrays(pa.array(np.arange(0, T * H * W + 1, W, dtype=np.int32)), pixels)
+    return pa.ListArray.from_arrays(pa.array(np.arange(0, T * H + 1, H, dtype=np.int32)), rows)
 
 
 def _validate_inputs(paths: Sequence[Path]) -> None:
@@ -118,6 +121,7 @@ class _RollingFiles:
 
 def export_lerobot(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, fps: int | None = None,
                    overwrite: bool = False, progress: bool = True, video_scale: int = VIDEO_SCALE,
+                   keyframe_interval: int = VIDEO_KEYFRAME_INTERVAL,
                    data_file_size_mb: float = fmt.DEFAULT_DATA_FILE_SIZE_IN_MB,
                    video_file_size_mb: float = fmt.DEFAULT_VIDEO_FILE_SIZE_IN_MB) -> ExportResult:
     """Write the episodes of `inputs` (in order) as one LeRobot v3.0 dataset in the folder `out`.
@@ -128,6 +132,7 @@ def export_lerobot(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, 
         fps: frames per second (default: the first file's recording rate, `env_args["rate_hz"]`).
         progress: a progress bar over episodes on stderr.
         video_scale: the RGB video's enlargement of the crops (nearest-neighbour; see `VIDEO_SCALE`).
+        keyframe_interval: at most this many frames between the video's keyframes (`VIDEO_KEYFRAME_INTERVAL`).
         data_file_size_mb, video_file_size_mb: LeRobot's file size limits (a new file-NNN starts past them).
     Raises:
         UserError: an invalid input (the validator's message), a refused `out`, a bad fps.
@@ -158,7 +163,7 @@ def export_lerobot(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, 
     vectors = {k: v for k, v in VECTORS.items() if k != fmt.REFLECTED_FORCE or with_reflected}
 
     with fmt.staged_dir(out) as root:
-        sink = _Sink(root, pa, pq, fps, video_scale, data_file_size_mb, video_file_size_mb)
+        sink = _Sink(root, pa, pq, fps, video_scale, data_file_size_mb, video_file_size_mb, keyframe_interval)
         files_meta = []
         bar = tqdm(total=sum(len(names) for _, names, _ in metas), desc=f"export lerobot -> {out}", unit="episode",
                    disable=not progress, leave=False)
@@ -189,8 +194,10 @@ class _Sink:
     """The frames and episode rows of a dataset being written: the data parquet and RGB video files (rolled over
     at episode boundaries past their size limits), the episodes' rows, tasks and stats."""
 
-    def __init__(self, root: Path, pa, pq, fps: int, video_scale: int, data_mb: float, video_mb: float):
+    def __init__(self, root: Path, pa, pq, fps: int, video_scale: int, data_mb: float, video_mb: float,
+                 keyframe_interval: int = VIDEO_KEYFRAME_INTERVAL):
         self.root, self.pa, self.pq, self.fps, self.video_scale = root, pa, pq, fps, video_scale
+        self.keyframe_interval = keyframe_interval
         self.data = _RollingFiles(root, data_mb, fmt.data_path)
         self.video = _RollingFiles(root, video_mb, lambda c, f: fmt.video_path(fmt.RGB_KEY, c, f))
         self.writer = None  # pq.ParquetWriter of the current data file
@@ -214,7 +221,8 @@ class _Sink:
             self.video.roll()
         if self.video_writer is None:
             (self.root / self.video.rel).parent.mkdir(parents=True, exist_ok=True)
-            self.video_writer = VideoWriter(self.root / self.video.rel, fps=self.fps, quality=VIDEO_QUALITY)
+            self.video_writer = VideoWriter(self.root / self.video.rel, fps=self.fps, quality=VIDEO_QUALITY,
+                                            keyframe_interval=self.keyframe_interval)
             self.video.paths.append(self.video.rel)
 
     def add(self, episode, vectors: dict[str, tuple[str, list[str]]], source: str) -> None:
@@ -223,7 +231,7 @@ class _Sink:
         if self.shapes is None:
             self.shapes = (tuple(n * self.video_scale for n in rgb.shape[1:3]), tuple(depth.shape[1:3]))
         self._open_files()
-        task = task_of(attrs.bowl)
+        task = task_of(attrs.bowl, attrs.volume)
         task_index = self.tasks.setdefault(task, len(self.tasks))
         arrays = {key: (episode.actions if src == "actions" else episode.obs.get(src, np.zeros((T, 6), np.float32)))
                   for key, (src, _) in vectors.items()}
@@ -232,10 +240,14 @@ class _Sink:
                     "episode_index": np.full(T, ep_index, np.int64),
                     "index": np.arange(self.index, self.index + T, dtype=np.int64),
                     "task_index": np.full(T, task_index, np.int64)}
+        last = frame_index == T - 1
+        outcome = {fmt.REWARD: (last & attrs.success).astype(np.float32), fmt.DONE: last,
+                   fmt.NEXT_SUCCESS: last & attrs.success}
         columns = {key: _fixed_list(pa, arr.astype(np.float32), pa.float32()) for key, arr in arrays.items()}
-        columns[fmt.DEPTH_KEY] = pa.array([{"bytes": encode_depth_png(d), "path": None} for d in depth],
-                                          type=pa.struct([("bytes", pa.binary()), ("path", pa.string())]))
+        depth = np.asarray(depth, dtype=np.float32)
+        columns[fmt.DEPTH_KEY] = depth_column(pa, depth)
         columns.update({key: pa.array(values) for key, values in counters.items()})
+        columns.update({key: pa.array(values) for key, values in outcome.items()})
         columns.update({name: pa.array([getattr(attrs, name)] * T, pa.bool_() if name == "success" else pa.string())
                         for name in fmt.EPISODE_COLUMNS})
         table = pa.table(columns)
@@ -249,10 +261,14 @@ class _Sink:
         for frame in rgb:
             self.video_writer.append(frame.repeat(k, 0).repeat(k, 1) if k > 1 else frame)
 
-        ep_stats = {key: feature_stats(arr) for key, arr in arrays.items()}
-        ep_stats[fmt.RGB_KEY] = feature_stats(rgb / 255.0, image=True)  # LeRobot's images: [0, 1], per channel
-        ep_stats[fmt.DEPTH_KEY] = feature_stats(depth[..., None], image=True)  # metres
-        ep_stats.update({key: feature_stats(values[:, None]) for key, values in counters.items()})
+        # LeRobot's compute_episode_stats over the values as its writer holds them: float32 vectors and depth,
+        # int64 counters, float64 timestamps (frame_index / fps), the video's frames as stored (enlarged).
+        ep_stats = {key: numeric_stats(arr.astype(np.float32)) for key, arr in arrays.items()}
+        ep_stats[fmt.RGB_KEY] = image_stats(rgb, scale=k)  # per channel, [0, 1], (3, 1, 1)
+        ep_stats[fmt.DEPTH_KEY] = numeric_stats(depth[..., None])  # metres, (1,)
+        ep_stats.update({key: numeric_stats(values)
+                         for key, values in {**counters, "timestamp": frame_index / fps, **outcome}.items()})
+        ep_stats["success"] = numeric_stats(np.full(T, attrs.success))
         for key, s in ep_stats.items():
             self.stats.setdefault(key, []).append(s)
         video = f"videos/{fmt.RGB_KEY}"
@@ -306,10 +322,12 @@ def _features(vectors: dict[str, tuple[str, list[str]]], fps: int, video_hw: tup
                  "video.is_depth_map": False, "video.fps": fps, "video.channels": 3, "has_audio": False},
     }
     features[fmt.DEPTH_KEY] = {
-        "dtype": "image", "shape": [*depth_hw, 1], "names": ["height", "width", "channels"],
-        "info": {"image.format": "png", "image.dtype": "uint16", "image.is_depth_map": True,
-                 "image.depth_scale_m": fmt.DEPTH_SCALE_M, "image.no_reading": 0},
+        "dtype": "float32", "shape": [*depth_hw, 1], "names": ["height", "width", "channels"],
+        "info": {"unit": "m", "no_reading": 0.0, "is_depth_map": True},
     }
+    features[fmt.REWARD] = {"dtype": "float32", "shape": [1], "names": None}
+    features[fmt.DONE] = {"dtype": "bool", "shape": [1], "names": None}
+    features[fmt.NEXT_SUCCESS] = {"dtype": "bool", "shape": [1], "names": None}
     features.update({k: dict(v) for k, v in fmt.DEFAULT_FEATURES.items()})
     for name in ("bowl", "volume", "position"):
         features[name] = {"dtype": "string", "shape": [1], "names": None}
@@ -342,7 +360,7 @@ def _write_meta(root: Path, pa, pq, sink: _Sink, vectors, files_meta) -> None:
     mapping = {key: "actions" if src == "actions" else f"obs/{src}" for key, (src, _) in vectors.items()}
     fmt.write_json({"exported_by": "workbench export lerobot", "files": files_meta,
                     "features": {**mapping, fmt.RGB_KEY: "obs/rgb", fmt.DEPTH_KEY: "obs/depth"},
-                    "video_scale": sink.video_scale, "depth_scale_m": fmt.DEPTH_SCALE_M},
+                    "video_scale": sink.video_scale, "depth_unit": "m"},
                    root / fmt.WORKBENCH_META_PATH)
 
 
@@ -371,4 +389,4 @@ def write_tasks(root: Path, pa, pq, tasks: dict[str, int]) -> None:
     pq.write_table(table, path)
 
 
-__all__ = ["ExportResult", "encode_depth_png", "export_lerobot", "task_of", "write_tasks"]
+__all__ = ["ExportResult", "depth_column", "export_lerobot", "task_of", "write_tasks"]

@@ -30,7 +30,10 @@ from learners.episodes.store import pid_alive
 from workbench.errors import UserError
 
 CODEBASE_VERSION = "v3.0"
-ROBOT_TYPE = "bi_ur5"
+# One follower arm (the slave UR5) whose 6 joint targets are the action, led by a master UR5 (its joints are
+# observation.master_state): LeRobot names such a robot "<arm>_follower" (so101_follower, koch_follower); its
+# "bi_" prefix means two follower arms. Exports before this said "bi_ur5".
+ROBOT_TYPE = "ur5_follower"
 
 # lerobot/datasets/utils.py (0.4.4), verbatim.
 DEFAULT_CHUNK_SIZE = 1000  # max files per chunk folder
@@ -56,8 +59,19 @@ MASTER_STATE = "observation.master_state"  # obs/master_joint_pos
 FORCE = "observation.force"            # obs/ft, the slave wrist wrench
 REFLECTED_FORCE = "observation.reflected_force"  # obs/reflected_force (teleoperation)
 RGB_KEY = "observation.images.kinect"          # obs/rgb, a video
-DEPTH_KEY = "observation.images.kinect_depth"  # obs/depth, a 16-bit PNG image feature
-DEPTH_SCALE_M = 1e-4  # one unit of the uint16 depth PNG: 0.1 mm (6.5535 m full scale); 0 = no reading
+# obs/depth, a numeric float32 feature in metres, shape [H, W, 1] (0 = no reading): not a camera, which in
+# LeRobot is an "image"/"video" feature of 3 channels, and no "image" in the name, which LeRobot's
+# aggregate_stats takes for a camera's (3, 1, 1) stats.
+DEPTH_KEY = "observation.depth"
+# obs/depth in exports before: a 16-bit PNG image feature in units of DEPTH_SCALE_M (still read by the import).
+LEGACY_DEPTH_KEY = "observation.images.kinect_depth"
+DEPTH_SCALE_M = 1e-4  # one unit of the legacy uint16 depth PNG: 0.1 mm (6.5535 m full scale); 0 = no reading
+# lerobot/utils/constants.py (0.4.4): REWARD, DONE; "next.success" as LeRobot's sim datasets and
+# lerobot-dataset-viz name it. The cell's reward: 1.0 on the last frame of a successful scoop, else 0.0
+# (ScoopEnv.step).
+REWARD = "next.reward"
+DONE = "next.done"
+NEXT_SUCCESS = "next.success"
 
 JOINT_NAMES = ["shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3"]  # sim.geometry
 WRENCH_NAMES = ["fx", "fy", "fz", "tx", "ty", "tz"]

@@ -2,8 +2,9 @@
 
     result = import_lerobot("runs/demo_lerobot", "runs/demo_back.h5")     # `workbench import lerobot`
 
-Reads ours (`workbench export lerobot`: joints, actions, forces and attributes come back exactly, the RGB crops
-within video compression, depth within 0.05 mm) and any LeRobot dataset with `observation.state` of 6 joints,
+Reads ours (`workbench export lerobot`: joints, actions, forces, depth and attributes come back exactly, the RGB
+crops within video compression; depth within 0.05 mm from exports before it was metres, whose 16-bit depth PNGs
+are still read) and any LeRobot dataset with `observation.state` of 6 joints,
 an `action` of 6 and one camera (`observation.images.*`, a video or an image feature): the camera is
 centre-cropped to a square and resized to the 130x130 crop. What a foreign dataset lacks is filled in and
 documented in docs/interop.md (no depth: 0 = no reading; no wrist wrench: zeros; no master: a copy of the
@@ -33,7 +34,7 @@ from workbench.interop.lerobot_read import (
     Frames,
     Layout,
     camera_frames,
-    decode_depth_png,
+    depth_frames,
     episode_rows,
     layout_of,
     to_crop,
@@ -190,8 +191,7 @@ def _put_episode(store, row: dict, rgb: np.ndarray, table, layout: Layout, datas
     attrs, ours = _attrs(row, table, dataset_name)
     obs = {
         "rgb": np.stack([to_crop(image) for image in rgb]).astype(np.uint8),
-        "depth": (np.stack([decode_depth_png(v["bytes"]) for v in table.column(layout.depth).to_pylist()])
-                  if layout.depth else np.zeros((T, CROP_SIZE, CROP_SIZE), np.float32)),
+        "depth": depth_frames(table, layout) if layout.depth else np.zeros((T, CROP_SIZE, CROP_SIZE), np.float32),
         "joint_pos": state,
         "master_joint_pos": vectors(table, layout.master) if layout.master else state.copy(),
         "ft": vectors(table, layout.force) if layout.force else np.zeros((T, DOF), np.float32),

@@ -2,6 +2,7 @@
 the episode and frame tables (parquet), the camera's frames (video or image features) and the crops.
 
     layout = layout_of(info, root)                        # the state, action, camera, optional depth / forces
+    depth = depth_frames(table, layout)                   # (T, 130, 130) metres, from either depth feature
     rows = episode_rows(root, pa, pq)                     # meta/episodes/, by episode index
     for row, rgb in camera_frames(root, info, layout, rows, Frames(root, pq, info)):
         ...                                               # (T, H, W, 3) uint8, each video file decoded once
@@ -31,7 +32,7 @@ class Layout:
     camera: str
     camera_dtype: str  # "video" | "image"
     camera_shape: tuple[int, ...]
-    depth: str | None
+    depth: str | None  # observation.depth (metres), or the legacy 16-bit PNG observation.images.kinect_depth
     master: str | None
     force: str | None
     reflected: str | None
@@ -53,8 +54,8 @@ def layout_of(info: dict[str, Any], root: Path, camera: str | None = None) -> La
         raise UserError(f"{root / fmt.INFO_PATH} has no 'features' object: not a LeRobot dataset")
     state = _vector_feature(features, fmt.STATE, f"the state of {DOF} joints", root)
     action = _vector_feature(features, fmt.ACTION, f"an action of {DOF} joint targets", root)
-    cameras = [k for k, ft in features.items() if ft.get("dtype") in ("video", "image") and k != fmt.DEPTH_KEY
-               and list(ft.get("shape", []))[-1:] == [3]]
+    cameras = [k for k, ft in features.items() if ft.get("dtype") in ("video", "image")
+               and k != fmt.LEGACY_DEPTH_KEY and list(ft.get("shape", []))[-1:] == [3]]
     if camera is None:
         if not cameras:
             raise UserError(f"{root}: the dataset has no camera (an 'observation.images.*' video or image feature "
@@ -66,9 +67,20 @@ def layout_of(info: dict[str, Any], root: Path, camera: str | None = None) -> La
                 for key in (fmt.MASTER_STATE, fmt.FORCE, fmt.REFLECTED_FORCE)}
     return Layout(state=state, action=action, camera=camera, camera_dtype=features[camera]["dtype"],
                    camera_shape=tuple(features[camera]["shape"]),
-                   depth=fmt.DEPTH_KEY if features.get(fmt.DEPTH_KEY, {}).get("dtype") == "image" else None,
+                   depth=_depth_feature(features),
                    master=optional[fmt.MASTER_STATE], force=optional[fmt.FORCE],
                    reflected=optional[fmt.REFLECTED_FORCE])
+
+
+def _depth_feature(features: dict[str, Any]) -> str | None:
+    """The depth feature: ours (float metres, [H, W, 1] or [H, W]), or the 16-bit PNG of older exports."""
+    ft = features.get(fmt.DEPTH_KEY, {})
+    shape = list(ft.get("shape", []))
+    if ft.get("dtype") in ("float32", "float64") and len(shape) in (2, 3) and shape[2:] in ([], [1]):
+        return fmt.DEPTH_KEY
+    if features.get(fmt.LEGACY_DEPTH_KEY, {}).get("dtype") == "image":
+        return fmt.LEGACY_DEPTH_KEY
+    return None
 
 
 # --- images ------------------------------------------------------------------------------------------------
@@ -88,8 +100,50 @@ def to_crop(image: np.ndarray, size: int = CROP_SIZE) -> np.ndarray:
     return np.asarray(square.resize((size, size), resample))
 
 
+def depth_crop(depth_m: np.ndarray, size: int = CROP_SIZE) -> np.ndarray:
+    """An (H, W) depth map in metres as the (size, size) crop: centre-cropped to a square, then resized by
+    nearest neighbour (averaging would invent depths at edges); one of that size already is returned as it is."""
+    from PIL import Image
+
+    h, w = depth_m.shape
+    if (h, w) == (size, size):
+        return depth_m.astype(np.float32, copy=False)
+    side = min(h, w)
+    top, left = (h - side) // 2, (w - side) // 2
+    square = Image.fromarray(np.ascontiguousarray(depth_m[top:top + side, left:left + side], dtype=np.float32))
+    return np.asarray(square.resize((size, size), Image.Resampling.NEAREST), dtype=np.float32)
+
+
+def depth_frames(table, layout: Layout) -> np.ndarray:
+    """An episode's depth crops (T, 130, 130) float32 metres from its frame table: the `observation.depth`
+    feature (nested lists of float metres, [H][W][1] or [H][W]), or the legacy 16-bit PNG feature."""
+    if layout.depth == fmt.LEGACY_DEPTH_KEY:
+        return np.stack([decode_depth_png(v["bytes"]) for v in table.column(layout.depth).to_pylist()])
+    if table.num_rows == 0:
+        return np.zeros((0, CROP_SIZE, CROP_SIZE), np.float32)
+    column = table.column(layout.depth).combine_chunks()
+    dims = []
+    while (n := _list_size(column)) is not None:
+        dims.append(n)
+        column = column.flatten()
+    maps = np.asarray(column.to_numpy(zero_copy_only=False), dtype=np.float32).reshape(table.num_rows, *dims[:2])
+    return np.stack([depth_crop(d) for d in maps])
+
+
+def _list_size(array) -> int | None:
+    """The length of the lists of a list array (its first one), or None for an array of values."""
+    import pyarrow as pa
+
+    if pa.types.is_fixed_size_list(array.type):
+        return array.type.list_size
+    if pa.types.is_list(array.type) or pa.types.is_large_list(array.type):
+        return len(array[0])
+    return None
+
+
 def decode_depth_png(data: bytes, size: int = CROP_SIZE) -> np.ndarray:
-    """A 16-bit depth PNG of `workbench export lerobot` back to (size, size) float32 metres."""
+    """A 16-bit depth PNG of `workbench export lerobot` before depth was a float feature back to (size, size)
+    float32 metres."""
     from PIL import Image
 
     image = Image.open(io.BytesIO(data))
@@ -236,5 +290,5 @@ def camera_frames(root: Path, info, layout: Layout, rows, frames: Frames) -> Ite
             yield row, np.stack(out)
 
 
-__all__ = ["Frames", "Layout", "camera_frames", "decode_depth_png", "episode_rows", "info_path", "layout_of",
-           "to_crop", "vectors", "video_frames"]
+__all__ = ["Frames", "Layout", "camera_frames", "decode_depth_png", "depth_crop", "depth_frames", "episode_rows",
+           "info_path", "layout_of", "to_crop", "vectors", "video_frames"]

@@ -28,7 +28,7 @@ def test_the_dataset_has_lerobots_v30_layout(tiny_lerobot, tiny_h5):
     eps, _, _ = _episodes(tiny_h5)
     frames = sum(e.num_samples for e in eps)
     info = json.loads((tiny_lerobot / fmt.INFO_PATH).read_text())
-    assert info["codebase_version"] == "v3.0" and info["robot_type"] == "bi_ur5" and info["fps"] == 10
+    assert info["codebase_version"] == "v3.0" and info["robot_type"] == "ur5_follower" and info["fps"] == 10
     assert info["total_episodes"] == 3 and info["total_frames"] == frames and info["total_tasks"] == 2
     assert info["data_path"] == "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
     assert info["video_path"] == "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
@@ -41,7 +41,7 @@ def test_the_dataset_has_lerobots_v30_layout(tiny_lerobot, tiny_h5):
     video = features["observation.images.kinect"]
     assert video["dtype"] == "video" and video["shape"] == [260, 260, 3]
     assert video["info"]["video.codec"] == "h264" and video["info"]["video.pix_fmt"] == "yuv420p"
-    assert features["observation.images.kinect_depth"]["dtype"] == "image"
+    assert features["observation.depth"]["dtype"] == "float32" and "observation.images.kinect_depth" not in features
 
     data = pq.read_table(tiny_lerobot / "data/chunk-000/file-000.parquet")
     assert data.num_rows == frames
@@ -86,7 +86,7 @@ def test_round_trip_keeps_joints_actions_forces_attrs_exactly_and_rgb_above_35_d
                 np.testing.assert_array_equal(a.trajectory[key], b.trajectory[key])
         mse = np.mean((a.obs["rgb"].astype(np.float64) - b.obs["rgb"]) ** 2)
         assert 10 * np.log10(255**2 / mse) >= 35.0
-        assert np.abs(a.obs["depth"] - b.obs["depth"]).max() <= 0.5 * fmt.DEPTH_SCALE_M + 1e-7
+        np.testing.assert_array_equal(a.obs["depth"], b.obs["depth"])  # float32 metres: exact
 
 
 def test_an_existing_out_is_refused_unless_overwrite(tiny_h5, tiny_lerobot, tmp_path):
@@ -167,3 +167,51 @@ def test_files_roll_over_past_the_size_limits_and_still_come_back(tiny_h5, tmp_p
     for a, b in zip(before, after, strict=True):
         np.testing.assert_array_equal(a.obs["joint_pos"], b.obs["joint_pos"])
         assert np.mean((a.obs["rgb"].astype(np.float64) - b.obs["rgb"]) ** 2) < 255**2 / 10**3.5
+
+
+def _as_legacy_export(root, out):
+    """The dataset as exports before depth became a float feature wrote it: depth a 16-bit PNG image feature
+    (units of 0.1 mm) named observation.images.kinect_depth, robot_type bi_ur5, no next.* columns."""
+    import io
+    import shutil
+
+    import pyarrow as pa
+    from PIL import Image
+
+    shutil.copytree(root, out)
+    info = json.loads((out / fmt.INFO_PATH).read_text())
+    features = info["features"]
+    h, w, _ = features.pop(fmt.DEPTH_KEY)["shape"]
+    for key in (fmt.REWARD, fmt.DONE, fmt.NEXT_SUCCESS):
+        del features[key]
+    features[fmt.LEGACY_DEPTH_KEY] = {"dtype": "image", "shape": [h, w, 1], "names": ["height", "width", "channels"],
+                                      "info": {"image.format": "png", "image.dtype": "uint16",
+                                               "image.depth_scale_m": fmt.DEPTH_SCALE_M}}
+    info["robot_type"] = "bi_ur5"
+    (out / fmt.INFO_PATH).write_text(json.dumps(info))
+    path = out / fmt.data_path(0, 0)
+    table = pq.read_table(path)
+    depth = np.asarray(table.column(fmt.DEPTH_KEY).combine_chunks().flatten().flatten().flatten().to_numpy(),
+                       np.float64).reshape(-1, h, w)
+    pngs = []
+    for d in depth:
+        buffer = io.BytesIO()
+        Image.fromarray(np.clip(np.rint(d / fmt.DEPTH_SCALE_M), 0, 65535).astype(np.uint16)).save(buffer, "PNG")
+        pngs.append({"bytes": buffer.getvalue(), "path": None})
+    table = table.drop_columns([fmt.DEPTH_KEY, fmt.REWARD, fmt.DONE, fmt.NEXT_SUCCESS])
+    table = table.append_column(fmt.LEGACY_DEPTH_KEY, pa.array(
+        pngs, pa.struct([("bytes", pa.binary()), ("path", pa.string())])))
+    pq.write_table(table, path)
+    return out
+
+
+def test_an_export_from_before_depth_was_metres_still_imports(tiny_h5, tiny_lerobot, tmp_path):
+    legacy = _as_legacy_export(tiny_lerobot, tmp_path / "legacy")
+    result = import_lerobot(legacy, tmp_path / "back.h5", progress=False)
+    assert result.episodes == 3 and result.camera == fmt.RGB_KEY  # the 1-channel depth is not taken for a camera
+    before, _, _ = _episodes(tiny_h5)
+    after, _, _ = _episodes(tmp_path / "back.h5")
+    for a, b in zip(before, after, strict=True):
+        assert a.attrs == b.attrs
+        np.testing.assert_array_equal(a.obs["joint_pos"], b.obs["joint_pos"])
+        assert np.abs(a.obs["depth"] - b.obs["depth"]).max() <= 0.5 * fmt.DEPTH_SCALE_M + 1e-7
