@@ -1,9 +1,9 @@
 """Generate every asset under `urdf/`: the UR5 arms, the spoon, the two bowls, the table, a grain.
 
-A tool: run `python -m workbench.sim.asset_builder` to regenerate; the generated files are committed, so this
-only runs when a shape changes. Meshes come from trimesh and are used for visuals; collision shapes
-are compounds of convex primitives, because PyBullet only collides concave triangle meshes on static
-bodies, and the spoon moves.
+A tool: run `python -m workbench.sim.asset_builder` to regenerate (trimesh: the `[assets]` extra); the
+generated files are committed, so this only runs when a shape changes. Meshes come from trimesh and are used
+for visuals; collision shapes are compounds of convex primitives, because PyBullet only collides concave
+triangle meshes on static bodies, and the spoon moves.
 
 The UR5 follows Universal Robots' published DH parameters (CB3) exactly: every joint's URDF origin is
 the constant part `Tz(d) Tx(a) Rx(alpha)` of the previous DH row, so the URDF's forward kinematics is
@@ -16,7 +16,12 @@ import math
 from pathlib import Path
 
 import numpy as np
-import trimesh
+
+try:
+    import trimesh
+except ImportError as err:  # the one module that needs it; installing the workbench does not bring it
+    raise SystemExit("the asset builder needs trimesh: pip install -e \".[assets]\" (the generated urdf/ is "
+                     "committed, so only a change of shape needs this)") from err
 
 from workbench.sim.assets import URDF_DIR
 from workbench.sim.geometry import (
