@@ -34,7 +34,22 @@ def test_step_contract(trained, episode):
                                           "force"}
     second = predictor.step({"rgb": rgb[1], "joint_pos": q[1]})
     assert set(second.confidence.signals) == {"novelty", "mc_variance", "surprise", "feature_novelty", "ensemble"}
-    assert isinstance(second.confidence.is_confident, bool) and second.confidence.ratio >= 0
+    # Each signal is read against its high threshold from the checkpoints, the ratio is the largest of them and
+    # confident means no ratio above 1 (the hand-over gate reads these).
+    highs = {t.signal: t.high for t in predictor.calibration.thresholds}
+    confidence = second.confidence
+    assert confidence.thresholds == highs and all(highs[k] > 0 for k in confidence.signals)
+    assert confidence.ratio == pytest.approx(max(v / highs[k] for k, v in confidence.signals.items()), rel=1e-9)
+    assert confidence.is_confident == (confidence.ratio <= 1.0)
+    # The crops of a training episode look familiar, noise does not (measured on this tiny pair: ratio ~0.95 on
+    # the episode, ~10 on noise, novelty the largest in both): a signal or threshold that broke would blur the two.
+    assert confidence.ratio < 1.5, confidence.ratios
+    noise = np.random.default_rng(0).integers(0, 256, rgb.shape, dtype=np.uint8)
+    predictor.reset()
+    predictor.step({"rgb": noise[0], "joint_pos": q[0]})
+    unfamiliar = predictor.step({"rgb": noise[1], "joint_pos": q[1]}).confidence
+    assert unfamiliar.ratio > 4.0 and not unfamiliar.is_confident and "novelty" in unfamiliar.exceeded, \
+        unfamiliar.ratios
     predictor.reset()
     again = predictor.step({"rgb": rgb[0], "joint_pos": q[0]})
     np.testing.assert_allclose(again.next_joints, first.next_joints, atol=1e-9)  # reset forgets the past

@@ -32,6 +32,26 @@ def trained_dcae(tmp_path_factory):
     return data, dcae, root
 
 
+def _psnr_db_by_position(dcae_path, data, trained) -> dict[str, float]:
+    """PSNR (dB, [0, 1] pixels) of the mean per-crop MSE of the DCAE's reconstructions of the crops at the
+    positions it trained on and at the others, read from the file and reconstructed here."""
+    import h5py
+    import numpy as np
+    import torch
+
+    from learners.checkpoint import load_dcae
+
+    loaded = load_dcae(dcae_path)
+    mse = {"trained_on": [], "not_trained_on": []}
+    with h5py.File(data) as f, torch.inference_mode():
+        for episode in f["data"].values():
+            x = torch.from_numpy(loaded.normaliser.to_uint8(episode["obs/rgb"][()])).double() / 255.0
+            recon = loaded.model(x.float())[0].double()
+            split = "trained_on" if episode.attrs["position"] in trained else "not_trained_on"
+            mse[split].extend((recon - x).pow(2).flatten(1).mean(1).tolist())
+    return {k: float(10 * np.log10(1.0 / np.mean(v))) for k, v in mse.items()}
+
+
 def test_eval_dcae_writes_the_json_and_figures(trained_dcae, capsys):
     data, dcae, root = trained_dcae
     out = root / "eval"
@@ -39,7 +59,13 @@ def test_eval_dcae_writes_the_json_and_figures(trained_dcae, capsys):
     result = json.loads((out / "dcae_eval.json").read_text())
     assert result["data"]["bowl_positions"] == 7
     assert result["data"]["images_not_trained_on"] == 20  # s6 and s7 were left out of its training
-    assert result["psnr_db"]["not_trained_on"] > 5 and result["psnr_db"]["trained_on"] > 5
+    # The PSNR is the checkpoint's own reconstructions', split by the episodes it trained on (s1..s5), as recomputed
+    # here from the model. A bound alone could not tell: after 2 epochs on these disks the DCAE is about as good as
+    # a grey image (measured: 20.1 dB both, a grey image 20.0, an untrained DCAE 19.6, the two splits 0.03 apart).
+    expected = _psnr_db_by_position(dcae, data, trained=POSITIONS[:5])
+    assert result["psnr_db"]["trained_on"] == pytest.approx(expected["trained_on"], abs=0.005)
+    assert result["psnr_db"]["not_trained_on"] == pytest.approx(expected["not_trained_on"], abs=0.005)
+    assert 15.0 < result["psnr_db"]["all"] < 30.0
     probe = result["bowl_probe_cm"]
     assert probe["groups"] == 7 and probe["samples"] == 70 and probe["median"] > 0
     never = result["bowl_probe_cm_positions_dcae_never_saw"]  # its training covered s1..s5 only

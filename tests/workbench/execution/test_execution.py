@@ -74,42 +74,46 @@ def test_the_force_calibration_of_teleoperated_data_is_on_the_contact_force(tiny
 
 def test_hybrid_keeps_the_learned_policy_at_a_demonstrated_position(tiny_models):
     root, plan = tiny_models
-    result, _ = _run("hybrid", root / "lstm.pt", gate="placement", bowl="yellow", volume="low", position="s1",
-                     seed=plan[0].seed)
-    # The placement check keeps the learned policy at its own position: it starts learned, and only the force
-    # check or the protective stop may hand over. When (how early depends on the tiny models: 200 iterations on two
-    # demonstrations press into the bowl, at ~5 s with the demonstrations of before the teleoperation fixes and
-    # at ~0.1 s with today's), the planner completes the scoop.
-    assert result.log[0]["source"] == "learned"
-    assert all(re.search("wrist force|protective stop", s["reason"]) for s in result.switches), result.switches
-    assert result.outcome.success or not result.switches
+    cell = dict(bowl="yellow", volume="low", position="s1", seed=plan[0].seed)
+    result, _ = _run("hybrid", root / "lstm.pt", gate="placement", **cell)
+    learned, _ = _run("learned", root / "lstm.pt", **cell)
+    # The placement check keeps the learned policy at its own position, and through the bilateral executor the
+    # tiny LSTM's scoop stays under the force check's limit (measured: peak 9 N against 22 N, no protective stop):
+    # nothing hands over, and the hybrid is the learned policy tick for tick, its outcome included (this tiny
+    # LSTM misses: 0 grains). The force hand-over itself: test_hybrid.py; the placement one: the grid_9_0 test below.
+    assert result.switches == [] and result.ticks_by_policy == {"learned": len(result.log)}
+    assert result.safety["peak_force"] < result.info["force_limit"] and not result.safety["protective_stops"]
+    np.testing.assert_array_equal([e["target"] for e in result.log], [e["target"] for e in learned.log])
+    assert result.outcome == learned.outcome
 
 
 def test_hybrid_with_the_confidence_gate_completes_the_scoop_at_a_demonstrated_position(tiny_models):
     # Known limit of tiny data: with one demonstration in the LSTM's feature bank and one held out to calibrate
-    # it, feature_novelty runs above 2x its threshold from the first ticks (measured: a hand-over at 0.3 s), so
-    # the planner scoops. Whatever hands over, the scoop must succeed and the hand-over be logged with its signal.
+    # it, feature_novelty climbs above 2x its threshold (measured: the hand-over at 5.9 s, before any force check
+    # or protective stop could fire), so the planner scoops. The one hand-over is the confidence gate's, logged
+    # with its signal, and the planner's scoop succeeds (measured: 8 grains).
     root, plan = tiny_models
     result, _ = _run("hybrid", root / "lstm.pt", bowl="yellow", volume="low", position="s1", seed=plan[0].seed)
+    assert [s["kind"] for s in result.switches] == ["confidence"], result.switches
+    switch = result.switches[0]
+    assert switch["signal"] in switch["reason"] and "above 2x its threshold for 3 ticks" in switch["reason"]
+    assert result.ticks_by_policy["learned"] > 0 and result.ticks_by_policy["planner"] > 0
     assert result.outcome.success
-    for switch in result.switches:
-        assert switch["kind"] in ("confidence", "force", "protective_stop"), switch
-        assert switch["kind"] != "confidence" or switch["signal"] in switch["reason"]
 
 
-# With the confidence gate (the default: no placement check) the learned replay misses the bowl: the learned
-# signals, the force check or a protective stop (an impact on the rim, between two ticks) hand over, whichever
-# comes first. The placement and both gates hand over at the first tick.
-@pytest.mark.parametrize("gate,reason", [
-    ("placement", "from the nearest demonstrated position"),
-    ("both", "from the nearest demonstrated position"),
-    (None, "x its threshold for 3 ticks|wrist force|protective stop")])
-def test_hybrid_falls_back_to_the_planner_far_from_every_demonstration(tiny_models, gate, reason):
+# With the confidence gate (the default: no placement check) the learned replay far from its demonstrations is
+# handed over by a learned signal within the first ticks (measured: surprise, at 0.2 s), before the force check or
+# a protective stop could; the placement and both gates hand over at the first tick, on the placement.
+@pytest.mark.parametrize("gate,kind,reason", [
+    ("placement", "placement", "from the nearest demonstrated position"),
+    ("both", "placement", "from the nearest demonstrated position"),
+    (None, "confidence", "above 2x its threshold for 3 ticks")])
+def test_hybrid_falls_back_to_the_planner_far_from_every_demonstration(tiny_models, gate, kind, reason):
     root, _ = tiny_models
     result, _ = _run("hybrid", root / "lstm.pt", gate=gate, bowl="green", volume="high", grid_cell=(9, 0), seed=5)
     assert len(result.switches) == 1
     switch = result.switches[0]
-    assert switch["from_policy"] == "learned" and switch["to_policy"] == "planner"
+    assert switch["from_policy"] == "learned" and switch["to_policy"] == "planner" and switch["kind"] == kind
     assert re.search(reason, switch["reason"]), switch["reason"]
     assert result.ticks_by_policy["planner"] > 0
     assert result.outcome.success  # the planner completes the scoop from where it took over
