@@ -97,6 +97,40 @@ def test_a_committed_paper_table_is_the_one_its_committed_trials_give(folder, tm
     assert table.read_text() == (committed / "table.md").read_text()
 
 
+def test_the_figures_told_beside_table_i_are_its_committed_trials_and_the_servo_result_of_record():
+    """The prose after Table I quotes counts of docs/results/paper/results.json (a row per trial: grains, no force)
+    and of the servo comparison of record (a row per case, with its force and stops); each is recomputed here
+    (issue 32: "25 of the 36 failures stopped" and "peak 251 N" were derived from no committed file)."""
+    from statistics import median
+
+    text = " ".join((ROOT / "README.md").read_text().split())
+    trials = json.loads((ROOT / "docs" / "results" / "paper" / "results.json").read_text())
+
+    def rows(row_set, column=None):
+        return [t for t in trials if t["row_set"] == row_set and column in (None, t["column"])]
+
+    learned = rows("learned")
+    failures = [t for t in learned if not t["success"]]
+    grains = [t["grains"] for t in failures if t["grains"] > 0]
+    assert f"{sum(t['success'] for t in learned)} of {len(learned)} learned trials succeed" in text
+    assert (f"{len(grains)} of the {len(failures)} learned failures end with grains in the spoon (up to "
+            f"{max(grains)}), {sum(g >= 5 for g in grains)} of them with ≥ 5, the count of a success") in text
+    medians = {r: median(t["grains"] for t in rows(r) if t["success"]) for r in ("hybrid", "mixed", "learned")}
+    ok = {r: f"{sum(t['success'] for t in rows(r))}/{len(rows(r))}" for r in ("hybrid", "mixed")}
+    assert (f"The hybrid ({ok['hybrid']}) and the mixed policy ({ok['mixed']}) succeed where the learned one does "
+            f"not, with a median of {medians['hybrid']:g} and {medians['mixed']:g} grains per successful scoop "
+            f"against {medians['learned']:g} for the learned successes") in text
+    rgb, depth = rows("learned", "A1_s1"), rows("learned (depth)", "A1_s1")
+    assert sum(t["success"] for t in rgb) == sum(t["success"] for t in depth)
+    assert f"RGB- and depth-DCAE tie at {sum(t['success'] for t in rgb)}/{len(rgb)}" in text
+    servo = json.loads((ROOT / "docs" / "results" / "execution" / "learned_paper_s1s4_servo" / "results.json")
+                       .read_text())["cases"]
+    stopped = [c for c in servo if c["protective_stops"]]
+    assert (f"over {len(servo)} seeds at s1 and s4 is protectively stopped in {len(stopped)} runs "
+            f"({sum(not c['success'] for c in stopped)} of its {sum(not c['success'] for c in servo)} failures), "
+            f"at up to {max(c['peak_force'] for c in servo):.0f} N") in text
+
+
 def test_without_results_the_section_says_not_yet_regenerated(tool, tmp_path):
     assert tool.demo_section(tmp_path / "none").startswith("*Not yet regenerated*")
     assert tool.paper_small_section(tmp_path / "none").startswith("*Not yet regenerated*")
