@@ -248,10 +248,13 @@ class KinectCamera:
         return self.calibration.crop_pixel(points)
 
     # --- capture ---------------------------------------------------------------------------------
-    def capture(self, full_frame: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    def capture(self, full_frame: bool = False, rng: np.random.Generator | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
         """One RGB-D frame: rgb (H,W,3) uint8 and depth (H,W) float32 metres (0 = no reading).
 
         H = W = 130 for the crop; `full_frame=True` renders the whole 640x480 Kinect image instead.
+        `rng` draws the depth noise instead of the camera's own generator: an observer of the cell (a video)
+        passes its own, so that what the policy or the recording sees does not depend on whether it watched.
         """
         if full_frame:
             width, height, proj = KINECT_WIDTH, KINECT_HEIGHT, self.full_projection
@@ -266,14 +269,16 @@ class KinectCamera:
         zbuf = zbuf.astype(np.float64)
         near, far = self.config.near, self.config.far
         depth = far * near / (far - (far - near) * zbuf)
-        return rgb, self.kinect_depth(depth)
+        return rgb, self.kinect_depth(depth, rng)
 
-    def kinect_depth(self, depth: np.ndarray) -> np.ndarray:
-        """Apply the Kinect's disparity noise, quantisation and range limits to exact depth (metres)."""
+    def kinect_depth(self, depth: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
+        """Apply the Kinect's disparity noise (drawn from `rng`, else the camera's own generator), quantisation
+        and range limits to exact depth (metres)."""
         fb = _DISPARITY_F_PX * _BASELINE_M
         disparity = fb / np.maximum(depth, 1e-6)
         if self.config.depth_noise:
-            disparity = disparity + self.rng.normal(0.0, _DISPARITY_SIGMA_PX, size=disparity.shape)
+            noise = self.rng if rng is None else rng
+            disparity = disparity + noise.normal(0.0, _DISPARITY_SIGMA_PX, size=disparity.shape)
         disparity = np.round(disparity / _DISPARITY_STEP_PX) * _DISPARITY_STEP_PX
         out = fb / np.maximum(disparity, 1e-6)
         out[(depth < _MIN_RANGE_M) | (depth > _MAX_RANGE_M)] = 0.0

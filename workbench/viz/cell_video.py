@@ -38,6 +38,9 @@ class CellVideo:
         self.caption = caption
         self.period = 1.0 / fps
         self.next_t = 0.0
+        # The video's own depth noise: drawing it from the camera's generator shifted the noise of every later
+        # capture the policy or the recording made, so a case filmed was another run (issue 32).
+        self.depth_noise = np.random.default_rng(0)
         self.bar = None
         if progress_s is not None:
             from workbench.progress import SimTimeBar
@@ -53,7 +56,7 @@ class CellVideo:
         self.next_t += self.period
         from workbench.viz.video import compose_frame
 
-        rgb, depth = cell.camera.capture()
+        rgb, depth = cell.camera.capture(rng=self.depth_noise)
         overview = cell.overview_image(*OVERVIEW_SIZE)
         self.writer.append(compose_frame(overview, rgb, depth, force_n, FORCE_BAR_MAX_N,
                                          caption=f"{self.caption}  {label}t={t:4.1f}s", force_label=self.force_label))

@@ -31,14 +31,14 @@ def tiny_models(tmp_path_factory):
     return root, plan
 
 
-def _run(policy_name, lstm, gate=None, executor=LoopConfig.executor, **cell):
+def _run(policy_name, lstm, gate=None, executor=LoopConfig.executor, hooks=(), **cell):
     from workbench.execution.build import make_policy
     from workbench.sim.cell import CellConfig, ScoopCell
 
     with ScoopCell(CellConfig(**cell)) as c:
         policy = make_policy(policy_name, c.camera, None, lstm, gate=gate)
         try:
-            return run_episode(c, policy, LoopConfig(max_seconds=13.0, executor=executor)), c.slave
+            return run_episode(c, policy, LoopConfig(max_seconds=13.0, executor=executor), hooks=hooks), c.slave
         finally:
             policy.close()
 
@@ -118,6 +118,28 @@ def test_hybrid_falls_back_to_the_planner_far_from_every_demonstration(tiny_mode
     assert result.ticks_by_policy["planner"] > 0
     assert result.outcome.success  # the planner completes the scoop from where it took over
     assert np.hypot(*(np.array(result.info["estimate"]["xy"]) - np.array([0.59, -0.09]))) < 0.01
+
+
+def test_a_case_filmed_is_the_same_run_as_the_case_unfilmed(tiny_models, tmp_path):
+    # A seed and a case give one outcome with or without a camera (issue 32: the demo's video of its hybrid case
+    # at grid_9_0 ended with 10 grains where its report had 8). The video's frames drew their depth noise from the
+    # Kinect's generator, shifting the noise of every later capture: the planner, perceiving the bowl at the
+    # hand-over, planned from another estimate (measured on this case before the fix, filmed at 15 frames/s: 21
+    # grains unfilmed, 22 filmed; at this test's 5 frames/s the same grains from another estimate and other targets).
+    from workbench.viz.cell_video import RunVideo
+
+    root, _ = tiny_models
+    cell = dict(bowl="green", volume="high", grid_cell=(9, 0), seed=5)
+    unfilmed, _ = _run("hybrid", root / "lstm.pt", **cell)
+    video = RunVideo(tmp_path / "case.mp4", fps=5)  # a frame every 0.2 s: one before the hand-over is enough
+    try:
+        filmed, _ = _run("hybrid", root / "lstm.pt", hooks=[video.on_tick], **cell)
+    finally:
+        video.close()
+    assert video.writer.frames_written > 10 and filmed.switches and filmed.ticks_by_policy["planner"] > 0
+    assert filmed.outcome == unfilmed.outcome and filmed.switches == unfilmed.switches
+    assert filmed.info["estimate"] == unfilmed.info["estimate"]
+    np.testing.assert_array_equal([e["target"] for e in filmed.log], [e["target"] for e in unfilmed.log])
 
 
 def test_run_command_prints_the_outcome_and_writes_the_log(tiny_models, tmp_path, capsys):

@@ -83,6 +83,24 @@ def test_the_run_video_bar_is_the_filtered_contact_force():
     assert steady == pytest.approx(20.0, rel=0.01)
 
 
+def test_a_video_frame_leaves_what_the_kinect_sees_next_as_it_was(cell_factory, tmp_path):
+    # The video draws its crop's depth noise from its own generator: from the camera's, every later capture (the
+    # policy's, the recording's) had other noise once filmed, and a case filmed was another run (issue 32).
+    from workbench.viz.cell_video import RunVideo
+
+    filmed, unfilmed = (cell_factory(settle=False, bowl="green", seed=3) for _ in range(2))
+    video = RunVideo(tmp_path / "frame.mp4")
+    try:
+        video.on_tick(filmed, 0.0, None)
+    finally:
+        video.close()
+    assert video.writer.frames_written == 1
+    rgb, depth = filmed.camera.capture()
+    rgb_unfilmed, depth_unfilmed = unfilmed.camera.capture()
+    np.testing.assert_array_equal(rgb, rgb_unfilmed)
+    np.testing.assert_array_equal(depth, depth_unfilmed)
+
+
 def test_the_force_bar_says_what_it_shows():
     from workbench.viz.video import compose_frame
 
