@@ -11,9 +11,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import workbench  # noqa: F401 - registers scoop_workbench/Scoop-v0
+from workbench.execution.env import ENV_ID, ScoopEnv
 from workbench.sim.arm import READY_Q
 from workbench.sim.cell import CellConfig, ScoopCell
-from workbench.execution.env import ENV_ID, ScoopEnv
 
 FAST = {"bowl": "green", "volume": "low", "bowl_xy": (0.5, 0.0), "renderer": "tiny"}
 
