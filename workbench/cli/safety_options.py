@@ -19,7 +19,7 @@ def safety_from_args(args: argparse.Namespace) -> SafetyConfig:
 
 
 def add_executor(parser: argparse.ArgumentParser) -> None:
-    from workbench.execution.loop import EXECUTORS, LoopConfig
+    from workbench.execution.loop_config import EXECUTORS, LoopConfig
 
     parser.add_argument("--executor", choices=EXECUTORS, default=LoopConfig.executor,
                         help="how targets reach the slave: bilateral (the default: through the force-reflecting "

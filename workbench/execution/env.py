@@ -149,7 +149,7 @@ class ScoopEnv(gymnasium.Env):
         """
         goal = self.apply(action)
         self.run_period()
-        terminated = self._servo.guard.failed
+        terminated = self.failed
         truncated = not terminated and self._servo.tick >= self._n_ticks
         observation, info = self._observe(), self._info()
         info["joint_target"] = goal.astype(np.float32)
@@ -192,7 +192,7 @@ class ScoopEnv(gymnasium.Env):
     @property
     def running(self) -> bool:
         """Time is left and no protective stop ended the run."""
-        return self._servo.tick < self._n_ticks and not self._servo.guard.failed
+        return self._servo.tick < self._n_ticks and not self.failed
 
     @property
     def failed(self) -> bool:
@@ -219,7 +219,7 @@ class ScoopEnv(gymnasium.Env):
         """
         self._require_running()
         self._outcome = scoop_outcome(self.cell)
-        if self._servo.guard.failed:  # a protective stop ended the run
+        if self.failed:  # a protective stop ended the run
             self._outcome = replace(self._outcome, success=False)
         o = self._outcome
         return {"is_success": bool(o.success), "grains_in_spoon": o.in_spoon, "grains_in_bowl": o.in_bowl,

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.execution.env import ScoopEnv
-from workbench.execution.loop_config import EXECUTORS, LoopConfig, make_servo  # noqa: F401 - the loop's API
+from workbench.execution.loop_config import LoopConfig  # the loop's configuration, importable from here too
 from workbench.execution.policy import Observation, Policy
 from workbench.sim.outcome import ScoopOutcome
 
