@@ -17,7 +17,9 @@ repetition (key ``generated/<position>/<bowl>/<volume>/<rr>``, seeded from the k
    "missed", "too few grains") in ``OUT.report.json``.
 
 Resumable: a stored episode and a failure in the report are not redone; a report made with other settings (the
-sources' digests included) is refused before any work. ``workers`` processes, or Ray actors.
+sources' digests included) is refused before any work. Positions and repetitions may grow: every task is seeded
+from its own key, so a rerun with ``--repetitions 4`` adds repetitions 1..3 and leaves 0 as it was (the way a
+learning curve's larger sets are made from its smaller ones). ``workers`` processes, or Ray actors.
 """
 
 from __future__ import annotations
@@ -48,17 +50,23 @@ def source_digests(sources) -> dict[str, str]:
     return out
 
 
+# Not settings: where the episodes go, and how many positions and repetitions (each task is seeded from its key,
+# so more of either only adds tasks).
+_GROWABLE = ("out", "positions", "repetitions")
+
+
 def _settings(config: GenerateConfig, digests: dict[str, str]) -> dict:
-    """What decides the episodes of a generation: everything but `out` and `positions` (more positions may be
-    added to a file), with the sources' digests in place of their paths."""
-    kept = {k: v for k, v in asdict(config).items() if k not in ("out", "positions", "sources")}
+    """What decides the episodes of a generation: everything but `_GROWABLE`, with the sources' digests in
+    place of their paths."""
+    kept = {k: v for k, v in asdict(config).items() if k not in (*_GROWABLE, "sources")}
     return normalized({**kept, "sources": digests})
 
 
 def check_resumable(config: GenerateConfig, previous: dict, digests: dict[str, str]) -> None:
     if "settings" not in previous:
         return
-    diffs = differences(previous["settings"], _settings(config, digests))
+    stored = {k: v for k, v in previous["settings"].items() if k not in _GROWABLE}  # reports before growth
+    diffs = differences(stored, _settings(config, digests))
     if diffs:
         raise UserError(f"{config.out} was generated with other settings ({describe(diffs)}): use another --out, "
                         f"or the settings and source files it was generated with to resume it")
@@ -83,9 +91,14 @@ def run_generate(config: GenerateConfig, workers: int = 1, backend: str = "local
     check_resumable(config, previous, digests)
     store = EpisodeStore(config.out, env_args(config))
     store.remove_stale_temporaries()
-    results: dict[str, GeneratedResult] = {}
+    tasks = config.tasks()
+    # The report describes the file: attempts of an earlier run's larger set (more positions or repetitions
+    # than this run asks for) stay in it.
+    wanted = {task.key for task in tasks}
+    results = {key: GeneratedResult(**{**before, "skipped": True})
+               for key, before in previous.get("attempts", {}).items() if key not in wanted}
     todo = []
-    for task in config.tasks():
+    for task in tasks:
         before = previous.get("attempts", {}).get(task.key)
         stored = store.stored_attrs(task.key)
         if stored is not None and before is None:  # stored, then killed before the report was written

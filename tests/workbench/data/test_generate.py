@@ -79,3 +79,20 @@ def test_generate_refuses_what_it_cannot_do(source, tmp_path):
         {"repetitions": 1, "bowl": "yellow", "volume": "low", "seed": 0, "rate_hz": 10.0, "sources": {}}))}}))
     with pytest.raises(UserError, match="generated with other settings .*seed"):
         run_generate(config)
+
+
+def test_generate_grows_by_repetitions_without_redoing_any(source, tmp_path):
+    """More repetitions on resume add tasks only (each is seeded from its key): the learning curve's larger
+    sets contain its smaller ones, and a smaller rerun keeps the larger set in the report."""
+    out = str(tmp_path / "grow.h5")
+    one = GenerateConfig((str(source),), out, ("grid_3_7",), bowl="yellow", volume="low")
+    first = run_generate(one, progress=False)
+    assert first["attempted"] == 1
+    two = GenerateConfig((str(source),), out, ("grid_3_7",), repetitions=2, bowl="yellow", volume="low")
+    grown = run_generate(two, progress=False)
+    key0 = "generated/grid_3_7/yellow/low/00"
+    assert grown["attempted"] == 2 and grown["attempts"][key0]["skipped"]
+    assert not grown["attempts"]["generated/grid_3_7/yellow/low/01"]["skipped"]
+    assert grown["attempts"][key0]["grains"] == first["attempts"][key0]["grains"]
+    again = run_generate(one, progress=False)  # the smaller set again: nothing done, nothing forgotten
+    assert again["attempted"] == 2 and all(a["skipped"] for a in again["attempts"].values())
