@@ -117,9 +117,9 @@ def test_the_figures_told_beside_table_i_are_its_committed_trials_and_the_servo_
             f"{max(grains)}), {sum(g >= 5 for g in grains)} of them with ≥ 5, the count of a success") in text
     medians = {r: median(t["grains"] for t in rows(r) if t["success"]) for r in ("hybrid", "mixed", "learned")}
     ok = {r: f"{sum(t['success'] for t in rows(r))}/{len(rows(r))}" for r in ("hybrid", "mixed")}
-    assert (f"The hybrid ({ok['hybrid']}) and the mixed policy ({ok['mixed']}) succeed where the learned one does "
-            f"not, with a median of {medians['hybrid']:g} and {medians['mixed']:g} grains per successful scoop "
-            f"against {medians['learned']:g} for the learned successes") in text
+    assert (f"The hybrid ({ok['hybrid']}) and the retarget policy (then `mixed`, {ok['mixed']}) succeed where "
+            f"the learned one does not, with a median of {medians['hybrid']:g} and {medians['mixed']:g} grains per "
+            f"successful scoop against {medians['learned']:g} for the learned successes") in text
     rgb, depth = rows("learned", "A1_s1"), rows("learned (depth)", "A1_s1")
     assert sum(t["success"] for t in rgb) == sum(t["success"] for t in depth)
     assert f"RGB- and depth-DCAE tie at {sum(t['success'] for t in rgb)}/{len(rgb)}" in text

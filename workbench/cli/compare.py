@@ -11,7 +11,7 @@ from workbench.cli.help import examples
 from workbench.cli.paths import csv_list, input_file, output_dir
 from workbench.cli.safety_options import add_executor, add_force_limit, safety_from_args
 from workbench.errors import UserError
-from workbench.execution.build import policy_names
+from workbench.execution.build import RENAMED, policy_names
 from workbench.sim.layout import NAMED_POSITIONS
 
 
@@ -67,6 +67,8 @@ def run(args: argparse.Namespace) -> int:
     names = policy_names()
     policies = csv_list(args.policies, "--policies", ",".join(names))
     for name in policies:
+        if name in RENAMED:
+            raise UserError(f"--policies {name}: the {name} policy is called {RENAMED[name]} now; use {RENAMED[name]}")
         if name not in names:
             raise UserError(f"unknown policy {name!r}: choose from {', '.join(names)}")
     if any(p != "planner" for p in policies) and args.lstm is None:
@@ -79,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     if args.grid_step:
         positions += [p for p in grid_positions(args.grid_step) if p not in positions]
     cases = make_cases(policies, positions, args.seeds, base_seed=args.seed)
-    rerun = [] if args.rerun is None else csv_list(args.rerun, "--rerun", "mixed")
+    rerun = [] if args.rerun is None else csv_list(args.rerun, "--rerun", "retarget")
     for name in rerun:
         if name not in policies:
             raise UserError(f"--rerun {name}: not among the compared policies ({', '.join(policies)})")

@@ -18,7 +18,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "generate", help="demonstrations at new bowl positions: recorded scoops moved there and executed",
         description="For each target position x bowl/volume x repetition: draw a successful demonstration of "
-                    "that bowl and volume from --from, retarget its spoon path to the bowl (as the mixed "
+                    "that bowl and volume from --from, retarget its spoon path to the bowl (as the retarget "
                     "policy does), execute it through the bilateral teleoperation controller with the motion "
                     "on the master's handle, and record it as an ordinary episode (source 'generated'); "
                     "successes are kept, failures counted by reason in OUT.report.json. Deterministic by "

@@ -43,7 +43,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                   "workbench run --policy replay --data runs/demo/demos.h5 --episode 0"))
     p.add_argument("--policy", choices=(*POLICIES, "replay"), required=True,
                    help="learned (DCAE + LSTM), planner (perceive, plan, follow), hybrid (learned while "
-                        "confident, then the planner), mixed, or replay (a recorded episode's motion, open loop: "
+                        "confident, then the planner), retarget (a demonstrated scoop moved to the bowl), or replay "
+                        "(a recorded episode's motion, open loop: "
                         "--data, --episode)")
     p.add_argument("--data", type=Path, metavar="DEMOS.h5", help="replay: the episode file")
     p.add_argument("--episode", metavar="N|KEY",

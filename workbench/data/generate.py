@@ -6,7 +6,7 @@ repetition (key ``generated/<position>/<bowl>/<volume>/<rr>``, seeded from the k
 
 1. a successful source demonstration of the same bowl and volume is drawn (seeded: any source fits any bowl);
 2. its spoon-head path is retargeted to the bowl (`workbench.planning.retarget.plan_retargeted`, as the
-   ``mixed`` policy does: moved with the bowl, IK along it, collision-checked, turned about the bowl's axis where
+   ``retarget`` policy does: moved with the bowl, IK along it, collision-checked, turned about the bowl's axis where
    the arm needs it, its time law 1.75x slower, an OMPL transit to its entry), for the bowl where it really is
    (the cell knows it, as the scripted demonstrator does);
 3. a `TrajectoryOperator` pushes the master's handle along it through the force-reflecting bilateral controller,

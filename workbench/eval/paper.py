@@ -7,11 +7,11 @@ Steps, each resumable (a finished step's outputs are reused when the command is 
 3. DCAEs: A1 (s1, RGB and depth: experiment 1), A4 (s4), A1A4 (s1+s4: experiment 2's columns),
    A1-A7r (every position + planned images: experiment 3); docs/paper.md says how each name is read;
 4. LSTMs for the six columns of Table I;
-5. trials of the learned, hybrid and mixed policies at s1 and s4 for each cell the paper filled in
+5. trials of the learned, hybrid and retarget policies at s1 and s4 for each cell the paper filled in
    (the bowl x volume combinations spread over a cell's trials), and the learned policy with the
    depth-DCAE at s1 (experiment 1).
 
-Outputs: `table.md` (the paper's table, ours, the hybrid and mixed rows, with Wilson 95 % intervals),
+Outputs: `table.md` (the paper's table, ours, the hybrid and retarget rows, with Wilson 95 % intervals),
 `table.json`, `results.json` (one row per trial), `stages.json` (wall time per stage, summed over the
 sittings that did the work) and the models' figures (`models/*_reconstruction.png`, `*_loss.png`).
 
@@ -263,7 +263,7 @@ class PaperReproduction:
         """{row set in the table: the evaluated policy name}."""
         from workbench.execution.gate import gated_name
 
-        return {"learned": "learned", "hybrid": gated_name("hybrid", self.gate), "mixed": "mixed"}
+        return {"learned": "learned", "hybrid": gated_name("hybrid", self.gate), "retarget": "retarget"}
 
     def run(self) -> Path:
         self.collect()

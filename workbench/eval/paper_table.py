@@ -54,6 +54,8 @@ def format_table(results: dict[tuple[str, str], tuple[int, int] | float], title:
 
 ROW_SETS = (("learned", "Learned (DCAE + LSTM-RNN), the paper's method"),
             ("hybrid", "Hybrid (learned, planner fallback when the confidence gate fires)"),
+            ("retarget", "Retarget (the demonstrated scoop retargeted to the perceived bowl)"),
+            # The retarget policy's name in tables of record made before 2026-12-24.
             ("mixed", "Mixed (the demonstrated scoop retargeted to the perceived bowl)"))
 
 

@@ -7,7 +7,9 @@ from pathlib import Path
 from workbench.errors import UserError
 from workbench.execution.learned import DEFAULT_HORIZON_S
 
-POLICIES = ("learned", "planner", "hybrid", "mixed")
+POLICIES = ("learned", "planner", "hybrid", "retarget")
+# Old names, refused with the new one (results of record made before the rename keep the old name).
+RENAMED = {"mixed": "retarget"}
 
 
 def policy_names() -> tuple[str, ...]:
@@ -35,6 +37,9 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
     from workbench.execution.learned import LearnedPolicy
     from workbench.execution.planner import PlannerPolicy
 
+    if name in RENAMED:
+        raise UserError(f"the {name} policy is called {RENAMED[name]} now (it retargets a demonstrated scoop to "
+                        f"the bowl and runs no LSTM): use {RENAMED[name]}")
     base, named_gate = split_policy(name)
     if base not in POLICIES:
         raise UserError(f"unknown policy {name!r}: choose one of {', '.join(policy_names())}")
@@ -55,10 +60,10 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
     watched = load_settings(lstm).signals if base == "hybrid" else None
     predictor = load_predictor(lstm, dcae, threads=1, mc_samples=None if "mc_variance" in (watched or ()) else 0)
     learned = LearnedPolicy(predictor, horizon_s=horizon_s)
-    if name == "mixed":  # the demonstrated scoop retargeted to the bowl (workbench.execution.mixed)
-        from workbench.execution.mixed import mixed_policy
+    if name == "retarget":  # the demonstrated scoop retargeted to the bowl (workbench.execution.retarget_policy)
+        from workbench.execution.retarget_policy import retarget_policy
 
-        return mixed_policy(learned, PlannerPolicy(camera, bowl=bowl), lstm)
+        return retarget_policy(learned, PlannerPolicy(camera, bowl=bowl), lstm)
     if base == "learned":
         return learned
     settings = load_settings(lstm, predictor.lstm.fingerprint)

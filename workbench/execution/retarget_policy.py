@@ -1,8 +1,9 @@
-"""The mixed policy: the demonstrated scoop's shape wherever the bowl is, the planner's reach to get there.
+"""The retarget policy (named ``mixed`` before 2026-12-24: it retargets a recording and runs no LSTM, so the
+name overstated it): the demonstrated scoop's shape wherever the bowl is, the planner's reach to get there.
 
 The learned policy carries the most barley but only where it was shown: it replays the demonstrated
 motion in joint space. The planner reaches the whole grid with a generic scoop that carries less. This
-policy keeps the demonstrated *shape* and moves it to the bowl (docs/execution.md, "The mixed policy"):
+policy keeps the demonstrated *shape* and moves it to the bowl (docs/execution.md, "The retarget policy"):
 
 1. At the first tick it perceives the bowl (`workbench.perception.bowl.locate_bowl`) and picks a
    demonstration (`choose_demonstration`): of the LSTM checkpoint's own episodes in the perceived
@@ -65,7 +66,7 @@ def load_demonstrations(meta: dict, checkpoint: Path | str, camera=None) -> list
     uids = [*provenance.get("train_episodes", []), *provenance.get("held_out_episodes", [])]
     if not uids:
         raise UserError(f"{checkpoint} records no training episodes in its provenance: retrain it with "
-                        f"`workbench train lstm` (the mixed policy retargets those demonstrations)")
+                        f"`workbench train lstm` (the retarget policy retargets those demonstrations)")
     by_file: dict[str, list[str]] = {}
     for uid in uids:
         file, _, name = uid.rpartition(":")
@@ -121,7 +122,7 @@ def choose_demonstration(demonstrations: list[Demonstration], bowl: str) -> Demo
     return max(fitting, key=lambda d: d.grains) if fitting else None
 
 
-class MixedPolicy(Policy):
+class RetargetPolicy(Policy):
     """The demonstrated scoop retargeted to the perceived bowl; the planner where that is infeasible;
     optionally the learned policy near the demonstrated positions (see the module docstring).
 
@@ -135,7 +136,7 @@ class MixedPolicy(Policy):
         lookahead_s: the target handed to the loop is the trajectory at t + lookahead (as the planner's).
     """
 
-    name = "mixed"
+    name = "retarget"
 
     def __init__(self, learned, planner, demonstrations: list[Demonstration], learned_within: float = 0.0,
                  yaws=DEFAULT_YAWS, lookahead_s: float = 0.1):
@@ -261,6 +262,6 @@ class MixedPolicy(Policy):
         self._planners.clear()
 
 
-def mixed_policy(learned, planner, lstm: Path | str) -> MixedPolicy:
-    """`make_policy`'s mixed policy: the demonstrations are those the LSTM checkpoint `lstm` records."""
-    return MixedPolicy(learned, planner, load_demonstrations(learned.predictor.lstm.meta, lstm, planner.camera))
+def retarget_policy(learned, planner, lstm: Path | str) -> RetargetPolicy:
+    """`make_policy`'s retarget policy: the demonstrations are those the LSTM checkpoint `lstm` records."""
+    return RetargetPolicy(learned, planner, load_demonstrations(learned.predictor.lstm.meta, lstm, planner.camera))

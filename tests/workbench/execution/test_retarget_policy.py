@@ -1,4 +1,4 @@
-"""The mixed policy: a demonstrated scoop retargeted to a bowl elsewhere (workbench.planning.retarget), the
+"""The retarget policy: a demonstrated scoop retargeted to a bowl elsewhere (workbench.planning.retarget), the
 demonstrations read through an LSTM checkpoint's provenance, the planner as the fallback, and one real run.
 
 The "demonstration" here is a planned scoop at s1 sampled at 10 Hz: a shape with a known path, so the
@@ -15,7 +15,7 @@ import pytest
 
 from planners import JointLimits
 from workbench.errors import UserError
-from workbench.execution.mixed import MixedPolicy, choose_demonstration, load_demonstrations
+from workbench.execution.retarget_policy import RetargetPolicy, choose_demonstration, load_demonstrations
 from workbench.planning.collision import check_trajectory
 from workbench.planning.ik import IKConfig, rotation_angle
 from workbench.planning.retarget import (
@@ -173,7 +173,7 @@ def test_infeasible_retargeting_falls_back_to_the_planner_and_says_so(planned_de
         camera = cell.camera.calibration
     for demos, reason in (([misplaced], "retargeted scoop infeasible: demonstration: "),
                           ([green_only], "no successful demonstration in the yellow bowl")):
-        policy = MixedPolicy(None, PlannerPolicy(camera), demos)
+        policy = RetargetPolicy(None, PlannerPolicy(camera), demos)
         try:
             action = policy.act(observation)
             assert action.source == "planner" and policy.planner.plan is not None
@@ -184,7 +184,7 @@ def test_infeasible_retargeting_falls_back_to_the_planner_and_says_so(planned_de
         finally:
             policy.close()
     # A protective stop during the retargeted scoop hands over too: an open-loop replay would press again.
-    policy = MixedPolicy(None, PlannerPolicy(camera), [demo])
+    policy = RetargetPolicy(None, PlannerPolicy(camera), [demo])
     try:
         assert policy.act(observation).source == "retargeted"
         assert policy.act(replace(observation, t=0.1, protective_stops=1)).source == "planner"
@@ -193,14 +193,14 @@ def test_infeasible_retargeting_falls_back_to_the_planner_and_says_so(planned_de
     finally:
         policy.close()
     # With learned_within, a bowl that near a demonstrated position is the learned policy's.
-    policy = MixedPolicy(StubLearned(), PlannerPolicy(camera), [replace(demo, bowl_xy=NAMED_POSITIONS["s4"])],
+    policy = RetargetPolicy(StubLearned(), PlannerPolicy(camera), [replace(demo, bowl_xy=NAMED_POSITIONS["s4"])],
                          learned_within=0.02)
     try:
         assert policy.act(observation).source == "learned" and policy.diagnostics()["mode"] == "learned"
     finally:
         policy.close()
     with pytest.raises(UserError, match="needs the learned policy"):
-        MixedPolicy(None, PlannerPolicy(camera), [demo], learned_within=0.02)
+        RetargetPolicy(None, PlannerPolicy(camera), [demo], learned_within=0.02)
 
 
 def test_a_real_run_scoops_a_bowl_the_demonstration_never_saw(planned_demo):
@@ -211,7 +211,7 @@ def test_a_real_run_scoops_a_bowl_the_demonstration_never_saw(planned_demo):
 
     demo, _ = planned_demo
     with ScoopCell(CellConfig(bowl="yellow", volume="high", position="s4", seed=3)) as cell:
-        policy = MixedPolicy(None, PlannerPolicy(cell.camera.calibration), [demo])
+        policy = RetargetPolicy(None, PlannerPolicy(cell.camera.calibration), [demo])
         try:
             result = run_episode(cell, policy, LoopConfig(max_seconds=13.0))
         finally:
@@ -245,9 +245,11 @@ def test_demonstrations_are_read_through_the_checkpoints_provenance(tmp_path, pl
         load_demonstrations({"provenance": {}}, tmp_path / "lstm.pt")
 
 
-def test_mixed_is_a_policy_by_name_and_needs_the_lstm():
+def test_retarget_is_a_policy_by_name_and_needs_the_lstm():
     from workbench.execution.build import POLICIES, make_policy
 
-    assert "mixed" in POLICIES
+    assert "retarget" in POLICIES and "mixed" not in POLICIES
     with pytest.raises(UserError, match="LSTM checkpoint"):
+        make_policy("retarget", camera=None)
+    with pytest.raises(UserError, match="called retarget now .*use retarget"):
         make_policy("mixed", camera=None)
