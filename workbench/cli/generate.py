@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
           f"{args.out}); rejected: {rejected}")
     print("kept by bowl/volume: " + ", ".join(f"{k} {v}" for k, v in report["by_scene"].items()))
     print(f"this run: {report['seconds_this_run']:.0f} s, {report['seconds_per_attempt_this_run']:.1f} s per "
-          f"attempt; report: {args.out}.report.json")
+          f"attempt; report: {args.out}.report.json (and .report.png)")
     note = shards_line(args.out, args.remove_parts)
     if note:
         print(note)

@@ -14,7 +14,7 @@ repetition (key ``generated/<position>/<bowl>/<volume>/<rr>``, seeded from the k
    wrench, reflected force, outcome);
 4. a success is stored in OUT (source "generated"; ``extra``: ``from_episode`` and the retargeting's yaw, shift
    and lift); a failure is counted by reason (the retargeting's stage, or the outcome: "protective stop",
-   "missed", "too few grains") in ``OUT.report.json``.
+   "missed", "too few grains") in ``OUT.report.json``, and pictured over the grid in ``OUT.report.png``.
 
 Resumable: a stored episode and a failure in the report are not redone; a report made with other settings (the
 sources' digests included) is refused before any work. Positions and repetitions may grow: every task is seeded
@@ -34,6 +34,7 @@ from dataclasses import asdict
 from workbench.data.generate_config import GenerateConfig, GeneratedResult, GenerateTask, env_args
 from workbench.errors import UserError
 from workbench.resume import describe, differences, normalized, read_report
+from workbench.viz.generation_map import write_generation_map
 
 
 def source_digests(sources) -> dict[str, str]:
@@ -122,8 +123,10 @@ def run_generate(config: GenerateConfig, workers: int = 1, backend: str = "local
     finally:
         bar.close()
     episodes = store.consolidate(remove_parts=remove_parts) if store.keys() else 0
-    return _write(report_path, config, digests, results, time.perf_counter() - start,
-                  final={"episodes_in_file": episodes})
+    report = _write(report_path, config, digests, results, time.perf_counter() - start,
+                    final={"episodes_in_file": episodes})
+    write_generation_map(report, config.out + ".report.png")
+    return report
 
 
 def _results(config: GenerateConfig, todo: list[GenerateTask], workers: int, backend: str):

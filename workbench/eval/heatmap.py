@@ -50,7 +50,8 @@ def heatmap_figure(rows: list[dict], metric: str = "success"):
     Every mark is explained on the figure: a legend for the named positions' circles (success: filled green
     for success in at least half the trials, red for less; grains: filled in the cell colour scale, the value
     written beside the name; hollow: not run) and for the grey grid cells (not run), and a labelled colour
-    bar. Other positions (another grid's cells, free placements) are in the report only."""
+    bar; free placements (``xy_X_Y``) are squares coloured on the cells' scale. Another grid's cells are in the
+    report only."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
@@ -93,6 +94,9 @@ def heatmap_figure(rows: list[dict], metric: str = "success"):
             # On the grains scale a circle's fill can match the cells under it: its value is written beside it.
             label = f"{name}: {np.mean(values):.0f}" if metric == "grains" and values else name
             ax.annotate(label, (x, y), textcoords="offset points", xytext=(6, 4), fontsize=8)
+        for (x, y), values in _placements(mine, metric).items():  # free placements (xy_X_Y): squares
+            color = cmap(np.mean(values) / vmax)
+            ax.scatter([x], [y], s=60, marker="s", color=color, edgecolors="black", linewidths=0.8)
         ax.set_facecolor(UNTESTED)
         wins = sum(bool(r["success"]) for r in mine)
         ax.set_title(f"{_title(policy)}: {wins}/{len(mine)} succeeded" if metric == "success" else
@@ -111,6 +115,20 @@ def heatmap_figure(rows: list[dict], metric: str = "success"):
         marks = ((cmap(0.6), "named position: its mean, on the same scale and written beside it"),
                  ("none", "named position: not run"))
     legend = [Line2D([], [], marker="o", ls="", ms=9, mfc=c, mec="black", label=label) for c, label in marks]
+    if any(r["position"].startswith("xy_") for r in rows):
+        legend.append(Line2D([], [], marker="s", ls="", ms=8, mfc=cmap(0.9), mec="black",
+                             label="free placement (xy_X_Y): its mean, on the cells' scale"))
     legend.append(Patch(facecolor=UNTESTED, edgecolor="0.6", label="grey grid cell: not run"))
     fig.legend(handles=legend, loc="outside lower center", ncol=2, fontsize=8, frameon=False)
     return fig
+
+
+def _placements(rows: list[dict], metric: str) -> dict[tuple[float, float], list[float]]:
+    """{(x, y): the metric's values} of the rows at free placements (``xy_X_Y``)."""
+    from workbench.sim.layout import position_cell
+
+    out: dict[tuple[float, float], list[float]] = defaultdict(list)
+    for r in rows:
+        if r["position"].startswith("xy_"):
+            out[tuple(position_cell(r["position"])["bowl_xy"])].append(float(r[metric]))
+    return out

@@ -39,6 +39,11 @@ def test_generate_moves_a_demonstration_to_new_bowls_and_records_what_succeeds(s
     report = json.loads((tmp_path / "generated.h5.report.json").read_text())
     assert report["attempted"] == 2 and f"kept {report['kept']} of 2" in printed
     assert report["kept"] >= 1, report["attempts"]  # the scoop as demonstrated, 20 cm and more from where it was
+    assert (tmp_path / "generated.h5.report.png").stat().st_size > 10_000  # the kept/rejected picture
+    from workbench.viz.generation_map import generation_figure
+
+    texts = [t.get_text() for t in generation_figure(report).axes[0].texts]
+    assert f"{int(report['attempts']['generated/grid_3_7/yellow/low/00']['status'] == 'kept')}/1" in texts
     checked = validate(out)
     assert checked.problems == [] and checked.episodes == report["kept"]
     (demo,) = list_episodes([source])

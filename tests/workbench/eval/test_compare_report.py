@@ -8,6 +8,7 @@ import math
 from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from workbench.cli import main
@@ -96,6 +97,13 @@ def test_the_heatmap_has_a_panel_per_policy_and_gate():
     assert any(ax.get_ylabel().startswith("grains in the spoon per scoop") for ax in grains.axes)
     with pytest.raises(ValueError, match="success or grains"):
         heatmap_figure(rows, metric="speed")
+    # A free placement is drawn where it is, in its run's colour, and explained.
+    placed = heatmap_figure([_row("learned", "xy_0.532_-0.083", 0, True, 5), _row("learned", "s1", 0, False, 0)])
+    squares = [c for c in placed.axes[0].collections if c.get_paths() and len(c.get_offsets()) == 1
+               and tuple(np.round(c.get_offsets()[0], 3)) == (0.532, -0.083)]
+    assert len(squares) == 1
+    legend = [t.get_text() for t in placed.legends[0].get_texts()]
+    assert "free placement (xy_X_Y): its mean, on the cells' scale" in legend
 
 
 @pytest.fixture
