@@ -8,6 +8,9 @@ import pytest
 
 # One torch thread: on 2 cores, two threads made small-model steps far slower.
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+# The settled-barley cache changes the simulation after settling (workbench/sim/settled_cache.py): tests that
+# want it pass `settled_cache=` themselves; a developer's own setting must not reach the others.
+os.environ.pop("WORKBENCH_SETTLED_CACHE", None)
 
 
 @pytest.fixture

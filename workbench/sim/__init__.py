@@ -8,6 +8,7 @@
     barley     grains poured into the bowl and settled
     camera     the Kinect above the slave and its 130x130 RGB-D crop
     cell       `CellConfig` and `ScoopCell`: the built world
+    settled_cache  settled barley saved once and restored (opt-in: WORKBENCH_SETTLED_CACHE)
     outcome    lift, hold and count the grains in the spoon
     render     a third-person overview of the cell
     servo      the joint-target servo: a prediction period's interpolated, speed-limited control ticks

@@ -84,6 +84,9 @@ class UR5Arm:
         # Links carried by the sensor (it reads their weight): the sensor body, the tool, the TCP frame.
         self._ft_payload = [j for j in range(client.getNumJoints(self.body)) if j >= self.ft_joint]
         self._ft_masses = np.array([client.getDynamicsInfo(self.body, j)[0] for j in self._ft_payload])
+        # The sensor's reading of the last settling step, held by a cell restored from the settled cache until
+        # its next step (PyBullet computes joint reactions only in a step; a restored world has none yet).
+        self.held_ft: np.ndarray | None = None
         self.reset_q(READY_Q)
         # The TCP's fixed pose in the flange frame (the flange is the F/T sensor's frame, the DH model's
         # end): what `tcp_matrix_at` adds to the DH forward kinematics.
@@ -233,6 +236,8 @@ class UR5Arm:
     # --- force-torque sensor -----------------------------------------------------------------------
     def raw_ft(self) -> np.ndarray:
         """PyBullet's joint reaction at `ft_joint`: minus (external wrench + weight below), sensor frame."""
+        if self.held_ft is not None:
+            return self.held_ft.copy()
         return np.array(self.client.getJointState(self.body, self.ft_joint)[2])
 
     def ft_origin(self) -> np.ndarray:

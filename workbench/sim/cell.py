@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import contextlib
 import json
-from dataclasses import asdict, dataclass
+import logging
+import os
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -39,6 +41,12 @@ from workbench.sim.layout import (
     named_position_xy,
 )
 from workbench.sim.quiet import connect, quiet_c_output
+from workbench.sim.settled_cache import SettledCache
+from workbench.sim.settled_cache import capture as capture_settled
+from workbench.sim.settled_cache import resolve as resolve_settled_cache
+from workbench.sim.settled_cache import restore as restore_settled
+
+logger = logging.getLogger(__name__)
 
 TIME_STEP = 1.0 / 240.0
 
@@ -168,13 +176,31 @@ class ScoopCell:
         gui: open PyBullet's GUI instead of a headless DIRECT world.
         settle: pour and settle the barley now (False leaves grains where they were poured).
         gui_options: PyBullet's window options ("--width=800 --height=600").
+        settled_cache: restore the settled barley from this folder (True: the default folder; False: off;
+            None: the WORKBENCH_SETTLED_CACHE environment variable, off when unset). Off by default: a
+            restored cell is a different simulation from one settled with the cache off, though hits and
+            misses are the same one (workbench/sim/settled_cache.py says why). Ignored for a GUI cell.
     """
 
     def __init__(self, config: CellConfig = CellConfig(), gui: bool = False, settle: bool = True,
-                 gui_options: str = ""):
+                 gui_options: str = "", settled_cache: bool | str | os.PathLike | None = None):
         self.config = config
         self.gui = gui
-        self.client = connect(gui, options=gui_options)
+        self._gui_options = gui_options
+        self.settled_from: str | None = None  # after settling: "settled", or "cache hit" / "cache miss" and a path
+        self._build()
+        if settle:
+            cache = None if gui else resolve_settled_cache(settled_cache)
+            if cache is None:
+                self.settle()
+                self.settled_from = "settled"
+            else:
+                self._settle_through(cache)
+
+    def _build(self) -> None:
+        """The world as poured: table, arms at the ready pose, bowl, grains, camera; nothing stepped."""
+        config, gui = self.config, self.gui
+        self.client = connect(gui, options=self._gui_options)
         c, phys = self.client, config.physics
         c.resetSimulation()
         c.setGravity(0, 0, -9.81)
@@ -205,12 +231,32 @@ class ScoopCell:
         self.freezer = GrainFreezer(c, self.grain_ids, phys.freeze_radius) if phys.freeze_radius > 0 else None
         self.sim_time = 0.0
         self._steps = 0
-        if settle:
-            self.settle()
+
+    def _settle_through(self, cache: SettledCache) -> None:
+        """Restore the settled barley from `cache`; on a miss settle a scratch copy of this cell, store it and
+        restore that, so that a miss and a later hit are the same simulation."""
+        state = cache.load(self.config)
+        if state is not None:
+            if restore_settled(self, state):
+                self.settled_from = f"cache hit {cache.path(self.config)}"
+                return
+            logger.warning("settled cache: %s did not restore into this cell; settling it again",
+                           cache.path(self.config))
+            self.close()  # the failed restore may have changed the world: build it again
+            self._build()
+        with ScoopCell(replace(self.config, renderer="tiny"), settled_cache=False) as scratch:
+            state = capture_settled(scratch)
+        written = cache.store(self.config, state)
+        if not restore_settled(self, state):
+            raise RuntimeError("a freshly settled state did not restore into an identical cell: a bug in "
+                               "workbench/sim/settled_cache.py (run with WORKBENCH_SETTLED_CACHE=off)")
+        self.settled_from = f"cache miss {written or '(not written)'}"
 
     # --- stepping --------------------------------------------------------------------------------
     def step(self, n: int = 1) -> None:
         every = self.config.physics.freeze_every
+        if self.slave.held_ft is not None:  # a restored settled cell: its F/T readings are the physics' again
+            self.slave.held_ft = self.master.held_ft = None
         for _ in range(n):
             if self.freezer is not None and self.freezer.active and self._steps % every == 0:
                 self.freezer.update(self.slave.spoon_boxes())
