@@ -44,6 +44,10 @@ def register(actions: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=arg_types.seed, default=0, help="base seed (default: 0)")
     p.add_argument("--margins", default=None, help="margins to try, comma-separated (default: 1 to 8)")
     p.add_argument("--persistences", default=None, help="persistences to try, ticks (default: 1,2,3,4,5,6)")
+    p.add_argument("--min-kept", type=float, default=0.0,
+                   help="only gates that leave at least this share of the successful validation runs to the "
+                        "learner (TNR), e.g. 0.7 for a learner that mostly succeeds (default: 0, balanced accuracy "
+                        "alone)")
     p.add_argument("--workers", type=int, default=1, help="parallel processes (default: 1)")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local processes, or Ray actors (an optional extra; default: local)")
@@ -81,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     report = gate.evaluate_gate(args.lstm, args.dcae, positions, args.out, trials=args.seeds, seed=args.seed,
                                 workers=args.workers, progress=tqdm, overwrite=args.overwrite,
                                 safety=safety_from_args(args), save=args.save, margins=margins,
-                                persistences=persistences, backend=args.backend)
+                                persistences=persistences, backend=args.backend, min_kept=args.min_kept)
     append_session(args.out, time.perf_counter() - started, code, workers=args.workers,
                    runs=len(positions) * args.seeds)
     print((args.out / "gate.md").read_text(), end="")

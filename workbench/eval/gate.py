@@ -17,6 +17,11 @@ only when the gate would act in time: at or before the moment its spoon first mi
 that fires after the learned policy has come down on the rim does not save the scoop: in the loop the
 protective stop, not the gate, then hands over.
 
+`min_kept` (``--min-kept``) sets a floor on the share of successful runs left alone (TNR): with a learner that
+mostly succeeds, the hybrid's job is to hand over only where it would fail, and a gate that takes most good runs
+from the learner defeats it; (margin, persistence) pairs below the floor are not candidates. 0 (the default):
+balanced accuracy alone.
+
 The choice, per signal set: the highest balanced accuracy; among equals, the fewest successful runs handed
 over; then the smallest persistence (the earliest hand-over that separates as well); then the middle of
 the margins that tie at that persistence (so neither edge of the range that separates decides). Across
@@ -109,8 +114,9 @@ def _in_time(rows: list[dict], ticks: list[int | None], deadlines: list[float]) 
 
 
 def best_for_set(rows: list[dict], signals: tuple[str, ...], margins=MARGINS, persistences=PERSISTENCES,
-                 deadlines: list[float] | None = None) -> dict:
-    """The chosen (margin, persistence) for one signal set, with its scores (see the module's docstring).
+                 deadlines: list[float] | None = None, min_kept: float = 0.0) -> dict | None:
+    """The chosen (margin, persistence) for one signal set, with its scores (see the module's docstring); None
+    when no pair leaves `min_kept` of the successful runs alone.
     `deadlines`: per run, the latest hand-over that counts (`deadline`; default: computed here)."""
     failed = np.array([not r["success"] for r in rows])
     deadlines = [deadline(r) for r in rows] if deadlines is None else deadlines
@@ -120,8 +126,11 @@ def best_for_set(rows: list[dict], signals: tuple[str, ...], margins=MARGINS, pe
         for m in margins:
             ticks = [first_hand_over(s, m, p) for s in series]
             ba, tpr, tnr = _score(_in_time(rows, ticks, deadlines), failed)
-            scored.append({"margin": m, "persistence": p, "balanced_accuracy": ba, "tpr": tpr, "tnr": tnr,
-                           "ticks": ticks})
+            if tnr >= min_kept:
+                scored.append({"margin": m, "persistence": p, "balanced_accuracy": ba, "tpr": tpr, "tnr": tnr,
+                               "ticks": ticks})
+    if not scored:
+        return None
     top = max((s["balanced_accuracy"], s["tnr"]) for s in scored)
     tied = [s for s in scored if (s["balanced_accuracy"], s["tnr"]) == top]
     persistence = min(s["persistence"] for s in tied)
@@ -146,17 +155,21 @@ def require_both_outcomes(rows: list[dict]) -> None:
                     f"add positions away from the demonstrated ones (e.g. grid4x4_0_0) to --positions")
 
 
-def select_gate(rows: list[dict], margins=MARGINS, persistences=PERSISTENCES) -> dict:
-    """{"chosen": the best set's entry, "sets": every set's, best first}. UserError without both outcomes or
-    without a learned signal to watch."""
+def select_gate(rows: list[dict], margins=MARGINS, persistences=PERSISTENCES, min_kept: float = 0.0) -> dict:
+    """{"chosen": the best set's entry, "sets": every set's, best first}. UserError without both outcomes,
+    without a learned signal to watch, or when no gate leaves `min_kept` of the successful runs alone."""
     require_both_outcomes(rows)
     candidates = loop_signals(rows)
     if not candidates:
         raise UserError("the recorded runs hold no calibrated loop signal (novelty, surprise, feature_novelty, "
                         "ensemble): record them again with this workbench (--overwrite)")
     deadlines = [deadline(r) for r in rows]
-    sets = [best_for_set(rows, combo, margins, persistences, deadlines) for n in range(1, len(candidates) + 1)
+    sets = [best_for_set(rows, combo, margins, persistences, deadlines, min_kept) for n in range(1, len(candidates) + 1)
             for combo in itertools.combinations(candidates, n)]
+    sets = [s for s in sets if s is not None]
+    if not sets:
+        raise UserError(f"no gate leaves {min_kept:.0%} of the successful validation runs to the learner: lower "
+                        f"--min-kept, or try larger --margins / --persistences")
     sets.sort(key=lambda s: (-s["balanced_accuracy"], -s["tnr"], len(s["signals"])))
     return {"chosen": sets[0], "sets": sets}
 
@@ -167,7 +180,9 @@ def _table(report: dict) -> str:
              f"{v['runs']} learned runs ({v['failed']} failed, {v['succeeded']} succeeded) at the validation "
              f"positions {', '.join(v['positions'])}; {v['trials']} seed(s) each. Balanced accuracy of \"the "
              "confidence gate would hand over\" against \"the learned run failed\"; TPR: failed runs handed over "
-             "in time (by the moment the spoon first misses the bowl); TNR: successful runs left alone.", "",
+             "in time (by the moment the spoon first misses the bowl); TNR: successful runs left alone"
+             + (f" (candidates: TNR >= {report['min_kept']:g}, --min-kept)" if report.get("min_kept") else "")
+             + ".", "",
              "| signals | margin | persistence | balanced accuracy | TPR | TNR | margins tied |",
              "|---|---|---|---|---|---|---|"]
     for s in report["sets"]:
@@ -213,13 +228,15 @@ def _rule_score(rows: list[dict]) -> dict | None:
 
 def evaluate_gate(lstm, dcae, positions: list[str], out_dir, trials: int = 1, seed: int = 0, workers: int = 1,
                   progress=None, overwrite: bool = False, safety=None, save: bool = False, margins=MARGINS,
-                  persistences=PERSISTENCES, backend: str = "local") -> dict:
+                  persistences=PERSISTENCES, backend: str = "local", min_kept: float = 0.0) -> dict:
     """Run (or resume) the validation runs, select the gate, write DIR/gate.json and DIR/gate.md and, with
     `save`, the gate file next to the LSTM (`gate.settings_path`) that `make_policy` reads. Returns the report."""
     from workbench.eval.confidence import STAMP_EXTRA, _check_cells, record_case
     from workbench.eval.eval_info import eval_info, write_eval_info
     from workbench.eval.evaluation import checkpoint_fingerprints, make_cases, run_cases
 
+    if not 0.0 <= min_kept <= 1.0:
+        raise UserError(f"--min-kept is a share of the successful runs, 0 to 1 (got {min_kept:g}), e.g. 0.7")
     if not margins or any(not m > 0 for m in margins) or not persistences or any(p < 1 for p in persistences):
         raise UserError("--margins must be positive numbers and --persistences whole numbers >= 1, e.g. "
                         "--margins 1.5,2,3 --persistences 1,2,3")
@@ -233,7 +250,7 @@ def evaluate_gate(lstm, dcae, positions: list[str], out_dir, trials: int = 1, se
     rows = run_cases(cases, out_dir, dcae, lstm, workers=workers, progress=progress, overwrite=overwrite,
                      safety=safety, runner=record_case, stamp_extra=STAMP_EXTRA, backend=backend)
     info = eval_info(rows, time.perf_counter() - started)
-    selection = select_gate(rows, margins, persistences)
+    selection = select_gate(rows, margins, persistences, min_kept)
     chosen = selection["chosen"]
     created = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
     validation = {"positions": positions, "trials": trials, "seed": seed, "runs": len(rows),
@@ -241,7 +258,7 @@ def evaluate_gate(lstm, dcae, positions: list[str], out_dir, trials: int = 1, se
     settings = {"format": FORMAT, "version": 1, "created": created, "lstm": str(lstm),
                 "lstm_fingerprint": fingerprints["lstm"], "margin": chosen["margin"],
                 "persistence": chosen["persistence"], "signals": chosen["signals"], "validation": validation,
-                "balanced_accuracy": chosen["balanced_accuracy"], "selected_in": str(out_dir)}
+                "balanced_accuracy": chosen["balanced_accuracy"], "min_kept": min_kept, "selected_in": str(out_dir)}
     report = {**settings, "format": "scoop-workbench/eval-gate", "grid": {"margins": list(margins),
               "persistences": list(persistences)}, "chosen": chosen, "sets": selection["sets"],
               "placement_rule": _rule_score(rows),

@@ -161,3 +161,20 @@ def test_mc_variance_is_a_gate_signal_where_it_is_calibrated():
     assert "mc_variance" in gate.loop_signals(rows)
     chosen = gate.select_gate(rows)["chosen"]
     assert chosen["signals"] == ["mc_variance"] and chosen["balanced_accuracy"] == 1.0
+
+
+def test_a_floor_on_the_runs_kept_trades_caught_failures_for_the_learners_share():
+    # Failures: novelty 1.5x from the fourth tick; four successes calm (0.5x), two with the failures' very signal.
+    # A margin up to 1.5 catches both failures and hands two of six successes over (TNR 0.67); a larger one keeps
+    # every success and catches none. With --min-kept 0.8 only the second kind is a candidate.
+    calm, bad = [0.5] * 10, [0.5] * 3 + [1.5] * 7
+    stretch = bad
+    flat = [0.1] * 10
+    rows = [_row(calm, flat, True, f"c{k}") for k in range(4)] + [_row(stretch, flat, True, f"s{k}") for k in range(2)]
+    rows += [_row(bad, flat, False, f"f{k}") for k in range(2)]
+    free = gate.select_gate(rows)["chosen"]
+    assert free["tpr"] == 1.0 and free["tnr"] == pytest.approx(4 / 6)
+    floored = gate.select_gate(rows, min_kept=0.8)["chosen"]
+    assert floored["tnr"] >= 0.8 and floored["tpr"] == 0.0
+    with pytest.raises(Exception, match="no gate leaves 100% .*lower --min-kept"):
+        gate.select_gate(rows, margins=(0.05,), min_kept=1.0)  # every signal above 0.05x: all handed over
