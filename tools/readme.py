@@ -193,6 +193,18 @@ def compare_section(folder: Path, root: Path = ROOT) -> str:
         return _prose("*Not yet regenerated*: no comparison is committed (`docs/results/compare/` is empty). After "
                       "a `workbench compare` run, `python tools/readme.py --from runs/X --name NAME` copies its "
                       "report, heatmap and provenance to `docs/results/compare/NAME/` and writes its table here.")
+    return comparison_tables(runs, root)
+
+
+def grid_heldout_section(folder: Path, root: Path = ROOT) -> str:
+    """The grid LSTM at held-out positions (docs/results/grid_lstm/heldout/): a comparison's table."""
+    if not (folder / "provenance.json").is_file():
+        return _prose(f"*Not yet regenerated*: `{folder.relative_to(root).as_posix()}/` holds no comparison.")
+    return comparison_tables([folder], root, heading=False)
+
+
+def comparison_tables(runs: list[Path], root: Path = ROOT, heading: bool = True) -> str:
+    """One table per `workbench compare` folder in `runs` (each with results.json, provenance.json)."""
     parts = []
     for run in runs:
         prov = _provenance(run)
@@ -212,8 +224,8 @@ def compare_section(folder: Path, root: Path = ROOT) -> str:
                       f"positions (over {n_yield})" if learned_yield else
                       f"none, {n_yield} successful learned scoop{'' if n_yield == 1 else 's'} at a demonstrated "
                       f"position, fewer than the {MIN_YIELD_SUCCESSES} a ratio needs")
-        lines = [f"#### {run.name}", "",
-                 _prose(f"Regenerated from [`{rel}/report.md`]({rel}/report.md) ({len(results['cases'])} scoops: "
+        lines = [f"#### {run.name}", ""] if heading else []
+        lines += [_prose(f"Regenerated from [`{rel}/report.md`]({rel}/report.md) ({len(results['cases'])} scoops: "
                         f"{len(positions)} positions x {len(seeds)} seeds, the bowl and volume alternating), the "
                         f"output of {_origin(prov)}. Success: its Wilson 95 % interval; grains per successful scoop: "
                         f"mean; median [IQR]; yield: {yield_note}; reach: cases won / lost against the "
@@ -239,7 +251,8 @@ SECTIONS = {"demo": lambda: demo_section(RESULTS / "demo"),
             "paper-small": lambda: paper_small_section(RESULTS / "paper_small"),
             "paper": lambda: paper_section(RESULTS / "paper"),
             "paper-phase": lambda: paper_section(RESULTS / "paper_phase"),
-            "compare": lambda: compare_section(RESULTS / "compare")}
+            "compare": lambda: compare_section(RESULTS / "compare"),
+            "grid-heldout": lambda: grid_heldout_section(RESULTS / "grid_lstm" / "heldout")}
 
 
 # --- the README ---------------------------------------------------------------------------------------
