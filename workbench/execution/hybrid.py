@@ -11,7 +11,7 @@ from learners.episodes.spec import DEFAULT_RATE_HZ
 from workbench.errors import UserError
 from workbench.execution.gate import DEFAULT_GATE, DEFAULT_MARGIN, DEFAULT_PERSISTENCE, check_gate
 from workbench.execution.learned import LearnedPolicy
-from workbench.execution.planner import PlannerPolicy
+from workbench.execution.planner import PlannerPolicy, take_over
 from workbench.execution.policy import Action, Observation, Policy, Switch
 
 __all__ = ["DEFAULT_MARGIN", "DEFAULT_MAX_OFFSET", "DEFAULT_FORCE_MARGIN", "HybridPolicy"]
@@ -193,10 +193,7 @@ class HybridPolicy(Policy):
     def _hand_over(self, observation: Observation, reason: str, kind: str, signal: str = "") -> None:
         self.switches.append(Switch(observation.t, "learned", "planner", reason, kind, signal))
         self.mode = "planner"
-        self.planner.reset()
-        self.planner.start(observation)
-        if self.planner.failure:
-            self.switches.append(Switch(observation.t, "planner", "none", self.planner.failure, "planner_failure"))
+        take_over(self.planner, observation, self.switches)
 
     def act(self, observation: Observation) -> Action:
         if self.mode == "learned" and not self._checked_placement:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench.execution.policy import Action, Observation, Policy
+from workbench.execution.policy import Action, Observation, Policy, Switch
 
 
 class PlannerPolicy(Policy):
@@ -133,3 +133,12 @@ class PlannerPolicy(Policy):
         for planner in self._planners.values():
             planner.close()
         self._planners.clear()
+
+
+def take_over(planner, observation: Observation, switches: list[Switch]) -> None:
+    """`planner` plans afresh from the observed state, as the fallback of another policy (hybrid, retarget); a
+    failed plan is appended to that policy's `switches` ("planner" -> "none")."""
+    planner.reset()
+    planner.start(observation)
+    if planner.failure:
+        switches.append(Switch(observation.t, "planner", "none", planner.failure, "planner_failure"))

@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.errors import UserError
+from workbench.execution.planner import take_over
 from workbench.execution.policy import Action, Observation, Policy, Switch
 from workbench.planning.retarget import DEFAULT_YAWS, Demonstration, RetargetedScoop, plan_retargeted
 from workbench.planning.scoop import ScoopPlanningError
@@ -216,10 +217,7 @@ class RetargetPolicy(Policy):
             self.switches.append(Switch(observation.t, self.mode or "retargeted", "planner", reason, kind))
         self.failure = reason
         self.mode = "planner"
-        self.planner.reset()
-        self.planner.start(observation)
-        if self.planner.failure:
-            self.switches.append(Switch(observation.t, "planner", "none", self.planner.failure, "planner_failure"))
+        take_over(self.planner, observation, self.switches)
 
     def act(self, observation: Observation) -> Action:
         if self.mode is None:
