@@ -87,6 +87,7 @@ def main() -> int:
     left.set(xlabel="generated demonstrations in the LSTM's data", ylabel="success at held-out positions (%)",
              ylim=(0, 105))
     right.set(xlabel="generated demonstrations in the LSTM's data", ylabel="grains per successful scoop")
+    right.set_ylim(bottom=0)
     for ax in (left, right):
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
