@@ -24,7 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from workbench.sim.layout import GRID_SIZE, NAMED_POSITIONS, grid_cell_name, grid_cell_xy, position_cell  # noqa: E402
+from workbench.sim.layout import GRID_SIZE, NAMED_POSITIONS, grid_cell_name, grid_cell_xy, position_xy  # noqa: E402
 
 
 def held_out_cells(count: int, seed: int = 30) -> list[str]:
@@ -42,9 +42,7 @@ def placements(count: int, seed: int, avoid: np.ndarray, distance: float) -> lis
 
 
 def _xy(names: list[str]) -> np.ndarray:
-    from workbench.sim.layout import position_xy
-
-    return np.array([position_cell(n).get("bowl_xy") or position_xy(n) for n in names])
+    return np.array([position_xy(n) for n in names])
 
 
 def main() -> int:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.sim.layout import GRID_SIZE, NAMED_POSITIONS, grid_cell_xy
+from workbench.sim.layout import GRID_SIZE, NAMED_POSITIONS, grid_cell_xy, position_xy
 
 PANELS_PER_ROW = 3
 UNTESTED = "0.92"  # a grid cell that was not run stays this grey, not a colour of the scale
@@ -125,10 +125,8 @@ def heatmap_figure(rows: list[dict], metric: str = "success"):
 
 def _placements(rows: list[dict], metric: str) -> dict[tuple[float, float], list[float]]:
     """{(x, y): the metric's values} of the rows at free placements (``xy_X_Y``)."""
-    from workbench.sim.layout import position_cell
-
     out: dict[tuple[float, float], list[float]] = defaultdict(list)
     for r in rows:
         if r["position"].startswith("xy_"):
-            out[tuple(position_cell(r["position"])["bowl_xy"])].append(float(r[metric]))
+            out[position_xy(r["position"])].append(float(r[metric]))
     return out

@@ -94,7 +94,8 @@ def parse_grid_name(name: str) -> tuple[int, int, int] | None:
 
 
 def position_xy(name: str) -> tuple[float, float]:
-    """World (x, y) in metres of a position name: 's1'..'s7', 'grid_I_J' (10x10) or 'gridNxN_I_J'.
+    """World (x, y) in metres of a position name: 's1'..'s7', 'grid_I_J' (10x10), 'gridNxN_I_J' or a free
+    placement 'xy_X_Y'.
 
     Raises:
         UserError: 'xy' (a free placement: read the episode's `bowl_xy`), or a name of no known form.
@@ -102,6 +103,9 @@ def position_xy(name: str) -> tuple[float, float]:
     cell = parse_grid_name(name)
     if cell is not None:
         return grid_cell_xy(cell[0], cell[1], cell[2])
+    free = _FREE.match(name)
+    if free:
+        return (float(free[1]), float(free[2]))
     if name == "xy":
         raise UserError("position 'xy' is a free placement and names no place: use the episode's bowl_xy")
     return named_position_xy(name)
@@ -116,7 +120,6 @@ def position_cell(position: str) -> dict:
     if cell is not None:
         i, j, size = cell
         return {"grid_cell": (i, j)} if size == GRID_SIZE else {"bowl_xy": position_xy(position)}
-    free = _FREE.match(position)
-    if free:
-        return {"bowl_xy": (float(free[1]), float(free[2]))}
+    if _FREE.match(position):
+        return {"bowl_xy": position_xy(position)}
     raise UserError(f"unknown position {position!r}: use {POSITION_FORMS}")

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.sim.layout import GRID_SIZE, NAMED_POSITIONS, grid_cell_xy, parse_grid_name, position_cell, position_xy
+from workbench.sim.layout import GRID_SIZE, GRID_X, GRID_Y, NAMED_POSITIONS, grid_cell_xy, parse_grid_name, position_xy
 
 UNTESTED = "0.92"
 
@@ -41,9 +41,6 @@ def generation_figure(report: dict):
     cmap = plt.get_cmap("RdYlGn")
     fig, ax = plt.subplots(figsize=(6.2, 5.6), layout="constrained")
     grid = np.full((GRID_SIZE, GRID_SIZE), np.nan)
-    x0, y0 = grid_cell_xy(0, 0)
-    x1, y1 = grid_cell_xy(GRID_SIZE - 1, GRID_SIZE - 1)
-    half = (x1 - x0) / (GRID_SIZE - 1) / 2
     for position, (kept, tried) in counts.items():
         cell = parse_grid_name(position)
         if cell is not None and cell[2] == GRID_SIZE:
@@ -52,11 +49,11 @@ def generation_figure(report: dict):
             x, y = grid_cell_xy(i, j)
             ax.annotate(f"{kept}/{tried}", (x, y), ha="center", va="center", fontsize=6)
         else:
-            x, y = position_cell(position).get("bowl_xy") or position_xy(position)
+            x, y = position_xy(position)
             ax.scatter([x], [y], s=70, marker="s", color=cmap(kept / tried), edgecolors="black", linewidths=0.8)
             ax.annotate(f"{kept}/{tried}", (x, y), textcoords="offset points", xytext=(5, 4), fontsize=6)
     im = ax.imshow(grid.T, origin="lower", vmin=0, vmax=1, cmap=cmap,
-                   extent=(x0 - half, x1 + half, y0 - half, y1 + half))
+                   extent=(*GRID_X, *GRID_Y))  # the cells' outer edges
     for name, (x, y) in NAMED_POSITIONS.items():
         ax.scatter([x], [y], s=40, facecolors="none", edgecolors="black", linewidths=0.8)
         ax.annotate(name, (x, y), textcoords="offset points", xytext=(-12, -10), fontsize=7)

@@ -23,6 +23,7 @@ def test_a_small_grids_cell_names_its_own_place_not_the_10x10_cell():
     assert name == "grid2x2_1_1" and POSITION_RE.match(name)
     assert position_xy(name) == pytest.approx((0.55, 0.05))
     assert position_xy("grid_1_1") == pytest.approx((0.43, -0.07))
+    assert position_xy("xy_0.532_-0.083") == (0.532, -0.083)  # a free placement names its place too
     tasks = PlanDatasetConfig(out="x.h5", grid=2).tasks()
     assert [t[0] for t in tasks] == ["grid2x2_0_0", "grid2x2_0_1", "grid2x2_1_0", "grid2x2_1_1"]
     for name, x, y in tasks:
