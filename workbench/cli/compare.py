@@ -11,7 +11,7 @@ from workbench.cli.help import examples
 from workbench.cli.paths import csv_list, input_file, output_dir
 from workbench.cli.safety_options import add_executor, add_force_limit, safety_from_args
 from workbench.errors import UserError
-from workbench.execution.build import RENAMED, policy_names
+from workbench.execution.build import policy_names, refuse_renamed
 from workbench.sim.layout import NAMED_POSITIONS
 
 
@@ -67,8 +67,7 @@ def run(args: argparse.Namespace) -> int:
     names = policy_names()
     policies = csv_list(args.policies, "--policies", ",".join(names))
     for name in policies:
-        if name in RENAMED:
-            raise UserError(f"--policies {name}: the {name} policy is called {RENAMED[name]} now; use {RENAMED[name]}")
+        refuse_renamed(name)
         if name not in names:
             raise UserError(f"unknown policy {name!r}: choose from {', '.join(names)}")
     if any(p != "planner" for p in policies) and args.lstm is None:

@@ -21,6 +21,13 @@ def policy_names() -> tuple[str, ...]:
                             if g != DEFAULT_GATE)
 
 
+def refuse_renamed(name: str) -> None:
+    """UserError naming the new name when `name` is a policy's old one (`RENAMED`)."""
+    if name in RENAMED:
+        raise UserError(f"the {name} policy is called {RENAMED[name]} now (it retargets a demonstrated scoop to "
+                        f"the bowl and runs no LSTM): use {RENAMED[name]}")
+
+
 def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None = None,
                 horizon_s: float = DEFAULT_HORIZON_S, persistence: int | None = None, margin: float | None = None,
                 bowl: str | None = None, gate: str | None = None, hand_back_patience: int | None = None):
@@ -37,9 +44,7 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
     from workbench.execution.learned import LearnedPolicy
     from workbench.execution.planner import PlannerPolicy
 
-    if name in RENAMED:
-        raise UserError(f"the {name} policy is called {RENAMED[name]} now (it retargets a demonstrated scoop to "
-                        f"the bowl and runs no LSTM): use {RENAMED[name]}")
+    refuse_renamed(name)
     base, named_gate = split_policy(name)
     if base not in POLICIES:
         raise UserError(f"unknown policy {name!r}: choose one of {', '.join(policy_names())}")
