@@ -52,6 +52,8 @@ import logging
 import os
 import platform
 import tempfile
+import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -236,7 +238,9 @@ class SettledCache:
                 slave_q=arrays["slave_q"].astype(float), master_q=arrays["master_q"].astype(float),
                 slave_ft=arrays["slave_ft"].astype(float), master_ft=arrays["master_ft"].astype(float),
                 freezer=freezer)
-        except Exception as exc:  # noqa: BLE001 - any unreadable entry means: settle again
+        # What an unreadable entry raises (not a zip, truncated, a member or key missing, not JSON, another
+        # layout): settle again. Anything else is a bug and propagates.
+        except (OSError, EOFError, ValueError, KeyError, TypeError, zipfile.BadZipFile, zlib.error) as exc:
             logger.warning("settled cache: ignoring %s (%s: %s); settling the cell again", path,
                            type(exc).__name__, exc)
             return None
