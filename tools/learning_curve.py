@@ -16,22 +16,18 @@ import json
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from workbench.eval.stats import wilson_interval  # noqa: E402
-
-
-def summarise(cases: list[dict], policy: str) -> dict | None:
-    mine = [c for c in cases if c["policy"] == policy]
-    if not mine:
+def summarise(results: dict, policy: str) -> dict | None:
+    """The policy's figures over all positions, as the comparison's report computed them (`summary`, `goals`),
+    and the cases they cover; None when the folder has no run of it."""
+    totals = (results.get("summary", {}).get(policy) or {}).get("all")
+    if totals is None:
         return None
-    wins = [c for c in mine if c["success"]]
-    lo, hi = wilson_interval(len(wins), len(mine))
-    return {"successes": len(wins), "runs": len(mine), "rate": len(wins) / len(mine), "wilson95": [lo, hi],
-            "grains_per_success": sum(c["grains"] for c in wins) / len(wins) if wins else None,
-            "protective_stops": sum(int(c.get("protective_stops", 0)) > 0 for c in mine),
-            "peak_force": max(float(c.get("peak_force", 0.0)) for c in mine),
-            "cases": sorted((c["position"], c["seed"]) for c in mine)}
+    return {"successes": totals["successes"], "runs": totals["trials"], "rate": totals["success_rate"],
+            "wilson95": totals["success_ci95"],
+            "grains_per_success": results.get("goals", {}).get(policy, {}).get("grains_per_success"),
+            "protective_stops": totals["protective_stops"], "peak_force": totals["peak_force"],
+            "cases": sorted((c["position"], c["seed"]) for c in results["cases"] if c["policy"] == policy)}
 
 
 def main() -> int:
@@ -49,12 +45,12 @@ def main() -> int:
         path = Path(folder) / "results.json"
         if not path.is_file():
             parser.error(f"--point {text!r}: {path} does not exist (run `workbench compare --out {folder}` first)")
-        cases = json.loads(path.read_text())["cases"]
-        learned = summarise(cases, args.policy)
+        results = json.loads(path.read_text())
+        learned = summarise(results, args.policy)
         if learned is None:
             parser.error(f"--point {text!r}: {path} has no {args.policy} runs")
         points.append({"generated": int(count), "folder": folder, args.policy: learned,
-                       "planner": summarise(cases, "planner")})
+                       "planner": summarise(results, "planner")})
     points.sort(key=lambda p: p["generated"])
     same = all(p[args.policy]["cases"] == points[0][args.policy]["cases"] for p in points)
     if not same:
@@ -64,7 +60,7 @@ def main() -> int:
         grains = "-" if s["grains_per_success"] is None else f"{s['grains_per_success']:.1f}"
         print(f"{p['generated']:>5} generated: {s['successes']}/{s['runs']} = {100 * s['rate']:.0f} % "
               f"({100 * s['wilson95'][0]:.0f}-{100 * s['wilson95'][1]:.0f} %), {grains} grains a success, "
-              f"{s['protective_stops']} stopped, peak {s['peak_force']:.1f} N")
+              f"{s['protective_stops']} protective stops, peak {s['peak_force']:.1f} N")
     import matplotlib
 
     matplotlib.use("Agg")
