@@ -28,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                   "workbench compare --policies planner --positions s1,grid_3_7 --out runs/planner"))
     p.add_argument("--policies", default=",".join(policy_names()),
                    help=f"comma-separated, of {', '.join(policy_names())} (hybrid: the confidence gate; "
-                        f"hybrid-placement, hybrid-both: the other gates; default: all)")
+                        f"hybrid-placement, hybrid-both, hybrid-payload: the other gates; default: all)")
     p.add_argument("--positions", default=",".join(NAMED_POSITIONS),
                    help="comma-separated named positions and/or grid_I_J cells (default: s1..s7)")
     p.add_argument("--grid-step", type=int, default=0, metavar="K",

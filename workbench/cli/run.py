@@ -54,8 +54,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="replay: the recorded joints to play (default %(default)s, the slave's)")
     p.add_argument("--gate", choices=GATES, default=None,
                    help="what hands the hybrid over to the planner: confidence (the learned signals; the default), "
-                        "placement (the bowl > 2 cm from every demonstration) or both; force and protective stops "
-                        "hand over in every mode")
+                        "placement (the bowl > 2 cm from every demonstration), both, or payload (neither); force "
+                        "and protective stops hand over in every mode, and an empty spoon at the learned scoop's "
+                        "end (weighed on the wrist F/T) is scooped again by the planner")
     p.add_argument("--dcae", type=Path, help="DCAE checkpoint (default: the one the LSTM was trained with)")
     p.add_argument("--lstm", type=Path, help="LSTM checkpoint (learned and hybrid)")
     p.add_argument("--record", type=Path, metavar="RUN.mp4", help="write a video of the run")
@@ -177,9 +178,11 @@ def run(args: argparse.Namespace) -> int:
           f"{' (ended the run: a failure)' if sf['stopped'] else ''}")
     if "gate" in result.info:
         g = result.info["gate"]
-        print(f"  gate: {g['mode']}" + ("" if g["mode"] == "placement" else
+        print(f"  gate: {g['mode']}" + ("" if g["mode"] in ("placement", "payload") else
               f", margin {g['margin']:g}x, persistence {g['persistence']}, "
               f"signals {'all' if g['signals'] is None else '+'.join(g['signals'])} (from {g['source']})"))
+    if "payload_n" in result.info:
+        print(f"  payload weighed at the learned scoop's end: {1000 * result.info['payload_n']:.1f} mN")
     for s in result.switches:
         print(f"  switch at t={s['t']:.1f} s: {s['from_policy']} -> {s['to_policy']}: {s['reason']}")
     if "perception_error_m" in result.info:

@@ -122,6 +122,8 @@ def run_case(case: Case, out_dir: str, stamp: dict | None = None) -> dict:
            "protective_stops": len(result.safety["protective_stops"])}
     if "gate" in result.info:
         row["gate"] = result.info["gate"]
+    if "payload_n" in result.info:
+        row["payload_n"] = result.info["payload_n"]
     if result.info.get("failure"):
         row["planner_failure"] = result.info["failure"]
     if "estimate" in result.info:
@@ -173,7 +175,8 @@ def case_stamp(case: Case, loop: LoopConfig, horizon_s: float, fingerprints: dic
     """Everything that determines a case's result, JSON-normalised: the case, its cell (with the resolved
     bowl_xy, m), the loop's configuration and, for learned / hybrid, the horizon (s) and the checkpoints'
     fingerprints (a planner case does not depend on them, so a new LSTM keeps its results); for a gated
-    policy its gate (`GateSettings.stamp`: a new selection reruns the confidence gate, not the placement one)."""
+    policy its gate (`GateSettings.stamp`: a new selection reruns the confidence gate, not the placement one) and
+    its payload check."""
     from workbench.sim.cell import CellConfig
 
     cell = CellConfig(**case.cell_kwargs())
@@ -182,8 +185,11 @@ def case_stamp(case: Case, loop: LoopConfig, horizon_s: float, fingerprints: dic
     if case.policy != "planner":
         stamp.update(horizon_s=horizon_s, checkpoints=fingerprints)
     mode = split_policy(case.policy)[1]
-    if mode is not None:
+    if mode is not None:  # a gated policy: its gate, and the payload check every mode runs (with its retry)
+        from workbench.execution.payload import RETRY_S, PayloadCheck
+
         stamp["gate"] = (gate or GateSettings()).stamp(mode)
+        stamp["payload_check"] = {**PayloadCheck().stamp(), "retry_s": RETRY_S}
     return normalized(stamp)
 
 

@@ -29,12 +29,13 @@ from workbench.eval.heatmap import write_heatmap
 from workbench.eval.stats import wilson_interval
 
 REASON_LABELS = {"placement": "placement", "force": "force", "protective_stop": "protective stop",
-                 "planner_failure": "planner failure"}
+                 "payload": "empty spoon", "planner_failure": "planner failure"}
 
 
 def switch_reason(switch: dict) -> str:
     """A switch's reason for the report: "placement", "confidence: novelty", "force", "protective stop",
-    "planner failure", "hand back", or "other" (a policy that does not classify its switches)."""
+    "empty spoon" (the payload check), "planner failure", "hand back", or "other" (a policy that does not
+    classify its switches)."""
     kind = switch.get("kind") or ""
     if kind == "confidence":
         return f"confidence: {switch.get('signal') or '?'}"
@@ -237,6 +238,48 @@ def _failure_lines(failed: dict[str, dict], max_cells: int = 30) -> list[str]:
     return lines
 
 
+def payload_checks(rows: list[dict]) -> dict[str, dict]:
+    """How well each hybrid's payload check (`workbench.execution.payload`) tells the learned scoop's outcome:
+    every hybrid run weighed at the learned scoop's end (`payload_n`) paired with the `learned` run of the same
+    case (position, trial: the same cell and seed, so the same scoop up to the weighing). {policy: {"weighed",
+    "learned_failures", "caught" (of them), "needless" (learned successes sent to the planner), "auroc"}} (the
+    AUROC of the weighing for the learned failure, None without both outcomes); {} without learned runs."""
+    from workbench.eval.roc import auroc
+    from workbench.execution.payload import PayloadCheck
+
+    learned = {(r["position"], r["trial"]): r for r in rows if r["policy"] == "learned"}
+    out = {}
+    for policy in sorted({r["policy"] for r in rows if "payload_n" in r}):
+        pairs = [(r, learned[(r["position"], r["trial"])]) for r in rows
+                 if r["policy"] == policy and "payload_n" in r and (r["position"], r["trial"]) in learned]
+        if not pairs:
+            continue
+        logged = pairs[0][0].get("gate", {}).get("payload")  # the check's settings, as the runs logged them
+        limits = PayloadCheck(**logged) if logged else PayloadCheck()
+        handed = [limits.reason(r["payload_n"]) is not None for r, _ in pairs]
+        failed = [not q["success"] for _, q in pairs]
+        # Lighter is worse; a spoon that is not free (contact) the worst of all.
+        scores = [1.0 if r["payload_n"] > limits.contact_n else -r["payload_n"] for r, _ in pairs]
+        out[policy] = {"weighed": len(pairs), "learned_failures": sum(failed),
+                       "caught": sum(h and f for h, f in zip(handed, failed, strict=True)),
+                       "needless": sum(h and not f for h, f in zip(handed, failed, strict=True)),
+                       "auroc": auroc(scores, failed) if 0 < sum(failed) < len(failed) else None}
+    return out
+
+
+def _payload_lines(checks: dict[str, dict]) -> list[str]:
+    lines = ["## The payload check", "",
+             "The hybrid weighs the spoon on the wrist F/T when the learned scoop is over and sends an empty one to "
+             "the planner; here against the learned policy's outcome in the same case.", "",
+             "| policy | weighed | learned failures | caught | learned successes sent to the planner | AUROC |",
+             "|---|---|---|---|---|---|"]
+    for policy, c in checks.items():
+        shown = "–" if c["auroc"] is None else f"{c['auroc']:.3f}"
+        lines.append(f"| {policy} | {c['weighed']} | {c['learned_failures']} | {c['caught']} | {c['needless']} | "
+                     f"{shown} |")
+    return lines
+
+
 def gates_used(rows: list[dict]) -> dict[str, dict]:
     """{policy: the gate its runs logged} for the gated policies (one LSTM: the same in every run)."""
     return {r["policy"]: r["gate"] for r in sorted(rows, key=lambda r: r["policy"]) if r.get("gate")}
@@ -255,8 +298,9 @@ def write_report(rows: list[dict], out_dir: Path, title: str = "Learned vs hybri
     info = eval_info(rows, eval_s)
     goals = mixing_goals(rows, demonstrated_xy)
     failed = failures(rows)
+    payload = payload_checks(rows)
     (out_dir / "results.json").write_text(json.dumps({"summary": summary, "gates": gates, "notes": list(notes),
-                                                      "goals": goals, "failures": failed,
+                                                      "goals": goals, "failures": failed, "payload": payload,
                                                       "demonstrated_xy": [list(xy) for xy in demonstrated_xy or []],
                                                       "eval_info": info,
                                                       # each case's stamp stays in its cases/ file: results.json
@@ -276,13 +320,18 @@ def write_report(rows: list[dict], out_dir: Path, title: str = "Learned vs hybri
         for policy, g in gates.items():
             watched = "every learned signal" if g.get("signals") is None else " + ".join(g["signals"])
             detail = ("placement rule only" if g["mode"] == "placement" else
+                      "no learned-signal or placement gate" if g["mode"] == "payload" else
                       f"margin {g['margin']:g}x, persistence {g['persistence']}, watching {watched} "
                       f"(from {g['source']})" + ("; and the placement rule" if g["mode"] == "both" else ""))
-            lines.append(f"- {policy}: {g['mode']}: {detail}; force and protective-stop hand-overs in every mode")
+            checked = "; the payload check at the learned scoop's end" if g.get("payload") else ""
+            lines.append(f"- {policy}: {g['mode']}: {detail}; force and protective-stop hand-overs in every mode"
+                         f"{checked}")
         lines.append("")
     lines += ["## All positions", "", *HEADER]
     lines += [_row(policy, "all", summary[policy]["all"]) for policy in sorted(summary)]
     lines += ["", *_goal_lines(goals), "", *_failure_lines(failed)]
+    if payload:
+        lines += ["", *_payload_lines(payload)]
     lines += ["", "## Per position", "", *HEADER]
     for policy in sorted(summary):
         lines += [_row(policy, pos, summary[policy][pos]) for pos in sorted(summary[policy], key=sort_key)

@@ -1,13 +1,16 @@
 """The hybrid's gate modes and the gate settings selected for an LSTM checkpoint.
 
-Modes (`GATES`) say what may hand a scoop from the learned policy to the planner; the force check and
-the protective stop hand over in every mode (they are safety, not placement):
+Modes (`GATES`) say what may hand a scoop from the learned policy to the planner before its scoop is over;
+the force check and the protective stop hand over in every mode (they are safety, not placement), and so does
+the payload check at the learned scoop's end (`workbench.execution.payload`: an empty spoon is scooped again
+by the planner):
 
     confidence  the learned confidence signals alone, through one `learners.confidence.HandoverGate`
                 (the default)
     placement   the placement rule alone: at the first tick, a perceived bowl farther than 2 cm from
                 every demonstrated position
     both        the two (the hybrid before the modes existed)
+    payload     neither: the learned policy scoops to its end, and only the payload check (and safety) hands over
 
 A policy that gates is named `hybrid` (the default mode) or `hybrid-placement`, `hybrid-both`
 (`gated_name`, `split_policy`), so a comparison runs the modes side by side as policies of their own.
@@ -26,7 +29,7 @@ from pathlib import Path
 
 from workbench.errors import UserError
 
-GATES = ("confidence", "placement", "both")
+GATES = ("confidence", "placement", "both", "payload")
 DEFAULT_GATE = "confidence"
 GATED_POLICIES = ("hybrid",)  # the policies `gate` applies to
 # Thresholds are high quantiles of the signals on held-out demonstrations, fed the true inputs. In
@@ -87,7 +90,7 @@ class GateSettings:
     def stamp(self, gate: str) -> dict:
         """What of these settings determines a `gate`-mode run (for a compare case's stamp)."""
         out = {"mode": gate}
-        if gate != "placement":
+        if gate in ("confidence", "both"):
             out.update(margin=self.margin, persistence=self.persistence,
                        signals=None if self.signals is None else list(self.signals))
         return out

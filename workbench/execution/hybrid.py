@@ -11,6 +11,7 @@ from learners.episodes.spec import DEFAULT_RATE_HZ
 from workbench.errors import UserError
 from workbench.execution.gate import DEFAULT_GATE, DEFAULT_MARGIN, DEFAULT_PERSISTENCE, check_gate
 from workbench.execution.learned import LearnedPolicy
+from workbench.execution.payload import DEFAULT_PAYLOAD, RETRY_S, PayloadCheck, weight
 from workbench.execution.planner import PlannerPolicy, take_over
 from workbench.execution.policy import Action, Observation, Policy, Switch
 
@@ -31,9 +32,10 @@ DEFAULT_FORCE_MARGIN = 2.0
 
 
 class HybridPolicy(Policy):
-    """Learned while confident, the planner otherwise. Four checks hand the scoop to the planner; `gate`
+    """Learned while confident, the planner otherwise. Five checks hand the scoop to the planner; `gate`
     picks which of the first two run (`workbench.execution.gate`: "confidence", the default, runs 2 only;
-    "placement" 1 only; "both" 1 and 2); 3 and 4 are safety and run in every mode:
+    "placement" 1 only; "both" 1 and 2; "payload" neither); 3 and 4 are safety and 5 the scoop's outcome,
+    and they run in every mode:
 
     1. placement, at the first tick: the bowl, perceived in the crop, is farther than `max_offset`
        from every bowl position the LSTM was trained on (`demonstrated_xy`). The learned signals alone
@@ -51,6 +53,10 @@ class HybridPolicy(Policy):
        this check and says so in `notes` and `diagnostics()`.
     4. protective stop: a stop tripped while the learned policy was in control (an impact, faster than
        the 10 Hz signals) hands over at the next tick, from the backed-off pose.
+    5. payload, when the learned scoop is over (its horizon): the pose is held and the spoon weighed on the
+       wrist F/T (`workbench.execution.payload`); a spoon that came up with less than the success criterion's
+       barley, or that is not free, goes to the planner for a fresh scoop (`payload=None`: off). The episode
+       then needs the planner's time too: `retry_seconds` says how much the loop adds to its horizon.
     The planner then takes over from the current state and completes the scoop; with `hand_back_patience`
     set, a confidence hand-over (never a placement one) is undone after that many calm ticks below the
     low thresholds (the learned policy keeps being fed while the planner acts). Every switch is logged
@@ -72,6 +78,7 @@ class HybridPolicy(Policy):
         gate: "confidence", "placement" or "both" (see above).
         signals: the signals check 2 watches; None: every calibrated one the predictor emits.
         gate_source: where margin, persistence and signals came from (a gate file, "default"), for the log.
+        payload: check 5's `PayloadCheck`, or None to finish with whatever the learned scoop carries.
     """
 
     name = "hybrid"
@@ -81,8 +88,10 @@ class HybridPolicy(Policy):
                  max_offset: float = DEFAULT_MAX_OFFSET, hand_back_patience: int | None = None,
                  locate: Callable[[Observation], tuple[float, float] | None] | None = None,
                  force_margin: float = DEFAULT_FORCE_MARGIN, gate: str = DEFAULT_GATE,
-                 signals: Sequence[str] | None = None, gate_source: str = "arguments"):
+                 signals: Sequence[str] | None = None, gate_source: str = "arguments",
+                 payload: PayloadCheck | None = DEFAULT_PAYLOAD):
         super().__init__()
+        self.payload = payload
         if max_offset <= 0:
             raise UserError(f"max_offset must be positive (got {max_offset} m); e.g. {DEFAULT_MAX_OFFSET}")
         if not force_margin > 0:
@@ -121,6 +130,11 @@ class HybridPolicy(Policy):
                 f"with --ensemble 1): the hand-over does not watch {'them' if len(missing) > 1 else 'it'}; retrain "
                 f"it with `workbench train lstm` to turn {'them' if len(missing) > 1 else 'it'} on")
         self.reset()
+
+    @property
+    def retry_seconds(self) -> float:
+        """What the loop adds to its horizon for this policy: the planner's scoop after a failed weighing."""
+        return RETRY_S if self.payload is not None else 0.0
 
     @property
     def watches_placement(self) -> bool:
@@ -189,6 +203,10 @@ class HybridPolicy(Policy):
         self._final = False  # a placement hand-over is never undone
         self._checked_placement = False
         self._wrenches: list[np.ndarray] = []
+        self._hold: np.ndarray | None = None  # the pose the spoon is weighed in
+        self._weigh_start = 0.0
+        self._weighing: list[np.ndarray] = []  # the wrist wrenches read in the weighing window
+        self.weighed: float | None = None  # the payload's weight, N (None: not weighed this episode)
 
     def _hand_over(self, observation: Observation, reason: str, kind: str, signal: str = "") -> None:
         self.switches.append(Switch(observation.t, "learned", "planner", reason, kind, signal))
@@ -196,6 +214,8 @@ class HybridPolicy(Policy):
         take_over(self.planner, observation, self.switches)
 
     def act(self, observation: Observation) -> Action:
+        if self.mode == "weighing":
+            return self._weigh(observation)
         if self.mode == "learned" and not self._checked_placement:
             self._checked_placement = True
             reason = self._placement_reason(observation) if self.watches_placement else None
@@ -228,17 +248,42 @@ class HybridPolicy(Policy):
                                             switch.signal))
                 self.mode = "learned"
             if self.mode == "learned":
-                return self.learned.action(observation, prediction)
+                action = self.learned.action(observation, prediction)
+                if action.done and self.payload is not None:  # the learned scoop is over: weigh it
+                    self.mode, self._weigh_start = "weighing", observation.t
+                    self._hold = np.asarray(observation.joint_pos, dtype=float).copy()
+                    return self._weigh(observation)
+                return action
+        return self._planner_act(observation)
+
+    def _planner_act(self, observation: Observation) -> Action:
         action = self.planner.act(observation)
         return Action(action.joint_target, "planner", action.done, action.info)
 
+    def _weigh(self, observation: Observation) -> Action:
+        """Check 5: hold the learned scoop's last pose, read the wrist, then finish or hand over."""
+        elapsed = observation.t - self._weigh_start
+        if self.payload.in_window(elapsed):
+            self._weighing.append(np.asarray(observation.ft, dtype=float))
+        if not self.payload.over(elapsed):
+            return Action(self._hold, "learned", info={"phase": "weigh"})
+        self.weighed = weight(self._weighing)
+        reason = self.payload.reason(self.weighed)
+        if reason is None:
+            return Action(self._hold, "learned", done=True, info={"phase": "weigh"})
+        self._final = True
+        self._hand_over(observation, reason, "payload")
+        return self._planner_act(observation)
+
     def _feeds_learned(self) -> bool:
         """Whether this tick goes through the learned policy: while it acts, and with hand-back on while the
-        planner acts too (a placement hand-over is final)."""
-        return self.mode == "learned" or (self.gate.patience is not None and not self._final)
+        planner acts too (a placement or payload hand-over is final)."""
+        return self.mode == "learned" or (self.mode == "planner" and self.gate.patience is not None
+                                          and not self._final)
 
     def wants_images(self) -> bool:
-        return self._feeds_learned() or self.planner.wants_images()
+        # While weighing too: the planner perceives the bowl in the crop of the tick it takes over at.
+        return self._feeds_learned() or self.mode == "weighing" or self.planner.wants_images()
 
     def _force_reason(self, observation: Observation) -> str | None:
         """Why the wrist force is outside the demonstrations' range (None: inside, or not calibrated)."""
@@ -261,12 +306,16 @@ class HybridPolicy(Policy):
     def gate_info(self) -> dict:
         """The gate's mode and parameters, as logged."""
         return {"mode": self.gate_mode, "margin": self.margin, "persistence": self.persistence,
-                "signals": None if self.signals is None else list(self.signals), "source": self.gate_source}
+                "signals": None if self.signals is None else list(self.signals), "source": self.gate_source,
+                "payload": None if self.payload is None else self.payload.stamp()}
 
     def diagnostics(self) -> dict:
         """The planner's (its bowl estimate and failure, when it perceived or planned), the `gate`, the force
-        check's `force_limit` (N, None when off) and `notes`."""
+        check's `force_limit` (N, None when off), `payload_n` (the spoon's weighed payload, N, when it was
+        weighed) and `notes`."""
         info = {**self.planner.diagnostics(), "gate": self.gate_info(), "force_limit": self.force_limit}
+        if self.weighed is not None:
+            info["payload_n"] = self.weighed
         return {**info, "notes": list(self.notes)} if self.notes else info
 
     def close(self) -> None:

@@ -92,7 +92,8 @@ def run_episode(cell, policy: Policy, config: LoopConfig | None = None,
     executor (`env.apply`), then runs the period (`env.run_period`) unless the policy is done.
     """
     config = config or LoopConfig()
-    env = ScoopEnv.around(cell, loop=config)
+    # A policy that may scoop twice (the hybrid's payload check) gets the second scoop's time on top.
+    env = ScoopEnv.around(cell, loop=config, max_seconds=config.max_seconds + getattr(policy, "retry_seconds", 0.0))
     guard = env.servo.guard
     policy.reset()
     ticks_by_policy: Counter = Counter()

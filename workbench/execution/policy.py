@@ -72,7 +72,8 @@ class Switch:
     """A hand-over between policies, logged with its reason.
 
     `kind` classifies it for reports ("" when a policy does not say): the hybrid's are "placement",
-    "confidence" (with the deciding `signal`), "force", "protective_stop", "planner_failure" and "hand_back".
+    "confidence" (with the deciding `signal`), "force", "protective_stop", "payload", "planner_failure" and
+    "hand_back".
     """
 
     t: float
@@ -87,6 +88,9 @@ class Policy(ABC):
     """Base class. `switches` lists the hand-overs of the current episode (empty for single policies)."""
 
     name: str = "policy"
+    # Seconds the loop adds to its horizon (`LoopConfig.max_seconds`) for this policy: a second attempt's
+    # time (the hybrid's planner scoop after an empty learned one, `workbench.execution.payload`).
+    retry_seconds: float = 0.0
 
     def __init__(self) -> None:
         self.switches: list[Switch] = []

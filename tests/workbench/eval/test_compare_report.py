@@ -256,3 +256,21 @@ def test_failures_say_where_and_why_each_policy_fails():
     assert f["learned"]["cells"] == ["s1", "s2", "grid_0_0"]  # named positions first, then the grid
     assert f["learned"]["by_scene"] == {"yellow/high": [3, 4]}
     assert f["planner"]["causes"] == {"planner failure": 1}
+
+
+def test_the_payload_check_is_scored_against_the_learned_outcome_of_the_same_case():
+    from workbench.eval.report import payload_checks
+
+    grain = 0.0044
+    learned = [_row("learned", "grid_1_1", k, ok, g) for k, (ok, g) in enumerate([(True, 20), (False, 3), (False, 0),
+                                                                                  (True, 6)])]
+    # Weighed at the learned scoop's end: 20 grains pass; 3 grains and a stuck spoon (2 N) are caught; a success
+    # that weighed 4 grains (6 after the lift: grains still settling into the spoon) is sent to the planner
+    # needlessly, yet weighs more than either failure: the ranking is perfect. A hybrid run that was not weighed
+    # (handed over earlier) is not paired.
+    hybrid = [_row("hybrid-payload", "grid_1_1", k, True, 20, payload_n=w)
+              for k, w in enumerate([20 * grain, 3 * grain, 2.0, 4 * grain])]
+    rows = learned + hybrid + [_row("hybrid", "grid_1_1", 0, True, 20), _row("planner", "grid_1_1", 0, True, 14)]
+    (check,) = payload_checks(rows).values()
+    assert check == {"weighed": 4, "learned_failures": 2, "caught": 2, "needless": 1, "auroc": 1.0}
+    assert payload_checks(hybrid) == {}  # no learned runs to score against

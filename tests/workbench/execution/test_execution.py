@@ -79,12 +79,19 @@ def test_hybrid_keeps_the_learned_policy_at_a_demonstrated_position(tiny_models)
     learned, _ = _run("learned", root / "lstm.pt", **cell)
     # The placement check keeps the learned policy at its own position, and through the bilateral executor the
     # tiny LSTM's scoop stays under the force check's limit (measured: peak 9 N against 22 N, no protective stop):
-    # nothing hands over, and the hybrid is the learned policy tick for tick, its outcome included (this tiny
-    # LSTM misses: 0 grains). The force hand-over itself: test_hybrid.py; the placement one: the grid_9_0 test below.
-    assert result.switches == [] and result.ticks_by_policy == {"learned": len(result.log)}
+    # nothing hands over while it scoops, and the hybrid is the learned policy tick for tick. This tiny LSTM misses
+    # (0 grains): the payload check weighs the empty spoon on the wrist F/T at the scoop's end (the F/T is
+    # gravity-compensated: it reads the payload alone, here under 5 mN) and the planner scoops again, in the time
+    # the loop adds for it. The force hand-over itself: test_hybrid.py; the placement one: the grid_9_0 test below.
+    assert not learned.outcome.success and [s["kind"] for s in result.switches] == ["payload"], result.switches
+    assert result.info["payload_n"] < 0.005 and "the planner scoops again" in result.switches[0]["reason"]
     assert result.safety["peak_force"] < result.info["force_limit"] and not result.safety["protective_stops"]
-    np.testing.assert_array_equal([e["target"] for e in result.log], [e["target"] for e in learned.log])
-    assert result.outcome == learned.outcome
+    # The learned run's last tick says done; there the hybrid holds and weighs for 1 s (10 ticks), then hands over.
+    learned_ticks = len(learned.log) - 1
+    np.testing.assert_array_equal([e["target"] for e in result.log[:learned_ticks]],
+                                  [e["target"] for e in learned.log[:learned_ticks]])
+    assert result.ticks_by_policy["learned"] == learned_ticks + 10 and result.ticks_by_policy["planner"] > 0
+    assert result.outcome.success and result.duration > 13.0  # past the loop's 13 s horizon: the retry's time
 
 
 def test_hybrid_with_the_confidence_gate_completes_the_scoop_at_a_demonstrated_position(tiny_models):

@@ -13,6 +13,7 @@ from learners.confidence import Calibration, Confidence, Threshold
 from workbench.errors import UserError
 from workbench.execution.hybrid import HybridPolicy
 from workbench.execution.learned import LearnedPolicy
+from workbench.execution.payload import DEFAULT_PAYLOAD, GRAIN_WEIGHT_N, RETRY_S, PayloadCheck
 from workbench.execution.policy import Action, Observation, Policy
 
 RATE_HZ = 30.0
@@ -95,7 +96,7 @@ def test_defaults_are_the_confidence_gate_two_times_for_three_ticks_and_no_hand_
     assert (hybrid.margin, hybrid.persistence, hybrid.gate.patience) == (2.0, 3, None)
     assert hybrid.gate_mode == "confidence" and hybrid.signals is None
     assert hybrid.diagnostics()["gate"] == {"mode": "confidence", "margin": 2.0, "persistence": 3, "signals": None,
-                                            "source": "arguments"}
+                                            "source": "arguments", "payload": PayloadCheck().stamp()}
 
 
 def test_a_single_spike_or_a_signal_below_the_margin_never_hands_over():
@@ -305,3 +306,55 @@ def test_the_force_check_holds_the_learner_to_its_demonstrations_largest_press(n
 def test_a_force_margin_that_is_not_positive_is_refused():
     with pytest.raises(UserError, match="force_margin must be positive"):
         _hybrid([0.5], force_margin=0.0)
+
+
+def _weighed(newtons: float, gate: str = "confidence", ticks: int = 25, payload=DEFAULT_PAYLOAD):
+    """A hybrid whose learned scoop ends at 1 s, run at 10 Hz with the wrist reading a steady ``newtons`` (sensor
+    frame, |F| the weight): its actions and the hybrid."""
+    predictor, planner = StubPredictor([0.5]), StubPlanner()
+    hybrid = HybridPolicy(LearnedPolicy(predictor, horizon_s=1.0), planner, gate=gate, payload=payload)
+    hybrid.reset()
+    actions = []
+    for k in range(ticks):
+        q = np.full(6, 0.01 * k)  # the arm still moving: the hold keeps the pose of the scoop's last tick
+        wrench = np.array([0.0, newtons * 0.6, -newtons * 0.8, 0.0, 0.0, 0.0])
+        actions.append(hybrid.act(Observation(k / 10, np.zeros((130, 130, 3), np.uint8),
+                                              np.zeros((130, 130), np.float32), q, wrench)))
+        if actions[-1].done:
+            break
+    return actions, hybrid, planner
+
+
+def test_a_spoon_that_carries_barley_is_weighed_and_the_scoop_ends_learned():
+    # 12 grains: the learned scoop ends at 1 s, the pose of that tick is held for the 1 s weighing, then done.
+    actions, hybrid, planner = _weighed(12 * GRAIN_WEIGHT_N)
+    assert [a.source for a in actions] == ["learned"] * 21
+    assert actions[-1].done and not any(a.done for a in actions[:-1])
+    assert [a.info.get("phase") for a in actions[10:]] == ["weigh"] * 11
+    np.testing.assert_array_equal(actions[-1].joint_target, np.full(6, 0.1))
+    assert hybrid.switches == [] and planner.starts == []
+    assert hybrid.diagnostics()["payload_n"] == pytest.approx(12 * GRAIN_WEIGHT_N)
+    assert hybrid.retry_seconds == RETRY_S
+
+
+@pytest.mark.parametrize("newtons,says", [(0.0005, "came up with 0.5 mN"), (3 * GRAIN_WEIGHT_N, "~3.0 grains"),
+                                          (4.0, "not free at the learned scoop's end")])
+@pytest.mark.parametrize("gate", ["confidence", "payload"])
+def test_an_empty_or_stuck_spoon_goes_to_the_planner_for_a_fresh_scoop(newtons, says, gate):
+    actions, hybrid, planner = _weighed(newtons, gate=gate)
+    assert [a.source for a in actions] == ["learned"] * 20 + ["planner"] * 5 and not any(a.done for a in actions)
+    (switch,) = hybrid.switches
+    assert (switch.kind, switch.from_policy, switch.to_policy) == ("payload", "learned", "planner")
+    assert says in switch.reason and planner.starts == [pytest.approx(2.0)]
+    assert hybrid.wants_images()  # the planner perceived the bowl in the crop of the tick it took over at
+
+
+def test_the_payload_gate_leaves_the_learned_signals_alone_and_no_check_finishes_at_the_horizon():
+    hybrid, _, _ = _hybrid([9.0], gate="payload")
+    _run(hybrid, 10)
+    assert hybrid.switches == [] and not hybrid.watches_signals and not hybrid.watches_placement
+    actions, hybrid, planner = _weighed(0.0, payload=None)
+    assert len(actions) == 11 and actions[-1].done and hybrid.switches == [] and hybrid.retry_seconds == 0.0
+    assert "payload_n" not in hybrid.diagnostics()
+    with pytest.raises(ValueError, match="0 < window_s"):
+        PayloadCheck(window_s=2.0)

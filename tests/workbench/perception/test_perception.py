@@ -116,6 +116,26 @@ def test_bowl_within_1cm_with_the_spoon_over_it(cells, offset):
 
 
 @pytest.mark.parametrize("bowl", BOWL_NAMES)
+def test_the_barley_surface_is_the_barleys_with_the_spoon_held_over_the_bowl(cells, bowl):
+    # What a hybrid's planner perceives after an empty learned scoop: the spoon 4 cm over the rim, inside the
+    # bowl's inner circle. Counted as barley it raised the planned dip (measured at yellow/low: 3-4 grains
+    # where the same retry planned on the barley took 6-8).
+    from workbench.perception.surface import barley_surface_from_depth
+    from workbench.planning.scoop import true_barley_surface_z
+
+    cell = cells[bowl]
+    truth = true_barley_surface_z(cell.grain_positions(), cell.bowl_xy, bowl)
+    rim = cell.bowl_shape.floor + cell.bowl_shape.depth
+    _spoon_over(cell, np.array([*cell.bowl_xy, rim + 0.04]))
+    try:
+        rgb, depth = cell.camera.capture()
+        surface = barley_surface_from_depth(depth, cell.camera, locate_bowl(rgb, depth, cell.camera))
+    finally:
+        cell.reset_arms()
+    assert abs(surface - truth) < 0.01, f"surface {surface:.3f} m against the barley's {truth:.3f} m"
+
+
+@pytest.mark.parametrize("bowl", BOWL_NAMES)
 @pytest.mark.parametrize("gain,gamma", [(0.45, 1.0), (1.0, 1.6), (1.25, 0.8)], ids=["dim", "dark_gamma", "bright"])
 def test_bowl_within_1cm_under_other_lighting(cells, bowl, gain, gamma):
     """Shading scales the channels (and a camera's gamma curves them): hue and saturation hold up."""
