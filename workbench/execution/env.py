@@ -37,9 +37,17 @@ from learners.episodes.spec import CROP_SIZE
 from workbench.errors import UserError
 from workbench.execution.loop_config import LoopConfig, make_servo
 from workbench.execution.registration import ENV_ID
+from workbench.sim.camera import KinectConfig
 from workbench.sim.cell import CellConfig, ScoopCell
 from workbench.sim.geometry import UR5_LIMIT_LOWER, UR5_LIMIT_UPPER
 from workbench.sim.outcome import scoop_outcome
+
+# The observation's finite bounds (Gymnasium's checker, and every RL library, advise against infinite ones): depth
+# up to the Kinect's far plane; the wrench within a UR-class wrist F/T's rated range (Robotiq FT 300-S: +-300 N,
+# +-30 N m), beyond which the reading saturates as the sensor's own does. The protective stop reads the
+# unclipped wrench; only this API's observation is clipped.
+DEPTH_MAX_M = KinectConfig().far
+FT_RANGE = np.array([300.0, 300.0, 300.0, 30.0, 30.0, 30.0], dtype=np.float32)
 
 
 class ScoopEnv(gymnasium.Env):
@@ -48,9 +56,10 @@ class ScoopEnv(gymnasium.Env):
 
     Observation (`spaces.Dict`):
         rgb: (130,130,3) uint8 Kinect crop.
-        depth: (130,130) float32 Kinect depth crop, metres (0 = no reading).
+        depth: (130,130) float32 Kinect depth crop, metres (0 = no reading), at most `DEPTH_MAX_M` (4.5).
         joint_pos: (6,) float32 slave joint angles, rad, within the UR5 limits.
-        ft: (6,) float32 wrist wrench, gravity-compensated, sensor frame (N, N m).
+        ft: (6,) float32 wrist wrench, gravity-compensated, sensor frame (N, N m), within `FT_RANGE`.
+    For RL libraries (actions in [-1, 1], depth as a uint8 image): `workbench.execution.rl.make_rl_env`.
     Action: (6,) float32 slave joint target, rad, a Box over the UR5 limits (clipped to them, and
         approached at no more than 180 deg/s); a NaN or infinite angle is refused (ValueError).
     Reward: 1.0 on the step that ends the episode when the scoop succeeds (at least
@@ -89,9 +98,9 @@ class ScoopEnv(gymnasium.Env):
         self.action_space = spaces.Box(lower, upper, shape=(6,), dtype=np.float32)
         self.observation_space = spaces.Dict({
             "rgb": spaces.Box(0, 255, shape=(CROP_SIZE, CROP_SIZE, 3), dtype=np.uint8),
-            "depth": spaces.Box(0.0, np.inf, shape=(CROP_SIZE, CROP_SIZE), dtype=np.float32),
+            "depth": spaces.Box(0.0, DEPTH_MAX_M, shape=(CROP_SIZE, CROP_SIZE), dtype=np.float32),
             "joint_pos": spaces.Box(lower, upper, shape=(6,), dtype=np.float32),
-            "ft": spaces.Box(-np.inf, np.inf, shape=(6,), dtype=np.float32),
+            "ft": spaces.Box(-FT_RANGE, FT_RANGE, shape=(6,), dtype=np.float32),
         })
         self.cell = None  # built by reset()
         self._servo = None
@@ -253,11 +262,12 @@ class ScoopEnv(gymnasium.Env):
         arm = self.cell.slave
         # Position control can overshoot a limit by a hair; the space promises the limits.
         joint_pos = np.clip(sensed["joint_pos"], arm.LOWER, arm.UPPER)
-        return {"rgb": sensed["rgb"], "depth": sensed["depth"], "joint_pos": joint_pos.astype(np.float32),
-                "ft": sensed["ft"].astype(np.float32)}
+        return {"rgb": sensed["rgb"], "depth": np.minimum(sensed["depth"], np.float32(DEPTH_MAX_M)),
+                "joint_pos": joint_pos.astype(np.float32),
+                "ft": np.clip(sensed["ft"].astype(np.float32), -FT_RANGE, FT_RANGE)}
 
     def _info(self) -> dict:
         return {"t": self._servo.t, "seed": self.cell.config.seed, "bowl_xy": [float(v) for v in self.cell.bowl_xy]}
 
 
-__all__ = ["ENV_ID", "ScoopEnv"]
+__all__ = ["DEPTH_MAX_M", "ENV_ID", "FT_RANGE", "ScoopEnv"]

@@ -18,14 +18,34 @@ from workbench.sim.cell import CellConfig, ScoopCell
 FAST = {"bowl": "green", "volume": "low", "bowl_xy": (0.5, 0.0), "renderer": "tiny"}
 
 
-# Gymnasium's advice for learning agents (normalised action boxes, finite bounds), not API errors: the
-# action is a joint target in radians and depth/wrench have no physical upper bound.
-@pytest.mark.filterwarnings("ignore:.*symmetric and normalized space", "ignore:.*infinity")
+# Gymnasium's advice for learning agents (a normalised action box), not an API error: this env's action is a
+# joint target in radians (make_rl_env rescales it; the test below). Any other warning fails the test.
+@pytest.mark.filterwarnings("error", "ignore:.*symmetric and normalized space")
 def test_check_env_passes_through_the_registry():
     env = gymnasium.make(ENV_ID, max_seconds=0.5, **FAST)  # 5 steps: check_env never reaches the horizon
     try:
         assert isinstance(env.unwrapped, ScoopEnv)
         check_env(env.unwrapped)  # render modes too, through env.spec
+    finally:
+        env.close()
+
+
+@pytest.mark.filterwarnings("error")
+def test_the_rl_form_passes_gymnasiums_and_stable_baselines3s_checks_without_a_warning():
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    from workbench.execution.rl import make_rl_env
+
+    env = make_rl_env(max_seconds=0.5, **FAST)
+    try:
+        # Gymnasium's checker is for the raw env (the test above); SB3's takes the wrapped one an agent trains on.
+        sb3_check_env(env)  # warnings are errors here: a normalised action box, finite bounds, uint8 images
+        assert env.action_space.low.tolist() == [-1.0] * 6 and env.action_space.high.tolist() == [1.0] * 6
+        obs, _ = env.reset(seed=2)
+        assert obs["depth"].shape == (130, 130, 1) and obs["depth"].dtype == np.uint8
+        assert 100 < np.median(obs["depth"]) < 200  # the table at ~1.57 m: level ~146 of the 1-2 m window
+        _, _, _, _, info = env.step(np.ones(6, np.float32))  # +1: every joint's upper limit
+        np.testing.assert_allclose(info["joint_target"], env.unwrapped.action_space.high, rtol=1e-6)
     finally:
         env.close()
 
@@ -110,3 +130,12 @@ def test_a_fresh_interpreter_makes_the_env_after_importing_workbench():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().endswith("ScoopEnv")
+
+
+def test_depth_levels_keep_the_order_of_the_metres_and_the_missing_readings():
+    from workbench.execution.rl import DepthImage, depth_to_uint8
+
+    metres = np.array([[0.0, 0.5, 1.0, 1.0039, 1.5, 1.99, 2.0, 4.5]], np.float32)
+    assert depth_to_uint8(metres)[0, :, 0].tolist() == [0, 1, 1, 2, 128, 252, 255, 255]
+    with pytest.raises(ValueError, match="0 < near < far"):
+        DepthImage(ScoopEnv(**FAST), window=(2.0, 1.0))
