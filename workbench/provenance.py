@@ -66,13 +66,21 @@ def session(seconds: float, code: dict | None = None) -> dict:
 PROVENANCE = "provenance.json"  # every session of a run folder: command, seconds, commit (tools/readme.py reads it)
 
 
-def append_session(out: Path, seconds: float, code: dict | None = None, **extra) -> list[dict]:
-    """Add this session to `out/provenance.json` (kept with the earlier sessions of the folder, so a resumed
-    run keeps the first one's time); ``code``: `git_state()` at the command's start (a long run outlives
-    commits); `extra` keys are written beside "sessions". Returns the sessions."""
+def sidecar(target: Path) -> Path:
+    """Where a command whose output is one file keeps its sessions: beside it, `NAME.provenance.json`
+    (`lstm.pt` -> `lstm.provenance.json`, as its gate file is `lstm.gate.json`)."""
+    return Path(target).with_suffix(".provenance.json")
+
+
+def append_session(out: Path, seconds: float, code: dict | None = None, file: Path | None = None,
+                   **extra) -> list[dict]:
+    """Add this session to `out/provenance.json` (`file`: that file instead, e.g. a `sidecar`), kept with the
+    earlier sessions there, so a resumed run keeps the first one's time; ``code``: `git_state()` at the
+    command's start (a long run outlives commits); `extra` keys are written beside "sessions". Returns the
+    sessions."""
     import json
 
-    path = Path(out) / PROVENANCE
+    path = Path(file) if file is not None else Path(out) / PROVENANCE
     try:
         stored = json.loads(path.read_text())
         sessions = [s for s in stored["sessions"] if isinstance(s.get("seconds"), (int, float))]

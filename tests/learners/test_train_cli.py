@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 
 import h5py
@@ -66,6 +67,9 @@ def test_train_dcae_then_lstm_end_to_end(tiny, tmp_path, capsys):
     out = capsys.readouterr().out
     assert "wrote" in out and "thresholds novelty" in out and "thresholds surprise" in out
     assert "ensemble of 2 LSTMs" in out and "feature_novelty" in out
+    for name in ("DCAE", "LSTM"):  # each checkpoint's session beside it (the command is sys.argv: pytest's here)
+        (session,) = json.loads((tmp_path / f"{name}.provenance.json").read_text())["sessions"]
+        assert {"command", "commit", "seconds", "cpu"} <= set(session) and session["seconds"] > 0
 
     levers = tmp_path / "LSTM_levers.pt"
     rc = cli.main(["train", "lstm", "--data", str(tiny), "--experiment", "A1-A7r_s1s4", "--dcae", str(dcae_out),

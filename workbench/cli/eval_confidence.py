@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
 from workbench.cli import arg_types
@@ -52,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
     from workbench.eval.confidence import evaluate_confidence
     from workbench.eval.confidence_report import markdown_table
     from workbench.eval.evaluation import grid_positions
+    from workbench.provenance import append_session, git_state
 
     input_file(args.lstm, "--lstm", "train it with `workbench train lstm`")
     input_file(args.dcae, "--dcae", "train it with `workbench train dcae`, or leave --dcae out")
@@ -63,12 +65,15 @@ def run(args: argparse.Namespace) -> int:
     if args.grid_step:
         positions += [p for p in grid_positions(args.grid_step) if p not in positions]
     output_dir(args.out)
+    started, code = time.perf_counter(), git_state()
     print(f"{len(positions) * args.trials} learned runs: {len(positions)} positions x {args.trials} trial(s) "
           f"-> {args.out}")
     report = evaluate_confidence(args.lstm, args.dcae, positions, args.out, trials=args.trials, seed=args.seed,
                                  window_s=args.horizon_s, workers=args.workers, progress=tqdm,
                                  overwrite=args.overwrite, safety=safety_from_args(args))
+    append_session(args.out, time.perf_counter() - started, code, workers=args.workers,
+                   runs=len(positions) * args.trials)
     print(markdown_table(report), end="")
-    for name in ("confidence.json", "confidence.md", "roc.png"):
+    for name in ("confidence.json", "confidence.md", "roc.png", "provenance.json"):
         print(f"wrote {args.out / name}")
     return 0

@@ -67,8 +67,11 @@ def run(args: argparse.Namespace) -> int:
 
     for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):  # before numpy is imported: one thread
         os.environ.setdefault(name, "1")
+    import time
+
     from workbench.data.generate import run_generate
     from workbench.data.generate_config import GenerateConfig
+    from workbench.provenance import append_session, git_state, sidecar
     from workbench.text import plural
 
     for path in args.sources:
@@ -80,14 +83,18 @@ def run(args: argparse.Namespace) -> int:
                             volume=args.volume, seed=args.seed, rate_hz=args.rate)
     print(f"{plural(len(config.tasks()), 'demonstration')} to generate at {plural(len(config.positions), 'position')} "
           f"-> {args.out} ({plural(args.workers, 'worker')})")
+    started, code = time.perf_counter(), git_state()
     report = run_generate(config, workers=args.workers, backend=args.backend, progress=not args.no_progress,
                           remove_parts=args.remove_parts)
+    # Each session's command, commit and time beside the file (a resumed generation keeps the earlier ones).
+    append_session(Path(args.out).parent, time.perf_counter() - started, code, file=sidecar(args.out),
+                   workers=args.workers, backend=args.backend, attempted=report["attempted"], kept=report["kept"])
     rejected = ", ".join(f"{reason} {n}" for reason, n in report["rejected"].items()) or "none"
     print(f"kept {report['kept']} of {report['attempted']} ({plural(report.get('episodes_in_file', 0), 'episode')} in "
           f"{args.out}); rejected: {rejected}")
     print("kept by bowl/volume: " + ", ".join(f"{k} {v}" for k, v in report["by_scene"].items()))
     print(f"this run: {report['seconds_this_run']:.0f} s, {report['seconds_per_attempt_this_run']:.1f} s per "
-          f"attempt; report: {args.out}.report.json (and .report.png)")
+          f"attempt; report: {args.out}.report.json (and .report.png), sessions: {sidecar(args.out)}")
     note = shards_line(args.out, args.remove_parts)
     if note:
         print(note)

@@ -12,6 +12,7 @@ torch is imported inside the command functions only, so `workbench --help` stays
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from learners.configs import (
     RECOMMENDED_POSITION_WEIGHT,
@@ -206,6 +207,7 @@ def _report(kind: str, result) -> None:
 
 def run_dcae(args: argparse.Namespace) -> int:
     _check_before_training(args)  # before torch is imported: a refusal is instant
+    started, code = _session_start()
     from learners.jobs import train_dcae_job
     from learners.train import DCAETrainConfig
     from workbench.perception.spoon import episode_spoon_masks
@@ -222,7 +224,17 @@ def run_dcae(args: argparse.Namespace) -> int:
     print(f"DCAE: {result.summary['train_images']} training and {result.summary['held_out_images']} held-out crops, "
           f"{result.summary['images_per_s']:.0f} images/s ({result.summary['precision']})")
     _report("DCAE", result)
+    _record_session(args, started, code)
     return 0
+
+
+def _record_session(args: argparse.Namespace, started: float, code: dict) -> None:
+    """The command, its commit and time beside the checkpoint (`MODEL.provenance.json`; a retraining adds one)."""
+    import time
+
+    from workbench.provenance import append_session, sidecar
+
+    append_session(Path(args.out).parent, time.perf_counter() - started, code, file=sidecar(args.out))
 
 
 def _calibration(args: argparse.Namespace) -> CalibrationConfig:
@@ -230,8 +242,17 @@ def _calibration(args: argparse.Namespace) -> CalibrationConfig:
     return CalibrationConfig(holdout=args.holdout, quantile=args.quantile, low_quantile=low)
 
 
+def _session_start() -> tuple[float, dict]:
+    import time
+
+    from workbench.provenance import git_state
+
+    return time.perf_counter(), git_state()
+
+
 def run_lstm(args: argparse.Namespace) -> int:
     _check_before_training(args)  # before torch is imported: a refusal is instant
+    started, code = _session_start()
     from learners.jobs import train_lstm_job
     from learners.lstm import LSTMConfig
     from learners.train import LSTMTrainConfig
@@ -259,6 +280,7 @@ def run_lstm(args: argparse.Namespace) -> int:
     print(f"LSTM: {result.summary['train_episodes']} training and {result.summary['held_out_episodes']} held-out "
           f"episodes; one-step joint error {result.summary['one_step_joint_mae_rad']:.4f} rad{ensemble}")
     _report("LSTM", result)
+    _record_session(args, started, code)
     if args.closed_loop:
         from tqdm import tqdm
 

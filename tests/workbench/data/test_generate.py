@@ -68,6 +68,9 @@ def test_generate_moves_a_demonstration_to_new_bowls_and_records_what_succeeds(s
     assert main(args) == 0
     again = json.loads((tmp_path / "generated.h5.report.json").read_text())
     assert all(a["skipped"] for a in again["attempts"].values()) and again["kept"] == report["kept"]
+    # Both sessions beside the file: the command and its commit (what a result of record cites).
+    sessions = json.loads((tmp_path / "generated.provenance.json").read_text())["sessions"]
+    assert len(sessions) == 2 and {"command", "commit", "seconds"} <= set(sessions[0])
 
 
 def test_generate_refuses_what_it_cannot_do(source, tmp_path):

@@ -135,6 +135,7 @@ def test_scores_signals_and_the_rule_and_resumes(tmp_path, lstm, monkeypatch, ca
     assert report["totals"] == {"runs": 4, "failed": 2, "succeeded": 2, "misses": {"rim": 2, "lowest": 0}}
     assert report["eval_info"]["overall"]["pc_success"] == 50.0  # lerobot-eval's fields, also in eval_info.json
     assert json.loads((out / "eval_info.json").read_text())["overall"]["n_episodes"] == 4
+    assert {"command", "commit", "seconds"} <= set(json.loads((out / "provenance.json").read_text())["sessions"][0])
     novelty, rule = report["signals"]
     assert novelty["name"] == "novelty" and novelty["kind"] == "signal" and novelty["auroc"] == 1.0
     assert novelty["lead_time_s"] == {"median": pytest.approx(0.7), "count": 2, "values": [0.7, 0.7]}
