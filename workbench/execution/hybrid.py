@@ -53,7 +53,8 @@ class HybridPolicy(Policy):
        this check and says so in `notes` and `diagnostics()`.
     4. protective stop: a stop tripped while the learned policy was in control (an impact, faster than
        the 10 Hz signals) hands over at the next tick, from the backed-off pose.
-    5. payload, when the learned scoop is over (its horizon): the pose is held and the spoon weighed on the
+    5. payload, when the learned scoop is over (its horizon): the spoon is lifted straight up (the planner's
+       kinematics: `PlannerPolicy.lift`), held and weighed on the
        wrist F/T (`workbench.execution.payload`); a spoon that came up with less than the success criterion's
        barley, or that is not free, goes to the planner for a fresh scoop (`payload=None`: off). The episode
        then needs the planner's time too: `retry_seconds` says how much the loop adds to its horizon.
@@ -204,6 +205,7 @@ class HybridPolicy(Policy):
         self._checked_placement = False
         self._wrenches: list[np.ndarray] = []
         self._hold: np.ndarray | None = None  # the pose the spoon is weighed in
+        self._lift = None  # the timed straight lift before the weighing (None: weighed where it is)
         self._weigh_start = 0.0
         self._weighing: list[np.ndarray] = []  # the wrist wrenches read in the weighing window
         self.weighed: float | None = None  # the payload's weight, N (None: not weighed this episode)
@@ -249,9 +251,8 @@ class HybridPolicy(Policy):
                 self.mode = "learned"
             if self.mode == "learned":
                 action = self.learned.action(observation, prediction)
-                if action.done and self.payload is not None:  # the learned scoop is over: weigh it
-                    self.mode, self._weigh_start = "weighing", observation.t
-                    self._hold = np.asarray(observation.joint_pos, dtype=float).copy()
+                if action.done and self.payload is not None:  # the learned scoop is over: lift and weigh it
+                    self._start_weighing(observation)
                     return self._weigh(observation)
                 return action
         return self._planner_act(observation)
@@ -260,12 +261,23 @@ class HybridPolicy(Policy):
         action = self.planner.act(observation)
         return Action(action.joint_target, "planner", action.done, action.info)
 
+    def _start_weighing(self, observation: Observation) -> None:
+        self.mode, self._weigh_start = "weighing", observation.t
+        q = np.asarray(observation.joint_pos, dtype=float).copy()
+        self._lift = self.planner.lift(observation, self.payload.lift_m) if self.payload.lift_m > 0 else None
+        self._hold = q if self._lift is None else np.asarray(self._lift.sample(self._lift.duration)).reshape(-1)
+
     def _weigh(self, observation: Observation) -> Action:
-        """Check 5: hold the learned scoop's last pose, read the wrist, then finish or hand over."""
+        """Check 5: lift the learned scoop, hold it, read the wrist, then finish or hand over."""
         elapsed = observation.t - self._weigh_start
-        if self.payload.in_window(elapsed):
+        rising = self._lift.duration if self._lift is not None else 0.0
+        if elapsed < rising - 1e-6:  # the target leads by a prediction period, as the planner's does
+            target = self._lift.sample(min(elapsed + self.planner.lookahead_s, rising))
+            return Action(np.asarray(target, dtype=float).reshape(-1), "learned", info={"phase": "lift"})
+        held = elapsed - rising
+        if self.payload.in_window(held):
             self._weighing.append(np.asarray(observation.ft, dtype=float))
-        if not self.payload.over(elapsed):
+        if not self.payload.over(held):
             return Action(self._hold, "learned", info={"phase": "weigh"})
         self.weighed = weight(self._weighing)
         reason = self.payload.reason(self.weighed)

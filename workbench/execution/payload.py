@@ -4,10 +4,13 @@ No learned signal foresees the learned policy's failures at held-out positions w
 docs/results/grid_lstm/), but an empty spoon is plain to the wrist F/T once the arm holds still. The wrench
 the robot senses is gravity-compensated for the spoon (`UR5Arm.read_ft`), so at rest its force is the
 payload's weight: measured after the learned scoop, 20 grains read 0.088 N, 3 grains 0.0135 N and an empty
-spoon under 1 mN (a grain weighs 4.4 mN). The hybrid therefore holds the learned policy's last pose for
-`hold_s`, averages |F| over its last `window_s`, and hands the scoop to the planner for a fresh one when the
-weight is below the success criterion's barley (`SUCCESS_MIN_GRAINS` grains, 22 mN) or above what any
-spoonful weighs (`contact_n`: the spoon rests on something, so the reading is not a weight).
+spoon under 1 mN (a grain weighs 4.4 mN). The hybrid therefore lifts the spoon `lift_m` straight up from where
+the learned scoop left it (as the scoring lifts it: a scoop may end with the spoon still in the barley, whose
+support the F/T would read as a payload: measured at grid_0_0 green/low, 61 mN weighed in the barley and 3
+grains counted after the lift), holds it `hold_s`, averages |F| over the hold's last `window_s`, and hands the
+scoop to the planner for a fresh one when the weight is below the success criterion's barley
+(`SUCCESS_MIN_GRAINS` grains, 22 mN) or above what any spoonful weighs (`contact_n`: the spoon rests on
+something, so the reading is not a weight).
 
 The simulated sensor has no noise: a real wrist F/T resolves 10-60 mN, so on hardware the hold must be longer
 (averaging n samples divides the noise by sqrt(n)) or the criterion a fuller spoon.
@@ -34,30 +37,34 @@ class PayloadCheck:
     """When and how the spoon is weighed, and what counts as carrying barley.
 
     Attributes:
-        hold_s: the learned pose is held this long (the servo settles, loose grains fall off) before the verdict.
+        lift_m: the spoon is first lifted this far straight up (0: weighed where the learned scoop ended).
+        hold_s: the lifted pose is held this long (the servo settles, loose grains fall off) before the verdict.
         window_s: |F| is averaged over this last part of the hold.
         min_n: the lightest payload that passes, N (default: the success criterion's grains).
         contact_n: a reading above this is contact, not a payload, N (a heaped spoon is ~60 grains, 0.26 N).
     """
 
+    lift_m: float = 0.05
     hold_s: float = 1.0
     window_s: float = 0.5
     min_n: float = SUCCESS_MIN_GRAINS * GRAIN_WEIGHT_N
     contact_n: float = 1.0
 
     def __post_init__(self):
+        if self.lift_m < 0:
+            raise ValueError(f"the payload check's lift_m must be >= 0 m (got {self.lift_m})")
         if not 0 < self.window_s <= self.hold_s:
             raise ValueError(f"the payload check needs 0 < window_s ({self.window_s}) <= hold_s ({self.hold_s})")
         if not 0 <= self.min_n < self.contact_n:
             raise ValueError(f"the payload check needs 0 <= min_n ({self.min_n}) < contact_n ({self.contact_n})")
 
-    def in_window(self, elapsed: float) -> bool:
-        """Whether a reading `elapsed` seconds into the hold counts towards the weight."""
-        return elapsed >= self.hold_s - self.window_s - 1e-6
+    def in_window(self, held: float) -> bool:
+        """Whether a reading `held` seconds into the hold counts towards the weight."""
+        return held >= self.hold_s - self.window_s - 1e-6
 
-    def over(self, elapsed: float) -> bool:
-        """Whether the hold is over `elapsed` seconds after it began."""
-        return elapsed >= self.hold_s - 1e-6
+    def over(self, held: float) -> bool:
+        """Whether the hold is over `held` seconds after it began."""
+        return held >= self.hold_s - 1e-6
 
     def reason(self, weight_n: float) -> str | None:
         """Why a spoon weighing `weight_n` (N) goes to the planner; None: it carries barley."""

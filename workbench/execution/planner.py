@@ -87,17 +87,27 @@ class PlannerPolicy(Policy):
 
     def _retreat(self, planner, q: np.ndarray):
         """Lift the spoon head straight up (same orientation) until the arm is free: a timed joint line."""
-        from planners import time_parameterize
         from workbench.planning.scoop import ScoopPlanningError
 
-        pose = planner.world.tcp_matrix(q)
-        position, rotation = pose[:3, 3], pose[:3, :3]
         for rise in (0.02, 0.04, 0.06, 0.09, 0.12):
-            solution = planner.ik.solve(np.asarray(position) + [0.0, 0.0, rise], rotation, q)
-            if solution.success and planner.world.is_valid(solution.q):
-                return time_parameterize(np.vstack([q, solution.q]), planner.limits, dt=planner.dt,
-                                         velocity_scale=0.5, acceleration_scale=0.5)
+            line = _straight_lift(planner, q, rise, free=True)
+            if line is not None:
+                return line
         raise ScoopPlanningError("collision", "the arm is in collision and no straight lift of up to 12 cm frees it")
+
+    def lift(self, observation: Observation, rise: float):
+        """A timed straight lift of the spoon head by `rise` m (same orientation) from the observed joints, in
+        the planner's kinematics (its world for the bowl perceived in the observation's crop): the hybrid lifts
+        the learned scoop with it before weighing. None when no bowl is perceived or the lift is out of reach.
+        Leaves the planner's own plan alone."""
+        from workbench.perception.bowl import PerceptionError, locate_bowl
+
+        try:
+            estimate = locate_bowl(observation.rgb, observation.depth, self.camera, bowl=self.bowl)
+        except PerceptionError:
+            return None
+        planner = self._planner_for(self.bowl or estimate.bowl, estimate.xy)
+        return _straight_lift(planner, np.asarray(observation.joint_pos, dtype=float), rise, free=False)
 
     def wants_images(self) -> bool:
         return self.plan is None and self.failure is None  # it perceives once, before it plans
@@ -133,6 +143,19 @@ class PlannerPolicy(Policy):
         for planner in self._planners.values():
             planner.close()
         self._planners.clear()
+
+
+def _straight_lift(planner, q: np.ndarray, rise: float, free: bool):
+    """The spoon head `rise` m straight up from joints `q`, as a timed joint line at half the arm's limits; None
+    when IK finds no such pose (or, with `free`, the pose collides)."""
+    from planners import time_parameterize
+
+    pose = planner.world.tcp_matrix(q)
+    solution = planner.ik.solve(pose[:3, 3] + np.array([0.0, 0.0, rise]), pose[:3, :3], q)
+    if not solution.success or (free and not planner.world.is_valid(solution.q)):
+        return None
+    return time_parameterize(np.vstack([q, solution.q]), planner.limits, dt=planner.dt, velocity_scale=0.5,
+                             acceleration_scale=0.5)
 
 
 def take_over(planner, observation: Observation, switches: list[Switch]) -> None:

@@ -55,11 +55,17 @@ class StubPlanner(Policy):
     name = "planner"
     camera = None
     bowl = "yellow"
+    lookahead_s = 0.1
 
-    def __init__(self, failure: str | None = None):
+    def __init__(self, failure: str | None = None, lift=None):
         super().__init__()
         self.starts: list[float] = []
         self.failure, self._failure = None, failure
+        self.line, self.lifts = lift, []
+
+    def lift(self, observation: Observation, rise: float):
+        self.lifts.append((observation.t, rise))
+        return self.line
 
     def reset(self) -> None:
         self.failure = None
@@ -308,10 +314,23 @@ def test_a_force_margin_that_is_not_positive_is_refused():
         _hybrid([0.5], force_margin=0.0)
 
 
-def _weighed(newtons: float, gate: str = "confidence", ticks: int = 25, payload=DEFAULT_PAYLOAD):
+class StubLine:
+    """A timed straight lift: from the learned scoop's last pose to LIFTED_Q over `duration` s."""
+
+    def __init__(self, start: np.ndarray, duration: float = 0.5):
+        self.start, self.duration = start, duration
+
+    def sample(self, t: float) -> np.ndarray:
+        return self.start + (LIFTED_Q - self.start) * min(t / self.duration, 1.0)
+
+
+LIFTED_Q = np.full(6, 0.5)
+
+
+def _weighed(newtons: float, gate: str = "confidence", ticks: int = 30, payload=DEFAULT_PAYLOAD, lift=None):
     """A hybrid whose learned scoop ends at 1 s, run at 10 Hz with the wrist reading a steady ``newtons`` (sensor
     frame, |F| the weight): its actions and the hybrid."""
-    predictor, planner = StubPredictor([0.5]), StubPlanner()
+    predictor, planner = StubPredictor([0.5]), StubPlanner(lift=lift)
     hybrid = HybridPolicy(LearnedPolicy(predictor, horizon_s=1.0), planner, gate=gate, payload=payload)
     hybrid.reset()
     actions = []
@@ -334,7 +353,17 @@ def test_a_spoon_that_carries_barley_is_weighed_and_the_scoop_ends_learned():
     np.testing.assert_array_equal(actions[-1].joint_target, np.full(6, 0.1))
     assert hybrid.switches == [] and planner.starts == []
     assert hybrid.diagnostics()["payload_n"] == pytest.approx(12 * GRAIN_WEIGHT_N)
-    assert hybrid.retry_seconds == RETRY_S
+    assert hybrid.retry_seconds == RETRY_S and planner.lifts == [(1.0, 0.05)]  # no lift in reach: weighed in place
+
+
+def test_the_spoon_is_lifted_straight_up_before_it_is_weighed():
+    # The learned scoop may end in the barley, whose support the wrist reads as a payload: the planner's kinematics
+    # give a straight 5 cm lift (0.5 s here), followed with the planner's lead of one period, then the 1 s hold.
+    actions, hybrid, planner = _weighed(12 * GRAIN_WEIGHT_N, lift=StubLine(np.full(6, 0.1)))
+    phases = [a.info.get("phase") for a in actions[10:]]
+    assert phases == ["lift"] * 5 + ["weigh"] * 11 and actions[-1].done and hybrid.switches == []
+    np.testing.assert_allclose(actions[10].joint_target, np.full(6, 0.1 + 0.4 * 0.2))  # 0.1 s into the 0.5 s line
+    np.testing.assert_array_equal(actions[-1].joint_target, LIFTED_Q)
 
 
 @pytest.mark.parametrize("newtons,says", [(0.0005, "came up with 0.5 mN"), (3 * GRAIN_WEIGHT_N, "~3.0 grains"),
@@ -342,7 +371,7 @@ def test_a_spoon_that_carries_barley_is_weighed_and_the_scoop_ends_learned():
 @pytest.mark.parametrize("gate", ["confidence", "payload"])
 def test_an_empty_or_stuck_spoon_goes_to_the_planner_for_a_fresh_scoop(newtons, says, gate):
     actions, hybrid, planner = _weighed(newtons, gate=gate)
-    assert [a.source for a in actions] == ["learned"] * 20 + ["planner"] * 5 and not any(a.done for a in actions)
+    assert [a.source for a in actions] == ["learned"] * 20 + ["planner"] * 10 and not any(a.done for a in actions)
     (switch,) = hybrid.switches
     assert (switch.kind, switch.from_policy, switch.to_policy) == ("payload", "learned", "planner")
     assert says in switch.reason and planner.starts == [pytest.approx(2.0)]
