@@ -76,7 +76,7 @@ class HybridPolicy(Policy):
         locate: the placement check's bowl estimate, `locate(observation) -> (x, y) m or None` (not
             found); None: perception (`workbench.perception.bowl.locate_bowl`) through the planner's camera.
         force_margin: the force check's multiple of the demonstrations' largest filtered force.
-        gate: "confidence", "placement" or "both" (see above).
+        gate: "confidence", "placement", "both" or "payload" (see above).
         signals: the signals check 2 watches; None: every calibrated one the predictor emits.
         gate_source: where margin, persistence and signals came from (a gate file, "default"), for the log.
         payload: check 5's `PayloadCheck`, or None to finish with whatever the learned scoop carries.
