@@ -228,17 +228,23 @@ def comparison_tables(runs: list[Path], root: Path = ROOT, heading: bool = True)
         lines += [_prose(f"Regenerated from [`{rel}/report.md`]({rel}/report.md) ({len(results['cases'])} scoops: "
                         f"{len(positions)} positions x {len(seeds)} seeds, the bowl and volume alternating), the "
                         f"output of {_origin(prov)}. Success: its Wilson 95 % interval; grains per successful scoop: "
-                        f"mean; median [IQR]; yield: {yield_note}; reach: cases won / lost against the "
-                        f"planner on the same cells and seeds."),
-                 "| policy | success | grains per successful scoop | of the learned yield | won / lost vs planner | "
-                 "learned share | hand-overs by reason |", "|---|---|---|---|---|---|---|"]
+                        f"mean; median [IQR]; grains a scoop: the mean over every run, failures included; yield: "
+                        f"{yield_note}; reach: cases won / lost against the planner on the same cells and seeds."),
+                 "| policy | success | grains per successful scoop | grains a scoop | of the learned yield | "
+                 "won / lost vs planner | learned share | hand-overs by reason |", "|---|---|---|---|---|---|---|---|"]
         for policy, by_pos in sorted(results["summary"].items()):
             s, g = by_pos["all"], goals.get(policy, {})
             ratio = "–" if g.get("grains_ratio") is None or learned_yield is None else _pct(g["grains_ratio"])
             reasons = ", ".join(f"{r} {n}" for r, n in s["fallback_reasons"].items()) or "–"
-            lines.append(f"| {policy} | {_interval(s)} | {_grains_per_success(s, g)} | {ratio} | "
+            lines.append(f"| {policy} | {_interval(s)} | {_grains_per_success(s, g)} | {s['grains']:.1f} | {ratio} | "
                          f"{g.get('won_vs_planner', '–')} / {g.get('lost_vs_planner', '–')} | "
                          f"{_pct(s['learned_share'])} | {reasons} |")
+        for policy, c in (results.get("payload") or {}).items():
+            auroc = "–" if c["auroc"] is None else f"{c['auroc']:.2f}"
+            lines += ["", _prose(f"The payload check of {policy} against the learned policy's outcome in the same "
+                                 f"case: {c['weighed']} scoops weighed, {c['caught']} of the {c['learned_failures']} "
+                                 f"learned failures among them sent to the planner, {c['needless']} learned "
+                                 f"successes sent needlessly; AUROC of the weight for the learned failure {auroc}.")]
         if (run / "heatmap.png").is_file():
             lines += ["", f"![success per cell, one panel per policy]({rel}/heatmap.png)"]
         if (run / "grains_heatmap.png").is_file():
