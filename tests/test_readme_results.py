@@ -203,6 +203,6 @@ def test_from_takes_a_comparison_under_its_name_and_the_section_tabulates_it(too
     assert "30.0 grains per successful learned scoop at the LSTM's demonstrated positions (over 5)" in prose
     # mixed: 2/2 (Wilson 34-100 %), 24 grains a success = 80 % of the learned 30, won grid_0_0 from the planner
     assert "| mixed | 2/2 = 100 % (34–100 %) | 24.0; 24 [23–25] | 24.0 | 80 % | 1 / 0 | 0 % | – |" in section
-    assert "| planner | 1/2 = 50 % (9–91 %) | 10.0; 10 [10–10] | 33 % | 0 / 0 | 0 % | – |" in section
+    assert "| planner | 1/2 = 50 % (9–91 %) | 10.0; 10 [10–10] | 6.0 | 33 % | 0 / 0 | 0 % | – |" in section
     assert "docs/results/compare/demo_models/heatmap.png" in section
     assert "docs/results/compare/demo_models/grains_heatmap.png" in section
