@@ -88,7 +88,8 @@ def _origin(prov: dict) -> str:
         took += f" over {len(runs)} sessions (the first {first['seconds']:.0f} s)"
     cores = first.get("cpu_cores")
     on = f" on {cores} CPU cores" if cores else ""
-    return f"`{command}` at commit {commit} ({when}){took}{on}, {_executor(prov, when)}"
+    note = f" ({prov['note']})" if isinstance(prov.get("note"), str) else ""  # e.g. cases reused from another run
+    return f"`{command}` at commit {commit} ({when}){took}{on}{note}, {_executor(prov, when)}"
 
 
 BILATERAL_SINCE = "2026-12-22"  # the day the bilateral executor became the default (docs/execution.md)
@@ -241,10 +242,11 @@ def comparison_tables(runs: list[Path], root: Path = ROOT, heading: bool = True)
                          f"{_pct(s['learned_share'])} | {reasons} |")
         for policy, c in (results.get("payload") or {}).items():
             auroc = "–" if c["auroc"] is None else f"{c['auroc']:.2f}"
+            needless = f"{c['needless']} learned success{'' if c['needless'] == 1 else 'es'}"
             lines += ["", _prose(f"The payload check of {policy} against the learned policy's outcome in the same "
                                  f"case: {c['weighed']} scoops weighed, {c['caught']} of the {c['learned_failures']} "
-                                 f"learned failures among them sent to the planner, {c['needless']} learned "
-                                 f"successes sent needlessly; AUROC of the weight for the learned failure {auroc}.")]
+                                 f"learned failures among them sent to the planner, {needless} sent needlessly; "
+                                 f"AUROC of the weight for the learned failure {auroc}.").rstrip("\n")]
         if (run / "heatmap.png").is_file():
             lines += ["", f"![success per cell, one panel per policy]({rel}/heatmap.png)"]
         if (run / "grains_heatmap.png").is_file():
