@@ -186,10 +186,10 @@ def case_stamp(case: Case, loop: LoopConfig, horizon_s: float, fingerprints: dic
         stamp.update(horizon_s=horizon_s, checkpoints=fingerprints)
     mode = split_policy(case.policy)[1]
     if mode is not None:  # a gated policy: its gate, and the payload check every mode runs (with its retry)
-        from workbench.execution.payload import RETRY_S, PayloadCheck
+        from workbench.execution.payload import DEFAULT_PAYLOAD, RETRY_S
 
         stamp["gate"] = (gate or GateSettings()).stamp(mode)
-        stamp["payload_check"] = {**PayloadCheck().stamp(), "retry_s": RETRY_S}
+        stamp["payload_check"] = {**DEFAULT_PAYLOAD.stamp(), "retry_s": RETRY_S}
     return normalized(stamp)
 
 

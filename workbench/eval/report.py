@@ -258,8 +258,7 @@ def payload_checks(rows: list[dict]) -> dict[str, dict]:
         limits = PayloadCheck(**logged) if logged else PayloadCheck()
         handed = [limits.reason(r["payload_n"]) is not None for r, _ in pairs]
         failed = [not q["success"] for _, q in pairs]
-        # Lighter is worse; a spoon that is not free (contact) the worst of all.
-        scores = [1.0 if r["payload_n"] > limits.contact_n else -r["payload_n"] for r, _ in pairs]
+        scores = [limits.failure_score(r["payload_n"]) for r, _ in pairs]
         out[policy] = {"weighed": len(pairs), "learned_failures": sum(failed),
                        "caught": sum(h and f for h, f in zip(handed, failed, strict=True)),
                        "needless": sum(h and not f for h, f in zip(handed, failed, strict=True)),

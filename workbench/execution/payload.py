@@ -77,6 +77,11 @@ class PayloadCheck:
                     f"{1000 * self.min_n:.1f} mN of {SUCCESS_MIN_GRAINS} grains: the planner scoops again")
         return None
 
+    def failure_score(self, weight_n: float) -> float:
+        """How strongly a spoon weighing `weight_n` (N) says the scoop failed, as `reason` ranks it: lighter is
+        worse, and a spoon that is not free (`contact_n`) the worst of all (for an AUROC)."""
+        return 1.0 if weight_n > self.contact_n else -weight_n
+
     def stamp(self) -> dict:
         """What of the check determines a run (for a compare case's stamp)."""
         return {k: round(v, 6) for k, v in asdict(self).items()}
