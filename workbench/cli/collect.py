@@ -35,7 +35,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from workbench.data.collection import collect, experiment_plan
+    from workbench.data.collection import collect, collection_report_path, experiment_plan
+    from workbench.resume import read_report
     from workbench.text import plural
 
     positions = csv_list(args.positions, "--positions", "s1,s4") if args.positions is not None else None
@@ -47,6 +48,11 @@ def run(args: argparse.Namespace) -> int:
     summary = collect(plan, args.out, workers=args.workers, rate_hz=args.rate, progress=tqdm,
                       remove_parts=args.remove_parts)
     print(summary.format())
+    peaks = read_report(collection_report_path(args.out)).get("peak_force")
+    if peaks:
+        print(f"peak contact force over every physics step: largest {peaks['largest']:.1f} N, median "
+              f"{peaks['median']:.1f} N over {plural(peaks['episodes'], 'demonstration')} "
+              f"({collection_report_path(args.out)})")
     print(f"wrote {args.out}")
     note = shards_line(args.out, args.remove_parts)
     if note:

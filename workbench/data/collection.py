@@ -4,7 +4,10 @@ Experiment 1: 20 sequences at one position, 5 for each bowl x volume. Experiment
 20 at each of the 7 named positions (5 per bowl x volume). Each episode has a key
 ("exp2/s3/green/low/04") and a seed derived from it, so a collection is deterministic, its episodes
 can be recorded in any order by any worker, and a killed collection resumes with the episodes it
-has not finished (see `learners.episodes.store.EpisodeStore`). An episode already in the file is
+has not finished (see `learners.episodes.store.EpisodeStore`). ``OUT.report.json`` keeps what the episode file does
+not: each demonstration's peak contact force over every physics step (the quantity a run's ``peak_force`` and the
+protective stop read; the file's ``obs/reflected_force`` samples it at the recording rate and misses short
+impulses), grains, frames and seconds, merged over resumed sittings. An episode already in the file is
 reused only when it was recorded as planned now (seed, bowl, volume, position, bowl_xy): a file
 collected with another `--seed` is refused, naming the episode and the seed it was collected with.
 """
@@ -108,7 +111,37 @@ def record_one(plan: EpisodePlan, out: str, rate_hz: float) -> dict:
     store = EpisodeStore(out, env_args_from_cell(config, rate_hz=rate_hz))
     store.put(plan.key, demo.obs, demo.actions, episode_attrs(config, demo.outcome, "scripted"))
     return {"key": plan.key, "position": plan.position, "success": demo.outcome.success,
-            "grains": demo.outcome.in_spoon, "frames": demo.num_frames, "seconds": time.perf_counter() - start}
+            "grains": demo.outcome.in_spoon, "frames": demo.num_frames,
+            "peak_force": round(float(demo.safety.get("peak_force", 0.0)), 3),
+            "seconds": round(time.perf_counter() - start, 2)}
+
+
+def collection_report_path(out: Path) -> Path:
+    return Path(f"{out}.report.json")
+
+
+def write_collection_report(out: Path, results: list[dict]) -> dict:
+    """Merge this sitting's demonstrations into ``OUT.report.json`` (atomically) and return the report:
+    ``episodes`` {key: summary} and ``peak_force`` (largest, median, 90th percentile over the episodes there)."""
+    import json
+    import os
+
+    import numpy as np
+
+    from workbench.resume import read_report
+
+    path = collection_report_path(out)
+    episodes = dict(read_report(path).get("episodes", {}))
+    episodes.update({r["key"]: r for r in results})
+    peaks = np.array([e["peak_force"] for e in episodes.values() if "peak_force" in e], dtype=float)
+    report = {"episodes": dict(sorted(episodes.items())),
+              "peak_force": ({"largest": float(peaks.max()), "median": float(np.median(peaks)),
+                              "p90": float(np.quantile(peaks, 0.9)), "episodes": int(peaks.size)}
+                             if peaks.size else {})}
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(report, indent=1))
+    os.replace(tmp, path)
+    return report
 
 
 def _record_star(args) -> dict:
@@ -177,6 +210,7 @@ def collect(plan: list[EpisodePlan], out: Path, workers: int = 1, rate_hz: float
     try:
         for result in iterator:
             results.append(result)
+            write_collection_report(out, [result])  # each as it comes: a killed sitting keeps what it recorded
             if bar is not None:
                 # The same two fields as compare's bar: a running count over this run, and the last one.
                 ok = sum(r["success"] for r in results)

@@ -12,7 +12,8 @@ import pytest
 
 from learners.episodes.inspect import validate
 from workbench.cli import main
-from workbench.data.collection import collect, experiment_plan
+from workbench.data.collection import collect, collection_report_path, experiment_plan
+from workbench.resume import read_report
 
 
 def test_experiment_plans_match_the_paper():
@@ -59,6 +60,11 @@ def test_a_killed_collection_resumes_with_nothing_lost(tmp_path):
         assert sorted(f["data"][d].attrs["key"] for d in f["data"]) == sorted(p.key for p in plan)
         for d in f["data"].values():
             assert d.attrs["source"] == "scripted" and d["obs/rgb"].shape[1:] == (130, 130, 3)
+    # The report holds both sittings' demonstrations, the killed one's too, with the per-step peak force.
+    report = read_report(collection_report_path(out))
+    assert sorted(report["episodes"]) == sorted(p.key for p in plan)
+    peaks = [e["peak_force"] for e in report["episodes"].values()]
+    assert all(p > 0 for p in peaks) and report["peak_force"]["largest"] == max(peaks)
 
 
 def test_teleop_command_records_a_scripted_demo_with_video(tmp_path, capsys):

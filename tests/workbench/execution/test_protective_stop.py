@@ -132,3 +132,46 @@ def test_teleop_pushing_the_slave_into_the_table_is_stopped(cell_factory):
     assert safety["peak_force"] < 2 * 150.0
     k = int(round(stops[0]["t"] / cell.config.physics.time_step))
     assert max(z[k:k + 100]) > z[k] + 0.02  # backed off (up, along the table's push)
+
+
+class IntoThePoint(Policy):
+    """Scripted: every prediction tick, a joint target 3 cm further toward ``point`` (the TCP's), via the Jacobian,
+    and on past it: a policy gone wrong that drives the spoon into whatever is there."""
+
+    name = "into-point"
+
+    def __init__(self, arm, point):
+        super().__init__()
+        self.arm, self.point = arm, np.asarray(point, dtype=float)
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, observation) -> Action:
+        q = np.asarray(observation.joint_pos, dtype=float)
+        J = self.arm.tcp_jacobian(q)[:3]
+        towards = self.point - self.arm.tcp_pose()[0]
+        step = 0.03 * towards / max(np.linalg.norm(towards), 1e-9)
+        dq = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(3), step)
+        return Action(q + dq, "into-point", done=observation.t >= 4.0)
+
+
+@pytest.mark.parametrize("executor", ["bilateral", "servo"])
+def test_a_policy_driving_into_the_bowls_rim_is_held_under_the_limit(cell_factory, executor):
+    # The rim is the other hard thing a learned target can dive onto: 2 cm into its near wall, from the ready pose.
+    from workbench.sim.geometry import BOWLS
+
+    cell = cell_factory(bowl="yellow", volume="high", position="s1", seed=0)
+    shape = BOWLS["yellow"]
+    x, y = cell.config.resolved_bowl_xy
+    rim = np.array([x - shape.top_radius - shape.wall / 2, y, shape.floor + shape.depth - 0.02])
+    result = run_episode(cell, IntoThePoint(cell.slave, rim), LoopConfig(max_seconds=4.0, executor=executor))
+    safety = result.safety
+    assert safety["peak_force"] > 5.0, safety  # it did meet the rim (or the bowl) hard
+    limit = SafetyConfig().force_limit
+    if executor == "bilateral":  # every learned and planned run of record: the hand's push, held under the limit
+        assert safety["peak_force"] < 1.1 * limit and not safety["protective_stops"], safety
+    else:  # the paper's stiff servo meets the rim at the policy's 0.9 m/s: the impact's impulse outruns a
+        # reactive stop by ~20 % (180 N, as the table's in the test above), and the stop ends the run
+        assert safety["protective_stops"] and safety["stopped"] and not result.outcome.success
+        assert safety["peak_force"] < 2 * limit, safety
