@@ -8,6 +8,7 @@ from pathlib import Path
 
 from workbench.cli import arg_types
 from workbench.cli.help import examples
+from workbench.cli.learner_options import add_learner, check_learner
 from workbench.cli.paths import csv_list, input_file, output_dir
 from workbench.cli.safety_options import add_executor, add_force_limit, safety_from_args
 from workbench.errors import UserError
@@ -44,6 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=arg_types.seed, default=0,
                    help="base seed: trial k at the i-th position runs with seed + 1000 k + i (default: 0)")
     add_force_limit(p)
+    add_learner(p)
     add_executor(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--rerun", metavar="POLICIES",
@@ -74,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("learned and hybrid need --lstm LSTM.pt (train one with `workbench train lstm`)")
     for name in ("dcae", "lstm"):
         input_file(getattr(args, name), f"--{name}", f"train it with `workbench train {name}`")
+    check_learner(args.learner, args.lstm)
     # With --grid-step the named positions may be left out (--positions ''); otherwise none is no comparison.
     positions = ([t.strip() for t in args.positions.split(",") if t.strip()] if args.grid_step
                  else csv_list(args.positions, "--positions", "s1,s4,grid_3_7"))

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from workbench.cli.cell_options import add_cell_options, cell_config_from_args
 from workbench.cli.help import examples
+from workbench.cli.learner_options import add_learner, check_learner
 from workbench.cli.paths import input_file, number, output_file, require_display
 from workbench.cli.safety_options import add_executor, add_force_limit, safety_from_args
 from workbench.errors import UserError
@@ -72,6 +73,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--horizon", type=float, default=DEFAULT_HORIZON_S,
                    help="seconds the learned policy runs (default %(default)g)")
     add_force_limit(p)
+    add_learner(p)
     add_executor(p)
     add_cell_options(p, free_placement=True)
     p.set_defaults(func=run)
@@ -113,6 +115,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"the {args.policy} policy needs --lstm LSTM.pt (train one with `workbench train lstm`)")
     for name in ("dcae", "lstm"):
         input_file(getattr(args, name), f"--{name}", f"train it with `workbench train {name}`")
+    check_learner(args.learner, args.lstm)
     if args.gui:
         require_display("run --gui", "drop --gui (the run is headless by default; --record VIDEO.mp4 films it)")
     if args.record is not None:

@@ -452,3 +452,32 @@ def test_a_trained_lstm_is_judged_in_closed_loop_beside_its_one_step_error(tiny_
     assert summary["one_step_joint_mae_rad"] > 0
     assert json.loads((closed_loop_folder(lstm) / "closed_loop.json").read_text()) == summary
     assert "closed loop: " in format_summary(summary) and "one-step joint error" in format_summary(summary)
+
+
+def test_a_learner_selected_where_its_checkpoint_lacks_the_inputs_is_refused_in_one_line(tiny_models, tmp_path, capsys):
+    from learners.data import EpisodeFilter
+    from learners.jobs import train_lstm_job
+    from learners.lstm import LSTMConfig
+    from learners.train import LSTMTrainConfig
+    from workbench.cli import main
+    from workbench.cli.learner_options import check_learner
+
+    root, _ = tiny_models
+    force_out = tmp_path / "lstm_force_out.pt"
+    train_lstm_job([root / "demos.h5"], [EpisodeFilter()], root / "dcae.pt", force_out,
+                   model_config=LSTMConfig(force_dim=3, force_input=False, phase_input=True),
+                   train_config=LSTMTrainConfig(iterations=20, seed=0, progress=False, device="cpu", ensemble=1))
+    check_learner("force-aware", force_out)  # what it is: accepted
+    check_learner("paper", root / "lstm.pt")
+    for command in (["run", "--policy", "learned", "--position", "s1", "--log", str(tmp_path / "r.json")],
+                    ["compare", "--policies", "learned", "--positions", "s1", "--seeds", "1",
+                     "--out", str(tmp_path / "cmp")]):
+        assert main([*command, "--lstm", str(root / "lstm.pt"), "--learner", "force-aware"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1, err
+        assert "is a paper LSTM" in err and "train lstm --force" in err
+    assert main(["run", "--policy", "learned", "--position", "s1", "--lstm", str(force_out), "--learner", "paper",
+                 "--log", str(tmp_path / "r.json")]) == 2
+    err = capsys.readouterr().err
+    assert "force-aware LSTM (the paper's LSTM with the contact force predicted, not read, a clock)" in err
+    assert not (tmp_path / "cmp").exists() and not (tmp_path / "r.json").exists()  # refused before any work
