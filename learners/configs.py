@@ -165,6 +165,10 @@ class LSTMConfig:
         force_input: with ``force_dim`` 3, False keeps the force out of the input (its slot held at the range's
             middle) while the head still predicts it: the predicted force is fed forward to the executor with
             no loop through the force sensed.
+        chunk: steps the head predicts at once (1: the paper's next step). Above 1 the head predicts the next
+            ``chunk`` inputs after each one (an action chunk, as ACT), trained on all of them, and the online
+            predictor acts on the temporal ensemble of every chunk's prediction for the next step (ACT's
+            exponential weights, the oldest first).
     """
 
     feature_dim: int = 10
@@ -180,6 +184,7 @@ class LSTMConfig:
     increment_scale: tuple[float, ...] = ()
     phase_input: bool = False
     force_input: bool = True
+    chunk: int = 1
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "norm_range", tuple(float(v) for v in self.norm_range))
@@ -193,7 +198,7 @@ class LSTMConfig:
         if not self.force_input and not self.force_dim:
             raise UserError("LSTMConfig.force_input=False needs force_dim=3: there is no force to keep out of the "
                             "input")
-        for name in ("feature_dim", "hidden_size", "num_layers", "window"):
+        for name in ("feature_dim", "hidden_size", "num_layers", "window", "chunk"):
             if int(getattr(self, name)) < 1:
                 raise UserError(f"LSTMConfig.{name}={getattr(self, name)}: must be at least 1")
         if self.joint_dim < 0:
@@ -213,6 +218,11 @@ class LSTMConfig:
     @property
     def input_dim(self) -> int:
         return self.feature_dim + self.joint_dim + self.force_dim + int(self.phase_input)
+
+    @property
+    def output_dim(self) -> int:
+        """The head's outputs: ``chunk`` predicted inputs, the next step's first."""
+        return self.input_dim * self.chunk
 
     @property
     def joints(self) -> slice:

@@ -82,7 +82,8 @@ class MinMaxNormaliser:
 class SequenceLSTM(nn.Module):
     """Stacked LSTM plus a linear read-out.
 
-    ``forward(x (B, T, D), state=None) -> (y (B, T, D), (h, c))``; ``y_t`` predicts ``x_{t+1}``.
+    ``forward(x (B, T, D), state=None) -> (y (B, T, chunk * D), (h, c))``; ``y_t`` predicts ``x_{t+1}`` (with
+    ``chunk`` K > 1, ``x_{t+1} .. x_{t+K}`` one after the other; ``chunk_outputs`` splits them).
     """
 
     def __init__(self, config: LSTMConfig | None = None) -> None:
@@ -90,7 +91,7 @@ class SequenceLSTM(nn.Module):
         self.config = cfg = config or LSTMConfig()
         self.lstm = nn.LSTM(cfg.input_dim, cfg.hidden_size, cfg.num_layers, batch_first=True,
                             dropout=cfg.dropout if cfg.num_layers > 1 else 0.0)
-        self.head = nn.Linear(cfg.hidden_size, cfg.input_dim)
+        self.head = nn.Linear(cfg.hidden_size, cfg.output_dim)
 
     def forward(self, x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor] | None = None
                 ) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
@@ -104,9 +105,14 @@ class SequenceLSTM(nn.Module):
         return mask_inputs(cfg, x.clone()) if cfg.force_dim and not cfg.force_input else x
 
     def last_output(self, x: torch.Tensor) -> torch.Tensor:
-        """The head's output after the last step of ``x`` ``(1, T, D)`` from a zero state: ``(D,)``."""
+        """The head's output after the last step of ``x`` ``(1, T, D)`` from a zero state: ``(chunk * D,)``."""
         out, _ = self.lstm(self.read(x))
         return self.head(out[0, -1])
+
+
+def chunk_outputs(config: LSTMConfig, y):
+    """A head output ``(..., chunk * D)`` as ``(..., chunk, D)``: row k stands for the input k + 1 steps ahead."""
+    return y.reshape(*y.shape[:-1], config.chunk, config.input_dim)
 
 
 def step_targets(config: LSTMConfig, x_now, x_next):
@@ -174,19 +180,23 @@ def make_windows(sequences: Sequence[np.ndarray], window: int) -> list[tuple[int
 
 def window_batch(sequences: Sequence[np.ndarray], windows: Sequence[tuple[int, int, int]],
                  config: LSTMConfig | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(inputs (B, L, D), targets (B, L, D), mask (B, L))`` for the given windows, zero padded to the longest;
-    the targets are ``step_targets`` under ``config`` (None: the next inputs themselves)."""
+    """``(inputs (B, L, D), targets (B, L, chunk * D), mask (B, L))`` for the given windows, zero padded to the
+    longest; the targets are ``step_targets`` under ``config`` (None: the next inputs themselves). A chunk's steps
+    past a sequence's end hold its last input, as the recorded actions hold the last pose."""
     length = max(w[2] for w in windows)
     dim = sequences[windows[0][0]].shape[1]
+    chunk = 1 if config is None else config.chunk
     x = np.zeros((len(windows), length, dim), np.float32)
-    y = np.zeros_like(x)
+    y = np.zeros((len(windows), length, chunk, dim), np.float32)
     mask = np.zeros((len(windows), length), np.float32)
     for b, (k, s, n) in enumerate(windows):
-        x[b, :n] = sequences[k][s:s + n]
-        following = sequences[k][s + 1:s + 1 + n]
-        y[b, :n] = following if config is None else step_targets(config, sequences[k][s:s + n], following)
+        seq = sequences[k]
+        x[b, :n] = seq[s:s + n]
+        for ahead in range(chunk):
+            following = seq[np.minimum(np.arange(s + 1 + ahead, s + 1 + ahead + n), len(seq) - 1)]
+            y[b, :n, ahead] = following if config is None else step_targets(config, seq[s:s + n], following)
         mask[b, :n] = 1.0
-    return x, y, mask
+    return x, y.reshape(len(windows), length, chunk * dim), mask
 
 
 def queue_predictions(model: SequenceLSTM, sequence: np.ndarray, window: int) -> np.ndarray:
@@ -197,7 +207,9 @@ def queue_predictions(model: SequenceLSTM, sequence: np.ndarray, window: int) ->
 
     Returns:
         ``(T, D)``; row t is the next input the predictor predicts after pushing ``sequence[t]`` with a queue of
-        ``window`` (from a zero state over ``sequence[max(0, t - window + 1): t + 1]``), as ``predicted_inputs``.
+        ``window`` (from a zero state over ``sequence[max(0, t - window + 1): t + 1]``), as ``predicted_inputs``;
+        with ``chunk`` > 1 the chunk's first step (the online predictor's temporal ensemble also weighs the
+        earlier chunks' predictions for that step).
     """
     x = torch.as_tensor(np.asarray(sequence, dtype=np.float32))
     n = len(x)
@@ -211,4 +223,5 @@ def queue_predictions(model: SequenceLSTM, sequence: np.ndarray, window: int) ->
             y, _ = model(tails)
             parts.append(y[:, -1])
     model.train(was)
-    return predicted_inputs(model.config, np.asarray(sequence, dtype=np.float32), torch.cat(parts).numpy())
+    first = chunk_outputs(model.config, torch.cat(parts))[:, 0]
+    return predicted_inputs(model.config, np.asarray(sequence, dtype=np.float32), first.numpy())

@@ -30,7 +30,7 @@ from learners.checkpoint import LoadedDCAE, LoadedLSTM, check_pair, load_dcae, l
 from learners.confidence import Confidence
 from learners.ensemble import disagreement
 from learners.episodes.errors import MissingFileError, UserError
-from learners.lstm import MinMaxNormaliser, SequenceLSTM, predicted_inputs
+from learners.lstm import MinMaxNormaliser, SequenceLSTM, chunk_outputs, predicted_inputs
 
 
 @dataclass(frozen=True)
@@ -51,6 +51,9 @@ class Prediction:
 
     def __iter__(self):  # the three it has always unpacked to; a force-aware LSTM's force is read by name
         return iter((self.next_joints, self.next_features, self.confidence))
+
+
+TEMPORAL_ENSEMBLE_M = 0.01  # ACT's (Zhao et al. 2023) weight decay over a chunk's age
 
 
 class QueuedLSTM:
@@ -78,11 +81,17 @@ class QueuedLSTM:
         """Another model's predicted next input ``(D,)`` over the current queue (an ensemble member; push first)."""
         with torch.inference_mode():
             y = model.last_output(self._queue[:, : self._count]).numpy().copy()
-        return predicted_inputs(model.config, self._queue[0, self._count - 1].numpy(), y)
+        return self._inputs(model.config, self._queue[0, self._count - 1].numpy(), y)[0]
+
+    @staticmethod
+    def _inputs(config, x_now: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """A head output ``(chunk * D,)`` as the normalised inputs it predicts, ``(chunk, D)``."""
+        return predicted_inputs(config, x_now, chunk_outputs(config, y))
 
     def push(self, x: np.ndarray | torch.Tensor) -> np.ndarray:
         """Append normalised input ``(D,)``; return the normalised next input ``(D,)`` it predicts
-        (``learners.lstm.predicted_inputs`` of the head's output)."""
+        (``learners.lstm.predicted_inputs`` of the head's output; with ``chunk`` > 1 the chunk's first step, and
+        ``last_chunk`` ``(chunk, D)`` holds all of them)."""
         x = torch.as_tensor(x, dtype=torch.float32)
         with torch.inference_mode():
             if self._count < self.window:
@@ -92,7 +101,8 @@ class QueuedLSTM:
                 self._queue[0, :-1] = self._queue[0, 1:].clone()
                 self._queue[0, -1] = x
             y = self.model.last_output(self._queue[:, : self._count]).numpy().copy()
-        return predicted_inputs(self.model.config, x.numpy(), y)
+        self.last_chunk = self._inputs(self.model.config, x.numpy(), y)
+        return self.last_chunk[0]
 
     def rollout(self, prefix: np.ndarray, steps: int) -> np.ndarray:
         """Closed loop: push the ``(P, D)`` normalised ``prefix``, then feed each prediction back ``steps`` times.
@@ -154,6 +164,7 @@ class OnlinePredictor:
         self.queue.reset()
         self._predicted: np.ndarray | None = None
         self._step = 0  # the scoop's phase for feature_novelty
+        self._chunks: list[np.ndarray] = []  # the last ``chunk`` chunks, oldest first (chunk > 1)
 
     def encode(self, crop: np.ndarray) -> tuple[np.ndarray, float, float | None]:
         """One raw crop -> (features ``(F,)``, reconstruction error, MC variance or None)."""
@@ -224,12 +235,24 @@ class OnlinePredictor:
             signals["feature_novelty"] = self.bank.distance(sensed, self._step)
         self._step += 1
         self._predicted = self.queue.push(x)
+        if config.chunk > 1:
+            self._predicted = self._temporal_ensemble(self.queue.last_chunk)
         if self.members:
             every = np.stack([self._predicted] + [self.queue.run(m) for m in self.members])
             signals["ensemble"] = float(disagreement(every, config.joints))
         raw = (self._predicted.astype(np.float64) - self._offset) / self._scale
         return Prediction(raw[config.joints], raw[: self.feature_dim], self.calibration.assess(signals),
                           raw[config.force] if config.force_dim else None)
+
+
+    def _temporal_ensemble(self, chunk: np.ndarray) -> np.ndarray:
+        """ACT's temporal ensemble: the weighted mean of every kept chunk's prediction for the next step, the
+        oldest weighted most (``exp(-TEMPORAL_ENSEMBLE_M * i)``, i = 0 the oldest)."""
+        self._chunks = [*self._chunks, chunk][-len(chunk):]
+        # The chunk made j pushes ago predicts the next step in its row j.
+        rows = np.stack([c[len(self._chunks) - 1 - i] for i, c in enumerate(self._chunks)])
+        weights = np.exp(-TEMPORAL_ENSEMBLE_M * np.arange(len(rows)))
+        return (weights[:, None] * rows).sum(0) / weights.sum()
 
 
 def load_predictor(lstm_path: str | os.PathLike, dcae_path: str | os.PathLike | None = None,

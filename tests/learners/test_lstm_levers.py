@@ -116,3 +116,52 @@ def test_an_increment_lstm_with_a_clock_runs_online_as_trained(trained, tmp_path
     offline = lstm.normaliser.denormalise(queue_predictions(lstm.model, lstm.normaliser.normalise(raw), 8))
     np.testing.assert_allclose(np.stack([s.next_joints for s in steps]), offline[:, lstm.config.joints], atol=1e-4)
     assert all(np.isfinite(s.confidence.signals["ensemble"]) for s in steps)
+
+
+def test_a_chunk_is_trained_on_the_next_k_inputs_each_holding_the_last_past_the_end():
+    seqs = ramp_sequences(1, 6)
+    cfg = LSTMConfig(feature_dim=2, chunk=3)
+    x, y, mask = window_batch(seqs, [(0, 2, 3)], cfg)
+    y = y.reshape(1, 3, 3, cfg.input_dim)
+    s = seqs[0]
+    for t in range(3):  # inputs 2, 3, 4; their chunks 3..5, 4..6, 5..7 with the sequence's 5 held past its end
+        for k in range(3):
+            np.testing.assert_array_equal(y[0, t, k], s[min(2 + t + 1 + k, 5)])
+    assert mask.tolist() == [[1, 1, 1]]
+    with pytest.raises(ValueError, match="chunk"):
+        LSTMConfig(chunk=0)
+
+
+def test_a_chunked_lstm_predicts_k_steps_ahead_and_acts_on_the_temporal_ensemble():
+    """On ramps, each chunk row must predict its own step ahead (row k further along than row 0), the offline
+    next-step prediction is the chunk's first row, and the online predictor's next step is ACT's weighted mean of
+    every kept chunk's row for it."""
+    seqs = ramp_sequences(6, 50)
+    cfg = LSTMConfig(feature_dim=2, hidden_size=32, num_layers=1, window=10, chunk=4)
+    seed_everything(0)
+    model = SequenceLSTM(cfg)
+    history = fit_lstm(model, seqs, [], LSTMTrainConfig(iterations=300, lr=3e-3, progress=False, eval_every=100))
+    assert history["train_loss"][-1] < 0.3 * history["train_loss"][0]
+    test = seqs[1]
+    assert queue_predictions(model, test, cfg.window).shape == test.shape
+    queue = QueuedLSTM(model, cfg.window)
+    chunks = []
+    for x in test[:12]:
+        first = queue.push(x)
+        chunks.append(queue.last_chunk)
+        np.testing.assert_array_equal(first, queue.last_chunk[0])
+    js = cfg.joints
+    ahead = chunks[-1][:, js]  # after input 11: inputs 12..15 of a ramp
+    np.testing.assert_allclose(ahead, test[12:16, js], atol=0.1)
+    assert np.all(np.sign(ahead[-1] - ahead[0]) == np.sign(test[15, js] - test[12, js]))
+    # The online ensemble, by hand: the last 4 chunks' rows for input 12, the oldest weighted most.
+    from learners.predictor import TEMPORAL_ENSEMBLE_M
+
+    rows = np.stack([chunks[-1 - age][age] for age in (3, 2, 1, 0)])
+    weights = np.exp(-TEMPORAL_ENSEMBLE_M * np.arange(4))
+    expected = (weights[:, None] * rows).sum(0) / weights.sum()
+    predictor = OnlinePredictor.__new__(OnlinePredictor)
+    predictor._chunks = []
+    for c in chunks[-4:]:
+        got = predictor._temporal_ensemble(c)
+    np.testing.assert_allclose(got, expected, atol=1e-6)

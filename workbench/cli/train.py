@@ -122,6 +122,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                            "change, scaled per joint (standing still then costs as much as any other error)")
     lstm.add_argument("--phase", action="store_true",
                       help="give the LSTM a clock: the steps since the scoop began as a last input (default off)")
+    lstm.add_argument("--chunk", type=int, default=LSTMConfig.chunk, metavar="K",
+                      help="steps predicted at once (action chunks, as ACT): the head predicts the next K inputs and "
+                           "the online predictor acts on the temporal ensemble of every chunk's prediction for the "
+                           "next step (default %(default)s: the paper's next step)")
     lstm.add_argument("--closed-loop", type=int, default=0, metavar="N",
                       help="then run the learned policy N times at each position it was taught at (bowl and volume "
                            "alternating) and report its closed-loop success beside the one-step error; cases in "
@@ -142,6 +146,9 @@ def _check_before_training(args: argparse.Namespace) -> None:
     number(args.quantile, "--quantile", at_least=0, at_most=1)
     if getattr(args, "noise", None) is not None:
         number(args.noise, "--noise", at_least=0)
+    if getattr(args, "chunk", 1) < 1:
+        raise UserError(f"--chunk {args.chunk}: give the steps predicted at once, at least 1 (1: the paper's next "
+                        f"step; ACT uses tens at 50 Hz, e.g. --chunk 5 is half a second at 10 Hz)")
     if getattr(args, "force_output_only", False) and not args.force:
         raise UserError("--force-output-only needs --force: it keeps the predicted force out of the input")
     if getattr(args, "position_weight", None) is not None:
@@ -267,7 +274,7 @@ def run_lstm(args: argparse.Namespace) -> int:
         model_config=LSTMConfig(feature_dim=dcae.config.feature_dim, hidden_size=args.hidden_size,
                                 num_layers=args.layers, window=args.window, input_noise_std=args.noise,
                                 force_dim=3 if args.force else 0, force_input=not args.force_output_only,
-                                joint_target=args.joint_target, phase_input=args.phase),
+                                joint_target=args.joint_target, phase_input=args.phase, chunk=args.chunk),
         train_config=LSTMTrainConfig(iterations=args.iterations, batch_size=args.batch_size, lr=args.lr,
                                      seed=args.seed, device=args.device, threads=threads,
                                      progress=not args.quiet, ensemble=args.ensemble,
