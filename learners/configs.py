@@ -108,6 +108,10 @@ class LSTMTrainConfig:
     the training episodes under their own seeds (``learners.ensemble``), each with these settings.
     ``workers`` > 1 trains the K LSTMs side by side in that many processes on the CPU, one torch thread
     each (``learners.ensemble.fit_lstms``); 1 trains them one after another in this process.
+    ``scheduled_sampling`` p > 0 trains on the model's own predictions (parallel scheduled sampling, Duckworth et
+    al. 2019): each input's features and joints are, with a probability ramped linearly from 0 to p over the
+    first half of training, the model's own prediction of them from the step before (one teacher-forced pass
+    without gradients, then the training pass on the mixed inputs; the targets stay the recorded next steps).
     """
 
     iterations: int = 3000
@@ -122,8 +126,12 @@ class LSTMTrainConfig:
     progress: bool = True
     ensemble: int = 5
     workers: int = 1
+    scheduled_sampling: float = 0.0
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.scheduled_sampling <= 1.0:
+            raise UserError(f"LSTMTrainConfig.scheduled_sampling={self.scheduled_sampling}: give the largest share "
+                            f"of inputs replaced by the model's own predictions, in [0, 1] (0: off)")
         if self.workers < 1:
             raise UserError(f"LSTMTrainConfig.workers={self.workers}: must be >= 1 processes (1 = one after another)")
         if self.iterations < 1:

@@ -32,7 +32,7 @@ from learners.configs import DCAETrainConfig, LSTMTrainConfig  # noqa: F401 - re
 from learners.dcae import DCAE, to_float_images
 from learners.dcae_run import DCAERun, dcae_state_key, resume_dcae
 from learners.episodes.errors import UserError
-from learners.lstm import SequenceLSTM, make_windows, window_batch
+from learners.lstm import SequenceLSTM, chunk_outputs, make_windows, predicted_inputs, window_batch
 from learners.training_state import EpochState
 
 
@@ -198,6 +198,25 @@ def sequence_loss(model: SequenceLSTM, x: torch.Tensor, y: torch.Tensor, mask: t
     return (per_step * mask).sum() / mask.sum().clamp_min(1.0)
 
 
+def own_predictions_mixed_in(model: SequenceLSTM, x: torch.Tensor, share: float,
+                             gen: torch.Generator) -> torch.Tensor:
+    """Parallel scheduled sampling: ``x`` ``(B, L, D)`` with each step's features and joints (after the first)
+    replaced, with probability ``share``, by the model's own teacher-forced prediction of them from the step
+    before; the clock and the force stay as sensed, as the closed loop senses them."""
+    cfg = model.config
+    was = model.training
+    model.eval()
+    with torch.no_grad():
+        out, _ = model(x)
+        predicted = predicted_inputs(cfg, x, chunk_outputs(cfg, out)[..., 0, :])
+    model.train(was)
+    own = cfg.feature_dim + cfg.joint_dim  # features, then joints: what the loop's own motion changes
+    pick = (torch.rand(x.shape[0], x.shape[1] - 1, 1, generator=gen) < share).to(x.device)
+    mixed = x.clone()
+    mixed[:, 1:, :own] = torch.where(pick, predicted[:, :-1, :own], x[:, 1:, :own])
+    return mixed
+
+
 def fit_lstm(model: SequenceLSTM, train_sequences: Sequence[np.ndarray],
              held_out_sequences: Sequence[np.ndarray] = (), config: LSTMTrainConfig | None = None,
              on_progress: Callable[[int], None] | None = None) -> dict:
@@ -235,6 +254,9 @@ def fit_lstm(model: SequenceLSTM, train_sequences: Sequence[np.ndarray],
             pick = rng.integers(len(windows), size=cfg.batch_size)
             x, y, mask = (torch.from_numpy(a).to(device) for a in window_batch(
                 train_sequences, [windows[i] for i in pick], model.config))
+            if cfg.scheduled_sampling > 0:
+                share = cfg.scheduled_sampling * min(1.0, (it + 1) / max(1, cfg.iterations // 2))
+                x = own_predictions_mixed_in(model, x, share, gen)
             if noise > 0:
                 x = x + noise * torch.randn(x.shape, generator=gen).to(device)
             loss = sequence_loss(model, x, y, mask)

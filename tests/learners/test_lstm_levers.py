@@ -165,3 +165,29 @@ def test_a_chunked_lstm_predicts_k_steps_ahead_and_acts_on_the_temporal_ensemble
     for c in chunks[-4:]:
         got = predictor._temporal_ensemble(c)
     np.testing.assert_allclose(got, expected, atol=1e-6)
+
+
+def test_scheduled_sampling_feeds_the_models_own_predictions_of_features_and_joints_only():
+    from learners.train import own_predictions_mixed_in
+
+    seqs = ramp_sequences(2, 12)
+    cfg = LSTMConfig(feature_dim=2, hidden_size=16, num_layers=1, window=8, phase_input=True)
+    seqs = [np.concatenate([s, np.linspace(-0.9, 0.9, len(s))[:, None].astype(np.float32)], axis=1) for s in seqs]
+    torch.manual_seed(0)
+    model = SequenceLSTM(cfg)
+    x = torch.from_numpy(window_batch(seqs, [(0, 0, 8), (1, 2, 8)], cfg)[0])
+    gen = torch.Generator().manual_seed(0)
+    assert torch.equal(own_predictions_mixed_in(model, x, 0.0, gen), x)
+    every = own_predictions_mixed_in(model, x, 1.0, gen)
+    out, _ = model(x)
+    own = slice(0, 8)  # 2 features + 6 joints
+    torch.testing.assert_close(every[:, 1:, own], out[:, :-1, own])  # absolute targets: the head's output itself
+    assert torch.equal(every[:, 0], x[:, 0]) and torch.equal(every[..., cfg.phase], x[..., cfg.phase])
+    half = own_predictions_mixed_in(model, x, 0.5, gen)
+    replaced = (half[:, 1:, 0] != x[:, 1:, 0]).float().mean().item()
+    assert 0.2 < replaced < 0.8
+    history = fit_lstm(SequenceLSTM(cfg), seqs, [], LSTMTrainConfig(iterations=60, progress=False, eval_every=30,
+                                                                     scheduled_sampling=0.5))
+    assert np.isfinite(history["train_loss"]).all()
+    with pytest.raises(ValueError, match="scheduled_sampling"):
+        LSTMTrainConfig(scheduled_sampling=1.5)

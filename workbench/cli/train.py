@@ -126,6 +126,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                       help="steps predicted at once (action chunks, as ACT): the head predicts the next K inputs and "
                            "the online predictor acts on the temporal ensemble of every chunk's prediction for the "
                            "next step (default %(default)s: the paper's next step)")
+    lstm.add_argument("--scheduled-sampling", type=float, default=LSTMTrainConfig.scheduled_sampling, metavar="P",
+                      help="train on the model's own predictions: each input's features and joints replaced by its "
+                           "prediction of them with a probability ramped from 0 to P over the first half of training "
+                           "(parallel scheduled sampling; default %(default)g: off)")
     lstm.add_argument("--closed-loop", type=int, default=0, metavar="N",
                       help="then run the learned policy N times at each position it was taught at (bowl and volume "
                            "alternating) and report its closed-loop success beside the one-step error; cases in "
@@ -146,6 +150,8 @@ def _check_before_training(args: argparse.Namespace) -> None:
     number(args.quantile, "--quantile", at_least=0, at_most=1)
     if getattr(args, "noise", None) is not None:
         number(args.noise, "--noise", at_least=0)
+    if getattr(args, "scheduled_sampling", None) is not None:
+        number(args.scheduled_sampling, "--scheduled-sampling", at_least=0, at_most=1)
     if getattr(args, "chunk", 1) < 1:
         raise UserError(f"--chunk {args.chunk}: give the steps predicted at once, at least 1 (1: the paper's next "
                         f"step; ACT uses tens at 50 Hz, e.g. --chunk 5 is half a second at 10 Hz)")
@@ -278,7 +284,8 @@ def run_lstm(args: argparse.Namespace) -> int:
         train_config=LSTMTrainConfig(iterations=args.iterations, batch_size=args.batch_size, lr=args.lr,
                                      seed=args.seed, device=args.device, threads=threads,
                                      progress=not args.quiet, ensemble=args.ensemble,
-                                     workers=args.workers or threads),
+                                     workers=args.workers or threads,
+                                     scheduled_sampling=args.scheduled_sampling),
         calibration=_calibration(args),
         selection=selection)
     members = result.summary["ensemble_members"]
