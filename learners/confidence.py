@@ -20,12 +20,18 @@ Signals (higher = less familiar):
                     where the demonstrations did not go and each member extrapolates its own way.
     ``force``       the wrist force |F| (low-passed), calibrated on the demonstrations; measured by the
                     hybrid executor, not by the predictor (which sees no wrench).
+    ``force_surprise`` a force-aware LSTM's surprise at the contact: |the contact force it predicted for
+                    this step - the one sensed| (N, the 5 Hz-filtered contact force), read whether or not the
+                    force is an input. High when it expects the demonstrator's press where the spoon meets
+                    nothing (passing above thin barley), or meets what it did not expect. Emitted, not
+                    calibrated (no threshold: no gate watches it) until its worth is measured
+                    (`workbench eval confidence` scores every emitted signal).
 
 Each is calibrated on held-out in-distribution data into a high threshold (quantile ``q``, 0.99 by
 default, as ThriftyDAgger) and a lower one (0.90) for switching back (hysteresis); both travel in
 the checkpoint as a ``Calibration``. ``novelty`` and ``mc_variance`` are in the DCAE checkpoint (on its
 held-out crops) and again in the LSTM checkpoint (on the LSTM's held-out episodes' crops, which the predictor
-uses: familiar for the learned policy is what it learned from); ``surprise``, ``feature_novelty``, ``ensemble``
+uses: familiar for the learned policy is what it learned from); ``surprise``, ``feature_novelty``, ``ensemble``,
 and ``force`` are the LSTM checkpoint's. An LSTM checkpoint
 from before ``feature_novelty`` and ``ensemble`` existed lacks their thresholds, bank and members; the
 predictor then leaves them out of its signals, and the hybrid notes it.
@@ -47,7 +53,7 @@ if TYPE_CHECKING:  # torch only for the signals' type hints: the gate and calibr
 
     from learners.dcae import DCAE
 
-SIGNALS = ("novelty", "surprise", "mc_variance", "force", "feature_novelty", "ensemble")
+SIGNALS = ("novelty", "surprise", "mc_variance", "force", "feature_novelty", "ensemble", "force_surprise")
 
 
 def reconstruction_error(model: DCAE, images: torch.Tensor) -> torch.Tensor:

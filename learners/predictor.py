@@ -226,6 +226,8 @@ class OnlinePredictor:
         if self._predicted is not None:
             f = self.feature_dim
             signals["surprise"] = float(np.mean((self._predicted[:f] - sensed[:f]) ** 2))
+            if config.force_dim and obs.get("reflected_force") is not None:
+                signals["force_surprise"] = self._force_surprise(obs["reflected_force"])
             x = self.input_ratio * sensed + (1.0 - self.input_ratio) * self._predicted
         else:
             x = sensed
@@ -244,6 +246,15 @@ class OnlinePredictor:
         return Prediction(raw[config.joints], raw[: self.feature_dim], self.calibration.assess(signals),
                           raw[config.force] if config.force_dim else None)
 
+
+    def _force_surprise(self, reflected_force) -> float:
+        """|the contact force predicted for this step - the one sensed| (N): a force-aware LSTM expecting the
+        demonstrator's contact where there is none (a spoon passing above the barley), or meeting one it did not
+        expect. Read whether or not the LSTM takes the force as an input."""
+        config = self.lstm.config
+        predicted = ((self._predicted.astype(np.float64) - self._offset) / self._scale)[config.force]
+        sensed = np.asarray(reflected_force, dtype=np.float64).reshape(-1)[: config.force_dim]
+        return float(np.linalg.norm(predicted - sensed))
 
     def _temporal_ensemble(self, chunk: np.ndarray) -> np.ndarray:
         """ACT's temporal ensemble: the weighted mean of every kept chunk's prediction for the next step, the

@@ -398,6 +398,10 @@ def test_a_force_aware_lstm_reads_and_predicts_the_contact_force_and_the_hand_pu
         policy.reset()
         action = policy.act(Observation(t=0.0, **sensed, contact_force=np.zeros(3)))
         assert action.contact_force.shape == (3,) and np.isfinite(action.contact_force).all()
+        # Its surprise at the contact: |the force it predicted for this step - the one sensed|, in newtons.
+        pressed = np.array([0.0, 0.0, 9.0])
+        second = policy.act(Observation(t=0.1, **sensed, contact_force=pressed))
+        assert np.isclose(second.info["signals"]["force_surprise"], np.linalg.norm(action.contact_force - pressed))
         # Through the bilateral executor the hand pushes against the predicted force: a whole short run goes.
         result = run_episode(cell, LearnedPolicy(load_predictor(out), horizon_s=1.0), LoopConfig(max_seconds=1.0))
         assert result.duration >= 1.0 and not result.safety["stopped"]
