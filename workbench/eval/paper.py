@@ -36,7 +36,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from workbench.errors import UserError
-from workbench.eval.paper_table import COLUMNS, TESTED, count_cells, trial_differences, write_table
+from workbench.eval.paper_table import COLUMNS, TESTED, count_cells, failure_notes, trial_differences, write_table
 from workbench.eval.stats import wilson_interval
 from workbench.resume import describe, differences, normalized
 
@@ -257,6 +257,8 @@ class PaperReproduction:
                  "executor": LoopConfig.executor,
                  "policy": r["policy"], "bowl": r["bowl"], "volume": r["volume"], "seed": r["seed"],
                  "success": bool(r["success"]), "grains": int(r["grains"]),
+                 "peak_force": round(float(r.get("peak_force", 0.0)), 2),
+                 "protective_stops": int(r.get("protective_stops", 0)),
                  "learned_share": float(r["learned_share"]), "fallbacks": int(r["fallbacks"])} for r in results]
 
     def policies(self) -> dict[str, str]:
@@ -280,7 +282,8 @@ class PaperReproduction:
     def write_outputs(self, trials: list[dict]) -> Path:
         counts = count_cells(trials)
         table = write_table(counts, self.out / "table.md",
-                            [*table_notes(self.scale, self.gate, counts), self.departures(trials)], self.titles())
+                            [*table_notes(self.scale, self.gate, counts), self.departures(trials),
+                             *failure_notes(trials, counts)], self.titles())
         (self.out / "table.json").write_text(json.dumps(
             {policy: {f"{r}|{c}": {"successes": k, "trials": n, "success_rate": k / n,
                                    "success_ci95": list(wilson_interval(k, n))} for (r, c), (k, n) in cells.items()}

@@ -86,6 +86,28 @@ def count_cells(trials: list[dict]) -> dict[str, dict[tuple[str, str], tuple[int
     return {k: {cell: (a, b) for cell, (a, b) in v.items()} for k, v in counts.items()}
 
 
+def failure_notes(trials: list[dict], counts: dict, row_sets: tuple[str, ...] = ("learned",)) -> list[str]:
+    """One note per × cell of ``row_sets`` that was tested: what each failed trial measured (bowl/volume, grains,
+    peak filtered force, protective stops; trials without the force, from before it was recorded, say so)."""
+    notes = []
+    for row_set in row_sets:
+        for (row, column), (k, n) in sorted(counts.get(row_set, {}).items()):
+            if not n or k / n >= 0.5:
+                continue
+            failed = [t for t in trials if t["row_set"] == row_set and (t["row"], t["column"]) == (row, column)
+                      and not t["success"]]
+            parts = []
+            for t in sorted(failed, key=lambda t: (t["volume"], t["bowl"], t["seed"])):
+                force = f", peak {t['peak_force']:.1f} N" if "peak_force" in t else ""
+                stops = t.get("protective_stops", 0)
+                parts.append(f"{t['bowl']}/{t['volume']} {t['grains']} grains{force}"
+                             + (f", {stops} protective stop{'s' if stops > 1 else ''}" if stops else ""))
+            low = sum(t["volume"] == "low" for t in failed)
+            notes.append(f"why × ({row_set}, {column} at {row}, {k}/{n}), measured: {'; '.join(parts)} "
+                         f"({low} of {len(failed)} failures at low volume)")
+    return notes
+
+
 def _trial_key(t: dict) -> tuple:
     return (t["row_set"], t["column"], t["modality"], t["row"], t["seed"])
 

@@ -279,6 +279,13 @@ def test_paper_outputs_and_the_check_against_committed_results(tmp_path):
     assert "## Learned (DCAE + LSTM-RNN with a clock), departing from the paper's method" in text
     assert "the LSTM is the paper's LSTM-RNN with a clock, the steps since the scoop began, as an input" in text
     assert "bilateral controller every physics step, as the demonstrations were made (executor bilateral" in text
+    assert "why ×" not in text  # no learned × cell yet (the mixed one is not the learned row's)
+    # A learned × cell says what its failures measured.
+    failing = [{**_trial("learned", "A4_s4", "s4", 77 + 1000 * k, False, k), "volume": "low", "peak_force": 0.46,
+                "protective_stops": k} for k in range(2)]
+    why = PaperReproduction(tmp_path / "why", Scale.named("small"), seed=0).write_outputs(trials + failing).read_text()
+    assert ("why × (learned, A4_s4 at s4, 0/2), measured: yellow/low 0 grains, peak 0.5 N; yellow/low 1 grains, "
+            "peak 0.5 N, 1 protective stop (2 of 2 failures at low volume)") in why
     prov = json.loads((tmp_path / "run" / "provenance.json").read_text())
     assert prov["settings"] == run.settings() and prov["sessions"][0]["command"]
     # A committed copy of the same settings: identical trials reproduce; a changed grain count is named.
