@@ -25,6 +25,8 @@ LABELS = {
     "demo_ph": "demo data: clock", "demo_incph": "demo data: increments + clock",
     "demo_incphfo": "demo data: incr. + clock + force pred.", "demo_phfo": "demo data: clock + force predicted",
     "demo_phfo20": "demo data: clock + force pred. (seeds 200000+)",
+    "ch5": "action chunks of 5", "phch5": "clock + action chunks of 5",
+    "ss5": "scheduled sampling 0.5", "phss5": "clock + scheduled sampling 0.5",
 }
 
 
