@@ -97,38 +97,42 @@ def test_a_committed_paper_table_is_the_one_its_committed_trials_give(folder, tm
     assert table.read_text() == (committed / "table.md").read_text()
 
 
-def test_the_figures_told_beside_table_i_are_its_committed_trials_and_the_servo_result_of_record():
-    """The prose after Table I quotes counts of docs/results/paper/results.json (a row per trial: grains, no force)
-    and of the servo comparison of record (a row per case, with its force and stops); each is recomputed here
-    (issue 32: "25 of the 36 failures stopped" and "peak 251 N" were derived from no committed file)."""
-    from statistics import median
-
+def test_the_figures_told_beside_table_i_are_its_committed_trials():
+    """The prose after Table I quotes counts of docs/results/paper/results.json (a row per trial: grains, peak force,
+    stops); each is recomputed here (issue 32: figures derived from no committed file are defects)."""
     text = " ".join((ROOT / "README.md").read_text().split())
     trials = json.loads((ROOT / "docs" / "results" / "paper" / "results.json").read_text())
 
-    def rows(row_set, column=None):
-        return [t for t in trials if t["row_set"] == row_set and column in (None, t["column"])]
+    def rows(row_set, column=None, position=None):
+        return [t for t in trials if t["row_set"] == row_set and column in (None, t["column"])
+                and position in (None, t["row"])]
 
+    def count(ts):
+        return f"{sum(t['success'] for t in ts)}/{len(ts)}"
+
+    def per_success(ts):
+        ok = [t["grains"] for t in ts if t["success"]]
+        return f"{sum(ok) / len(ok):.1f}"
+
+    circles = (f"A1-A7r_s1 {count(rows('learned', 'A1-A7r_s1'))}, A1-A7r_s1s4 at s1 "
+               f"{count(rows('learned', 'A1-A7r_s1s4', 's1'))}, A1_s1 {count(rows('learned', 'A1_s1'))}, A4_s4 "
+               f"{count(rows('learned', 'A4_s4'))}")
+    assert circles in text
+    at_s4 = [t for c in ("A1-A7r_s1s4", "A1A4_s1s4") for t in rows("learned", c, "s4") if not t["success"]]
+    assert len(at_s4) == 8 and all(t["grains"] == 0 for t in at_s4) and "all eight scooped 0 grains" in text
+    assert sum(t["peak_force"] <= 6 for t in at_s4) == 7 and "seven of them pressing ≤ 6 N" in text
     learned = rows("learned")
-    failures = [t for t in learned if not t["success"]]
-    grains = [t["grains"] for t in failures if t["grains"] > 0]
-    assert f"{sum(t['success'] for t in learned)} of {len(learned)} learned trials succeed" in text
-    assert (f"{len(grains)} of the {len(failures)} learned failures end with grains in the spoon (up to "
-            f"{max(grains)}), {sum(g >= 5 for g in grains)} of them with ≥ 5, the count of a success") in text
-    medians = {r: median(t["grains"] for t in rows(r) if t["success"]) for r in ("hybrid", "mixed", "learned")}
-    ok = {r: f"{sum(t['success'] for t in rows(r))}/{len(rows(r))}" for r in ("hybrid", "mixed")}
-    assert (f"The hybrid ({ok['hybrid']}) and the retarget policy (then `mixed`, {ok['mixed']}) succeed where "
-            f"the learned one does not, with a median of {medians['hybrid']:g} and {medians['mixed']:g} grains per "
-            f"successful scoop against {medians['learned']:g} for the learned successes") in text
+    assert (f"Learned {count(learned)}, {per_success(learned)} grains a successful scoop (the paper-scale planner: "
+            f"13.8), peak {max(t['peak_force'] for t in learned):.1f} N, no protective stop") in text
+    assert not any(t["protective_stops"] for t in learned)
     rgb, depth = rows("learned", "A1_s1"), rows("learned (depth)", "A1_s1")
-    assert sum(t["success"] for t in rgb) == sum(t["success"] for t in depth)
-    assert f"RGB- and depth-DCAE tie at {sum(t['success'] for t in rgb)}/{len(rgb)}" in text
-    servo = json.loads((ROOT / "docs" / "results" / "execution" / "learned_paper_s1s4_servo" / "results.json")
-                       .read_text())["cases"]
-    stopped = [c for c in servo if c["protective_stops"]]
-    assert (f"over {len(servo)} seeds at s1 and s4 is protectively stopped in {len(stopped)} runs "
-            f"({sum(not c['success'] for c in stopped)} of its {sum(not c['success'] for c in servo)} failures), "
-            f"at up to {max(c['peak_force'] for c in servo):.0f} N") in text
+    assert count(rgb) == count(depth) and f"RGB- and depth-DCAE tie at {count(rgb)}" in text
+    hybrid, retarget = rows("hybrid"), rows("retarget")
+    stopped = [t for t in hybrid if t["protective_stops"]]
+    assert f"The hybrid succeeds {count(hybrid)} ({per_success(hybrid)} grains a successful scoop" in text
+    assert len(stopped) == 1 and f"at {stopped[0]['peak_force']:.1f} N" in text
+    assert (f"scooped {stopped[0]['grains']} grains) and the retarget policy {count(retarget)} "
+            f"({per_success(retarget)})") in text
 
 
 def test_without_results_the_section_says_not_yet_regenerated(tool, tmp_path):
