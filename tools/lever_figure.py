@@ -27,6 +27,8 @@ LABELS = {
     "demo_phfo20": "demo data: clock + force pred. (seeds 200000+)",
     "ch5": "action chunks of 5", "phch5": "clock + action chunks of 5",
     "ss5": "scheduled sampling 0.5", "phss5": "clock + scheduled sampling 0.5",
+    "demo_new_phfo": "demo data (a6ed382): clock + force pred.",
+    "demo_phfoss": "demo data (a6ed382): clock + force pred. + sched. sampling",
 }
 
 

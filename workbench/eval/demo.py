@@ -25,8 +25,11 @@ logger = logging.getLogger(__name__)  # each step's line (`workbench demo` shows
 
 DEMO_POSITIONS = ("s1", "s2", "grid_9_0")  # demonstrated, never demonstrated, far corner of the grid
 TAUGHT_TRIALS = 4  # the learned policy's seeds at s1, one per bowl x volume
-# The demo's LSTM: `train lstm --phase --force --force-output-only` (a clock; the contact force predicted, not read).
+# The demo's LSTM: `train lstm --phase --force --force-output-only --scheduled-sampling 0.5` (a clock; the contact
+# force predicted, not read; trained on its own predictions: on the demo's data 20/20 at s1 against 17/20 without,
+# screening seeds, docs/results/execution/levers/demo_phfoss).
 DEMO_LSTM = LSTMConfig(phase_input=True, force_dim=3, force_input=False)
+DEMO_SCHEDULED_SAMPLING = 0.5
 
 
 def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, lstm_iterations: int = 3000,
@@ -86,13 +89,15 @@ def run_demo(out: Path, seed: int = 0, workers: int = 2, dcae_epochs: int = 50, 
         logger.info(format_result(evaluate_dcae_checkpoint(dcae, [planned, demos, probe_set], dcae_eval)))
     if not lstm.exists():
         say(f"4/5 LSTM-RNN on the demonstrations at s1 ({lstm_iterations} iterations; with a clock, predicting the "
-            f"contact force)")
+            f"contact force, trained on its own predictions)")
         # The demo's departures from the paper's LSTM, each measured (docs/learners.md, "Executing the learned skill
         # where it was taught"): a clock input (steps since the scoop began; without it the closed loop settles in the
-        # bowl) and the contact force predicted, not read, which the executor's hand pushes against.
+        # bowl) and the contact force predicted, not read, which the executor's hand pushes against; and a training
+        # departure, scheduled sampling (its own predictions among its inputs).
         train_lstm_job([demos], spec.lstm_filters(), dcae, lstm, model_config=DEMO_LSTM,
                        train_config=LSTMTrainConfig(iterations=lstm_iterations, seed=seed, device=device,
-                                                    threads=1, workers=workers),
+                                                    threads=1, workers=workers,
+                                                    scheduled_sampling=DEMO_SCHEDULED_SAMPLING),
                        selection="A1r_s1")
     else:
         say(f"4/5 LSTM-RNN: reusing {lstm} (delete it to train again)")
