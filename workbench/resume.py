@@ -12,6 +12,7 @@ difference is refused (or, where the job offers it, rerun) with a message naming
 from __future__ import annotations
 
 import json
+import os
 from typing import Any
 
 
@@ -53,6 +54,16 @@ def describe(diffs: list[str], limit: int = 3) -> str:
     more = f" (and {len(diffs) - limit} more)" if len(diffs) > limit else ""
     return "; ".join(diffs[:limit]) + more
 
+
+
+def write_report(path, report: dict) -> dict:
+    """``report`` as JSON at ``path``, whole or not at all (a temporary file of this process, then ``os.replace``:
+    parallel writers never see each other's half-written file); returns ``report``."""
+    tmp = f"{path}.{os.getpid()}.tmp"
+    with open(tmp, "w") as f:
+        json.dump(report, f, indent=1)
+    os.replace(tmp, path)
+    return report
 
 
 def read_report(path) -> dict:

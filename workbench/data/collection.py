@@ -123,12 +123,9 @@ def collection_report_path(out: Path) -> Path:
 def write_collection_report(out: Path, results: list[dict]) -> dict:
     """Merge this sitting's demonstrations into ``OUT.report.json`` (atomically) and return the report:
     ``episodes`` {key: summary} and ``peak_force`` (largest, median, 90th percentile over the episodes there)."""
-    import json
-    import os
-
     import numpy as np
 
-    from workbench.resume import read_report
+    from workbench.resume import read_report, write_report
 
     path = collection_report_path(out)
     episodes = dict(read_report(path).get("episodes", {}))
@@ -138,10 +135,7 @@ def write_collection_report(out: Path, results: list[dict]) -> dict:
               "peak_force": ({"largest": float(peaks.max()), "median": float(np.median(peaks)),
                               "p90": float(np.quantile(peaks, 0.9)), "episodes": int(peaks.size)}
                              if peaks.size else {})}
-    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(report, indent=1))
-    os.replace(tmp, path)
-    return report
+    return write_report(path, report)
 
 
 def _record_star(args) -> dict:

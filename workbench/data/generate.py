@@ -24,7 +24,6 @@ learning curve's larger sets are made from its smaller ones). ``workers`` proces
 
 from __future__ import annotations
 
-import json
 import os
 import time
 import zlib
@@ -33,7 +32,7 @@ from dataclasses import asdict
 
 from workbench.data.generate_config import GenerateConfig, GeneratedResult, GenerateTask, env_args
 from workbench.errors import UserError
-from workbench.resume import describe, differences, normalized, read_report
+from workbench.resume import describe, differences, normalized, read_report, write_report
 from workbench.viz.generation_map import write_generation_map
 
 
@@ -160,8 +159,4 @@ def _write(path: str, config: GenerateConfig, digests: dict[str, str], results: 
                                                     / max(1, sum(not r.skipped for r in results.values())), 2),
               "settings": _settings(config, digests), "config": asdict(config),
               "attempts": {k: asdict(r) for k, r in sorted(results.items())}}
-    tmp = f"{path}.{os.getpid()}.tmp"
-    with open(tmp, "w") as f:
-        json.dump(report, f, indent=1)
-    os.replace(tmp, path)
-    return report
+    return write_report(path, report)

@@ -26,8 +26,6 @@ the field and its flag: use another `--out`, or the settings the file was built 
 
 from __future__ import annotations
 
-import json
-import os
 import time
 from dataclasses import asdict
 
@@ -35,7 +33,7 @@ from workbench.data.plan_cell import CellWorker
 from workbench.data.plan_combinations import by_combination
 from workbench.data.plan_config import CellResult, PlanDatasetConfig
 from workbench.errors import UserError
-from workbench.resume import describe, differences, normalized, read_report
+from workbench.resume import describe, differences, normalized, read_report, write_report
 
 _FLAGS = {"grid": "--grid", "poses": "--poses", "rotations": "--rotations", "rotation_step": "--rotation-step",
           "rotation_angles": "--rotation-step", "bowl": "--bowl", "volume": "--volume", "seed": "--seed",
@@ -173,8 +171,4 @@ def _write_report(path: str, config: PlanDatasetConfig, results: dict[str, CellR
         "seconds_this_run": round(seconds, 2),
         "config": {**asdict(config), "rotation_angles": config.rotation_angles()},
     }
-    tmp = f"{path}.{os.getpid()}.tmp"
-    with open(tmp, "w") as f:
-        json.dump(report, f, indent=1)
-    os.replace(tmp, path)
-    return report
+    return write_report(path, report)

@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-import json
-import os
 from pathlib import Path
+
+from workbench.resume import write_report
 
 
 def write_json_atomic(path: Path, data: dict) -> None:
-    """`data` as JSON at `path`, whole or not at all (a temporary file, then `os.replace`)."""
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(data, indent=1))
-    os.replace(tmp, path)
+    """`data` as JSON at `path`, whole or not at all (`workbench.resume.write_report`)."""
+    write_report(path, data)
 
 
 def _fmt(value, spec: str) -> str:
