@@ -48,11 +48,11 @@ def run(args: argparse.Namespace) -> int:
     summary = collect(plan, args.out, workers=args.workers, rate_hz=args.rate, progress=tqdm,
                       remove_parts=args.remove_parts)
     print(summary.format())
-    peaks = read_report(collection_report_path(args.out)).get("peak_force")
+    report = collection_report_path(args.out)
+    peaks = read_report(report).get("peak_force")
     if peaks:
         print(f"peak contact force over every physics step: largest {peaks['largest']:.1f} N, median "
-              f"{peaks['median']:.1f} N over {plural(peaks['episodes'], 'demonstration')} "
-              f"({collection_report_path(args.out)})")
+              f"{peaks['median']:.1f} N over {plural(peaks['episodes'], 'demonstration')} ({report})")
     print(f"wrote {args.out}")
     note = shards_line(args.out, args.remove_parts)
     if note:

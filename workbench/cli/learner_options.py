@@ -43,6 +43,8 @@ def describe_learner(config) -> str:
         parts.append("a clock")
     if config.joint_target != "absolute":
         parts.append(f"joint {config.joint_target}s")
+    if config.chunk > 1:
+        parts.append(f"chunks of {config.chunk}")
     return "the paper's LSTM" + (f" with {', '.join(parts)}" if parts else "")
 
 

@@ -88,7 +88,7 @@ def count_cells(trials: list[dict]) -> dict[str, dict[tuple[str, str], tuple[int
 
 def failure_notes(trials: list[dict], counts: dict, row_sets: tuple[str, ...] = ("learned",)) -> list[str]:
     """One note per × cell of ``row_sets`` that was tested: what each failed trial measured (bowl/volume, grains,
-    peak filtered force, protective stops; trials without the force, from before it was recorded, say so)."""
+    peak filtered force, protective stops; a trial row from before the force was recorded gives its grains alone)."""
     notes = []
     for row_set in row_sets:
         for (row, column), (k, n) in sorted(counts.get(row_set, {}).items()):
