@@ -68,6 +68,10 @@ class UR5Arm:
         if role not in ("slave", "master"):
             raise ValueError(f"arm role {role!r} is unknown: use 'slave' or 'master'")
         self.client = client
+        # The hot path (several calls a physics step): BulletClient builds a new partial on every attribute access.
+        self._get_link_state = client.getLinkState
+        self._get_link_states = client.getLinkStates
+        self._matrix_from_quaternion = client.getMatrixFromQuaternion
         self.role = role
         flags = client.URDF_USE_INERTIA_FROM_FILE
         if self_collision:
@@ -155,7 +159,7 @@ class UR5Arm:
     # --- frames ----------------------------------------------------------------------------------
     def link_pose(self, link: int) -> tuple[np.ndarray, np.ndarray]:
         """World position (3,) and quaternion xyzw (4,) of a link's URDF frame."""
-        state = self.client.getLinkState(self.body, link, computeForwardKinematics=True)
+        state = self._get_link_state(self.body, link, computeForwardKinematics=True)
         return np.array(state[4]), np.array(state[5])
 
     def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
@@ -248,12 +252,17 @@ class UR5Arm:
         state = self.client.getLinkState(self.body, self.ft_joint, computeForwardKinematics=True)
         return np.array(state[0])
 
+    def _sensor_frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """The sensor's rotation (3, 3), sensor to world, and `ft_origin`, from one query of its link."""
+        state = self._get_link_state(self.body, self.ft_joint, computeForwardKinematics=True)
+        return np.array(self._matrix_from_quaternion(state[5])).reshape(3, 3), np.array(state[0])
+
     def payload_gravity_wrench(self) -> np.ndarray:
         """The weight of everything the sensor carries, as a wrench about `ft_origin`, sensor frame."""
-        _, quat = self.link_pose(self.ft_joint)
-        origin = self.ft_origin()
-        R = np.array(self.client.getMatrixFromQuaternion(quat)).reshape(3, 3)
-        states = self.client.getLinkStates(self.body, self._ft_payload, computeForwardKinematics=True)
+        return self._payload_gravity(*self._sensor_frame())
+
+    def _payload_gravity(self, R: np.ndarray, origin: np.ndarray) -> np.ndarray:
+        states = self._get_link_states(self.body, self._ft_payload, computeForwardKinematics=True)
         # Every weight points down (0, 0, -g m), so the torque sum is (sum of m (p - origin)) x (0, 0, -g).
         moment = self._ft_masses @ (np.array([state[0] for state in states]) - origin)
         g = 9.81
@@ -272,7 +281,20 @@ class UR5Arm:
 
     def ft_world(self) -> np.ndarray:
         """`read_ft()`'s force and torque rotated into the world frame (6,)."""
-        _, quat = self.link_pose(self.ft_joint)
-        R = np.array(self.client.getMatrixFromQuaternion(quat)).reshape(3, 3)
-        w = self.read_ft()
+        return self._ft_world(*self._sensor_frame())
+
+    def _ft_world(self, R: np.ndarray, origin: np.ndarray) -> np.ndarray:
+        w = -self.raw_ft() - self._payload_gravity(R, origin)
         return np.concatenate([R @ w[:3], R @ w[3:]])
+
+    def wrench_at_tcp(self) -> np.ndarray:
+        """`ft_world()` as a world-frame wrench about the TCP point (6,): the bilateral controller's reading of each
+        arm, twice a physics step, so the sensor's link is queried once (the same numbers as `ft_world`,
+        `ft_origin` and `tcp_pose` called one by one)."""
+        R, origin = self._sensor_frame()
+        w = self._ft_world(R, origin)
+        tcp = self._get_link_state(self.body, self.tcp_link, computeForwardKinematics=True)[4]
+        d, f = origin - np.array(tcp), w[:3]
+        # d x f written out: np.cross's general code costs more than the rest of this for one pair of 3-vectors
+        moment = np.array([d[1] * f[2] - d[2] * f[1], d[2] * f[0] - d[0] * f[2], d[0] * f[1] - d[1] * f[0]])
+        return np.concatenate([f, w[3:] + moment])

@@ -118,7 +118,8 @@ def distance_to_boxes(points: np.ndarray, boxes) -> np.ndarray:
 
 def grain_positions(client, ids: list[int]) -> np.ndarray:
     """Current grain centres (N, 3), metres."""
-    return np.array([client.getBasePositionAndOrientation(b)[0] for b in ids]).reshape(-1, 3)
+    pose = client.getBasePositionAndOrientation  # once: BulletClient builds a new partial on every attribute access
+    return np.array([pose(b)[0] for b in ids]).reshape(-1, 3)
 
 
 def grain_speeds(client, ids: list[int]) -> np.ndarray:

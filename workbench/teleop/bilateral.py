@@ -127,11 +127,7 @@ class BilateralController:
     # --- sensing -------------------------------------------------------------------------------------
     def _wrench_at_tcp(self, arm) -> np.ndarray:
         """The arm's F/T reading as a world-frame wrench about its TCP point."""
-        w = arm.ft_world()
-        sensor_pos = arm.ft_origin()
-        tcp_pos, _ = arm.tcp_pose()
-        torque = w[3:] + np.cross(sensor_pos - tcp_pos, w[:3])
-        return np.concatenate([w[:3], torque])
+        return arm.wrench_at_tcp()
 
     def slave_wrench(self) -> np.ndarray:
         """Unfiltered slave contact wrench at the spoon head, world frame (N, N m)."""

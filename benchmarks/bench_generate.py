@@ -1,0 +1,102 @@
+"""Generated demonstrations (`workbench generate`, issue 30's cost goal: 1,000 in <= 60 min on 2 cores).
+
+Figures, each against a baseline measured in the same run:
+
+- the bilateral controller's reading of one arm (twice a physics step): `UR5Arm.wrench_at_tcp`, one query of
+  the sensor's link, against the composition it replaced (`ft_world`, `ft_origin`, `tcp_pose`, `np.cross`),
+  the numbers checked equal;
+- seconds a generated demonstration in one process, the whole command's path (`run_generate`), against the same
+  generation with the replaced sensing patched back in (workers are spawned: a patch reaches only this process);
+  the demonstrations checked bit for bit equal;
+- seconds a generated demonstration with 2 workers, against the goal: 3.6 s (1,000 in 60 min).
+
+Needs a demonstrations file (`WORKBENCH_BENCH_DEMOS`, default runs/paper_phase/demos.h5, the paper-scale
+scripted demonstrations); the generation figure is skipped without one.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+DEMOS = Path(os.environ.get("WORKBENCH_BENCH_DEMOS", "runs/paper_phase/demos.h5"))
+GOAL_S = 3.6  # 60 min / 1,000
+
+
+def composed_wrench(arm) -> np.ndarray:
+    """The reading as the controller made it before `wrench_at_tcp` (2026-12-24)."""
+    w = arm.ft_world()
+    torque = w[3:] + np.cross(arm.ft_origin() - arm.tcp_pose()[0], w[:3])
+    return np.concatenate([w[:3], torque])
+
+
+def _sensing(calls: int) -> list[dict]:
+    from workbench.sim.cell import CellConfig, ScoopCell
+
+    with ScoopCell(CellConfig(volume="low"), settle=False) as cell:
+        cell.step(10)
+        arm = cell.slave
+        if not np.array_equal(arm.wrench_at_tcp(), composed_wrench(arm)):
+            raise AssertionError("wrench_at_tcp differs from the composed reading")
+        timings = {}
+        for name, read in (("composed", composed_wrench), ("wrench_at_tcp", type(arm).wrench_at_tcp)):
+            start = time.perf_counter()
+            for _ in range(calls):
+                read(arm)
+            timings[name] = (time.perf_counter() - start) / calls * 1e6
+    return [{"figure": "one arm's F/T reading about the TCP (bilateral controller, twice a physics step)",
+             "value": round(timings["wrench_at_tcp"], 1), "unit": "us", "baseline": round(timings["composed"], 1),
+             "ratio": round(timings["composed"] / timings["wrench_at_tcp"], 2), "goal": "faster, same numbers",
+             "met": timings["wrench_at_tcp"] < timings["composed"], "notes": f"{calls} calls each"}]
+
+
+def _generate(positions: list[str], out: Path, composed: bool, workers: int = 1) -> float:
+    from workbench.data.generate import run_generate
+    from workbench.data.generate_config import GenerateConfig
+    from workbench.teleop import bilateral
+
+    original = bilateral.BilateralController._wrench_at_tcp
+    if composed:
+        bilateral.BilateralController._wrench_at_tcp = lambda self, arm: composed_wrench(arm)
+    try:
+        start = time.perf_counter()
+        run_generate(GenerateConfig(sources=(str(DEMOS),), out=str(out), positions=tuple(positions)),
+                     workers=workers, progress=False)
+        return time.perf_counter() - start
+    finally:
+        bilateral.BilateralController._wrench_at_tcp = original
+
+
+def _episodes(path: Path) -> dict:
+    import h5py
+
+    out = {}
+    with h5py.File(path, "r") as f:
+        f.visititems(lambda name, obj: out.__setitem__(name, obj[()]) if isinstance(obj, h5py.Dataset) else None)
+    return out
+
+
+def _throughput(quick: bool) -> list[dict]:
+    if not DEMOS.exists():
+        return [{"figure": "seconds a generated demonstration, 2 workers", "value": None, "unit": "s",
+                 "notes": f"skipped: no {DEMOS} (set WORKBENCH_BENCH_DEMOS)"}]
+    positions = ["grid_3_4", "grid_7_7"] if quick else ["grid_3_4", "grid_7_7", "grid_2_2", "grid_8_1", "grid_5_8"]
+    n = 4 * len(positions)
+    with tempfile.TemporaryDirectory() as tmp:
+        new = _generate(positions, Path(tmp) / "new.h5", composed=False) / n
+        old = _generate(positions, Path(tmp) / "old.h5", composed=True) / n
+        a, b = _episodes(Path(tmp) / "new.h5"), _episodes(Path(tmp) / "old.h5")
+        same = a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+        two = _generate(positions, Path(tmp) / "two.h5", composed=False, workers=2) / n
+    where = f"{n} demonstrations at {len(positions)} grid cells"
+    return [{"figure": "seconds a generated demonstration, 1 process (workbench generate)", "value": round(new, 2),
+             "unit": "s", "baseline": round(old, 2), "ratio": round(old / new, 3), "goal": "faster, same episodes",
+             "met": new < old and same, "notes": f"{where}; the same episodes bit for bit: {same}"},
+            {"figure": "seconds a generated demonstration, 2 workers (workbench generate)", "value": round(two, 2),
+             "unit": "s", "goal": f"<= {GOAL_S} s", "met": two <= GOAL_S,
+             "notes": f"{where}; 1,000 in {two * 1000 / 60:.0f} min"}]
