@@ -10,7 +10,7 @@ import importlib
 
 from workbench.cli.help import examples
 
-EVALUATIONS = ["eval_dcae", "eval_confidence", "eval_gate", "eval_replay"]
+EVALUATIONS = ["eval_dcae", "eval_confidence", "eval_gate", "eval_risk", "eval_replay"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -18,7 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Measure what the learners learned: `eval dcae` (reconstructions and linear "
                                    "probes of the features), `eval confidence` (how well each confidence signal "
                                    "predicts that the learned policy fails), `eval gate` (the hybrid's margin, "
-                                   "persistence and signals, chosen on validation positions).",
+                                   "persistence and signals, chosen on validation positions), `eval risk` (a learned "
+                                   "model of P(the scoop fails), fitted on the LSTM's rollouts).",
                        **examples("workbench eval dcae --dcae runs/demo/dcae.pt --data runs/demo/planned.h5 --out "
                                   "runs/demo/eval",
                                   "workbench eval confidence --lstm runs/demo/lstm.pt --out runs/confidence"))

@@ -55,8 +55,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="replay: the recorded joints to play (default %(default)s, the slave's)")
     p.add_argument("--gate", choices=GATES, default=None,
                    help="what hands the hybrid over to the planner: confidence (the learned signals; the default), "
-                        "placement (the bowl > 2 cm from every demonstration), both, or payload (neither); force "
-                        "and protective stops hand over in every mode, and an empty spoon at the learned scoop's "
+                        "placement (the bowl > 2 cm from every demonstration), both, payload (neither), or risk (the "
+                        "learned risk model beside the LSTM, `workbench eval risk`); force and protective stops hand "
+                        "over in every mode, and an empty spoon at the learned scoop's "
                         "end (weighed on the wrist F/T) is scooped again by the planner")
     p.add_argument("--dcae", type=Path, help="DCAE checkpoint (default: the one the LSTM was trained with)")
     p.add_argument("--lstm", type=Path, help="LSTM checkpoint (learned and hybrid)")
@@ -182,6 +183,7 @@ def run(args: argparse.Namespace) -> int:
     if "gate" in result.info:
         g = result.info["gate"]
         print(f"  gate: {g['mode']}" + ("" if g["mode"] in ("placement", "payload") else
+              f", learned risk above {g['risk_threshold']:.3g}" if g["mode"] == "risk" else
               f", margin {g['margin']:g}x, persistence {g['persistence']}, "
               f"signals {'all' if g['signals'] is None else '+'.join(g['signals'])} (from {g['source']})"))
     if "payload_n" in result.info:

@@ -8,7 +8,9 @@ t, every signal the predictor emits (`prediction.confidence.signals`, whatever t
 and the spoon tip; at every control tick (30 Hz) the spoon head's pose, for the miss moment.
 
 Scoring (`score_runs`): a run fails by the physical outcome (`workbench.sim.outcome`, what `compare`
-uses). A signal's value for a run is its maximum over the first `window_s` seconds; its AUROC says how
+uses). With a risk model beside the LSTM (`workbench eval risk --save`), `risk` is scored too: the model replayed
+over the recorded ticks, as the hybrid's risk gate computes it online. A signal's value for a run is its maximum
+over the first `window_s` seconds; its AUROC says how
 well that value ranks failed runs above successful ones. Its threshold (the calibrated `Threshold.high`)
 is crossed at the first tick within the window above it; the lead time is the miss moment (`miss_moment`)
 minus that tick (positive: warned before). The hybrid's placement rule is scored the same way (kind
@@ -367,10 +369,17 @@ def evaluate_confidence(lstm, dcae, positions: list[str], out_dir, trials: int =
     rows = run_cases(cases, out_dir, dcae, lstm, workers=workers, horizon_s=run_horizon_s, progress=progress,
                      overwrite=overwrite, safety=safety, runner=record_case, stamp_extra=STAMP_EXTRA)
     info = eval_info(rows, time.perf_counter() - started)
+    from workbench.eval.risk import add_risk, load_risk, risk_path
+
+    risk = load_risk(lstm, fingerprints.get("lstm"))
+    if risk is not None:  # the learned risk signal, replayed over the recorded ticks as the hybrid computes it
+        rows = add_risk(rows, risk, float(risk.info.get("horizon_s", run_horizon_s)))
     scored = score_runs(rows, window_s)
     report = {"format": "scoop-workbench/eval-confidence", "version": 1,
               "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
               "lstm": str(lstm), "dcae": None if dcae is None else str(dcae), "checkpoints": fingerprints,
+              "risk": None if risk is None else {"model": str(risk_path(lstm)), **risk.info,
+                                                 "threshold": risk.threshold},
               "positions": positions, "trials": trials, "seed": seed, "window_s": window_s,
               "run_horizon_s": run_horizon_s, "failure": "fewer than 5 grains in the spoon after lift-and-hold, "
               "or a second protective stop (workbench.sim.outcome)", "miss": {

@@ -171,12 +171,12 @@ def checkpoint_fingerprints(dcae: Path | None, lstm: Path | None) -> dict[str, s
 
 
 def case_stamp(case: Case, loop: LoopConfig, horizon_s: float, fingerprints: dict[str, str],
-               gate: GateSettings | None = None) -> dict:
+               gate: GateSettings | None = None, risk: dict | None = None) -> dict:
     """Everything that determines a case's result, JSON-normalised: the case, its cell (with the resolved
     bowl_xy, m), the loop's configuration and, for learned / hybrid, the horizon (s) and the checkpoints'
     fingerprints (a planner case does not depend on them, so a new LSTM keeps its results); for a gated
     policy its gate (`GateSettings.stamp`: a new selection reruns the confidence gate, not the placement one) and
-    its payload check."""
+    its payload check; for the risk gate, `risk` (`workbench.eval.risk.risk_stamp`)."""
     from workbench.sim.cell import CellConfig
 
     cell = CellConfig(**case.cell_kwargs())
@@ -189,6 +189,8 @@ def case_stamp(case: Case, loop: LoopConfig, horizon_s: float, fingerprints: dic
         from workbench.execution.payload import DEFAULT_PAYLOAD, RETRY_S
 
         stamp["gate"] = (gate or GateSettings()).stamp(mode)
+        if mode == "risk":  # the risk model's weights and threshold decide the run
+            stamp["gate"]["risk"] = risk
         stamp["payload_check"] = {**DEFAULT_PAYLOAD.stamp(), "retry_s": RETRY_S}
     return normalized(stamp)
 
@@ -245,7 +247,12 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
     gate = load_settings(lstm, fingerprints.get("lstm")) if any(split_policy(c.policy)[1] for c in cases) else None
     # Every loop parameter is in the stamp.
     loop = LoopConfig(tick_hz=tick_hz, safety=safety or SafetyConfig(), executor=executor)
-    stamps = {c.name: case_stamp(c, loop, horizon_s, fingerprints, gate) for c in cases}
+    risk = None
+    if any(split_policy(c.policy)[1] == "risk" for c in cases):
+        from workbench.eval.risk import risk_stamp
+
+        risk = risk_stamp(lstm, fingerprints.get("lstm"))
+    stamps = {c.name: case_stamp(c, loop, horizon_s, fingerprints, gate, risk) for c in cases}
     if stamp_extra:
         stamps = {name: {**stamp, **normalized(stamp_extra)} for name, stamp in stamps.items()}
     (out_dir / "cases").mkdir(parents=True, exist_ok=True)

@@ -29,7 +29,7 @@ from workbench.eval.heatmap import write_heatmap
 from workbench.eval.stats import wilson_interval
 
 REASON_LABELS = {"placement": "placement", "force": "force", "protective_stop": "protective stop",
-                 "payload": "empty spoon", "planner_failure": "planner failure"}
+                 "payload": "empty spoon", "planner_failure": "planner failure", "risk": "risk"}
 
 
 def switch_reason(switch: dict) -> str:
@@ -320,6 +320,8 @@ def write_report(rows: list[dict], out_dir: Path, title: str = "Learned vs hybri
             watched = "every learned signal" if g.get("signals") is None else " + ".join(g["signals"])
             detail = ("placement rule only" if g["mode"] == "placement" else
                       "no learned-signal or placement gate" if g["mode"] == "payload" else
+                      f"the learned risk model, threshold {g.get('risk_threshold', float('nan')):.3g} "
+                      f"(`workbench eval risk`)" if g["mode"] == "risk" else
                       f"margin {g['margin']:g}x, persistence {g['persistence']}, watching {watched} "
                       f"(from {g['source']})" + ("; and the placement rule" if g["mode"] == "both" else ""))
             checked = "; the payload check at the learned scoop's end" if g.get("payload") else ""

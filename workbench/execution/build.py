@@ -72,12 +72,21 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
     if base == "learned":
         return learned
     settings = load_settings(lstm, predictor.lstm.fingerprint)
+    mode = gate or named_gate
+    risk = None
+    if mode == "risk":
+        from workbench.eval.risk import load_risk, risk_path
+
+        risk = load_risk(lstm, predictor.lstm.fingerprint)
+        if risk is None:
+            raise UserError(f"the hybrid's risk gate needs {risk_path(lstm)}: train it on the LSTM's rollouts with "
+                            f"`workbench eval risk --lstm {lstm} --rollouts DIR --validation DIR --save`")
     return HybridPolicy(learned, PlannerPolicy(camera, bowl=bowl),
                         persistence=settings.persistence if persistence is None else persistence,
                         margin=settings.margin if margin is None else margin,
                         demonstrated_xy=demonstrated_positions(predictor.lstm.meta),
-                        gate=gate or named_gate, signals=settings.signals, gate_source=settings.source,
-                        hand_back_patience=hand_back_patience)
+                        gate=mode, signals=settings.signals, gate_source=settings.source,
+                        hand_back_patience=hand_back_patience, risk=risk)
 
 
 def demonstrated_positions(meta: dict) -> list[tuple[float, float]]:

@@ -11,9 +11,12 @@ by the planner):
                 every demonstrated position
     both        the two (the hybrid before the modes existed)
     payload     neither: the learned policy scoops to its end, and only the payload check (and safety) hands over
+    risk        the learned risk model alone (`learners.risk`, trained on the LSTM's own rollouts by
+                `workbench eval risk`, which writes it beside the checkpoint: `lstm.pt` -> `lstm.risk.json`): hands
+                over once P(this scoop fails | what it sensed so far) passes the model's calibrated threshold
 
-A policy that gates is named `hybrid` (the default mode) or `hybrid-placement`, `hybrid-both`
-(`gated_name`, `split_policy`), so a comparison runs the modes side by side as policies of their own.
+A policy that gates is named `hybrid` (the default mode) or `hybrid-placement`, `hybrid-both`, `hybrid-payload`,
+`hybrid-risk` (`gated_name`, `split_policy`), so a comparison runs the modes side by side as policies of their own.
 
 The gate's margin, persistence and watched signals are selected on validation positions by
 `workbench eval gate` (`workbench.eval.gate`), which writes them next to the LSTM checkpoint
@@ -29,7 +32,7 @@ from pathlib import Path
 
 from workbench.errors import UserError
 
-GATES = ("confidence", "placement", "both", "payload")
+GATES = ("confidence", "placement", "both", "payload", "risk")
 DEFAULT_GATE = "confidence"
 GATED_POLICIES = ("hybrid",)  # the policies `gate` applies to
 # Thresholds are high quantiles of the signals on held-out demonstrations, fed the true inputs. In

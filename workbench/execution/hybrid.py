@@ -14,6 +14,7 @@ from workbench.execution.learned import LearnedPolicy
 from workbench.execution.payload import DEFAULT_PAYLOAD, RETRY_S, PayloadCheck, weight
 from workbench.execution.planner import PlannerPolicy, take_over
 from workbench.execution.policy import Action, Observation, Policy, Switch
+from workbench.sim.geometry import SPOON_CUP_HALF_LENGTH
 
 __all__ = ["DEFAULT_MARGIN", "DEFAULT_MAX_OFFSET", "DEFAULT_FORCE_MARGIN", "HybridPolicy"]
 
@@ -32,10 +33,10 @@ DEFAULT_FORCE_MARGIN = 2.0
 
 
 class HybridPolicy(Policy):
-    """Learned while confident, the planner otherwise. Five checks hand the scoop to the planner; `gate`
-    picks which of the first two run (`workbench.execution.gate`: "confidence", the default, runs 2 only;
-    "placement" 1 only; "both" 1 and 2; "payload" neither); 3 and 4 are safety and 5 the scoop's outcome,
-    and they run in every mode:
+    """Learned while confident, the planner otherwise. Six checks hand the scoop to the planner; `gate`
+    picks which of the first two and the sixth run (`workbench.execution.gate`: "confidence", the default, runs 2
+    only; "placement" 1 only; "both" 1 and 2; "payload" none; "risk" 6 only); 3 and 4 are safety and 5 the scoop's
+    outcome, and they run in every mode:
 
     1. placement, at the first tick: the bowl, perceived in the crop, is farther than `max_offset`
        from every bowl position the LSTM was trained on (`demonstrated_xy`). The learned signals alone
@@ -58,6 +59,10 @@ class HybridPolicy(Policy):
        wrist F/T (`workbench.execution.payload`); a spoon that came up with less than the success criterion's
        barley, or that is not free, goes to the planner for a fresh scoop (`payload=None`: off). The episode
        then needs the planner's time too: `retry_seconds` says how much the loop adds to its horizon.
+    6. risk, every tick (the "risk" gate): the learned risk model (`learners.risk`, `risk=`) reads the tick's
+       learned signals, the contact force as check 3 reads it, and the spoon tip (the joints' forward kinematics)
+       and hands over once P(failure) is above its calibrated threshold: a scoop passing above thin barley or
+       resting on the rim, before it ends, which the learned signals of check 2 do not see.
     The planner then takes over from the current state and completes the scoop; with `hand_back_patience`
     set, a confidence hand-over (never a placement one) is undone after that many calm ticks below the
     low thresholds (the learned policy keeps being fed while the planner acts). Every switch is logged
@@ -80,6 +85,7 @@ class HybridPolicy(Policy):
         signals: the signals check 2 watches; None: every calibrated one the predictor emits.
         gate_source: where margin, persistence and signals came from (a gate file, "default"), for the log.
         payload: check 5's `PayloadCheck`, or None to finish with whatever the learned scoop carries.
+        risk: check 6's `learners.risk.RiskModel` (calibrated: its `threshold` set); needed by the "risk" gate.
     """
 
     name = "hybrid"
@@ -90,7 +96,7 @@ class HybridPolicy(Policy):
                  locate: Callable[[Observation], tuple[float, float] | None] | None = None,
                  force_margin: float = DEFAULT_FORCE_MARGIN, gate: str = DEFAULT_GATE,
                  signals: Sequence[str] | None = None, gate_source: str = "arguments",
-                 payload: PayloadCheck | None = DEFAULT_PAYLOAD):
+                 payload: PayloadCheck | None = DEFAULT_PAYLOAD, risk=None):
         super().__init__()
         self.payload = payload
         if max_offset <= 0:
@@ -99,6 +105,16 @@ class HybridPolicy(Policy):
             raise UserError(f"force_margin must be positive (got {force_margin}); e.g. {DEFAULT_FORCE_MARGIN}")
         self.force_margin = force_margin
         self.gate_mode = check_gate(gate)
+        self.risk = risk
+        self._risk_features = None
+        if self.gate_mode == "risk":
+            if risk is None or risk.threshold is None:
+                raise UserError("the risk gate needs the LSTM's risk model: train it on the LSTM's rollouts with "
+                                "`workbench eval risk --lstm LSTM ... --save` (it writes LSTM.risk.json)")
+            from learners.risk import RiskFeatures
+
+            self._risk_features = RiskFeatures(float(risk.info.get("horizon_s", learned.horizon_s)))
+        self._kinematics = None  # a planning world for the spoon tip's forward kinematics, built at first use
         calibration = learned.predictor.calibration
         self.signals = None if signals is None else tuple(signals)
         self._check_signals(learned.predictor)
@@ -209,6 +225,10 @@ class HybridPolicy(Policy):
         self._weigh_start = 0.0
         self._weighing: list[np.ndarray] = []  # the wrist wrenches read in the weighing window
         self.weighed: float | None = None  # the payload's weight, N (None: not weighed this episode)
+        self.last_risk: float | None = None  # check 6's latest P(failure)
+        self._force: float | None = None  # this tick's |F| as the force check reads it
+        if self._risk_features is not None:
+            self._risk_features.reset()
 
     def _hand_over(self, observation: Observation, reason: str, kind: str, signal: str = "") -> None:
         self.switches.append(Switch(observation.t, "learned", "planner", reason, kind, signal))
@@ -228,10 +248,12 @@ class HybridPolicy(Policy):
         # signals stay current; a placement hand-over is final.
         if self._feeds_learned():
             prediction = self.learned.predict(observation)
+            self._force = self._sensed_force(observation) if self.mode == "learned" else None
             switch = None
             if self.watches_signals:  # the placement mode never lets the learned signals decide
                 self.gate.update(self._watched(prediction.confidence))
                 switch = self.gate.switched
+            risk_reason = self._risk_reason(observation, prediction) if self.mode == "learned" else None
             force_reason = self._force_reason(observation) if self.mode == "learned" else None
             kind = "force"
             if self.mode == "learned" and observation.protective_stops > 0:
@@ -243,6 +265,9 @@ class HybridPolicy(Policy):
             if force_reason is not None:
                 self._final = True
                 self._hand_over(observation, force_reason, kind)
+            elif risk_reason is not None:
+                self._final = True
+                self._hand_over(observation, risk_reason, "risk", "risk")
             elif switch is not None and not switch.to_learner:
                 self._hand_over(observation, switch.describe(), "confidence", switch.signal)
             elif switch is not None:
@@ -297,19 +322,47 @@ class HybridPolicy(Policy):
         # While weighing too: the planner perceives the bowl in the crop of the tick it takes over at.
         return self._feeds_learned() or self.mode == "weighing" or self.planner.wants_images()
 
-    def _force_reason(self, observation: Observation) -> str | None:
-        """Why the wrist force is outside the demonstrations' range (None: inside, or not calibrated)."""
-        if self.force_limit is None:
-            return None
-        if self.force_quantity == "contact_force":
+    def _sensed_force(self, observation: Observation) -> float | None:
+        """|F| (N) as the force check reads it (None: no reading): the loop's filtered contact force, or for a
+        checkpoint calibrated before it, the wrist F/T low-passed at the policy's rate. Call once a tick."""
+        if self.force_quantity == "contact_force" or self.force_quantity is None:
             if observation.contact_force is None:
                 return None
-            force = float(np.linalg.norm(observation.contact_force[:3]))
-        else:
-            if observation.ft is None:
-                return None
-            self._wrenches.append(np.asarray(observation.ft, dtype=float))
-            force = float(force_magnitudes(np.array(self._wrenches), DEFAULT_RATE_HZ)[-1])
+            return float(np.linalg.norm(observation.contact_force[:3]))
+        if observation.ft is None:
+            return None
+        self._wrenches.append(np.asarray(observation.ft, dtype=float))
+        return float(force_magnitudes(np.array(self._wrenches), DEFAULT_RATE_HZ)[-1])
+
+    def _spoon_tip(self, q: np.ndarray) -> np.ndarray:
+        """The spoon cup's far end (m, world) at joints `q`: what `workbench eval confidence` records as the tip."""
+        if self._kinematics is None:
+            from workbench.planning.collision import CollisionWorld
+
+            self._kinematics = CollisionWorld()
+        pose = self._kinematics.tcp_matrix(np.asarray(q, dtype=float))
+        return pose[:3, 3] + SPOON_CUP_HALF_LENGTH * pose[:3, 0]
+
+    def _risk_reason(self, observation: Observation, prediction) -> str | None:
+        """Check 6: why the learned risk model hands over (None: it does not, or the gate is not "risk")."""
+        if self._risk_features is None:
+            return None
+        features = self._risk_features
+        if self.last_risk is None:
+            features.start(self.locate(observation))
+        row = features.update(observation.t, prediction.confidence.signals, self._force,
+                              self._spoon_tip(observation.joint_pos))
+        self.last_risk = float(self.risk.probability(row[None])[0])
+        if self.last_risk <= self.risk.threshold:
+            return None
+        return (f"learned risk {self.last_risk:.2f} above its threshold {self.risk.threshold:.2f} "
+                f"(P(this scoop fails), `workbench eval risk`)")
+
+    def _force_reason(self, observation: Observation) -> str | None:
+        """Why the wrist force is outside the demonstrations' range (None: inside, or not calibrated)."""
+        force = self._force
+        if self.force_limit is None or force is None:
+            return None
         if force <= self.force_limit:
             return None
         return (f"wrist force {force:.0f} N above {self.force_limit:.0f} N ({self.force_margin:g}x the "
@@ -319,7 +372,8 @@ class HybridPolicy(Policy):
         """The gate's mode and parameters, as logged."""
         return {"mode": self.gate_mode, "margin": self.margin, "persistence": self.persistence,
                 "signals": None if self.signals is None else list(self.signals), "source": self.gate_source,
-                "payload": None if self.payload is None else self.payload.stamp()}
+                "payload": None if self.payload is None else self.payload.stamp(),
+                **({"risk_threshold": self.risk.threshold} if self._risk_features is not None else {})}
 
     def diagnostics(self) -> dict:
         """The planner's (its bowl estimate and failure, when it perceived or planned), the `gate`, the force
@@ -332,3 +386,6 @@ class HybridPolicy(Policy):
 
     def close(self) -> None:
         self.planner.close()
+        if self._kinematics is not None:
+            self._kinematics.close()
+            self._kinematics = None

@@ -387,3 +387,33 @@ def test_the_payload_gate_leaves_the_learned_signals_alone_and_no_check_finishes
     assert "payload_n" not in hybrid.diagnostics()
     with pytest.raises(ValueError, match="0 < window_s"):
         PayloadCheck(window_s=2.0)
+
+
+def _phase_risk(threshold: float = 0.5):
+    """A risk model by hand: P(failure) = sigmoid(40 (t / 1 s) - 20), above 0.5 after half a second."""
+    from learners.risk import FEATURES, RiskModel
+
+    w = np.zeros((len(FEATURES), 1))
+    w[FEATURES.index("phase"), 0] = 40.0
+    return RiskModel(np.zeros(len(FEATURES)), np.ones(len(FEATURES)), [(w, np.array([-20.0]))], threshold,
+                     {"horizon_s": 1.0})
+
+
+def test_the_risk_gate_hands_over_once_the_learned_risk_passes_its_threshold():
+    hybrid, planner, _ = _hybrid([0.5], gate="risk", risk=_phase_risk())
+    actions = _run(hybrid, 20)
+    first = next(k for k, a in enumerate(actions) if a.source == "planner")
+    assert first == 16  # t = 0.533 s: the first tick with 40 t - 20 > 0
+    assert [s.kind for s in hybrid.switches] == ["risk"] and "learned risk" in hybrid.switches[0].reason
+    assert planner.starts == [pytest.approx(16 / RATE_HZ)]
+    assert hybrid.last_risk > 0.5 and hybrid.gate_info()["risk_threshold"] == 0.5
+    hybrid.close()
+
+
+def test_the_risk_model_is_watched_only_by_the_risk_gate_and_the_risk_gate_needs_one():
+    hybrid, _, _ = _hybrid([0.5], gate="confidence", risk=_phase_risk())
+    assert all(a.source == "learned" for a in _run(hybrid, 20))
+    with pytest.raises(UserError, match="workbench eval risk"):
+        _hybrid([0.5], gate="risk")
+    with pytest.raises(UserError, match="workbench eval risk"):
+        _hybrid([0.5], gate="risk", risk=_phase_risk(threshold=None))
