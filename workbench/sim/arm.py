@@ -168,9 +168,18 @@ class UR5Arm:
 
     def tcp_velocity(self) -> np.ndarray:
         """The TCP's linear (m/s) and angular (rad/s) velocity, world frame, (6,)."""
-        state = self.client.getLinkState(self.body, self.tcp_link, computeLinkVelocity=1,
-                                         computeForwardKinematics=True)
-        return np.array(state[6] + state[7])
+        return self.tcp_state()[1]
+
+    def tcp_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """`tcp_matrix()` and `tcp_velocity()` from one query of the link (an operator's view, every physics step)."""
+        state = self._get_link_state(self.body, self.tcp_link, computeLinkVelocity=1, computeForwardKinematics=True)
+        return self._matrix(state[4], state[5]), np.array(state[6] + state[7])
+
+    def _matrix(self, position, quaternion) -> np.ndarray:
+        T = np.eye(4)
+        T[:3, :3] = np.array(self._matrix_from_quaternion(quaternion)).reshape(3, 3)
+        T[:3, 3] = position
+        return T
 
     def tcp_jacobian(self, q: np.ndarray) -> np.ndarray:
         """The TCP's geometric Jacobian (6,6) at joint angles q (rad): rows linear (m/rad), then angular."""
@@ -231,11 +240,7 @@ class UR5Arm:
         return self._base_to_flange(q) @ self._flange_to_tcp
 
     def tcp_matrix(self) -> np.ndarray:
-        pos, quat = self.tcp_pose()
-        T = np.eye(4)
-        T[:3, :3] = np.array(self.client.getMatrixFromQuaternion(quat)).reshape(3, 3)
-        T[:3, 3] = pos
-        return T
+        return self._matrix(*self.tcp_pose())
 
     # --- force-torque sensor -----------------------------------------------------------------------
     def raw_ft(self) -> np.ndarray:

@@ -51,7 +51,8 @@ class Demonstration:
 
 def operator_view(cell, controller: BilateralController, t: float) -> OperatorView:
     arm = cell.slave
-    return OperatorView(t=t, tcp_pose=arm.tcp_matrix(), tcp_velocity=arm.tcp_velocity(),
+    pose, velocity = arm.tcp_state()
+    return OperatorView(t=t, tcp_pose=pose, tcp_velocity=velocity,
                         reflected_wrench=controller.reflected_wrench, bowl_xy=cell.bowl_xy)
 
 
