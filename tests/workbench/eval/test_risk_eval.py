@@ -60,3 +60,23 @@ def test_rollouts_that_cannot_train_a_risk_model_are_refused(tmp_path, scoop_tic
         risk_eval.read_rollouts([other], FINGERPRINT)
     with pytest.raises(UserError, match="hybrid-risk needs"):
         risk_eval.risk_stamp(tmp_path / "none.pt", FINGERPRINT)
+
+
+def test_the_hybrids_spoon_tip_is_the_one_eval_confidence_records(cell_factory):
+    """The risk model is fitted on recorded tips (the cell's spoon head) and run online on forward kinematics of the
+    observed joints: the two must be the same point."""
+    from workbench.eval.confidence import _head_pose
+    from workbench.execution.hybrid import HybridPolicy
+    from workbench.sim import geometry
+
+    cell = cell_factory(settle=False)
+    q = np.array([0.3, -1.2, 1.6, -1.9, -1.57, 0.2])
+    cell.slave.reset_q(q)
+    pose = np.array(_head_pose(cell))
+    recorded = pose[:3] + geometry.SPOON_CUP_HALF_LENGTH * pose[3:6]
+    hybrid = HybridPolicy.__new__(HybridPolicy)  # only the kinematics: no learner, no planner
+    hybrid._kinematics = None
+    try:
+        np.testing.assert_allclose(hybrid._spoon_tip(cell.slave.get_q()), recorded, atol=1e-6)
+    finally:
+        hybrid._kinematics.close()
