@@ -100,3 +100,7 @@ def _throughput(quick: bool) -> list[dict]:
             {"figure": "seconds a generated demonstration, 2 workers (workbench generate)", "value": round(two, 2),
              "unit": "s", "goal": f"<= {GOAL_S} s", "met": two <= GOAL_S,
              "notes": f"{where}; 1,000 in {two * 1000 / 60:.0f} min"}]
+
+
+def run(quick: bool) -> list[dict]:
+    return _sensing(2000 if quick else 20000) + _throughput(quick)

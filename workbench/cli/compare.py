@@ -88,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
         if name not in policies:
             raise UserError(f"--rerun {name}: not among the compared policies ({', '.join(policies)})")
     safety = safety_from_args(args)
-    notes = _validation_overlap(args.lstm, positions) if any(split_policy(p)[1] for p in policies) else []
+    modes = {split_policy(p)[1] for p in policies} - {None}
+    notes = _validation_overlap(args.lstm, positions, modes) if modes else []
     output_dir(args.out)
     if rerun:
         moved = _move_aside([c for c in cases if c.policy in rerun], args.out)
@@ -146,15 +147,28 @@ def _demonstrated(lstm: Path | None) -> list[tuple[float, float]] | None:
     return demonstrated_positions(read_checkpoint(lstm, "lstm"))
 
 
-def _validation_overlap(lstm: Path | None, positions: list[str]) -> list[str]:
-    """A note when the hybrid's gate file was selected on positions this comparison runs too (then those
-    rows are not an independent test of the gate), and which gate settings run."""
+def _validation_overlap(lstm: Path | None, positions: list[str], modes: set[str]) -> list[str]:
+    """Which gate settings the hybrids of `modes` run, and a note when they were chosen on positions this comparison
+    runs too (then those rows are not an independent test of the gate)."""
     from workbench.execution.gate import load_settings
 
-    settings = load_settings(lstm)
-    lines = [f"hybrid confidence gate: {settings.describe()}"]
-    shared = [p for p in positions if p in settings.selected_on]
-    if shared:
-        lines.append(f"the gate was selected on {', '.join(shared)}, which this comparison runs too: there the "
-                     f"hybrid rows are not an independent test (select on other positions: `workbench eval gate`)")
+    lines = []
+    if modes & {"confidence", "both"}:
+        settings = load_settings(lstm)
+        lines.append(f"hybrid confidence gate: {settings.describe()}")
+        shared = [p for p in positions if p in settings.selected_on]
+        if shared:
+            lines.append(f"the gate was selected on {', '.join(shared)}, which this comparison runs too: there the "
+                         f"hybrid rows are not an independent test (select on other positions: `workbench eval gate`)")
+    if "risk" in modes and lstm is not None:
+        from workbench.eval.risk import load_risk, risk_path
+
+        model = load_risk(lstm)
+        if model is not None:
+            lines.append(f"hybrid risk gate: {risk_path(lstm)}, threshold {model.threshold:.3g}")
+            fitted = set(model.info.get("training_positions", [])) | set(model.info.get("validation_positions", []))
+            shared = [p for p in positions if p in fitted]
+            if shared:
+                lines.append(f"the risk model was fitted or calibrated on {', '.join(shared)}, which this comparison "
+                             f"runs too: there the hybrid-risk rows are not an independent test")
     return lines
