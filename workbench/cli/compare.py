@@ -12,7 +12,7 @@ from workbench.cli.learner_options import add_learner, check_learner
 from workbench.cli.paths import csv_list, input_file, output_dir
 from workbench.cli.safety_options import add_executor, add_force_limit, safety_from_args
 from workbench.errors import UserError
-from workbench.execution.build import policy_names, refuse_renamed
+from workbench.execution.build import default_policy_names, policy_names, refuse_renamed
 from workbench.sim.layout import NAMED_POSITIONS
 
 
@@ -27,9 +27,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                        **examples("workbench compare --policies learned,hybrid,planner --lstm runs/demo/lstm.pt "
                                   "--positions s1,s2,s5 --grid-step 3 --trials 2 --out runs/compare",
                                   "workbench compare --policies planner --positions s1,grid_3_7 --out runs/planner"))
-    p.add_argument("--policies", default=",".join(policy_names()),
+    p.add_argument("--policies", default=",".join(default_policy_names()),
                    help=f"comma-separated, of {', '.join(policy_names())} (hybrid: the confidence gate; "
-                        f"hybrid-placement, hybrid-both, hybrid-payload: the other gates; default: all)")
+                        f"hybrid-placement, hybrid-both, hybrid-payload, hybrid-risk: the other gates; default: all "
+                        f"but hybrid-risk, which needs the LSTM's risk model, `workbench eval risk`)")
     p.add_argument("--positions", default=",".join(NAMED_POSITIONS),
                    help="comma-separated named positions and/or grid_I_J cells (default: s1..s7)")
     p.add_argument("--grid-step", type=int, default=0, metavar="K",

@@ -21,6 +21,16 @@ def policy_names() -> tuple[str, ...]:
                             if g != DEFAULT_GATE)
 
 
+# Policies that need a file beside the LSTM besides the checkpoint (hybrid-risk: `workbench eval risk --save`): named
+# when asked for, not run by default.
+NEEDS_EXTRA = ("hybrid-risk",)
+
+
+def default_policy_names() -> tuple[str, ...]:
+    """What `compare` runs by default: every policy but those of NEEDS_EXTRA."""
+    return tuple(p for p in policy_names() if p not in NEEDS_EXTRA)
+
+
 def refuse_renamed(name: str) -> None:
     """UserError naming the new name when `name` is a policy's old one (`RENAMED`)."""
     if name in RENAMED:

@@ -225,12 +225,14 @@ def test_bad_settings_are_refused():
 
 
 def test_gate_names_and_settings_files(tmp_path):
-    from workbench.execution.build import policy_names
+    from workbench.execution.build import default_policy_names, policy_names
     from workbench.execution.gate import GateSettings, gated_name, load_settings, settings_path, split_policy
 
     assert split_policy("hybrid") == ("hybrid", "confidence") and split_policy("hybrid-both") == ("hybrid", "both")
     assert split_policy("learned") == ("learned", None) and gated_name("hybrid", "placement") == "hybrid-placement"
     assert {"hybrid", "hybrid-placement", "hybrid-both", "learned", "planner"} <= set(policy_names())
+    # hybrid-risk needs the LSTM's risk model: run when asked for, not by compare's default
+    assert "hybrid-risk" in policy_names() and "hybrid-risk" not in default_policy_names()
     with pytest.raises(ValueError, match="unknown gate 'x'"):
         split_policy("hybrid-x")
     lstm = tmp_path / "lstm.pt"
