@@ -123,7 +123,7 @@ def export_lerobot(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, 
                    overwrite: bool = False, progress: bool = True, video_scale: int = VIDEO_SCALE,
                    keyframe_interval: int = VIDEO_KEYFRAME_INTERVAL,
                    data_file_size_mb: float = fmt.DEFAULT_DATA_FILE_SIZE_IN_MB,
-                   video_file_size_mb: float = fmt.DEFAULT_VIDEO_FILE_SIZE_IN_MB) -> ExportResult:
+                   video_file_size_mb: float = fmt.DEFAULT_VIDEO_FILE_SIZE_IN_MB, depth: bool = True) -> ExportResult:
     """Write the episodes of `inputs` (in order) as one LeRobot v3.0 dataset in the folder `out`.
 
     Args:
@@ -134,6 +134,11 @@ def export_lerobot(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, 
         video_scale: the RGB video's enlargement of the crops (nearest-neighbour; see `VIDEO_SCALE`).
         keyframe_interval: at most this many frames between the video's keyframes (`VIDEO_KEYFRAME_INTERVAL`).
         data_file_size_mb, video_file_size_mb: LeRobot's file size limits (a new file-NNN starts past them).
+        depth: write `observation.depth` (the default). False leaves it out (feature, column, stats): LeRobot's
+            policies do not read it, but its loader decodes every column of every frame it queries (datasets'
+            custom format), so ACT's 100-frame action chunk decodes 100 depth maps per sample: measured on
+            runs/demo_ss, 6-9 s a sample with depth, 0.03 s without (docs/interop.md). Import then gives
+            depth 0 (no reading).
     Raises:
         UserError: an invalid input (the validator's message), a refused `out`, a bad fps.
     """
@@ -163,7 +168,8 @@ def export_lerobot(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, 
     vectors = {k: v for k, v in VECTORS.items() if k != fmt.REFLECTED_FORCE or with_reflected}
 
     with fmt.staged_dir(out) as root:
-        sink = _Sink(root, pa, pq, fps, video_scale, data_file_size_mb, video_file_size_mb, keyframe_interval)
+        sink = _Sink(root, pa, pq, fps, video_scale, data_file_size_mb, video_file_size_mb, keyframe_interval,
+                     depth)
         files_meta = []
         bar = tqdm(total=sum(len(names) for _, names, _ in metas), desc=f"export lerobot -> {out}", unit="episode",
                    disable=not progress, leave=False)
@@ -195,8 +201,9 @@ class _Sink:
     at episode boundaries past their size limits), the episodes' rows, tasks and stats."""
 
     def __init__(self, root: Path, pa, pq, fps: int, video_scale: int, data_mb: float, video_mb: float,
-                 keyframe_interval: int = VIDEO_KEYFRAME_INTERVAL):
+                 keyframe_interval: int = VIDEO_KEYFRAME_INTERVAL, depth: bool = True):
         self.root, self.pa, self.pq, self.fps, self.video_scale = root, pa, pq, fps, video_scale
+        self.with_depth = depth
         self.keyframe_interval = keyframe_interval
         self.data = _RollingFiles(root, data_mb, fmt.data_path)
         self.video = _RollingFiles(root, video_mb, lambda c, f: fmt.video_path(fmt.RGB_KEY, c, f))
@@ -206,7 +213,7 @@ class _Sink:
         self.rows: list[dict[str, Any]] = []
         self.tasks: dict[str, int] = {}
         self.stats: dict[str, list[dict[str, np.ndarray]]] = {}
-        self.shapes: tuple[tuple[int, int], tuple[int, int]] | None = None  # video (h, w), depth (h, w)
+        self.shapes: tuple[tuple[int, int], tuple[int, int] | None] | None = None  # video (h, w), depth (h, w)
 
     def _open_files(self) -> None:
         from workbench.viz.video import VideoWriter
@@ -229,7 +236,8 @@ class _Sink:
         pa, T, fps, ep_index, attrs = self.pa, episode.num_samples, self.fps, len(self.rows), episode.attrs
         rgb, depth = episode.obs["rgb"], episode.obs["depth"]
         if self.shapes is None:
-            self.shapes = (tuple(n * self.video_scale for n in rgb.shape[1:3]), tuple(depth.shape[1:3]))
+            self.shapes = (tuple(n * self.video_scale for n in rgb.shape[1:3]),
+                           tuple(depth.shape[1:3]) if self.with_depth else None)
         self._open_files()
         task = task_of(attrs.bowl, attrs.volume)
         task_index = self.tasks.setdefault(task, len(self.tasks))
@@ -245,7 +253,8 @@ class _Sink:
                    fmt.NEXT_SUCCESS: last & attrs.success}
         columns = {key: _fixed_list(pa, arr.astype(np.float32), pa.float32()) for key, arr in arrays.items()}
         depth = np.asarray(depth, dtype=np.float32)
-        columns[fmt.DEPTH_KEY] = depth_column(pa, depth)
+        if self.with_depth:
+            columns[fmt.DEPTH_KEY] = depth_column(pa, depth)
         columns.update({key: pa.array(values) for key, values in counters.items()})
         columns.update({key: pa.array(values) for key, values in outcome.items()})
         columns.update({name: pa.array([getattr(attrs, name)] * T, pa.bool_() if name == "success" else pa.string())
@@ -265,7 +274,8 @@ class _Sink:
         # int64 counters, float64 timestamps (frame_index / fps), the video's frames as stored (enlarged).
         ep_stats = {key: numeric_stats(arr.astype(np.float32)) for key, arr in arrays.items()}
         ep_stats[fmt.RGB_KEY] = image_stats(rgb, scale=k)  # per channel, [0, 1], (3, 1, 1)
-        ep_stats[fmt.DEPTH_KEY] = numeric_stats(depth[..., None])  # metres, (1,)
+        if self.with_depth:
+            ep_stats[fmt.DEPTH_KEY] = numeric_stats(depth[..., None])  # metres, (1,)
         ep_stats.update({key: numeric_stats(values)
                          for key, values in {**counters, "timestamp": frame_index / fps, **outcome}.items()})
         ep_stats["success"] = numeric_stats(np.full(T, attrs.success))
@@ -312,7 +322,7 @@ def _attrs_json(attrs) -> dict[str, Any]:
 
 
 def _features(vectors: dict[str, tuple[str, list[str]]], fps: int, video_hw: tuple[int, int],
-              depth_hw: tuple[int, int]) -> dict[str, Any]:
+              depth_hw: tuple[int, int] | None) -> dict[str, Any]:
     h, w = (int(v) for v in video_hw)
     features: dict[str, Any] = {key: {"dtype": "float32", "shape": [6], "names": list(names)}
                                 for key, (_, names) in vectors.items()}
@@ -321,10 +331,11 @@ def _features(vectors: dict[str, tuple[str, list[str]]], fps: int, video_hw: tup
         "info": {"video.height": h, "video.width": w, "video.codec": "h264", "video.pix_fmt": "yuv420p",
                  "video.is_depth_map": False, "video.fps": fps, "video.channels": 3, "has_audio": False},
     }
-    features[fmt.DEPTH_KEY] = {
-        "dtype": "float32", "shape": [*depth_hw, 1], "names": ["height", "width", "channels"],
-        "info": {"unit": "m", "no_reading": 0.0, "is_depth_map": True},
-    }
+    if depth_hw is not None:
+        features[fmt.DEPTH_KEY] = {
+            "dtype": "float32", "shape": [*depth_hw, 1], "names": ["height", "width", "channels"],
+            "info": {"unit": "m", "no_reading": 0.0, "is_depth_map": True},
+        }
     features[fmt.REWARD] = {"dtype": "float32", "shape": [1], "names": None}
     features[fmt.DONE] = {"dtype": "bool", "shape": [1], "names": None}
     features[fmt.NEXT_SUCCESS] = {"dtype": "bool", "shape": [1], "names": None}
@@ -358,9 +369,11 @@ def _write_meta(root: Path, pa, pq, sink: _Sink, vectors, files_meta) -> None:
     episodes.parent.mkdir(parents=True, exist_ok=True)
     pq.write_table(pa.Table.from_pylist(sink.rows), episodes)
     mapping = {key: "actions" if src == "actions" else f"obs/{src}" for key, (src, _) in vectors.items()}
-    fmt.write_json({"exported_by": "workbench export lerobot", "files": files_meta,
-                    "features": {**mapping, fmt.RGB_KEY: "obs/rgb", fmt.DEPTH_KEY: "obs/depth"},
-                    "video_scale": sink.video_scale, "depth_unit": "m"},
+    mapping[fmt.RGB_KEY] = "obs/rgb"
+    if sink.with_depth:
+        mapping[fmt.DEPTH_KEY] = "obs/depth"
+    fmt.write_json({"exported_by": "workbench export lerobot", "files": files_meta, "features": mapping,
+                    "video_scale": sink.video_scale, **({"depth_unit": "m"} if sink.with_depth else {})},
                    root / fmt.WORKBENCH_META_PATH)
 
 

@@ -32,7 +32,7 @@ import numpy as np
 
 from workbench.errors import UserError
 
-VIEWER_HINT = "pip install -e '.[viewer]' (or: pip install rerun-sdk)"
+VIEWER_HINT = "pip install -e '.[viewer]' (or: pip install 'rerun-sdk>=0.28')"
 APPLICATION_ID = "scoop_workbench"
 WRENCH = ["fx", "fy", "fz", "tx", "ty", "tz"]
 
@@ -40,9 +40,15 @@ WRENCH = ["fx", "fy", "fz", "tx", "ty", "tz"]
 def require_rerun():
     try:
         import rerun as rr
-        from rerun.urdf import UrdfTree  # noqa: F401 - rerun-sdk >= 0.28 (named transform frames)
     except ImportError:
         raise UserError(f"workbench view needs rerun-sdk, the optional extra [viewer]: {VIEWER_HINT}") from None
+    try:
+        from rerun.urdf import UrdfTree  # noqa: F401 - rerun-sdk >= 0.28 (named transform frames)
+    except ImportError:
+        # e.g. LeRobot 0.4.4's environment, which pins rerun-sdk < 0.27
+        found = getattr(rr, "__version__", "unknown")
+        raise UserError(f"workbench view needs rerun-sdk >= 0.28 (its URDF loader), found {found}: "
+                        f"{VIEWER_HINT}") from None
     return rr
 
 

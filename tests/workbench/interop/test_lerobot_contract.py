@@ -214,3 +214,33 @@ def test_the_video_has_a_keyframe_every_two_frames_as_lerobot_encodes(tiny_lerob
     keyframes = int(re.findall(r"frame=\s*(\d+)", run.stderr)[-1])
     frames = json.loads((tiny_lerobot / fmt.INFO_PATH).read_text())["total_frames"]
     assert VIDEO_KEYFRAME_INTERVAL == 2 and keyframes == -(-frames // 2)
+
+
+def test_an_export_without_depth_leaves_it_out_everywhere_and_still_imports(tiny_h5, tiny_lerobot, tmp_path):
+    # depth=False: no observation.depth feature, column, stats or episode stats (LeRobot's loader decodes every
+    # column of every frame an action chunk queries, docs/interop.md); the rest as with depth, and it imports
+    from workbench.interop.lerobot_export import export_lerobot
+    from workbench.interop.lerobot_import import import_lerobot
+
+    out = tmp_path / "nodepth"
+    export_lerobot([tiny_h5], out, progress=False, depth=False)
+    info, stats = _meta(out)
+    with_depth, stats_with = _meta(tiny_lerobot)
+    assert fmt.DEPTH_KEY not in info["features"] and fmt.DEPTH_KEY not in stats
+    assert {k: v for k, v in with_depth["features"].items() if k != fmt.DEPTH_KEY} == info["features"]
+    assert set(stats) == set(stats_with) - {fmt.DEPTH_KEY}
+    for key in (fmt.STATE, fmt.ACTION, fmt.RGB_KEY):
+        for name in STATS_KEYS:
+            np.testing.assert_array_equal(stats[key][name], stats_with[key][name])
+    assert fmt.DEPTH_KEY not in pq.read_schema(out / fmt.data_path(0, 0)).names
+    episodes = pq.read_table(out / fmt.DEFAULT_EPISODES_PATH.format(chunk_index=0, file_index=0))
+    assert not [c for c in episodes.column_names if fmt.DEPTH_KEY in c]
+    assert fmt.DEPTH_KEY not in json.loads((out / fmt.WORKBENCH_META_PATH).read_text())["features"]
+    result = import_lerobot(out, tmp_path / "back.h5", progress=False)
+    assert not result.foreign and result.episodes == 3
+    with open_episode_file(tmp_path / "back.h5") as f:
+        back = [read_episode(f["data"][n]) for n in demo_names(f["data"])]
+    for a, b in zip(_source(tiny_h5), back, strict=True):
+        np.testing.assert_array_equal(a.obs["joint_pos"], b.obs["joint_pos"])
+        np.testing.assert_array_equal(a.actions, b.actions)
+        assert not np.any(b.obs["depth"]) and b.obs["depth"].shape == a.obs["depth"].shape  # 0: no reading

@@ -17,7 +17,8 @@ def _rrd(*args: str) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def rerun():
-    return pytest.importorskip("rerun")
+    # rerun-sdk < 0.28 (LeRobot 0.4.4's environment pins < 0.27) lacks the URDF loader the view is built on
+    return pytest.importorskip("rerun", minversion="0.28")
 
 
 def test_an_episode_becomes_an_rrd_that_rerun_opens(rerun, tiny_h5, tmp_path, capsys):
