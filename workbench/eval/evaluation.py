@@ -249,7 +249,7 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
     loop = LoopConfig(tick_hz=tick_hz, safety=safety or SafetyConfig(), executor=executor)
     risk = None
     if any(split_policy(c.policy)[1] == "risk" for c in cases):
-        from workbench.eval.risk import risk_stamp
+        from workbench.execution.risk_file import risk_stamp
 
         risk = risk_stamp(lstm, fingerprints.get("lstm"))
     stamps = {c.name: case_stamp(c, loop, horizon_s, fingerprints, gate, risk) for c in cases}

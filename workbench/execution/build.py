@@ -85,7 +85,7 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
     mode = gate or named_gate
     risk = None
     if mode == "risk":
-        from workbench.eval.risk import load_risk, risk_path
+        from workbench.execution.risk_file import load_risk, risk_path
 
         risk = load_risk(lstm, predictor.lstm.fingerprint)
         if risk is None:
