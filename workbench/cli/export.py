@@ -28,6 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "(the RGB crops, H.264 yuv420p). Every input is validated first. Written to a temporary "
                     "folder and renamed, so an interrupted export leaves nothing behind.",
         **examples("workbench export lerobot runs/demo/demos.h5 --out runs/demo_lerobot",
+                   "workbench export lerobot runs/demo/demos.h5 --out runs/demo_lerobot_train --no-depth",
+                   "# for lerobot-train (ACT, Diffusion Policy: neither reads depth)",
                    "workbench export lerobot runs/dev/exp1.h5 runs/dev/exp2.h5 --out runs/lerobot --overwrite",
                    "workbench import lerobot runs/demo_lerobot --out runs/demo_back.h5",
                    "# and back"))
@@ -38,6 +40,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     le.add_argument("--video-scale", type=int, default=2, metavar="K",
                     help="store the RGB crops K times enlarged (nearest-neighbour) so that yuv420p's half-resolution "
                          "colour keeps every crop pixel (default: 2, 44-45 dB PSNR; 1: 130x130, ~34.5 dB)")
+    le.add_argument("--no-depth", dest="depth", action="store_false",
+                    help="leave the depth maps out (observation.depth): LeRobot 0.4.4's loader decodes every column "
+                         "of the frames an action chunk queries, so with depth a LeRobot training spends most of its "
+                         "time loading (ACT, 100 steps on CPU: 25 min with depth, 4 min without; docs/interop.md); "
+                         "an import of such an export has no depth reading")
     le.add_argument("--overwrite", action="store_true", help="replace a non-empty --out folder")
     le.set_defaults(func=run_lerobot)
 
@@ -58,7 +65,7 @@ def run_lerobot(args: argparse.Namespace) -> int:
     check_out_dir(args.out, args.overwrite)
     output_dir(args.out.parent, "--out")  # the dataset is staged beside DIR and renamed: its folder must take writes
     result = export_lerobot(args.inputs, args.out, fps=args.fps, overwrite=args.overwrite,
-                            video_scale=args.video_scale)
+                            video_scale=args.video_scale, depth=args.depth)
     print(f"wrote {result.out}: LeRobot v3.0 dataset, {plural(result.episodes, 'episode')}, "
           f"{plural(result.frames, 'frame')} [{result.seconds:.1f} s]")
     for rel in result.files:

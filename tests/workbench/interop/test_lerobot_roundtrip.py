@@ -148,6 +148,9 @@ def test_the_cli_exports_and_imports(tiny_h5, tmp_path, capsys):
     assert "--overwrite" in capsys.readouterr().err
     assert main(["import", "lerobot", str(tmp_path / "ds"), "--out", str(tmp_path / "back.h5")]) == 0
     assert "3 episodes, 36 frames" in capsys.readouterr().out
+    assert main(["export", "lerobot", str(tiny_h5), "--out", str(tmp_path / "nodepth"), "--no-depth"]) == 0
+    info = json.loads((tmp_path / "nodepth/meta/info.json").read_text())
+    assert "observation.depth" not in info["features"] and "observation.state" in info["features"]
 
 
 def test_files_roll_over_past_the_size_limits_and_still_come_back(tiny_h5, tmp_path):
