@@ -80,3 +80,17 @@ def test_the_hybrids_spoon_tip_is_the_one_eval_confidence_records(cell_factory):
         np.testing.assert_allclose(hybrid._spoon_tip(cell.slave.get_q()), recorded, atol=1e-6)
     finally:
         hybrid._kinematics.close()
+
+
+def test_the_cli_refuses_a_missing_checkpoint_or_rollouts_folder_in_one_line(tmp_path, capsys):
+    from workbench.cli import main
+
+    args = ["eval", "risk", "--rollouts", str(tmp_path), "--validation", str(tmp_path / "none"), "--out",
+            str(tmp_path / "out")]
+    assert main([*args, "--lstm", str(tmp_path / "missing.pt")]) == 2
+    assert "missing.pt" in capsys.readouterr().err
+    lstm = tmp_path / "lstm.pt"
+    lstm.write_bytes(b"")
+    assert main([*args, "--lstm", str(lstm)]) == 2
+    err = capsys.readouterr().err
+    assert "none is not a folder" in err and "workbench eval confidence" in err and "Traceback" not in err
