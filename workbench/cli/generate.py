@@ -11,6 +11,7 @@ from workbench.cli.help import examples
 from workbench.cli.parts import add_remove_parts, shards_line
 from workbench.cli.paths import csv_list, input_file, number, output_file
 from workbench.data.generate_config import BOTH
+from workbench.planning.retarget_timing import SLOWDOWN
 from workbench.sim.layout import BOWL_NAMES, GRID_SIZE, VOLUMES, grid_cell_name
 
 
@@ -40,6 +41,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--volume", choices=(*VOLUMES, BOTH), default=BOTH, help="barley volume (default: %(default)s)")
     p.add_argument("--seed", type=arg_types.seed, default=0, help="generation seed (default: %(default)s)")
     p.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ, help="recording rate in Hz (default: %(default)g)")
+    p.add_argument("--slowdown", type=float, default=SLOWDOWN, metavar="X",
+                   help="play the retargeted scoop X times slower than demonstrated (default: %(default)g, chosen for "
+                        "the open-loop retarget policy; 1.25 kept as many in a screening through the bilateral "
+                        "controller, 14 %% faster: docs/benchmarks.md)")
     p.add_argument("--workers", type=int, default=1, help="parallel worker processes (default: 1)")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local processes, or Ray (the optional extra scoop-workbench[ray])")
@@ -80,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     output_file(args.out, "--out", "GENERATED.h5")
     config = GenerateConfig(sources=tuple(str(p) for p in args.sources), out=args.out,
                             positions=target_positions(args), repetitions=args.repetitions, bowl=args.bowl,
-                            volume=args.volume, seed=args.seed, rate_hz=args.rate)
+                            volume=args.volume, seed=args.seed, rate_hz=args.rate, slowdown=args.slowdown)
     print(f"{plural(len(config.tasks()), 'demonstration')} to generate at {plural(len(config.positions), 'position')} "
           f"-> {args.out} ({plural(args.workers, 'worker')})")
     started, code = time.perf_counter(), git_state()

@@ -32,6 +32,7 @@ from dataclasses import asdict
 
 from workbench.data.generate_config import GenerateConfig, GeneratedResult, GenerateTask, env_args
 from workbench.errors import UserError
+from workbench.planning.retarget_timing import SLOWDOWN
 from workbench.resume import describe, differences, normalized, read_report, write_report
 from workbench.viz.generation_map import write_generation_map
 
@@ -66,6 +67,7 @@ def check_resumable(config: GenerateConfig, previous: dict, digests: dict[str, s
     if "settings" not in previous:
         return
     stored = {k: v for k, v in previous["settings"].items() if k not in _GROWABLE}  # reports before growth
+    stored.setdefault("slowdown", SLOWDOWN)  # reports before --slowdown: generated at SLOWDOWN
     diffs = differences(stored, _settings(config, digests))
     if diffs:
         raise UserError(f"{config.out} was generated with other settings ({describe(diffs)}): use another --out, "

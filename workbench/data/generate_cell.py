@@ -90,7 +90,7 @@ class GenerateWorker:
         with ScoopCell(cell_config) as cell:
             try:
                 scoop = plan_retargeted(self._planner(task.bowl), source, cell_config.resolved_bowl_xy,
-                                        cell.slave.get_q(), seed=task.seed)
+                                        cell.slave.get_q(), seed=task.seed, slowdown=self.config.slowdown)
             except ScoopPlanningError as err:
                 return replace(result, status=f"retarget: {err.stage}", reason=str(err),
                                seconds=time.perf_counter() - start)

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 from learners.episodes.spec import DEFAULT_RATE_HZ
 from workbench.errors import UserError
+from workbench.planning.retarget_timing import MAX_STRETCH, SLOWDOWN
 from workbench.sim.layout import BOWL_NAMES, VOLUMES
 
 BOTH = "both"
@@ -34,6 +35,10 @@ class GenerateConfig:
         bowl, volume: "yellow"/"green", "high"/"low", or "both" (every combination at every position).
         seed: the generation seed (each episode's derives from it and its key).
         rate_hz: the recording rate, Hz (the sources' is the usual choice).
+        slowdown: how much slower than demonstrated the retargeted scoop is played (`planning.retarget.SLOWDOWN`,
+            1.75, chosen for the open-loop retarget policy through the stiff servo; generation goes through the
+            bilateral controller: a screening of 12 tasks kept 12 at 1.25 as at 1.75, 1 grain fewer a scoop, 14 %
+            less time an attempt). At most `planning.retarget.MAX_STRETCH`.
     """
 
     sources: tuple[str, ...]
@@ -44,6 +49,7 @@ class GenerateConfig:
     volume: str = BOTH
     seed: int = 0
     rate_hz: float = DEFAULT_RATE_HZ
+    slowdown: float = SLOWDOWN
 
     def __post_init__(self) -> None:
         from workbench.sim.cell import CellConfig
@@ -53,6 +59,9 @@ class GenerateConfig:
             raise UserError("give at least one demonstrations file to transform (--from DEMOS.h5)")
         if not self.positions:
             raise UserError("give at least one target position (--positions grid_3_4,xy_0.55_0.05)")
+        if not 1.0 <= self.slowdown <= MAX_STRETCH:
+            raise UserError(f"--slowdown must be in [1, {MAX_STRETCH:g}] (the demonstrated time law played that many "
+                            f"times slower; got {self.slowdown:g}); the default is {SLOWDOWN:g}")
         if self.repetitions < 1:
             raise UserError(f"repetitions must be at least 1 (got {self.repetitions})")
         if self.bowl not in (*BOWL_NAMES, BOTH):

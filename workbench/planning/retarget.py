@@ -40,6 +40,7 @@ import numpy as np
 
 from planners import JointLimits, TimeParameterizationError, Trajectory, densify, plan_joint_path, time_parameterize
 from workbench.errors import UserError
+from workbench.planning.retarget_timing import MAX_STRETCH, SLOWDOWN
 from workbench.planning.scoop import CONTROL_DT, TRANSIT_STEP, ScoopPlanningError
 from workbench.sim.geometry import BOWLS
 
@@ -47,14 +48,6 @@ from workbench.sim.geometry import BOWLS
 DEFAULT_YAWS = tuple(math.radians(a) for a in (0, 30, -30, 60, -60, 90, -90))
 LIFT_STEP = 0.001  # m: a waypoint whose spoon touches the bowl is raised by this much at a time ...
 MAX_LIFT = 0.012  # m: ... up to this; still touching, the yaw is unworkable
-# The demonstrated time law is played this much slower: at its own speed the open-loop replay flung barley
-# out of the bowl and the cup (the demo's demonstrations, same cells: grid_3_6 green/low 4 -> 11 grains,
-# s1 green/low 8 -> 14, s4 yellow/low 7 -> 10, s2 green/high 32 -> 36), and at 1.25x the grains packed in
-# a full cup still burst out as it rose in 5 of the full-grid comparison's first 76 retarget (then 'mixed')
-# runs (1-4 grains kept, ~50 spilled); at 1.75x (the closing hold left out) those 76 all succeeded, 25.7 grains a scoop
-# against 20.8, and the whole grid 321/321 (docs/execution.md, "The full-grid comparison").
-SLOWDOWN = 1.75
-MAX_STRETCH = 2.5  # ... and at most this much slower where the joint limits need more
 HOLD_SPEED = 0.01  # m/s: the recording's last samples slower than this are the demonstrator's closing hold
 MAX_JUMP = 0.3  # rad between consecutive IK waypoints: more is a wrist flip or a singularity (as scoop.py)
 TRANSIT_SCALE = 0.8  # of the joint limits, the planner's transit speed (ScoopParams.transit_scale)
@@ -248,7 +241,7 @@ class RetargetedScoop:
 
 
 def plan_retargeted(planner, demo: Demonstration, bowl_xy, q_start: np.ndarray,
-                    yaws=DEFAULT_YAWS, dz: float = 0.0, seed: int = 0) -> RetargetedScoop:
+                    yaws=DEFAULT_YAWS, dz: float = 0.0, seed: int = 0, slowdown: float = SLOWDOWN) -> RetargetedScoop:
     """Retarget `demo` to a bowl at `bowl_xy` with a `ScoopPlanner`'s world, IK and limits (see the module).
 
     Args:
@@ -257,6 +250,8 @@ def plan_retargeted(planner, demo: Demonstration, bowl_xy, q_start: np.ndarray,
         yaws: turns about the bowl's axis to try, rad, in order; seed: OMPL's, for the transit.
         dz: the scoop's shift up, m (negative: deeper; where that reaches the bowl's floor, the lift
             raises it back).
+        slowdown: how much slower than demonstrated the scoop is played (`SLOWDOWN`, chosen for the open-loop
+            retarget policy; `workbench generate --slowdown` may choose another for the bilateral controller).
 
     Raises:
         ScoopPlanningError: every yaw failed (IK, collision, timing, transit; the message names each one's
@@ -288,7 +283,7 @@ def plan_retargeted(planner, demo: Demonstration, bowl_xy, q_start: np.ndarray,
         try:
             moved = retarget_poses(poses[entry:end], demo.bowl_xy, bowl_xy, yaw, dz)
             path, lifts = solve_scoop(world, ik, moved, demo.joints[entry], MAX_LIFT + max(0.0, -dz))
-            scoop = time_demonstrated(path, demo.rate_hz, limits, max_acceleration, planner.dt, SLOWDOWN)
+            scoop = time_demonstrated(path, demo.rate_hz, limits, max_acceleration, planner.dt, slowdown)
             transit = plan_joint_path(q_start, path[0], world.is_valid, limits, planner=planner.planner,
                                       timeout=planner.planner_timeout, seed=seed, max_step=TRANSIT_STEP)
             if not transit.success:

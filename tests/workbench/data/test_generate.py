@@ -87,6 +87,20 @@ def test_generate_refuses_what_it_cannot_do(source, tmp_path):
         {"repetitions": 1, "bowl": "yellow", "volume": "low", "seed": 0, "rate_hz": 10.0, "sources": {}}))}}))
     with pytest.raises(UserError, match="generated with other settings .*seed"):
         run_generate(config)
+    with pytest.raises(UserError, match=r"--slowdown must be in \[1, 2.5\]"):
+        GenerateConfig((str(source),), out, ("grid_3_7",), slowdown=0.5)
+
+
+def test_a_report_from_before_slowdown_resumes_at_the_default_and_refuses_another(source):
+    from workbench.data.generate import check_resumable
+
+    old = {"settings": {"repetitions": 1, "bowl": "yellow", "volume": "low", "seed": 0, "rate_hz": 10.0,
+                        "sources": {}}}  # a report written before --slowdown existed: played at 1.75
+    config = GenerateConfig((str(source),), "g.h5", ("grid_3_7",), bowl="yellow", volume="low")
+    check_resumable(config, old, {})  # the default: no difference
+    faster = GenerateConfig((str(source),), "g.h5", ("grid_3_7",), bowl="yellow", volume="low", slowdown=1.25)
+    with pytest.raises(UserError, match="generated with other settings .*slowdown"):
+        check_resumable(faster, old, {})
 
 
 def test_generate_grows_by_repetitions_without_redoing_any(source, tmp_path):
