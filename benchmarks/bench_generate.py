@@ -72,13 +72,18 @@ def _generate(positions: list[str], out: Path, composed: bool, workers: int = 1)
         bilateral.BilateralController._wrench_at_tcp = original
 
 
-def _episodes(path: Path) -> dict:
+def same_episodes(a: Path, b: Path) -> bool:
+    """Whether two episode files hold the same datasets, equal bit for bit (bench_ray.py uses it too)."""
     import h5py
 
-    out = {}
-    with h5py.File(path, "r") as f:
-        f.visititems(lambda name, obj: out.__setitem__(name, obj[()]) if isinstance(obj, h5py.Dataset) else None)
-    return out
+    def datasets(path: Path) -> dict:
+        out = {}
+        with h5py.File(path, "r") as f:
+            f.visititems(lambda name, obj: out.__setitem__(name, obj[()]) if isinstance(obj, h5py.Dataset) else None)
+        return out
+
+    x, y = datasets(a), datasets(b)
+    return x.keys() == y.keys() and all(np.array_equal(x[k], y[k]) for k in x)
 
 
 def _throughput(quick: bool) -> list[dict]:
@@ -90,8 +95,7 @@ def _throughput(quick: bool) -> list[dict]:
     with tempfile.TemporaryDirectory() as tmp:
         new = _generate(positions, Path(tmp) / "new.h5", composed=False) / n
         old = _generate(positions, Path(tmp) / "old.h5", composed=True) / n
-        a, b = _episodes(Path(tmp) / "new.h5"), _episodes(Path(tmp) / "old.h5")
-        same = a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+        same = same_episodes(Path(tmp) / "new.h5", Path(tmp) / "old.h5")
         two = _generate(positions, Path(tmp) / "two.h5", composed=False, workers=2) / n
     where = f"{n} demonstrations at {len(positions)} grid cells"
     return [{"figure": "seconds a generated demonstration, 1 process (workbench generate)", "value": round(new, 2),

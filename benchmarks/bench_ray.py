@@ -20,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+from bench_generate import same_episodes  # benchmarks/ is on the path: `python benchmarks/run.py`
 
 ROOT = Path(__file__).resolve().parents[1]
 LSTM = ROOT / "docs/results/grid_lstm/models/lstm_A1-A7r_grid280_phase.safetensors"
@@ -59,7 +59,7 @@ def _compare(quick: bool) -> list[dict]:
         local, ray = _cases(Path(tmp) / "local"), _cases(Path(tmp) / "ray")
         same = local == ray
         scoops = len(local)
-        work = sum(json.loads(p.read_text()).get("duration", 0.0) for p in (Path(tmp) / "local" / "cases").glob("*"))
+        work = sum(row.get("duration", 0.0) for row in local.values())
     per_scoop = 2 * runs["local"] / scoops  # worker-seconds a scoop, start-up included
     return [{"figure": f"compare, {scoops} scoops (learned + planner), Ray (2 actors) vs --workers 2",
              "value": round(runs["ray"], 1), "unit": "s", "baseline": round(runs["local"], 1),
@@ -68,15 +68,6 @@ def _compare(quick: bool) -> list[dict]:
                       f"with start-up ({work / scoops:.1f} simulated s); the full-grid comparison's "
                       f"{FULL_GRID_SCOOPS} scoops on 100 cores: ~{FULL_GRID_SCOOPS * per_scoop / 100 / 60:.1f} min "
                       f"of scoops, plus each node's start-up"}]
-
-
-def _episodes(path: Path) -> dict:
-    import h5py
-
-    out = {}
-    with h5py.File(path, "r") as f:
-        f.visititems(lambda name, obj: out.__setitem__(name, obj[()]) if isinstance(obj, h5py.Dataset) else None)
-    return out
 
 
 def _generate(quick: bool) -> list[dict]:
@@ -88,8 +79,7 @@ def _generate(quick: bool) -> list[dict]:
         for backend in ("local", "ray"):
             runs[backend] = _cli("generate", "--from", str(DEMOS), "--positions", positions, "--workers", "2",
                                  "--backend", backend, "--no-progress", "--out", str(Path(tmp) / f"{backend}.h5"))
-        a, b = _episodes(Path(tmp) / "local.h5"), _episodes(Path(tmp) / "ray.h5")
-        same = a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+        same = same_episodes(Path(tmp) / "local.h5", Path(tmp) / "ray.h5")
     n = 4 * len(positions.split(","))
     return [{"figure": f"generate, {n} demonstrations, Ray (2 actors) vs --workers 2", "value": round(runs["ray"], 1),
              "unit": "s", "baseline": round(runs["local"], 1), "ratio": round(runs["local"] / runs["ray"], 3),

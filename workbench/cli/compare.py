@@ -162,7 +162,7 @@ def _validation_overlap(lstm: Path | None, positions: list[str], modes: set[str]
             lines.append(f"the gate was selected on {', '.join(shared)}, which this comparison runs too: there the "
                          f"hybrid rows are not an independent test (select on other positions: `workbench eval gate`)")
     if "risk" in modes and lstm is not None:
-        from workbench.eval.risk import load_risk, risk_path
+        from workbench.execution.risk_file import load_risk, risk_path
 
         model = load_risk(lstm)
         if model is not None:

@@ -41,8 +41,9 @@ def register(actions: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from workbench.eval.evaluation import checkpoint_fingerprints
-    from workbench.eval.risk import markdown, risk_path, train_risk
+    from workbench.eval.risk import markdown, train_risk
     from workbench.execution.learned import DEFAULT_HORIZON_S
+    from workbench.execution.risk_file import risk_path
     from workbench.provenance import append_session, git_state
     from workbench.resume import write_report
 

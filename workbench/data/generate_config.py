@@ -35,10 +35,10 @@ class GenerateConfig:
         bowl, volume: "yellow"/"green", "high"/"low", or "both" (every combination at every position).
         seed: the generation seed (each episode's derives from it and its key).
         rate_hz: the recording rate, Hz (the sources' is the usual choice).
-        slowdown: how much slower than demonstrated the retargeted scoop is played (`planning.retarget.SLOWDOWN`,
+        slowdown: how much slower than demonstrated the retargeted scoop is played (`planning.retarget_timing.SLOWDOWN`,
             1.75, chosen for the open-loop retarget policy through the stiff servo; generation goes through the
             bilateral controller: a screening of 12 tasks kept 12 at 1.25 as at 1.75, 1 grain fewer a scoop, 14 %
-            less time an attempt). At most `planning.retarget.MAX_STRETCH`.
+            less time an attempt). At most `planning.retarget_timing.MAX_STRETCH`.
     """
 
     sources: tuple[str, ...]

@@ -369,7 +369,8 @@ def evaluate_confidence(lstm, dcae, positions: list[str], out_dir, trials: int =
     rows = run_cases(cases, out_dir, dcae, lstm, workers=workers, horizon_s=run_horizon_s, progress=progress,
                      overwrite=overwrite, safety=safety, runner=record_case, stamp_extra=STAMP_EXTRA)
     info = eval_info(rows, time.perf_counter() - started)
-    from workbench.eval.risk import add_risk, load_risk, risk_path
+    from workbench.eval.risk import add_risk
+    from workbench.execution.risk_file import load_risk, risk_path
 
     risk = load_risk(lstm, fingerprints.get("lstm"))
     if risk is not None:  # the learned risk signal, replayed over the recorded ticks as the hybrid computes it

@@ -9,9 +9,9 @@ and the physical outcome) of the same LSTM checkpoint. Two roles, kept apart:
 - the `validation` folder: the hand-over threshold, a high quantile (0.95) of the risk of its succeeding runs
   (`learners.risk.calibrate_threshold`), and an AUROC the fit never saw.
 
-The model is written beside the checkpoint (`risk_path`: `lstm.pt` -> `lstm.risk.json`) tied to its weight
-fingerprint; `workbench eval confidence` then scores `risk` with the other signals and the hybrid's `risk` gate
-(`hybrid-risk`) hands over on it.
+The model is written beside the checkpoint (`workbench.execution.risk_file`: `lstm.pt` -> `lstm.risk.json`) tied
+to its weight fingerprint; `workbench eval confidence` then scores `risk` with the other signals and the hybrid's
+`risk` gate (`hybrid-risk`) hands over on it.
 """
 
 from __future__ import annotations
@@ -24,9 +24,6 @@ import numpy as np
 from learners.risk import RiskModel, calibrate_threshold, fit_risk, run_features
 from workbench.errors import UserError
 from workbench.eval.roc import auroc
-from workbench.execution.risk_file import load_risk, risk_path, risk_stamp
-
-__all__ = ["load_risk", "risk_path", "risk_stamp", "train_risk", "add_risk", "read_rollouts", "markdown"]
 
 CANDIDATES = tuple((hidden, l2) for hidden in (0, 8) for l2 in (1e-3, 1e-2, 1e-1))
 FOLDS = 5

@@ -10,6 +10,7 @@ import pytest
 
 from workbench.errors import UserError
 from workbench.eval import risk as risk_eval
+from workbench.execution import risk_file
 
 FINGERPRINT = "ab" * 32
 
@@ -39,14 +40,14 @@ def test_train_risk_chooses_by_cross_validation_and_calibrates_on_validation(tmp
     assert report["validation"]["handed_over_succeeded"] <= 1  # the 0.95 quantile of 12 succeeding runs
     assert "| 0 | 0.01 |" in risk_eval.markdown(report)
     lstm = tmp_path / "lstm.pt"
-    risk_eval.risk_path(lstm).write_text(json.dumps(model.to_dict() | {"info": model.info}))
-    loaded = risk_eval.load_risk(lstm, FINGERPRINT)
+    risk_file.risk_path(lstm).write_text(json.dumps(model.to_dict()))
+    loaded = risk_file.load_risk(lstm, FINGERPRINT)
     rows = risk_eval.add_risk(risk_eval.read_rollouts([val]), loaded, 12.0)
     assert all("risk" in tick["signals"] for row in rows for tick in row["ticks"])
     assert rows[0]["thresholds"]["risk"] == model.threshold
-    assert risk_eval.risk_stamp(lstm, FINGERPRINT)["threshold"] == model.threshold
+    assert risk_file.risk_stamp(lstm, FINGERPRINT)["threshold"] == model.threshold
     with pytest.raises(UserError, match="other LSTM weights"):
-        risk_eval.load_risk(lstm, "cd" * 32)
+        risk_file.load_risk(lstm, "cd" * 32)
 
 
 def test_rollouts_that_cannot_train_a_risk_model_are_refused(tmp_path, scoop_ticks):
@@ -59,7 +60,7 @@ def test_rollouts_that_cannot_train_a_risk_model_are_refused(tmp_path, scoop_tic
     with pytest.raises(UserError, match="other LSTM weights"):
         risk_eval.read_rollouts([other], FINGERPRINT)
     with pytest.raises(UserError, match="hybrid-risk needs"):
-        risk_eval.risk_stamp(tmp_path / "none.pt", FINGERPRINT)
+        risk_file.risk_stamp(tmp_path / "none.pt", FINGERPRINT)
 
 
 def test_the_hybrids_spoon_tip_is_the_one_eval_confidence_records(cell_factory):
