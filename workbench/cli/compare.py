@@ -26,11 +26,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "loop) is unchanged; one with other inputs is refused (or rerun: --overwrite).",
                        **examples("workbench compare --policies learned,hybrid,planner --lstm runs/demo/lstm.pt "
                                   "--positions s1,s2,s5 --grid-step 3 --trials 2 --out runs/compare",
-                                  "workbench compare --policies planner --positions s1,grid_3_7 --out runs/planner"))
+                                  "workbench compare --policies planner --positions s1,grid_3_7 --out runs/planner",
+                                  "workbench compare --policies learned,lerobot --lstm runs/demo/lstm.pt --pretrained "
+                                  "runs/lerobot/act runs/lerobot/diffusion --positions s1 --seeds 8 --out runs/cmp"
+                                  "   # in LeRobot's environment: learned, lerobot-act, lerobot-diffusion"))
     p.add_argument("--policies", default=",".join(default_policy_names()),
                    help=f"comma-separated, of {', '.join(policy_names())} (hybrid: the confidence gate; "
-                        f"hybrid-placement, hybrid-both, hybrid-payload, hybrid-risk: the other gates; default: all "
-                        f"but hybrid-risk, which needs the LSTM's risk model, `workbench eval risk`)")
+                        f"hybrid-placement, hybrid-both, hybrid-payload, hybrid-risk: the other gates; lerobot: each "
+                        f"--pretrained LeRobot policy, named lerobot-<type>; default: all but hybrid-risk, which needs "
+                        f"the LSTM's risk model, `workbench eval risk`, and lerobot)")
     p.add_argument("--positions", default=",".join(NAMED_POSITIONS),
                    help="comma-separated named positions and/or grid_I_J cells (default: s1..s7)")
     p.add_argument("--grid-step", type=int, default=0, metavar="K",
@@ -40,6 +44,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "--trials is the old name)")
     p.add_argument("--dcae", type=Path, help="DCAE checkpoint (default: the LSTM's)")
     p.add_argument("--lstm", type=Path, help="LSTM checkpoint (needed for learned and hybrid)")
+    p.add_argument("--pretrained", type=Path, nargs="+", metavar="DIR",
+                   help="lerobot: LeRobot policies (lerobot-train output folders), each run as lerobot-<its type> "
+                        "(lerobot-act, lerobot-diffusion); needs LeRobot's environment (docs/interop.md)")
     p.add_argument("--workers", type=int, default=2, help="parallel processes (default: 2)")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local processes, or Ray actors (an optional extra; RAY_ADDRESS for a cluster; default: local)")
@@ -73,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
         refuse_renamed(name)
         if name not in names:
             raise UserError(f"unknown policy {name!r}: choose from {', '.join(names)}")
-    if any(p != "planner" for p in policies) and args.lstm is None:
+    policies, pretrained = _lerobot_policies(policies, args.pretrained)
+    if any(p != "planner" and p not in pretrained for p in policies) and args.lstm is None:
         raise UserError("learned and hybrid need --lstm LSTM.pt (train one with `workbench train lstm`)")
     for name in ("dcae", "lstm"):
         input_file(getattr(args, name), f"--{name}", f"train it with `workbench train {name}`")
@@ -102,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     started, code = time.perf_counter(), git_state()
     rows = run_cases(cases, args.out, args.dcae, args.lstm, workers=args.workers, progress=tqdm,
                      overwrite=args.overwrite, safety=safety, backend=args.backend,
-                     executor=args.executor)
+                     executor=args.executor, pretrained=pretrained)
     seconds = time.perf_counter() - started
     summary = write_report(rows, args.out, notes=notes, eval_s=seconds, demonstrated_xy=_demonstrated(args.lstm))
     # The command, its commit and time, one entry per session (a resumed comparison keeps the earlier ones):
@@ -120,6 +128,29 @@ def run(args: argparse.Namespace) -> int:
     for name in ("report.md", "results.json", "eval_info.json", "heatmap.png"):
         print(f"wrote {args.out / name}")
     return 0
+
+
+def _lerobot_policies(policies: list[str], folders: list[Path] | None) -> tuple[list[str], dict[str, Path]]:
+    """`policies` with "lerobot" replaced by one lerobot-<type> per --pretrained folder, and {that name: folder}."""
+    if not folders:
+        if "lerobot" in policies:
+            raise UserError("the lerobot policy needs --pretrained DIR [DIR ...] (train one with `lerobot-train` on "
+                            "`workbench export lerobot` output; docs/interop.md)")
+        return policies, {}
+    if "lerobot" not in policies:
+        raise UserError("--pretrained is for the lerobot policy: add lerobot to --policies, or leave --pretrained out")
+    from workbench.execution.lerobot_policy import describe_pretrained, require_lerobot
+
+    named: dict[str, Path] = {}
+    for folder in folders:
+        name = f"lerobot-{describe_pretrained(folder)['type']}"
+        if name in named:
+            raise UserError(f"--pretrained {named[name]} and {folder} are both {name}: compare them in separate --out "
+                            f"folders")
+        named[name] = folder
+    require_lerobot()
+    at = policies.index("lerobot")
+    return policies[:at] + list(named) + policies[at + 1:], named
 
 
 def _move_aside(cases: list, out: Path) -> int:

@@ -41,12 +41,18 @@ def register(sub: argparse._SubParsersAction) -> None:
                                   "workbench run --policy hybrid --lstm runs/demo/lstm.pt --position s4 "
                                   "--log runs/h4.json",
                                   "workbench run --policy learned --lstm runs/demo/lstm.pt --bowl-xy 0.52,0.03",
-                                  "workbench run --policy replay --data runs/demo/demos.h5 --episode 0"))
+                                  "workbench run --policy replay --data runs/demo/demos.h5 --episode 0",
+                                  "workbench run --policy lerobot --pretrained runs/lerobot/act_demo_s1 --position s1"
+                                  "   # in LeRobot's environment (docs/interop.md)"))
     p.add_argument("--policy", choices=(*POLICIES, "replay"), required=True,
                    help="learned (DCAE + LSTM), planner (perceive, plan, follow), hybrid (learned while "
-                        "confident, then the planner), retarget (a demonstrated scoop moved to the bowl), or replay "
+                        "confident, then the planner), retarget (a demonstrated scoop moved to the bowl), lerobot (a "
+                        "LeRobot policy, ACT or Diffusion Policy: --pretrained), or replay "
                         "(a recorded episode's motion, open loop: "
                         "--data, --episode)")
+    p.add_argument("--pretrained", type=Path, metavar="DIR",
+                   help="lerobot: the LeRobot policy (a lerobot-train output folder or its "
+                        "checkpoints/<step>/pretrained_model), trained on `workbench export lerobot` output")
     p.add_argument("--data", type=Path, metavar="DEMOS.h5", help="replay: the episode file")
     p.add_argument("--episode", metavar="N|KEY",
                    help="replay: the episode (N of demo_N, or its key); it runs in its own world (bowl, volume, "
@@ -112,7 +118,15 @@ def run(args: argparse.Namespace) -> int:
     safety = safety_from_args(args)
     if args.gate is not None and args.policy not in GATED_POLICIES:
         raise UserError(f"--gate applies to the hybrid policy, not to {args.policy}: leave it out")
-    if args.policy not in ("planner", "replay") and args.lstm is None:
+    if args.pretrained is not None and args.policy != "lerobot":
+        raise UserError(f"--pretrained is for the lerobot policy, not {args.policy}: leave it out")
+    if args.policy == "lerobot":
+        if args.pretrained is None:
+            raise UserError("the lerobot policy needs --pretrained DIR (train one with `lerobot-train` on "
+                            "`workbench export lerobot` output; docs/interop.md)")
+        if args.lstm is not None or args.dcae is not None:
+            raise UserError("--lstm and --dcae are for the learned and hybrid policies, not lerobot: leave them out")
+    elif args.policy not in ("planner", "replay") and args.lstm is None:
         raise UserError(f"the {args.policy} policy needs --lstm LSTM.pt (train one with `workbench train lstm`)")
     for name in ("dcae", "lstm"):
         input_file(getattr(args, name), f"--{name}", f"train it with `workbench train {name}`")
@@ -139,8 +153,10 @@ def run(args: argparse.Namespace) -> int:
 
             policy = ReplayPolicy(motion, period_s=1.0 / args.policy_hz)
         else:
+            from workbench.interop.lerobot_export import task_of
+
             policy = make_policy(args.policy, cell.camera, args.dcae, args.lstm, horizon_s=args.horizon,
-                                 gate=args.gate)
+                                 gate=args.gate, pretrained=args.pretrained, task=task_of(config.bowl, config.volume))
         video = RunVideo(args.record, caption=f"{args.policy} {config.position_name}") if args.record else None
         bar = SimTimeBar(f"{args.policy} at {config.position_name}" + (" (recording)" if video else ""),
                          args.max_seconds, disable=args.no_progress)

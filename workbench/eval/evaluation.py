@@ -88,29 +88,34 @@ def make_cases(policies: list[str], positions: list[str], trials: int, base_seed
 _WORKER: dict = {}
 
 
-def _init_worker(dcae: str | None, lstm: str | None, loop: LoopConfig, horizon_s: float) -> None:
+def _init_worker(dcae: str | None, lstm: str | None, loop: LoopConfig, horizon_s: float,
+                 pretrained: dict[str, str] | None = None) -> None:
     os.environ["OMP_NUM_THREADS"] = "1"
-    _WORKER.update(dcae=dcae, lstm=lstm, loop=loop, horizon_s=horizon_s, policies={})
+    _WORKER.update(dcae=dcae, lstm=lstm, loop=loop, horizon_s=horizon_s, policies={}, pretrained=pretrained or {})
 
 
-def _policy(name: str, calibration):
-    """The worker's policy `name` for a camera `calibration` (frozen: the same in every cell), built once."""
+def _policy(name: str, calibration, task: str):
+    """The worker's policy `name` for a camera `calibration` (frozen: the same in every cell), built once (a LeRobot
+    policy once per language instruction `task`, which the others do not read)."""
     from workbench.execution.build import make_policy
 
     cache = _WORKER["policies"]
-    key = (name, calibration)
+    pretrained = _WORKER["pretrained"].get(name)
+    key = (name, calibration, task if pretrained else "")
     if key not in cache:
-        cache[key] = make_policy(name, calibration, _WORKER["dcae"], _WORKER["lstm"], horizon_s=_WORKER["horizon_s"])
+        cache[key] = make_policy(name, calibration, _WORKER["dcae"], _WORKER["lstm"], horizon_s=_WORKER["horizon_s"],
+                                 pretrained=pretrained, task=task)
     return cache[key]
 
 
 def run_case(case: Case, out_dir: str, stamp: dict | None = None) -> dict:
     """Run one case (in a worker) and write its JSON (with `stamp`, see `case_stamp`); returns the row."""
     from workbench.execution.loop import run_episode
+    from workbench.interop.lerobot_export import task_of
     from workbench.sim.cell import CellConfig, ScoopCell
 
     with ScoopCell(CellConfig(**case.cell_kwargs())) as cell:
-        policy = _policy(case.policy, cell.camera.calibration)
+        policy = _policy(case.policy, cell.camera.calibration, task_of(case.bowl, case.volume))
         result = run_episode(cell, policy, _WORKER["loop"])
         truth = cell.bowl_xy
     row = {**asdict(case), "success": result.outcome.success, "grains": result.outcome.in_spoon,
@@ -171,18 +176,22 @@ def checkpoint_fingerprints(dcae: Path | None, lstm: Path | None) -> dict[str, s
 
 
 def case_stamp(case: Case, loop: LoopConfig, horizon_s: float, fingerprints: dict[str, str],
-               gate: GateSettings | None = None, risk: dict | None = None) -> dict:
+               gate: GateSettings | None = None, risk: dict | None = None,
+               pretrained: dict[str, str] | None = None) -> dict:
     """Everything that determines a case's result, JSON-normalised: the case, its cell (with the resolved
     bowl_xy, m), the loop's configuration and, for learned / hybrid, the horizon (s) and the checkpoints'
     fingerprints (a planner case does not depend on them, so a new LSTM keeps its results); for a gated
     policy its gate (`GateSettings.stamp`: a new selection reruns the confidence gate, not the placement one) and
-    its payload check; for the risk gate, `risk` (`workbench.eval.risk.risk_stamp`)."""
+    its payload check; for the risk gate, `risk` (`workbench.eval.risk.risk_stamp`); for a LeRobot policy (a name of
+    `pretrained`: {name: fingerprint}) its files' fingerprint in place of the LSTM's."""
     from workbench.sim.cell import CellConfig
 
     cell = CellConfig(**case.cell_kwargs())
     stamp = {"case": asdict(case), "cell": {**asdict(cell), "bowl_xy": list(cell.resolved_bowl_xy)},
              "loop": asdict(loop)}
-    if case.policy != "planner":
+    if case.policy in (pretrained or {}):  # a LeRobot policy: its own files, not the LSTM's
+        stamp.update(horizon_s=horizon_s, checkpoints={"lerobot": pretrained[case.policy]})
+    elif case.policy != "planner":
         stamp.update(horizon_s=horizon_s, checkpoints=fingerprints)
     mode = split_policy(case.policy)[1]
     if mode is not None:  # a gated policy: its gate, and the payload check every mode runs (with its retry)
@@ -216,7 +225,7 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
               tick_hz: float = LoopConfig.tick_hz, horizon_s: float = DEFAULT_HORIZON_S, progress=None,
               overwrite: bool = False, safety: SafetyConfig | None = None, runner=None,
               stamp_extra: dict | None = None, backend: str = "local",
-              executor: str = LoopConfig.executor) -> list[dict]:
+              executor: str = LoopConfig.executor, pretrained: dict[str, Path] | None = None) -> list[dict]:
     """Run every case not yet in `out_dir/cases/`; returns the rows of `cases` (reused and new).
 
     `safety`: the protective stop (default `SafetyConfig()`, 150 N); `executor`: how targets reach the slave
@@ -226,7 +235,8 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
     `stamp_extra`: what else determines such a runner's rows, added to every stamp (another evaluation's
     case files are then refused instead of reused). `backend`: "local" (`workers` processes; 1 runs here)
     or "ray" (`workers` Ray actors, each loading the checkpoints once; the cluster of RAY_ADDRESS when set,
-    whose nodes must then share `out_dir`).
+    whose nodes must then share `out_dir`). `pretrained`: {policy name: folder} of the LeRobot policies among the
+    cases (`workbench.execution.lerobot_policy`; compare names them lerobot-<type>).
 
     A case file is reused only when its stamp (`case_stamp`) equals this run's; the gate settings are the
     LSTM's gate file's (`workbench.execution.gate.load_settings`).
@@ -252,7 +262,11 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
         from workbench.execution.risk_file import risk_stamp
 
         risk = risk_stamp(lstm, fingerprints.get("lstm"))
-    stamps = {c.name: case_stamp(c, loop, horizon_s, fingerprints, gate, risk) for c in cases}
+    from workbench.execution.lerobot_policy import describe_pretrained
+
+    pretrained = {name: Path(folder) for name, folder in (pretrained or {}).items()}
+    lerobot = {name: describe_pretrained(folder)["fingerprint"] for name, folder in pretrained.items()}
+    stamps = {c.name: case_stamp(c, loop, horizon_s, fingerprints, gate, risk, lerobot) for c in cases}
     if stamp_extra:
         stamps = {name: {**stamp, **normalized(stamp_extra)} for name, stamp in stamps.items()}
     (out_dir / "cases").mkdir(parents=True, exist_ok=True)
@@ -272,7 +286,8 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
         raise UserError(f"{out_dir} holds {len(stale)} case(s) run with other inputs, e.g. {case.name}: "
                         f"{describe(diffs)}; use another --out, or --overwrite to rerun the cases that differ")
     todo += [c for c, _ in stale]
-    init = (None if dcae is None else str(dcae), None if lstm is None else str(lstm), loop, horizon_s)
+    init = (None if dcae is None else str(dcae), None if lstm is None else str(lstm), loop, horizon_s,
+            {name: str(folder) for name, folder in pretrained.items()})
     bar = progress(total=len(cases), initial=len(cases) - len(todo), desc="scoops", unit="run") if progress else None
     jobs = [(runner or run_case, c, str(out_dir), stamps[c.name]) for c in todo]
     pool = None

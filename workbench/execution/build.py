@@ -7,7 +7,7 @@ from pathlib import Path
 from workbench.errors import UserError
 from workbench.execution.learned import DEFAULT_HORIZON_S
 
-POLICIES = ("learned", "planner", "hybrid", "retarget")
+POLICIES = ("learned", "planner", "hybrid", "retarget", "lerobot")
 # Old names, refused with the new one (results of record made before the rename keep the old name).
 RENAMED = {"mixed": "retarget"}
 
@@ -21,9 +21,9 @@ def policy_names() -> tuple[str, ...]:
                             if g != DEFAULT_GATE)
 
 
-# Policies that need a file beside the LSTM besides the checkpoint (hybrid-risk: `workbench eval risk --save`): named
-# when asked for, not run by default.
-NEEDS_EXTRA = ("hybrid-risk",)
+# Policies that need a file beside the LSTM besides the checkpoint (hybrid-risk: `workbench eval risk --save`) or
+# another checkpoint (lerobot: `--pretrained`, a LeRobot policy): named when asked for, not run by default.
+NEEDS_EXTRA = ("hybrid-risk", "lerobot")
 
 
 def default_policy_names() -> tuple[str, ...]:
@@ -40,8 +40,11 @@ def refuse_renamed(name: str) -> None:
 
 def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None = None,
                 horizon_s: float = DEFAULT_HORIZON_S, persistence: int | None = None, margin: float | None = None,
-                bowl: str | None = None, gate: str | None = None, hand_back_patience: int | None = None):
-    """A policy by name. `learned` and `hybrid` need the LSTM checkpoint (`dcae` defaults to the one it records).
+                bowl: str | None = None, gate: str | None = None, hand_back_patience: int | None = None,
+                pretrained: Path | None = None, task: str = ""):
+    """A policy by name. `learned` and `hybrid` need the LSTM checkpoint (`dcae` defaults to the one it records);
+    `lerobot` (or `lerobot-<type>`, as compare names one) a LeRobot policy's folder, `pretrained=`, and reads the
+    language instruction `task` (`workbench.execution.lerobot_policy`).
 
     The hybrid's gate (`workbench.execution.gate`): `gate=` or the name's suffix ("hybrid-placement"; plain
     "hybrid": confidence); margin, persistence and the watched signals come from the gate file next to the
@@ -55,6 +58,8 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
     from workbench.execution.planner import PlannerPolicy
 
     refuse_renamed(name)
+    if name == "lerobot" or name.startswith("lerobot-"):
+        return _lerobot_policy(name, pretrained, task, horizon_s, gate)
     base, named_gate = split_policy(name)
     if base not in POLICIES:
         raise UserError(f"unknown policy {name!r}: choose one of {', '.join(policy_names())}")
@@ -97,6 +102,19 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
                         demonstrated_xy=demonstrated_positions(predictor.lstm.meta),
                         gate=mode, signals=settings.signals, gate_source=settings.source,
                         hand_back_patience=hand_back_patience, risk=risk)
+
+
+def _lerobot_policy(name: str, pretrained: Path | None, task: str, horizon_s: float, gate: str | None):
+    from workbench.execution.lerobot_policy import LeRobotPolicy, find_pretrained, require_lerobot
+
+    if gate is not None:
+        raise UserError(f"a gate ({gate}) applies to the hybrid policy, not to {name}: leave --gate out")
+    if pretrained is None:
+        raise UserError(f"the {name} policy needs a LeRobot policy, --pretrained DIR (train one with `lerobot-train` "
+                        f"on `workbench export lerobot` output)")
+    find_pretrained(pretrained)  # a wrong folder is named before a missing LeRobot
+    require_lerobot()
+    return LeRobotPolicy(pretrained, task=task, horizon_s=horizon_s)
 
 
 def demonstrated_positions(meta: dict) -> list[tuple[float, float]]:
