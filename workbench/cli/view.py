@@ -32,9 +32,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from workbench.cli.paths import output_file
     from workbench.errors import UserError
-    from workbench.interop.rerun_view import require_rerun, view_episode
+    from workbench.interop.rerun_view import URDF_SINCE, has_urdf_loader, require_rerun, view_episode
 
-    require_rerun()  # the one-line hint before anything else
+    rr = require_rerun()  # the one-line hint before anything else
     if args.out is not None:
         if args.out.suffix.lower() != ".rrd":
             raise UserError(f"--out {args.out}: write the recording as .rrd (e.g. {args.out.with_suffix('.rrd')})")
@@ -47,7 +47,12 @@ def run(args: argparse.Namespace) -> int:
     if args.episode < 0:
         raise UserError(f"--episode must be 0 or more (got {args.episode})")
     result = view_episode(args.path, args.episode, args.out)
+    version = getattr(rr, "__version__", "unknown")
+    if not has_urdf_loader():
+        print(f"note: rerun-sdk {version} has no URDF loader (>= {URDF_SINCE}): everything but the cell in 3D")
     if result.out is not None:
+        print(f"note: written by rerun-sdk {version}: a viewer of that version opens it, an earlier one may not "
+              f"(docs/interop.md, 'Which viewers read a recording')")
         print(f"wrote {result.out} ({result.frames} frames of {result.title}, "
               f"{result.out.stat().st_size / 1e6:.1f} MB): open it with `rerun {result.out}`")
     else:

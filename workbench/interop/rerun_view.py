@@ -17,6 +17,13 @@ policy in control at each prediction, the confidence ratio and the switches). En
 
 Timelines: `time` (seconds since the episode's start) and `frame` (the frame or prediction index).
 rerun-sdk is the optional extra `[viewer]`; without it the command says how to install it.
+
+Versions (measured with `rerun rrd verify|print|migrate`, docs/interop.md): a file written by rerun-sdk 0.47.0
+fails under 0.26.2, LeRobot 0.4.4's pin (372 errors: components renamed since); one written by 0.26.2, in LeRobot's
+environment, verifies under 0.26.2 and reads under 0.47.0 (`rrd print` decodes every chunk; its `verify` wants the
+footer later versions write, which `rerun rrd migrate` adds). So for LeRobot's viewer write the file in LeRobot's
+environment. rerun-sdk < 0.28 has no URDF loader (`rerun.urdf`): there the recording has everything but the cell
+in 3D (`URDF_SINCE`).
 """
 
 from __future__ import annotations
@@ -33,6 +40,7 @@ import numpy as np
 from workbench.errors import UserError
 
 VIEWER_HINT = "pip install -e '.[viewer]' (or: pip install 'rerun-sdk>=0.28')"
+URDF_SINCE = "0.28"  # rerun.urdf (named transform frames): the cell's URDFs in 3D
 APPLICATION_ID = "scoop_workbench"
 WRENCH = ["fx", "fy", "fz", "tx", "ty", "tz"]
 
@@ -42,14 +50,19 @@ def require_rerun():
         import rerun as rr
     except ImportError:
         raise UserError(f"workbench view needs rerun-sdk, the optional extra [viewer]: {VIEWER_HINT}") from None
-    try:
-        from rerun.urdf import UrdfTree  # noqa: F401 - rerun-sdk >= 0.28 (named transform frames)
-    except ImportError:
-        # e.g. LeRobot 0.4.4's environment, which pins rerun-sdk < 0.27
-        found = getattr(rr, "__version__", "unknown")
-        raise UserError(f"workbench view needs rerun-sdk >= 0.28 (its URDF loader), found {found}: "
-                        f"{VIEWER_HINT}") from None
+    if not hasattr(rr, "Scalars"):  # rr.Scalars / rr.SeriesLines came in 0.23
+        raise UserError(f"workbench view needs rerun-sdk >= 0.23, found {getattr(rr, '__version__', 'unknown')}: "
+                        f"{VIEWER_HINT}")
     return rr
+
+
+def has_urdf_loader() -> bool:
+    """Whether this rerun-sdk draws the cell's URDFs (>= `URDF_SINCE`; LeRobot 0.4.4 pins rerun-sdk < 0.27)."""
+    try:
+        from rerun.urdf import UrdfTree  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 @dataclass
@@ -70,19 +83,21 @@ class _Cell:
     """The cell's URDFs in the recording, and the arms' joint transforms."""
 
     def __init__(self, rec, rr, bowl: str | None, bowl_xy: tuple[float, float] | None):
+        self.rec, self.rr = rec, rr
+        self.joints: dict[str, list] = {}
+        if not has_urdf_loader():  # an older rerun-sdk: no cell in 3D, everything else logged
+            return
         from rerun.urdf import UrdfTree
 
         from workbench.sim.assets import asset_path
         from workbench.sim.geometry import TABLE_CENTER_XY
         from workbench.sim.layout import MASTER_BASE_XY, SLAVE_BASE_XY
 
-        self.rec, self.rr = rec, rr
         rec.log("cell", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         placements = [("slave", "ur5_slave.urdf", SLAVE_BASE_XY), ("master", "ur5_master.urdf", MASTER_BASE_XY),
                       ("table", "table.urdf", TABLE_CENTER_XY)]
         if bowl is not None:
             placements.append(("bowl", f"bowl_{bowl}.urdf", bowl_xy))
-        self.joints: dict[str, list] = {}
         names = [f"{n}_joint" for n in _joint_names()]
         for name, urdf, xy in placements:
             tree = UrdfTree.from_file_path(asset_path(urdf), f"cell/{name}", frame_prefix=f"{name}/",
@@ -95,6 +110,8 @@ class _Cell:
                 self.joints[name] = [tree.get_joint_by_name(n) for n in names]
 
     def pose(self, arm: str, q: np.ndarray) -> None:
+        if arm not in self.joints:  # no cell in 3D (an older rerun-sdk)
+            return
         for joint, angle in zip(self.joints[arm], np.asarray(q, dtype=float), strict=True):
             self.rec.log(f"cell/{arm}/joints/{joint.name}", joint.compute_transform(float(angle), clamp=False))
 
@@ -217,4 +234,4 @@ def view_episode(path: str | os.PathLike, episode: int = 0, out: str | os.PathLi
     return ViewResult(source=kind, frames=frames, out=None if out is None else Path(out), title=title)
 
 
-__all__ = ["VIEWER_HINT", "ViewResult", "require_rerun", "view_episode"]
+__all__ = ["URDF_SINCE", "VIEWER_HINT", "ViewResult", "has_urdf_loader", "require_rerun", "view_episode"]

@@ -17,20 +17,32 @@ def _rrd(*args: str) -> subprocess.CompletedProcess:
 
 @pytest.fixture(scope="module")
 def rerun():
-    # rerun-sdk < 0.28 (LeRobot 0.4.4's environment pins < 0.27) lacks the URDF loader the view is built on
-    return pytest.importorskip("rerun", minversion="0.28")
+    # LeRobot 0.4.4's environment pins rerun-sdk < 0.27: the view runs there too, without the cell in 3D
+    return pytest.importorskip("rerun", minversion="0.23")
+
+
+def _entities(out) -> str:
+    """What `rerun rrd print` lists of a recording (every chunk decoded: each chunk's entity path)."""
+    done = _rrd("print", str(out))
+    assert done.returncode == 0, done.stderr
+    return done.stdout
 
 
 def test_an_episode_becomes_an_rrd_that_rerun_opens(rerun, tiny_h5, tmp_path, capsys):
     out = tmp_path / "ep.rrd"
     assert main(["view", str(tiny_h5), "--episode", "1", "--out", str(out)]) == 0
-    assert f"wrote {out} (12 frames of tiny.h5 demo_1 [tiny/s1/00]" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert f"wrote {out} (12 frames of tiny.h5 demo_1 [tiny/s1/00]" in printed
     assert _rrd("verify", str(out)).returncode == 0
-    stats = _rrd("stats", str(out)).stdout
+    from workbench.interop.rerun_view import has_urdf_loader
+
+    entities = _entities(out)
+    cell = ("/cell/slave/joints/elbow_joint", "/cell/master/joints/wrist_3_joint", "/cell/bowl/mount")
     for entity in ("/kinect/rgb", "/kinect/depth", "/joints/slave", "/joints/master", "/force/slave",
-                   "/force/reflected", "/cell/slave/joints/elbow_joint", "/cell/master/joints/wrist_3_joint",
-                   "/cell/bowl/mount", "/episode"):
-        assert entity in stats, entity
+                   "/force/reflected", "/episode", *(cell if has_urdf_loader() else ())):
+        assert entity in entities, entity
+    if not has_urdf_loader():
+        assert "/cell/" not in entities and "everything but the cell in 3D" in printed
 
 
 def test_a_lerobot_dataset_and_a_run_log_are_viewed_too(rerun, tiny_lerobot, tmp_path, capsys):
@@ -43,8 +55,8 @@ def test_a_lerobot_dataset_and_a_run_log_are_viewed_too(rerun, tiny_lerobot, tmp
     (tmp_path / "run.json").write_text(json.dumps(run))
     assert main(["view", str(tmp_path / "run.json"), "--out", str(tmp_path / "run.rrd")]) == 0
     assert "6 frames of run.json" in capsys.readouterr().out
-    stats = _rrd("stats", str(tmp_path / "run.rrd")).stdout
-    assert "/policy/in_control" in stats and "/policy/switches" in stats
+    entities = _entities(tmp_path / "run.rrd")
+    assert "/policy/in_control" in entities and "/policy/switches" in entities
 
 
 def test_bad_input_is_one_line_and_writes_no_file(rerun, tiny_h5, tmp_path, capsys):
