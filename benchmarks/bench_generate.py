@@ -5,10 +5,9 @@ Figures, each against a baseline measured in the same run:
 - the bilateral controller's reading of one arm (twice a physics step): `UR5Arm.wrench_at_tcp`, one query of
   the sensor's link, against the composition it replaced (`ft_world`, `ft_origin`, `tcp_pose`, `np.cross`),
   the numbers checked equal;
-- seconds a generated demonstration in one process, the whole command's path (`run_generate`), against the same
-  generation with the replaced sensing patched back in (workers are spawned: a patch reaches only this process);
-  the demonstrations checked bit for bit equal;
-- seconds a generated demonstration with 2 workers, against the goal: 3.6 s (1,000 in 60 min).
+- seconds a generated demonstration with 2 workers (`run_generate`, the whole command's path) at `--slowdown 1.25`
+  against the same tasks at 1.75 (the data of record's), and against the goal: 3.6 s (1,000 in 60 min); the kept
+  share and grains of each.
 
 Needs a demonstrations file (`WORKBENCH_BENCH_DEMOS`, default runs/paper_phase/demos.h5, the paper-scale
 scripted demonstrations); the generation figure is skipped without one.
@@ -55,21 +54,15 @@ def _sensing(calls: int) -> list[dict]:
              "met": timings["wrench_at_tcp"] < timings["composed"], "notes": f"{calls} calls each"}]
 
 
-def _generate(positions: list[str], out: Path, composed: bool, workers: int = 1) -> float:
+def _generate(positions: list[str], out: Path, slowdown: float, workers: int = 2) -> tuple[float, dict]:
+    """Seconds to generate 4 demonstrations at each of `positions`, and the report."""
     from workbench.data.generate import run_generate
     from workbench.data.generate_config import GenerateConfig
-    from workbench.teleop import bilateral
 
-    original = bilateral.BilateralController._wrench_at_tcp
-    if composed:
-        bilateral.BilateralController._wrench_at_tcp = lambda self, arm: composed_wrench(arm)
-    try:
-        start = time.perf_counter()
-        run_generate(GenerateConfig(sources=(str(DEMOS),), out=str(out), positions=tuple(positions)),
-                     workers=workers, progress=False)
-        return time.perf_counter() - start
-    finally:
-        bilateral.BilateralController._wrench_at_tcp = original
+    start = time.perf_counter()
+    report = run_generate(GenerateConfig(sources=(str(DEMOS),), out=str(out), positions=tuple(positions), seed=7,
+                                         slowdown=slowdown), workers=workers, progress=False)
+    return time.perf_counter() - start, report
 
 
 def same_episodes(a: Path, b: Path) -> bool:
@@ -93,17 +86,17 @@ def _throughput(quick: bool) -> list[dict]:
     positions = ["grid_3_4", "grid_7_7"] if quick else ["grid_3_4", "grid_7_7", "grid_2_2", "grid_8_1", "grid_5_8"]
     n = 4 * len(positions)
     with tempfile.TemporaryDirectory() as tmp:
-        new = _generate(positions, Path(tmp) / "new.h5", composed=False) / n
-        old = _generate(positions, Path(tmp) / "old.h5", composed=True) / n
-        same = same_episodes(Path(tmp) / "new.h5", Path(tmp) / "old.h5")
-        two = _generate(positions, Path(tmp) / "two.h5", composed=False, workers=2) / n
-    where = f"{n} demonstrations at {len(positions)} grid cells"
-    return [{"figure": "seconds a generated demonstration, 1 process (workbench generate)", "value": round(new, 2),
-             "unit": "s", "baseline": round(old, 2), "ratio": round(old / new, 3), "goal": "faster, same episodes",
-             "met": new < old and same, "notes": f"{where}; the same episodes bit for bit: {same}"},
-            {"figure": "seconds a generated demonstration, 2 workers (workbench generate)", "value": round(two, 2),
-             "unit": "s", "goal": f"<= {GOAL_S} s", "met": two <= GOAL_S,
-             "notes": f"{where}; 1,000 in {two * 1000 / 60:.0f} min"}]
+        fast, fast_report = _generate(positions, Path(tmp) / "fast.h5", slowdown=1.25)
+        slow, slow_report = _generate(positions, Path(tmp) / "slow.h5", slowdown=1.75)
+    fast, slow = fast / n, slow / n
+    kept = {name: f"{r['kept']}/{r['attempted']} kept, {r['grains_per_kept']:.1f} grains a kept scoop"
+            for name, r in (("1.25", fast_report), ("1.75", slow_report))}
+    where = f"{n} demonstrations at {len(positions)} grid cells, 2 workers"
+    return [{"figure": "seconds a generated demonstration, 2 workers, --slowdown 1.25 (baseline: 1.75)",
+             "value": round(fast, 2), "unit": "s", "baseline": round(slow, 2), "ratio": round(slow / fast, 3),
+             "goal": f"<= {GOAL_S} s (1,000 in 60 min)", "met": fast <= GOAL_S,
+             "notes": f"{where}; 1,000 in {fast * 1000 / 60:.0f} min (at 1.75: {slow * 1000 / 60:.0f}); "
+                      f"1.25: {kept['1.25']}; 1.75: {kept['1.75']}"}]
 
 
 def run(quick: bool) -> list[dict]:

@@ -13,6 +13,8 @@ A marked section is everything between `<!-- results:NAME -->` and `<!-- /result
     paper-phase  docs/results/paper_phase/  the same with `--phase` (the LSTMs with a clock), its own table
     compare      docs/results/compare/NAME/ `workbench compare` runs (`--from runs/X --name NAME`): per policy
                                             over every position, one table per model set
+    learners     docs/results/lerobot/comparison/  the paper's LSTM, the force-aware one, ACT and Diffusion Policy on
+                                            the same demonstrations: compare folders, rows named by learners.json
 
     python tools/readme.py --from runs/compare_demo --name demo   # a finished `workbench compare` folder
 
@@ -255,12 +257,41 @@ def comparison_tables(runs: list[Path], root: Path = ROOT, heading: bool = True)
     return "\n".join(parts)
 
 
+def learners_section(folder: Path, root: Path = ROOT) -> str:
+    """One table of learners compared on the same demonstrations, positions and seeds (issue 31), from the
+    `workbench compare` folders under `folder`, each row named by `folder/learners.json` ({"RUN/POLICY": label})."""
+    labels_file = folder / "learners.json"
+    if not labels_file.is_file():
+        return _prose(f"*Not yet regenerated*: `{folder.relative_to(root).as_posix()}/` holds no comparison.")
+    labels = json.loads(labels_file.read_text())
+    rel = folder.relative_to(root).as_posix()
+    lines = ["| learner | success | grains per successful scoop | grains a scoop | peak force N | protective stops | "
+             "run |", "|---|---|---|---|---|---|---|"]
+    cases = set()
+    for key, label in labels.items():
+        run, policy = key.rsplit("/", 1)
+        results = json.loads((folder / run / "results.json").read_text())
+        s, g = results["summary"][policy]["all"], (results.get("goals") or {}).get(policy, {})
+        cases |= {(r["position"], r["trial"], r["bowl"], r["volume"], r["seed"]) for r in results["cases"]
+                  if r["policy"] == policy}
+        lines.append(f"| {label} | {_interval(s)} | {_grains_per_success(s, g)} | {s['grains']:.1f} | "
+                     f"{s['peak_force']:.0f} | {s['protective_stops']} | [`{run}`]({rel}/{run}/report.md) |")
+    positions = sorted({c[0] for c in cases})
+    seeds = len({c[1] for c in cases})
+    intro = _prose(f"Regenerated from the `workbench compare` folders under [`{rel}/`]({rel}/README.md) (their "
+                   f"provenance.json has each command and commit): every learner at {', '.join(positions)}, the same "
+                   f"{seeds} seeds, the bowl and volume alternating; success with its Wilson 95 % interval, grains per "
+                   f"successful scoop as mean; median [IQR].")
+    return intro + "\n" + "\n".join(lines) + "\n"
+
+
 SECTIONS = {"demo": lambda: demo_section(RESULTS / "demo"),
             "paper-small": lambda: paper_small_section(RESULTS / "paper_small"),
             "paper": lambda: paper_section(RESULTS / "paper"),
             "paper-phase": lambda: paper_section(RESULTS / "paper_phase"),
             "compare": lambda: compare_section(RESULTS / "compare"),
-            "grid-heldout": lambda: grid_heldout_section(RESULTS / "grid_lstm" / "heldout")}
+            "grid-heldout": lambda: grid_heldout_section(RESULTS / "grid_lstm" / "heldout"),
+            "learners": lambda: learners_section(RESULTS / "lerobot" / "comparison")}
 
 
 # --- the README ---------------------------------------------------------------------------------------
