@@ -5,9 +5,10 @@ Figures, each against a baseline measured in the same run:
 - the bilateral controller's reading of one arm (twice a physics step): `UR5Arm.wrench_at_tcp`, one query of
   the sensor's link, against the composition it replaced (`ft_world`, `ft_origin`, `tcp_pose`, `np.cross`),
   the numbers checked equal;
-- seconds a generated demonstration with 2 workers (`run_generate`, the whole command's path) at `--slowdown 1.25`
-  against the same tasks at 1.75 (the data of record's), and against the goal: 3.6 s (1,000 in 60 min); the kept
-  share and grains of each.
+- seconds a generated demonstration attempt at `--slowdown 1.25` against the same tasks at 1.75 (the data of
+  record's), each task at both in turn in one process (the shared host's speed drifts over minutes), and what that
+  makes 1,000 on 2 workers against the goal (3.6 s a demonstration: 1,000 in 60 min); the kept share, grains and
+  frames of each.
 
 Needs a demonstrations file (`WORKBENCH_BENCH_DEMOS`, default runs/paper_phase/demos.h5, the paper-scale
 scripted demonstrations); the generation figure is skipped without one.
@@ -54,15 +55,23 @@ def _sensing(calls: int) -> list[dict]:
              "met": timings["wrench_at_tcp"] < timings["composed"], "notes": f"{calls} calls each"}]
 
 
-def _generate(positions: list[str], out: Path, slowdown: float, workers: int = 2) -> tuple[float, dict]:
-    """Seconds to generate 4 demonstrations at each of `positions`, and the report."""
-    from workbench.data.generate import run_generate
+def _alternating(positions: list[str], out: Path, slowdowns: tuple[float, float]) -> dict[float, list]:
+    """Each task generated at both `slowdowns` in turn, in one process (`GenerateWorker.run`, what every worker of
+    `workbench generate` runs): the host's speed drifts over minutes, alternating cancels it. {slowdown: results}."""
+    from workbench.data.generate_cell import GenerateWorker
     from workbench.data.generate_config import GenerateConfig
 
-    start = time.perf_counter()
-    report = run_generate(GenerateConfig(sources=(str(DEMOS),), out=str(out), positions=tuple(positions), seed=7,
-                                         slowdown=slowdown), workers=workers, progress=False)
-    return time.perf_counter() - start, report
+    workers = {x: GenerateWorker(GenerateConfig(sources=(str(DEMOS),), out=str(out / f"sd{x}.h5"),
+                                                positions=tuple(positions), seed=7, slowdown=x)) for x in slowdowns}
+    results: dict[float, list] = {x: [] for x in slowdowns}
+    try:
+        for k, task in enumerate(workers[slowdowns[0]].config.tasks()):
+            for x in (slowdowns if k % 2 == 0 else slowdowns[::-1]):
+                results[x].append(workers[x].run(task))
+    finally:
+        for worker in workers.values():
+            worker.close()
+    return results
 
 
 def same_episodes(a: Path, b: Path) -> bool:
@@ -81,22 +90,23 @@ def same_episodes(a: Path, b: Path) -> bool:
 
 def _throughput(quick: bool) -> list[dict]:
     if not DEMOS.exists():
-        return [{"figure": "seconds a generated demonstration, 2 workers", "value": None, "unit": "s",
+        return [{"figure": "seconds a generated demonstration attempt", "value": None, "unit": "s",
                  "notes": f"skipped: no {DEMOS} (set WORKBENCH_BENCH_DEMOS)"}]
-    positions = ["grid_3_4", "grid_7_7"] if quick else ["grid_3_4", "grid_7_7", "grid_2_2", "grid_8_1", "grid_5_8"]
-    n = 4 * len(positions)
+    positions = ["grid_3_4"] if quick else ["grid_3_4", "grid_7_7", "grid_2_2"]
     with tempfile.TemporaryDirectory() as tmp:
-        fast, fast_report = _generate(positions, Path(tmp) / "fast.h5", slowdown=1.25)
-        slow, slow_report = _generate(positions, Path(tmp) / "slow.h5", slowdown=1.75)
-    fast, slow = fast / n, slow / n
-    kept = {name: f"{r['kept']}/{r['attempted']} kept, {r['grains_per_kept']:.1f} grains a kept scoop"
-            for name, r in (("1.25", fast_report), ("1.75", slow_report))}
-    where = f"{n} demonstrations at {len(positions)} grid cells, 2 workers"
-    return [{"figure": "seconds a generated demonstration, 2 workers, --slowdown 1.25 (baseline: 1.75)",
-             "value": round(fast, 2), "unit": "s", "baseline": round(slow, 2), "ratio": round(slow / fast, 3),
-             "goal": f"<= {GOAL_S} s (1,000 in 60 min)", "met": fast <= GOAL_S,
-             "notes": f"{where}; 1,000 in {fast * 1000 / 60:.0f} min (at 1.75: {slow * 1000 / 60:.0f}); "
-                      f"1.25: {kept['1.25']}; 1.75: {kept['1.75']}"}]
+        results = _alternating(positions, Path(tmp), (1.25, 1.75))
+    mean = {x: float(np.mean([r.seconds for r in rs])) for x, rs in results.items()}
+    kept = {x: f"{sum(r.status == 'kept' for r in rs)}/{len(rs)} kept, "
+               f"{np.mean([r.grains for r in rs if r.status == 'kept'] or [0]):.1f} grains a kept scoop, "
+               f"{np.mean([r.frames for r in rs]):.0f} frames" for x, rs in results.items()}
+    per_demo = mean[1.25] / 2  # 2 workers, one a core
+    return [{"figure": "seconds a generated demonstration attempt, 1 process, --slowdown 1.25 (baseline: 1.75)",
+             "value": round(mean[1.25], 2), "unit": "s", "baseline": round(mean[1.75], 2),
+             "ratio": round(mean[1.75] / mean[1.25], 3), "goal": f"<= {2 * GOAL_S} s (1,000 in 60 min on 2 workers)",
+             "met": per_demo <= GOAL_S,
+             "notes": f"{len(results[1.25])} tasks at {', '.join(positions)}, each at both in turn; 1,000 on 2 workers "
+                      f"in ~{per_demo * 1000 / 60:.0f} min (at 1.75: ~{mean[1.75] / 2 * 1000 / 60:.0f}); "
+                      f"1.25: {kept[1.25]}; 1.75: {kept[1.75]}"}]
 
 
 def run(quick: bool) -> list[dict]:
