@@ -153,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
 
             policy = ReplayPolicy(motion, period_s=1.0 / args.policy_hz)
         else:
-            from workbench.interop.lerobot_export import task_of
+            from workbench.data.lerobot_names import task_of
 
             policy = make_policy(args.policy, cell.camera, args.dcae, args.lstm, horizon_s=args.horizon,
                                  gate=args.gate, pretrained=args.pretrained, task=task_of(config.bowl, config.volume))

@@ -110,8 +110,8 @@ def _policy(name: str, calibration, task: str):
 
 def run_case(case: Case, out_dir: str, stamp: dict | None = None) -> dict:
     """Run one case (in a worker) and write its JSON (with `stamp`, see `case_stamp`); returns the row."""
+    from workbench.data.lerobot_names import task_of
     from workbench.execution.loop import run_episode
-    from workbench.interop.lerobot_export import task_of
     from workbench.sim.cell import CellConfig, ScoopCell
 
     with ScoopCell(CellConfig(**case.cell_kwargs())) as cell:

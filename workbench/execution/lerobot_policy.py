@@ -23,10 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.data import lerobot_names as fmt
 from workbench.errors import UserError
 from workbench.execution.learned import DEFAULT_HORIZON_S
 from workbench.execution.policy import Action, Observation, Policy
-from workbench.interop import lerobot_format as fmt
 
 SETUP = ("python -m venv ~/lerobot-env && ~/lerobot-env/bin/pip install -e '.[lerobot]' "
          "(docs/interop.md, \"LeRobot's policies in the cell\")")
@@ -147,7 +147,7 @@ class LeRobotPolicy(Policy):
 
     Args:
         pretrained: `find_pretrained`'s argument.
-        task: the language instruction (LeRobot's `task`; `workbench.interop.lerobot_export.task_of` gives the
+        task: the language instruction (LeRobot's `task`; `workbench.data.lerobot_names.task_of` gives the
             export's for a bowl and volume; ACT and Diffusion Policy do not read it).
         horizon_s: the policy has no notion of "done" (LeRobot's sim envs end on success or time): the episode
             ends after this many seconds, as the learned policy's.

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from workbench.data.lerobot_names import task_of
 from workbench.errors import UserError
 from workbench.interop import lerobot_format as fmt
 from workbench.interop.stats import aggregate, image_stats, numeric_stats, to_json
@@ -52,11 +53,6 @@ class ExportResult:
     frames: int
     seconds: float
     files: list[str] = field(default_factory=list)  # dataset-relative paths of the data and video files
-
-
-def task_of(bowl: str, volume: str) -> str:
-    """The episode's task string (meta/tasks.parquet): the bowl and the barley level."""
-    return f"scoop barley from the {bowl} bowl, {volume} barley level"
 
 
 def depth_column(pa, depth_m: np.ndarray):

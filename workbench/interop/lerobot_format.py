@@ -27,13 +27,22 @@ from pathlib import Path
 from typing import Any
 
 from learners.episodes.store import pid_alive
+
+# The names a running policy shares with the export (workbench/data/lerobot_names.py), re-exported here.
+from workbench.data.lerobot_names import (  # noqa: F401
+    ACTION,
+    DEPTH_KEY,
+    FORCE,
+    MASTER_STATE,
+    REFLECTED_FORCE,
+    RGB_KEY,
+    ROBOT_TYPE,
+    STATE,
+    task_of,
+)
 from workbench.errors import UserError
 
 CODEBASE_VERSION = "v3.0"
-# One follower arm (the slave UR5) whose 6 joint targets are the action, led by a master UR5 (its joints are
-# observation.master_state): LeRobot names such a robot "<arm>_follower" (so101_follower, koch_follower); its
-# "bi_" prefix means two follower arms. Exports before this said "bi_ur5".
-ROBOT_TYPE = "ur5_follower"
 
 # lerobot/datasets/utils.py (0.4.4), verbatim.
 DEFAULT_CHUNK_SIZE = 1000  # max files per chunk folder
@@ -52,17 +61,6 @@ DEFAULT_QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)  # lerobot/datasets/compute_s
 # Ours, beside LeRobot's files (LeRobot ignores other files under meta/).
 WORKBENCH_META_PATH = "meta/workbench.json"
 
-# Feature names: LeRobot's conventions (observation.state, action, observation.images.<camera>).
-STATE = "observation.state"            # obs/joint_pos, the slave's joints
-ACTION = "action"                      # actions
-MASTER_STATE = "observation.master_state"  # obs/master_joint_pos
-FORCE = "observation.force"            # obs/ft, the slave wrist wrench
-REFLECTED_FORCE = "observation.reflected_force"  # obs/reflected_force (teleoperation)
-RGB_KEY = "observation.images.kinect"          # obs/rgb, a video
-# obs/depth, a numeric float32 feature in metres, shape [H, W, 1] (0 = no reading): not a camera, which in
-# LeRobot is an "image"/"video" feature of 3 channels, and no "image" in the name, which LeRobot's
-# aggregate_stats takes for a camera's (3, 1, 1) stats.
-DEPTH_KEY = "observation.depth"
 # obs/depth in exports before: a 16-bit PNG image feature in units of DEPTH_SCALE_M (still read by the import).
 LEGACY_DEPTH_KEY = "observation.images.kinect_depth"
 DEPTH_SCALE_M = 1e-4  # one unit of the legacy uint16 depth PNG: 0.1 mm (6.5535 m full scale); 0 = no reading
