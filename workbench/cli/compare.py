@@ -139,11 +139,11 @@ def _lerobot_policies(policies: list[str], folders: list[Path] | None) -> tuple[
         return policies, {}
     if "lerobot" not in policies:
         raise UserError("--pretrained is for the lerobot policy: add lerobot to --policies, or leave --pretrained out")
-    from workbench.execution.lerobot_policy import describe_pretrained, require_lerobot
+    from workbench.execution.lerobot_policy import pretrained_type, require_lerobot
 
     named: dict[str, Path] = {}
     for folder in folders:
-        name = f"lerobot-{describe_pretrained(folder)['type']}"
+        name = f"lerobot-{pretrained_type(folder)}"
         if name in named:
             raise UserError(f"--pretrained {named[name]} and {folder} are both {name}: compare them in separate --out "
                             f"folders")

@@ -262,10 +262,10 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
         from workbench.execution.risk_file import risk_stamp
 
         risk = risk_stamp(lstm, fingerprints.get("lstm"))
-    from workbench.execution.lerobot_policy import describe_pretrained
+    from workbench.execution.lerobot_policy import pretrained_fingerprint
 
     pretrained = {name: Path(folder) for name, folder in (pretrained or {}).items()}
-    lerobot = {name: describe_pretrained(folder)["fingerprint"] for name, folder in pretrained.items()}
+    lerobot = {name: pretrained_fingerprint(folder) for name, folder in pretrained.items()}
     stamps = {c.name: case_stamp(c, loop, horizon_s, fingerprints, gate, risk, lerobot) for c in cases}
     if stamp_extra:
         stamps = {name: {**stamp, **normalized(stamp_extra)} for name, stamp in stamps.items()}

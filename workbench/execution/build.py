@@ -105,15 +105,13 @@ def make_policy(name: str, camera, dcae: Path | None = None, lstm: Path | None =
 
 
 def _lerobot_policy(name: str, pretrained: Path | None, task: str, horizon_s: float, gate: str | None):
-    from workbench.execution.lerobot_policy import LeRobotPolicy, find_pretrained, require_lerobot
+    from workbench.execution.lerobot_policy import LeRobotPolicy
 
     if gate is not None:
         raise UserError(f"a gate ({gate}) applies to the hybrid policy, not to {name}: leave --gate out")
     if pretrained is None:
         raise UserError(f"the {name} policy needs a LeRobot policy, --pretrained DIR (train one with `lerobot-train` "
                         f"on `workbench export lerobot` output)")
-    find_pretrained(pretrained)  # a wrong folder is named before a missing LeRobot
-    require_lerobot()
     return LeRobotPolicy(pretrained, task=task, horizon_s=horizon_s)
 
 

@@ -28,7 +28,7 @@ from workbench.errors import UserError
 from workbench.execution.learned import DEFAULT_HORIZON_S
 from workbench.execution.policy import Action, Observation, Policy
 
-SETUP = ("python -m venv ~/lerobot-env && ~/lerobot-env/bin/pip install -e '.[lerobot]' "
+SETUP = ("python3.11 -m venv ~/lerobot-env && ~/lerobot-env/bin/pip install -e '.[lerobot]' "
          "(docs/interop.md, \"LeRobot's policies in the cell\")")
 CROP = 130  # the Kinect crop's side, pixels (workbench.perception)
 # The export's features the cell senses while a policy runs, and where they come from in an Observation.
@@ -121,25 +121,31 @@ def _read_features(config) -> dict:
     return read
 
 
-def describe_pretrained(path: str | Path) -> dict:
-    """{"type", "folder", "fingerprint"} of a LeRobot policy folder, read without LeRobot (compare's case stamps
-    and policy names, in a process that may not import it): the SHA-256 of its config, weights and processors."""
-    import hashlib
+def pretrained_type(path: str | Path) -> str:
+    """The policy type ("act", "diffusion", ...) a LeRobot policy folder's config.json names, read without LeRobot
+    (compare names its policies by it, in a process that may not import LeRobot)."""
     import json
 
     folder = find_pretrained(path)
+    try:
+        return str(json.loads((folder / "config.json").read_text())["type"])
+    except (ValueError, KeyError, TypeError):
+        raise UserError(f"--pretrained {folder}/config.json names no policy type: it is not a LeRobot policy's "
+                        f"configuration") from None
+
+
+def pretrained_fingerprint(path: str | Path) -> str:
+    """The SHA-256 of a LeRobot policy folder's config, weights and processors (compare's case stamps), read without
+    LeRobot."""
+    import hashlib
+
     digest = hashlib.sha256()
-    for file in sorted(folder.iterdir()):
+    for file in sorted(find_pretrained(path).iterdir()):
         if file.is_file() and (file.suffix == ".safetensors" or file.name.startswith("policy_")
                                or file.name == "config.json"):
             digest.update(file.name.encode())
             digest.update(file.read_bytes())
-    try:
-        kind = json.loads((folder / "config.json").read_text())["type"]
-    except (ValueError, KeyError, TypeError):
-        raise UserError(f"--pretrained {folder}/config.json names no policy type: it is not a LeRobot policy's "
-                        f"configuration") from None
-    return {"type": str(kind), "folder": str(folder), "fingerprint": digest.hexdigest()}
+    return digest.hexdigest()
 
 
 class LeRobotPolicy(Policy):
@@ -157,11 +163,11 @@ class LeRobotPolicy(Policy):
 
     def __init__(self, pretrained: str | Path, task: str = "", horizon_s: float = DEFAULT_HORIZON_S):
         super().__init__()
+        self.folder = find_pretrained(pretrained)  # a wrong folder is named before a missing LeRobot
+        self.config = load_lerobot_config(self.folder)
         import torch
         from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
-        self.folder = find_pretrained(pretrained)
-        self.config = load_lerobot_config(self.folder)
         self.config.device = "cpu" if not torch.cuda.is_available() else self.config.device
         self.config.pretrained_path = str(self.folder)
         self.device = torch.device(self.config.device)

@@ -53,18 +53,17 @@ def test_without_lerobot_the_error_names_the_set_up_command(tmp_path, capsys):
 
 
 def test_the_stamp_fingerprint_follows_the_weights(tmp_path):
-    from workbench.execution.lerobot_policy import describe_pretrained
+    from workbench.execution.lerobot_policy import find_pretrained, pretrained_fingerprint, pretrained_type
 
-    a = describe_pretrained(_fake_folder(tmp_path / "a"))
-    b = describe_pretrained(_fake_folder(tmp_path / "b", weights=b"other weights"))
+    a, b = _fake_folder(tmp_path / "a"), _fake_folder(tmp_path / "b", weights=b"other weights")
     nested = _fake_folder(tmp_path / "run" / "checkpoints" / "last" / "pretrained_model")
-    assert a["type"] == "act" and a["fingerprint"] != b["fingerprint"]
-    assert describe_pretrained(tmp_path / "run")["folder"] == str(nested)  # a lerobot-train output folder
+    assert pretrained_type(a) == "act" and pretrained_fingerprint(a) != pretrained_fingerprint(b)
+    assert find_pretrained(tmp_path / "run") == nested  # a lerobot-train output folder
     (tmp_path / "bad").mkdir()
     (tmp_path / "bad" / "config.json").write_text("{}")
     (tmp_path / "bad" / "model.safetensors").write_bytes(b"")
     with pytest.raises(UserError, match="names no policy type"):
-        describe_pretrained(tmp_path / "bad")
+        pretrained_type(tmp_path / "bad")
 
 
 # --- with LeRobot ---------------------------------------------------------------------------------------------------
