@@ -9,6 +9,10 @@ Figures (CPU, measured in the same run):
   no workers), NCHW float32, `nn.ConvTranspose2d`, `loss.item()` every step. Goal >= 2x.
   A third figure times the baseline's *compute path only* (preloaded float batches), to show how much
   of the gain is the network's execution rather than the data pipeline.
+- DCAE training images/s, 2 threads, against the loop as it stood before issue 33 (2026-12-25): the same
+  preloaded uint8, channels-last, bf16-autocast loop, but autograd through the sub-pixel decoder layers
+  (instead of their written-out adjoint backward), the decoder's input left NCHW, unfused Adam and the
+  reconstruction loss as five tensor ops. Goal >= 2x and >= 1,000 images/s (issue 33).
 - DCAE encode latency per crop, one thread (goal <= 2 ms); the predictor's full DCAE work per step
   (encode + reconstruction for novelty); LSTM step latency with a full queue, one thread (goal <= 0.5 ms);
   a whole `OnlinePredictor.step`.
@@ -31,7 +35,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
 
-from learners.dcae import DCAE, DCAEConfig  # noqa: E402
+from learners.dcae import DCAE, DCAEConfig, to_float_images  # noqa: E402
+from learners.layers import SubPixelConvTranspose2d, subpixel_conv_transpose2d  # noqa: E402
 from learners.lstm import LSTMConfig, SequenceLSTM  # noqa: E402
 from learners.predictor import QueuedLSTM  # noqa: E402
 from learners.synthetic import write_synthetic_episodes  # noqa: E402
@@ -79,6 +84,43 @@ def baseline_train(path: Path, threads: int, epochs: int, preloaded: torch.Tenso
                 losses.append(loss.item())
                 seen += len(x)
         return seen / (time.perf_counter() - start)
+
+
+class _AutogradSubPixel(torch.nn.ConvTranspose2d):
+    """The sub-pixel layer before issue 33: its forward differentiated by autograd, its input taken as it comes."""
+
+    def forward(self, x: torch.Tensor, output_size=None) -> torch.Tensor:
+        return subpixel_conv_transpose2d(x, self.weight, self.bias, self.stride[0], self.padding[0],
+                                         self.output_padding[0])
+
+
+def previous_loop_train(images: np.ndarray, threads: int, epochs: int) -> float:
+    """Images/s of `fit_dcae`'s loop as it stood before issue 33 (the module docstring lists what differs)."""
+    with thread_limit(threads):
+        torch.manual_seed(0)
+        model = DCAE()
+        for i, layer in enumerate(model.decoder_conv):
+            if isinstance(layer, SubPixelConvTranspose2d):
+                old = _AutogradSubPixel(layer.in_channels, layer.out_channels, layer.kernel_size, layer.stride,
+                                        layer.padding, output_padding=layer.output_padding)
+                old.load_state_dict(layer.state_dict())
+                model.decoder_conv[i] = old
+        model.to(memory_format=torch.channels_last).train()
+        opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+        data, gen = torch.from_numpy(images), torch.Generator().manual_seed(0)
+        start = time.perf_counter()
+        for _ in range(epochs):
+            for idx in torch.randperm(len(data), generator=gen).split(32):
+                x = to_float_images(data.index_select(0, idx))
+                with torch.autocast("cpu", dtype=torch.bfloat16):
+                    recon, _ = model(x)
+                err = (recon.float() - x).pow(2)
+                weight = torch.ones_like(err[:, :1])
+                loss = (err * weight).mean() / weight.mean()
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+        return epochs * len(data) / (time.perf_counter() - start)
 
 
 def fast_train(images: np.ndarray, threads: int, epochs: int) -> tuple[float, str]:
@@ -141,6 +183,15 @@ def training_figures(quick: bool, workdir: Path) -> list[dict]:
                                max(fast), "images/s", "-", None,
                                "baseline fed preloaded float batches (no HDF5, no DataLoader): the part of the "
                                "gain that is the network's execution", max(compute)))
+    previous, now = [], []
+    for _ in range(rounds + 1):  # interleaved, best of each: the host's speed drifts over minutes
+        previous.append(previous_loop_train(images, 2, epochs))
+        now.append(fast_train(images, 2, epochs)[0])
+    out.append(_figure("DCAE training throughput, 2 threads, vs the loop before issue 33", max(now), "images/s",
+                       ">= 2x and >= 1,000 images/s", max(now) >= max(2 * max(previous), 1000.0),
+                       f"{len(images)} synthetic crops, batch 32, Adam, bf16 autocast where native; before: "
+                       f"autograd through the sub-pixel layers, NCHW decoder input, unfused Adam, five-op MSE",
+                       max(previous)))
     return out
 
 

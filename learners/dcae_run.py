@@ -65,8 +65,8 @@ class DCAERun:
         if head is not None:
             head = head.to(device)
         params = list(model.parameters()) + (list(head.parameters()) if head is not None else [])
-        opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay,
-                               fused=device.type == "cuda")
+        # Fused Adam: one kernel for all parameters instead of ~10 ops each (a tenth of a CPU step unfused).
+        opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
         gen = torch.Generator().manual_seed(cfg.seed)
         steps_per_epoch = -(-n // cfg.batch_size)
         schedule = torch.optim.lr_scheduler.LambdaLR(opt, _lr_factor(cfg.lr_schedule, cfg.epochs * steps_per_epoch))

@@ -7,8 +7,16 @@ sub-kernel; stacking the ``s*s`` phases as output channels and applying ``pixel_
 full output, which is then cropped by the padding. With ``k`` a multiple of ``s`` (the DCAE's
 ``k=4, s=2``) no multiply is wasted.
 
+The backward pass is written out too (``_SubPixelConvTranspose``): a transposed convolution is the adjoint
+of the ordinary convolution with the same weight, so the input's gradient is ``conv2d(grad, weight)`` and
+the weight's is that convolution's weight gradient with the roles of input and output swapped. Both are
+oneDNN's fast dense convolutions, where autograd through the sub-pixel form would differentiate the
+convolution over the padded input and the shuffle's copies (2x faster for the DCAE's first decoder layer).
+
 ``SubPixelConvTranspose2d`` subclasses ``nn.ConvTranspose2d``: same parameters, same state-dict
-keys, same outputs (to float rounding), so checkpoints are interchangeable with the plain layer.
+keys, same outputs and gradients (to float rounding), so checkpoints are interchangeable with the plain layer.
+A layer whose weight is channels-last in memory (``model.to(memory_format=torch.channels_last)``) takes its
+input channels-last too: the DCAE's decoder starts from an unflattened fully connected output, which is not.
 """
 
 from __future__ import annotations
@@ -70,5 +78,37 @@ class SubPixelConvTranspose2d(nn.ConvTranspose2d):
     def forward(self, x: torch.Tensor, output_size: list[int] | None = None) -> torch.Tensor:
         if output_size is not None:
             return super().forward(x, output_size)
-        return subpixel_conv_transpose2d(x, self.weight, self.bias, self.stride[0], self.padding[0],
-                                         self.output_padding[0])
+        w = self.weight
+        if w.is_contiguous(memory_format=torch.channels_last) and not w.is_contiguous():
+            x = x.contiguous(memory_format=torch.channels_last)
+        return _SubPixelConvTranspose.apply(x, w, self.bias, self.stride[0], self.padding[0], self.output_padding[0])
+
+
+class _SubPixelConvTranspose(torch.autograd.Function):
+    """``subpixel_conv_transpose2d`` with the transposed convolution's own gradients (the adjoint's, above)."""
+
+    @staticmethod
+    def forward(ctx, x, weight, bias, stride: int, padding: int, output_padding: int):
+        ctx.save_for_backward(x, weight)
+        ctx.stride, ctx.padding, ctx.has_bias = stride, padding, bias is not None
+        # Under autocast (CPU or CUDA) the convolution ran in the autocast dtype; its gradients will too, as
+        # autograd's own would. The backward runs outside autocast, so the dtype is kept here.
+        device = x.device.type
+        ctx.dtype = torch.get_autocast_dtype(device) if torch.is_autocast_enabled(device) else x.dtype
+        return subpixel_conv_transpose2d(x, weight, bias, stride, padding, output_padding)
+
+    @staticmethod
+    def backward(ctx, grad):
+        x, weight = ctx.saved_tensors
+        s, p, dtype = ctx.stride, ctx.padding, ctx.dtype
+        grad, w = grad.to(dtype), weight.to(dtype)
+        grad_x = grad_w = grad_b = None
+        if ctx.needs_input_grad[0]:
+            grad_x = F.conv2d(grad, w, None, s, p).to(x.dtype)
+        if ctx.needs_input_grad[1]:
+            grad_w = torch.ops.aten.convolution_backward(
+                x.to(dtype), grad, w, None, [s, s], [p, p], [1, 1], False, [0, 0], 1, [False, True, False])[1]
+            grad_w = grad_w.to(weight.dtype)
+        if ctx.has_bias and ctx.needs_input_grad[2]:
+            grad_b = grad.sum((0, 2, 3)).to(weight.dtype)  # sum(dtype=) would first copy all of grad
+        return grad_x, grad_w, grad_b, None, None, None

@@ -164,3 +164,22 @@ def test_a_config_saved_before_code_activation_existed_loads_with_its_leaky_relu
     del saved["code_activation"]  # what checkpoints written before the field existed hold
     assert DCAEConfig.from_dict(saved).code_activation == "leaky_relu"
     assert DCAEConfig.from_dict(DCAEConfig().to_dict()) == DCAEConfig()
+
+
+@pytest.mark.parametrize(("c_in", "c_out", "side", "op"), [(16, 32, 32, 1), (32, 3, 65, 0)])
+def test_subpixel_gradients_under_bf16_autocast_match_autograds(c_in, c_out, side, op):
+    """The written-out backward keeps autocast's dtype: its gradients are the plain layer's, to bf16 rounding."""
+    torch.manual_seed(0)
+    ref = nn.ConvTranspose2d(c_in, c_out, 4, 2, 1, output_padding=op)
+    fast = SubPixelConvTranspose2d(c_in, c_out, 4, 2, 1, output_padding=op).to(memory_format=torch.channels_last)
+    fast.load_state_dict(ref.state_dict())
+    x = torch.randn(4, c_in, side, side, requires_grad=True)
+    grads = []
+    for layer in (ref, fast):
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            y = layer(x)
+        assert y.dtype == torch.bfloat16
+        grads.append(torch.autograd.grad(y.float().square().sum(), (x, layer.weight, layer.bias)))
+    for a, b in zip(*grads, strict=True):
+        assert a.dtype == b.dtype == torch.float32
+        assert (a - b).norm() <= 0.02 * b.norm()
