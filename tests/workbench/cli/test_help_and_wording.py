@@ -5,6 +5,7 @@ says how many threads it uses and why."""
 from __future__ import annotations
 
 import argparse
+import os
 
 import pytest
 
@@ -66,15 +67,27 @@ def test_a_finished_collection_rerun_says_so():
 def test_the_thread_count_is_the_free_cores_and_training_says_it(monkeypatch):
     import workbench.cores as cores
 
-    monkeypatch.setattr(cores.os, "getloadavg", lambda: (1.1, 1.0, 1.0))
+    monkeypatch.setattr(cores, "busy_cores", lambda: 1.1)
     monkeypatch.setattr(cores.os, "sched_getaffinity", lambda pid: {0, 1})
     assert cores.free_cores() == (2, 1)
     assert cores.thread_line("cpu", 1, chosen=True) == "training on cpu with 1 CPU thread (1 of 2 cores free)"
     assert cores.thread_line("cpu", 2, chosen=False) == "training on cpu with 2 CPU threads (--threads)"
-    monkeypatch.setattr(cores.os, "getloadavg", lambda: (7.5, 1.0, 1.0))
+    monkeypatch.setattr(cores, "busy_cores", lambda: 7.5)
     assert cores.free_cores() == (2, 1)  # never below one
-    monkeypatch.setattr(cores.os, "getloadavg", lambda: (0.2, 1.0, 1.0))
+    monkeypatch.setattr(cores, "busy_cores", lambda: 0.2)
+    monkeypatch.setattr(cores.os, "getloadavg", lambda: (2.0, 2.0, 2.0))  # a lagging load average is not read
     assert cores.free_cores() == (2, 2)
+    monkeypatch.setattr(cores, "busy_cores", lambda: None)  # no /proc/stat: the load average
+    assert cores.free_cores() == (2, 1)
+
+
+def test_busy_cores_reads_the_machine_now():
+    import workbench.cores as cores
+
+    busy = cores.busy_cores(0.05)
+    if busy is None:
+        pytest.skip("no /proc/stat here")
+    assert 0.0 <= busy <= (os.cpu_count() or 1) + 1e-6
 
 
 def test_a_bad_thread_count_is_refused_before_training(capsys, tmp_path):
