@@ -93,6 +93,48 @@ def _layered_vs_single_ms(n: int, spoon_in_barley: bool) -> tuple[list[float], l
     return times[True], times[False]
 
 
+def _moving_layer_parts_ms(n: int) -> dict[str, float]:
+    """Where the two-layer crop's time goes with the spoon in the barley: the moving layer's render with parts of
+    it hidden (alpha 0: TinyRenderer then shades none of their pixels), median ms of `n`, and the pixels each part
+    covers."""
+    from workbench.sim.cell import CellConfig, ScoopCell
+
+    with ScoopCell(CellConfig(volume="high", renderer="tiny")) as cell:
+        cam = cell.camera
+        targets = _sweep_targets(cell, 8, period_s=8 * 4 / 240, tick_s=4 / 240)
+        cell.slave.set_target(targets[0])
+        cell.step(240)
+        side, proj = cam.config.crop, cam.crop_projection
+        grain_ids = set(cell.grain_ids)
+        grains = [(b, s) for b, s in cam._moving if b in grain_ids]
+        arm = [(b, s) for b, s in cam._moving if b not in grain_ids]
+
+        def median_ms(fn) -> float:
+            fn()
+            times = []
+            for _ in range(n):
+                start = time.perf_counter()
+                fn()
+                times.append((time.perf_counter() - start) * 1000)
+            return float(np.median(times))
+
+        out = {"capture": median_ms(cam.capture)}
+        cam._show(cam._static, False)
+        try:
+            out["moving layer"] = median_ms(lambda: cam._render(side, side, proj))
+            for name, hidden in (("arm alone", grains), ("grains alone", arm), ("nothing drawn", cam._moving)):
+                cam._show(hidden, False)
+                try:
+                    out[name] = median_ms(lambda: cam._render(side, side, proj))
+                    if name != "nothing drawn":
+                        out[f"{name}: pixels"] = float((cam._render(side, side, proj)[1] < 1.0).sum())
+                finally:
+                    cam._show(hidden, True)
+        finally:
+            cam._show(cam._static, True)
+    return out
+
+
 def run(quick: bool) -> list[dict]:
     from workbench.sim.camera import load_egl
     from workbench.sim.cell import PhysicsConfig
@@ -122,6 +164,13 @@ def run(quick: bool) -> list[dict]:
                         "notes": f"median of {len(layered)}, min {min(layered):.2f} ms (single pass min "
                                  f"{min(single):.2f} ms); baseline: one pass over every body, same cell, "
                                  f"alternating rounds"})
+    parts = _moving_layer_parts_ms(n)
+    notes = (f"spoon dragging through the high barley; the moving layer {parts['moving layer']:.2f} ms of it: "
+             f"the slave alone {parts['arm alone']:.2f} ms ({parts['arm alone: pixels']:.0f} px of the crop's "
+             f"16,900), the 320 grains alone {parts['grains alone']:.2f} ms ({parts['grains alone: pixels']:.0f} "
+             f"px), nothing drawn {parts['nothing drawn']:.2f} ms; medians of {n}")
+    figures.append({"figure": "RGB-D crop, TinyRenderer, two layers: where the time goes", "value": parts["capture"],
+                    "unit": "ms", "goal": "<= 3 ms", "met": parts["capture"] <= 3.0, "notes": notes})
     import pybullet
     from pybullet_utils import bullet_client
 
