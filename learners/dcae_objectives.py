@@ -49,17 +49,17 @@ def reconstruction_loss(recon: torch.Tensor, x: torch.Tensor, background: torch.
     ``1 + spoon_weight`` times: on a 130x130 crop the table is most of the pixels and the arm most of the
     rest, so plain MSE is nearly satisfied without placing the bowl or drawing the spoon. The weights are
     normalised to mean 1 per batch."""
-    weighted = ((background is not None and foreground_weight > 0) or (scene is not None and scene_weight > 0)
-                or (spoon is not None and spoon_weight > 0))
-    if not weighted:  # the paper's plain MSE: one fused kernel forward and back instead of five temporaries
+    terms = []
+    if background is not None and foreground_weight > 0:
+        terms.append(foreground_weight * ((x - background).abs().amax(1, keepdim=True) > FOREGROUND_TOLERANCE))
+    terms += [extra * mask for mask, extra in ((scene, scene_weight), (spoon, spoon_weight))
+              if mask is not None and extra > 0]
+    if not terms:  # the paper's plain MSE: one fused kernel forward and back instead of five temporaries
         return F.mse_loss(recon.float(), x)
     err = (recon.float() - x).pow(2)
     weight = torch.ones_like(err[:, :1])
-    if background is not None and foreground_weight > 0:
-        weight = weight + foreground_weight * ((x - background).abs().amax(1, keepdim=True) > FOREGROUND_TOLERANCE)
-    for mask, extra in ((scene, scene_weight), (spoon, spoon_weight)):
-        if mask is not None and extra > 0:
-            weight = weight + extra * mask
+    for term in terms:  # added in this order, as before
+        weight = weight + term
     return (err * weight).mean() / weight.mean()
 
 
