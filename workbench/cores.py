@@ -63,8 +63,10 @@ def free_cores() -> tuple[int, int]:
     return cores, max(1, min(cores, int(cores - busy + 0.5)))
 
 
-def thread_line(device: str, threads: int, chosen: bool) -> str:
-    """The first line of training output: "training on cpu with 1 thread (1 of 2 cores free)"."""
-    cores, free = free_cores()
-    why = f"{free} of {cores} cores free" if chosen else "--threads"
+def thread_line(device: str, threads: int, measured: tuple[int, int] | None = None) -> str:
+    """The first line of training output: "training on cpu with 1 thread (1 of 2 cores free)".
+
+    `measured`: the `free_cores()` the thread count was chosen from (None: --threads chose it). Passed in, not
+    measured again: a second sample costs another quarter second and could disagree with the count chosen."""
+    why = f"{measured[1]} of {measured[0]} cores free" if measured is not None else "--threads"
     return f"training on {device} with {threads} CPU thread{'' if threads == 1 else 's'} ({why})"

@@ -181,13 +181,14 @@ def _threads(args: argparse.Namespace) -> int:
     """The CPU threads to train with (--threads, else the free cores), said in the first line of output."""
     from workbench.cores import free_cores, thread_line
 
-    threads = args.threads or free_cores()[1]
+    measured = None if args.threads else free_cores()
+    threads = args.threads or measured[1]
     device = args.device
     if device == "auto":
         import torch
 
         device = "cuda" if torch.cuda.is_available() else "cpu"
-    print(thread_line(device, threads, chosen=args.threads is None), flush=True)
+    print(thread_line(device, threads, measured), flush=True)
     return threads
 
 

@@ -70,8 +70,8 @@ def test_the_thread_count_is_the_free_cores_and_training_says_it(monkeypatch):
     monkeypatch.setattr(cores, "busy_cores", lambda: 1.1)
     monkeypatch.setattr(cores.os, "sched_getaffinity", lambda pid: {0, 1})
     assert cores.free_cores() == (2, 1)
-    assert cores.thread_line("cpu", 1, chosen=True) == "training on cpu with 1 CPU thread (1 of 2 cores free)"
-    assert cores.thread_line("cpu", 2, chosen=False) == "training on cpu with 2 CPU threads (--threads)"
+    assert cores.thread_line("cpu", 1, cores.free_cores()) == "training on cpu with 1 CPU thread (1 of 2 cores free)"
+    assert cores.thread_line("cpu", 2) == "training on cpu with 2 CPU threads (--threads)"
     monkeypatch.setattr(cores, "busy_cores", lambda: 7.5)
     assert cores.free_cores() == (2, 1)  # never below one
     monkeypatch.setattr(cores, "busy_cores", lambda: 0.2)
