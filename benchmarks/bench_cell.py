@@ -13,6 +13,7 @@ import os
 import time
 
 import numpy as np
+from timing import latency_ms  # benchmarks/ is on the path: `python benchmarks/run.py`
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -110,13 +111,7 @@ def _moving_layer_parts_ms(n: int) -> dict[str, float]:
         arm = [(b, s) for b, s in cam._moving if b not in grain_ids]
 
         def median_ms(fn) -> float:
-            fn()
-            times = []
-            for _ in range(n):
-                start = time.perf_counter()
-                fn()
-                times.append((time.perf_counter() - start) * 1000)
-            return float(np.median(times))
+            return latency_ms(fn, n, warmup=1)[0]
 
         out = {"capture": median_ms(cam.capture)}
         cam._show(cam._static, False)

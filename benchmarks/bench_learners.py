@@ -35,6 +35,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
 
+from timing import latency_ms  # noqa: E402  - benchmarks/ is on the path: `python benchmarks/run.py`
+
 from learners.dcae import DCAE, DCAEConfig, to_float_images  # noqa: E402
 from learners.layers import SubPixelConvTranspose2d, subpixel_conv_transpose2d  # noqa: E402
 from learners.lstm import LSTMConfig, SequenceLSTM  # noqa: E402
@@ -129,18 +131,6 @@ def fast_train(images: np.ndarray, threads: int, epochs: int) -> tuple[float, st
     history = fit_dcae(model, images, None, DCAETrainConfig(epochs=epochs, threads=threads, device="cpu",
                                                             progress=False))
     return history["images_per_s"], history["precision"]
-
-
-def latency_ms(fn, calls: int, warmup: int = 20) -> tuple[float, float]:
-    """(median, 90th percentile) milliseconds of ``fn()``."""
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(calls):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times) * 1e3), float(np.quantile(times, 0.9) * 1e3)
 
 
 def _figure(name: str, value: float, unit: str, goal: str, met: bool | None, notes: str,

@@ -9,10 +9,10 @@ the bowl's colour, the estimate a first attempt would make. Writes benchmarks/pe
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
 
 import numpy as np
+from timing import latency_ms  # benchmarks/ is on the path: `python benchmarks/run.py`
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -37,13 +37,7 @@ def _naive_error_mm(rgb: np.ndarray, depth: np.ndarray, cell) -> float:
 
 
 def _ms_per_call(fn, n: int) -> float:
-    fn()
-    times = []
-    for _ in range(n):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times) * 1000)
+    return latency_ms(fn, n, warmup=1)[0]
 
 
 def _arm_over_bowl(cell) -> None:
