@@ -63,6 +63,12 @@ def _toppra():
     return toppra
 
 
+def preload() -> None:
+    """Import TOPP-RA now instead of at the first `time_parameterize` (~0.3-0.9 s): for a process that forks
+    workers, so that they do not each import it again."""
+    _toppra()
+
+
 @functools.lru_cache(maxsize=64)
 def _constraints(velocity: tuple[float, ...], acceleration: tuple[float, ...]) -> list:
     """TOPP-RA's joint velocity and acceleration constraints. They hold only the limits (the path is

@@ -50,6 +50,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=2, help="parallel processes (default: 2)")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local processes, or Ray actors (an optional extra; RAY_ADDRESS for a cluster; default: local)")
+    p.add_argument("--cell-per-case", action="store_true",
+                   help="build and settle a cell for every scoop instead of once per position and seed, the policies "
+                        "forked from it (the same results; for a debugger, or where fork misbehaves; Linux forks)")
     p.add_argument("--seed", type=arg_types.seed, default=0,
                    help="base seed: trial k at the i-th position runs with seed + 1000 k + i (default: 0)")
     add_force_limit(p)
@@ -110,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     started, code = time.perf_counter(), git_state()
     rows = run_cases(cases, args.out, args.dcae, args.lstm, workers=args.workers, progress=tqdm,
                      overwrite=args.overwrite, safety=safety, backend=args.backend,
-                     executor=args.executor, pretrained=pretrained)
+                     executor=args.executor, pretrained=pretrained, share_cells=not args.cell_per_case)
     seconds = time.perf_counter() - started
     summary = write_report(rows, args.out, notes=notes, eval_s=seconds, demonstrated_xy=_demonstrated(args.lstm))
     # The command, its commit and time, one entry per session (a resumed comparison keeps the earlier ones):

@@ -110,14 +110,25 @@ def _policy(name: str, calibration, task: str):
 
 def run_case(case: Case, out_dir: str, stamp: dict | None = None) -> dict:
     """Run one case (in a worker) and write its JSON (with `stamp`, see `case_stamp`); returns the row."""
-    from workbench.data.lerobot_names import task_of
-    from workbench.execution.loop import run_episode
     from workbench.sim.cell import CellConfig, ScoopCell
 
     with ScoopCell(CellConfig(**case.cell_kwargs())) as cell:
-        policy = _policy(case.policy, cell.camera.calibration, task_of(case.bowl, case.volume))
-        result = run_episode(cell, policy, _WORKER["loop"])
-        truth = cell.bowl_xy
+        return run_case_in(cell, case, out_dir, stamp)
+
+
+def case_policy(case: Case, cell):
+    """The worker's policy for `case` in `cell` (built on first use, then cached: `_policy`)."""
+    from workbench.data.lerobot_names import task_of
+
+    return _policy(case.policy, cell.camera.calibration, task_of(case.bowl, case.volume))
+
+
+def run_case_in(cell, case: Case, out_dir: str, stamp: dict | None = None) -> dict:
+    """`run_case` in a built, settled `cell` of the case's configuration (`CellConfig(**case.cell_kwargs())`)."""
+    from workbench.execution.loop import run_episode
+
+    result = run_episode(cell, case_policy(case, cell), _WORKER["loop"])
+    truth = cell.bowl_xy
     row = {**asdict(case), "success": result.outcome.success, "grains": result.outcome.in_spoon,
            "spilled": result.outcome.spilled, "duration": result.duration, "learned_share": result.learned_share,
            "fallbacks": sum(1 for s in result.switches if s["to_policy"] == "planner"),
@@ -225,7 +236,8 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
               tick_hz: float = LoopConfig.tick_hz, horizon_s: float = DEFAULT_HORIZON_S, progress=None,
               overwrite: bool = False, safety: SafetyConfig | None = None, runner=None,
               stamp_extra: dict | None = None, backend: str = "local",
-              executor: str = LoopConfig.executor, pretrained: dict[str, Path] | None = None) -> list[dict]:
+              executor: str = LoopConfig.executor, pretrained: dict[str, Path] | None = None,
+              share_cells: bool = True) -> list[dict]:
     """Run every case not yet in `out_dir/cases/`; returns the rows of `cases` (reused and new).
 
     `safety`: the protective stop (default `SafetyConfig()`, 150 N); `executor`: how targets reach the slave
@@ -236,7 +248,9 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
     case files are then refused instead of reused). `backend`: "local" (`workers` processes; 1 runs here)
     or "ray" (`workers` Ray actors, each loading the checkpoints once; the cluster of RAY_ADDRESS when set,
     whose nodes must then share `out_dir`). `pretrained`: {policy name: folder} of the LeRobot policies among the
-    cases (`workbench.execution.lerobot_policy`; compare names them lerobot-<type>).
+    cases (`workbench.execution.lerobot_policy`; compare names them lerobot-<type>). `share_cells`: run the cases
+    of one cell (every policy at a position and seed) from one settle (`workbench.eval.shared_cell`; the same rows,
+    locally with the default runner on Linux; False builds a cell per case).
 
     A case file is reused only when its stamp (`case_stamp`) equals this run's; the gate settings are the
     LSTM's gate file's (`workbench.execution.gate.load_settings`).
@@ -289,24 +303,31 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
     init = (None if dcae is None else str(dcae), None if lstm is None else str(lstm), loop, horizon_s,
             {name: str(folder) for name, folder in pretrained.items()})
     bar = progress(total=len(cases), initial=len(cases) - len(todo), desc="scoops", unit="run") if progress else None
-    jobs = [(runner or run_case, c, str(out_dir), stamps[c.name]) for c in todo]
+    from workbench.eval.shared_cell import can_share_cells, cell_groups, run_case_group
+
+    # The cases of one cell in one job, which settles the cell once (`workbench.eval.shared_cell`: the same rows).
+    grouped = share_cells and runner is None and backend == "local" and can_share_cells()
+    groups = cell_groups(todo) if grouped else [[c] for c in todo]
+    jobs = [(run_case_group, group, str(out_dir), [stamps[c.name] for c in group]) if len(group) > 1 else
+            (runner or run_case, group[0], str(out_dir), stamps[group[0].name]) for group in groups]
     pool = None
     try:
         if backend == "ray" and todo:
             iterator = actor_results(_CaseWorker, init, jobs, workers)
-        elif workers == 1 or len(todo) <= 1:
+        elif workers == 1 or len(jobs) <= 1:
             _init_worker(*init)
             iterator = map(_run_star, jobs)
         else:
-            pool = mp.get_context("spawn").Pool(min(workers, len(todo)), initializer=_init_worker, initargs=init)
+            pool = mp.get_context("spawn").Pool(min(workers, len(jobs)), initializer=_init_worker, initargs=init)
             iterator = pool.imap_unordered(_run_star, jobs)
         done = succeeded = 0
-        for row in iterator:
-            done, succeeded = done + 1, succeeded + bool(row["success"])
-            if bar is not None:  # as collect's bar: a running count over this run, and the last run
-                bar.set_postfix(success=f"{succeeded}/{done}",
-                                last=f"{row['policy']}@{row['position']} {'success' if row['success'] else 'failure'}")
-                bar.update(1)
+        for result in iterator:
+            for row in result if isinstance(result, list) else [result]:  # a group's rows, or one case's
+                done, succeeded = done + 1, succeeded + bool(row["success"])
+                if bar is not None:  # as collect's bar: a running count over this run, and the last run
+                    bar.set_postfix(success=f"{succeeded}/{done}", last=f"{row['policy']}@{row['position']} "
+                                    f"{'success' if row['success'] else 'failure'}")
+                    bar.update(1)
     finally:
         close_progress_and_pool(bar, pool)
     wanted = {c.name for c in cases}

@@ -492,3 +492,24 @@ def test_a_learner_selected_where_its_checkpoint_lacks_the_inputs_is_refused_in_
     err = capsys.readouterr().err
     assert "force-aware LSTM (the paper's LSTM with the contact force predicted, not read, a clock)" in err
     assert not (tmp_path / "cmp").exists() and not (tmp_path / "r.json").exists()  # refused before any work
+
+
+def test_the_policies_of_a_cell_forked_from_one_settle_give_the_rows_of_a_cell_each(tiny_models, tmp_path):
+    # run_cases settles a position and seed's cell once and forks each policy's scoop from it
+    # (workbench.eval.shared_cell); a cell built and settled for every case must give the same rows bit for bit.
+    from workbench.eval.evaluation import make_cases, run_cases
+    from workbench.eval.shared_cell import can_share_cells, cell_groups
+
+    if not can_share_cells():
+        pytest.skip("cells are forked on Linux only")
+    root, _ = tiny_models
+    cases = make_cases(["learned", "planner"], ["grid_2_7"], 1)
+    assert [len(g) for g in cell_groups(cases)] == [2]
+    wall_clock = ("latency_ms", "real_time_factor")
+    rows = {}
+    for shared in (True, False):
+        out = tmp_path / ("shared" if shared else "per_case")
+        rows[shared] = [{k: v for k, v in row.items() if k not in wall_clock}
+                        for row in run_cases(cases, out, None, root / "lstm.pt", share_cells=shared)]
+    assert [r["policy"] for r in rows[True]] == ["learned", "planner"]
+    assert rows[True] == rows[False]
