@@ -240,8 +240,10 @@ class PaperReproduction:
         return out
 
     # --- trials ---------------------------------------------------------------------------------------
-    def trials(self, column: str, policy: str, modality: str = "rgb") -> list[dict]:
-        """The trial rows of ``policy`` in ``column``'s tested cells (run or reused)."""
+    def trials(self, column: str, row_sets: dict[str, str], modality: str = "rgb") -> list[dict]:
+        """The trial rows in ``column``'s tested cells (run or reused) of each policy of ``row_sets`` ({row set in
+        the table: policy}), row set by row set. One run for them all: the policies at a cell share its settle
+        (`workbench.eval.shared_cell`)."""
         from tqdm import tqdm
 
         from workbench.eval.evaluation import make_cases, run_cases
@@ -250,8 +252,8 @@ class PaperReproduction:
         rows = [r for (r, c) in TESTED if c == column]
         lstm = self.lstm(column, modality)
         out = self.out / "trials" / f"{column}_{modality}"
-        cases = make_cases([policy], sorted(rows), self.scale.trials, base_seed=self.seed + 77)
-        with self.stage(f"5 trials {column} ({modality}) {policy}"):
+        cases = make_cases(list(row_sets.values()), sorted(rows), self.scale.trials, base_seed=self.seed + 77)
+        with self.stage(f"5 trials {column} ({modality})"):
             results = run_cases(cases, out, None, lstm, workers=self.scale.workers, progress=tqdm)
         return [{"column": column, "modality": modality, "row": r["position"], "position": r["position"],
                  "executor": LoopConfig.executor,
@@ -259,7 +261,8 @@ class PaperReproduction:
                  "success": bool(r["success"]), "grains": int(r["grains"]),
                  "peak_force": round(float(r.get("peak_force", 0.0)), 2),
                  "protective_stops": int(r.get("protective_stops", 0)),
-                 "learned_share": float(r["learned_share"]), "fallbacks": int(r["fallbacks"])} for r in results]
+                 "learned_share": float(r["learned_share"]), "fallbacks": int(r["fallbacks"]), "row_set": row_set}
+                for row_set, policy in row_sets.items() for r in results if r["policy"] == policy]
 
     def policies(self) -> dict[str, str]:
         """{row set in the table: the evaluated policy name}."""
@@ -273,10 +276,9 @@ class PaperReproduction:
         trials: list[dict] = []
         for column in COLUMNS:
             self.say(f"5/5 trials for {column}")
-            for row_set, policy in self.policies().items():
-                trials += [{**t, "row_set": row_set} for t in self.trials(column, policy)]
+            trials += self.trials(column, self.policies())
         # Experiment 1: RGB- against depth-DCAE at one position.
-        trials += [{**t, "row_set": "learned (depth)"} for t in self.trials("A1_s1", "learned", modality="depth")]
+        trials += self.trials("A1_s1", {"learned (depth)": "learned"}, modality="depth")
         return self.write_outputs(trials)
 
     def write_outputs(self, trials: list[dict]) -> Path:
