@@ -1,6 +1,7 @@
 """One settle for every policy of a cell (issue 33): `run_cases` settles a position and seed's cell once and forks
-each policy's scoop from it (`workbench.eval.shared_cell`), against a cell built and settled for every scoop
-(`share_cells=False`, `compare --cell-per-case`), on the same cases in one process, as one of run_cases' workers.
+each policy's scoop from it (`workbench.eval.evaluation.run_case_group`), against a cell built and settled for
+every scoop (`share_cells=False`, `compare --cell-per-case`), on the same cases in one process, as one of
+run_cases' workers.
 
 Cases: the four policies of the full-grid comparison at every fourth grid cell in each direction (9 cells; 2 with
 `--quick`), seed trial 0 (so the bowls and volumes take their turns as in the comparison); each cell's cases run both
@@ -30,8 +31,7 @@ def _rows(rows: list[dict]) -> list[dict]:
 
 def run(quick: bool) -> list[dict]:
     from workbench.eval import evaluation
-    from workbench.eval.evaluation import grid_positions, make_cases, run_case
-    from workbench.eval.shared_cell import can_share_cells, run_case_group
+    from workbench.eval.evaluation import can_share_cells, grid_positions, make_cases, run_case, run_case_group
     from workbench.execution.loop import LoopConfig
 
     if not LSTM.exists() or not can_share_cells():

@@ -20,11 +20,13 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import os
+import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
+from learners.episodes.child import fork_call
 from workbench.errors import UserError
 from workbench.eval.report import summarize, write_report  # noqa: F401 - their home before the split
 from workbench.execution.gate import GateSettings, load_settings, split_policy
@@ -154,6 +156,54 @@ def run_case_in(cell, case: Case, out_dir: str, stamp: dict | None = None) -> di
     return row
 
 
+# --- one settle for every policy of a cell -----------------------------------------------------------------
+# Build a cell and settle its barley once, then run each of its cases in a forked child that starts from that
+# state exactly as it stands (the last case in the cell itself).
+#
+# Every policy of a comparison runs at the same cell (bowl, volume, position, seed: `make_cases`), and building
+# and settling a cell is up to a sixth of a scoop (0.1-1 s). A settle is deterministic, so each case run this way
+# starts from the very state its own fresh cell would have reached: the same memory, PyBullet's contact caches and
+# solver order included, which a restore from a saved state does not give back (docs/benchmarks.md, "settled
+# barley, cached").
+# The results are the same bit for bit as a fresh cell per case (tests/workbench/execution/test_execution.py), so
+# nothing in a case's stamp changes. The policies are built in the parent first, so every child gets them
+# loaded; what a child changes (its cell, its policy's state) ends with it.
+#
+# Linux only (fork); elsewhere, and for a lone case, each case builds its own cell (`run_case`).
+
+
+def can_share_cells() -> bool:
+    """True where a settled cell can be forked (Linux: fork is safe with the libraries loaded here)."""
+    return hasattr(os, "fork") and sys.platform.startswith("linux")
+
+
+def cell_groups(cases: list[Case]) -> list[list[Case]]:
+    """The cases grouped by the cell they run in (first-seen order, the cases' order inside a group)."""
+    groups: dict[tuple, list[Case]] = {}
+    for case in cases:
+        groups.setdefault(tuple(sorted(case.cell_kwargs().items())), []).append(case)
+    return list(groups.values())
+
+
+def run_case_group(cases: list[Case], out_dir: str, stamps: list[dict | None]) -> list[dict]:
+    """`run_case` for every case of one cell (`cell_groups`), that cell settled once; returns their rows."""
+    if len(cases) == 1 or not can_share_cells():  # (run_cases gives a lone case to run_case itself)
+        return [run_case(case, out_dir, stamp) for case, stamp in zip(cases, stamps, strict=True)]
+    from planners.timing import preload
+    from workbench.sim.cell import CellConfig, ScoopCell
+
+    preload()  # what the planning policies import on first use: once here, not in every child
+    with ScoopCell(CellConfig(**cases[0].cell_kwargs())) as cell:
+        for case in cases:
+            case_policy(case, cell)  # loaded once, here: every child starts with it
+        *forked, last = zip(cases, stamps, strict=True)
+        rows = [fork_call(lambda case=case, stamp=stamp: run_case_in(cell, case, out_dir, stamp))
+                for case, stamp in forked]
+        # The last case runs here, in the cell the others started from: one fork fewer, and what its policy
+        # builds on first use (caches, kernels) is then built for the next group's children too.
+        return [*rows, run_case_in(cell, last[0], out_dir, last[1])]
+
+
 def _run_star(args) -> dict:
     runner, *rest = args
     return runner(*rest)
@@ -249,7 +299,7 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
     or "ray" (`workers` Ray actors, each loading the checkpoints once; the cluster of RAY_ADDRESS when set,
     whose nodes must then share `out_dir`). `pretrained`: {policy name: folder} of the LeRobot policies among the
     cases (`workbench.execution.lerobot_policy`; compare names them lerobot-<type>). `share_cells`: run the cases
-    of one cell (every policy at a position and seed) from one settle (`workbench.eval.shared_cell`; the same rows,
+    of one cell (every policy at a position and seed) from one settle (`run_case_group`; the same rows,
     locally with the default runner on Linux; False builds a cell per case).
 
     A case file is reused only when its stamp (`case_stamp`) equals this run's; the gate settings are the
@@ -303,9 +353,7 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
     init = (None if dcae is None else str(dcae), None if lstm is None else str(lstm), loop, horizon_s,
             {name: str(folder) for name, folder in pretrained.items()})
     bar = progress(total=len(cases), initial=len(cases) - len(todo), desc="scoops", unit="run") if progress else None
-    from workbench.eval.shared_cell import can_share_cells, cell_groups, run_case_group
-
-    # The cases of one cell in one job, which settles the cell once (`workbench.eval.shared_cell`: the same rows).
+    # The cases of one cell in one job, which settles the cell once (`run_case_group`: the same rows).
     grouped = share_cells and runner is None and backend == "local" and can_share_cells()
     groups = cell_groups(todo) if grouped else [[c] for c in todo]
     jobs = [(run_case_group, group, str(out_dir), [stamps[c.name] for c in group]) if len(group) > 1 else

@@ -243,7 +243,7 @@ class PaperReproduction:
     def trials(self, column: str, row_sets: dict[str, str], modality: str = "rgb") -> list[dict]:
         """The trial rows in ``column``'s tested cells (run or reused) of each policy of ``row_sets`` ({row set in
         the table: policy}), row set by row set. One run for them all: the policies at a cell share its settle
-        (`workbench.eval.shared_cell`)."""
+        (`workbench.eval.evaluation.run_case_group`)."""
         from tqdm import tqdm
 
         from workbench.eval.evaluation import make_cases, run_cases

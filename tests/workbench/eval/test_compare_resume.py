@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from workbench.cli import main
-from workbench.eval import evaluation, shared_cell
+from workbench.eval import evaluation
 from workbench.eval.evaluation import make_cases, run_cases
 
 
@@ -32,7 +32,7 @@ def stub_runs(monkeypatch):
         return row
 
     monkeypatch.setattr(evaluation, "run_case", fake_run_case)
-    monkeypatch.setattr(shared_cell, "can_share_cells", lambda: False)  # every case through the stub
+    monkeypatch.setattr(evaluation, "can_share_cells", lambda: False)  # every case through the stub
     return ran
 
 

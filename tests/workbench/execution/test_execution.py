@@ -496,9 +496,8 @@ def test_a_learner_selected_where_its_checkpoint_lacks_the_inputs_is_refused_in_
 
 def test_the_policies_of_a_cell_forked_from_one_settle_give_the_rows_of_a_cell_each(tiny_models, tmp_path):
     # run_cases settles a position and seed's cell once and forks each policy's scoop from it
-    # (workbench.eval.shared_cell); a cell built and settled for every case must give the same rows bit for bit.
-    from workbench.eval.evaluation import make_cases, run_cases
-    from workbench.eval.shared_cell import can_share_cells, cell_groups
+    # (evaluation.run_case_group); a cell built and settled for every case must give the same rows bit for bit.
+    from workbench.eval.evaluation import can_share_cells, cell_groups, make_cases, run_cases
 
     if not can_share_cells():
         pytest.skip("cells are forked on Linux only")
