@@ -96,6 +96,15 @@ def _init_worker(dcae: str | None, lstm: str | None, loop: LoopConfig, horizon_s
     _WORKER.update(dcae=dcae, lstm=lstm, loop=loop, horizon_s=horizon_s, policies={}, pretrained=pretrained or {})
 
 
+def _close_policies() -> None:
+    """Close the policies this process built for its cases (their planning worlds), and forget them. (A custom
+    runner may keep other things in the cache: what has no `close` is only forgotten.)"""
+    for policy in _WORKER.get("policies", {}).values():
+        if callable(getattr(policy, "close", None)):
+            policy.close()
+    _WORKER["policies"] = {}
+
+
 def _policy(name: str, calibration, task: str):
     """The worker's policy `name` for a camera `calibration` (frozen: the same in every cell), built once (a LeRobot
     policy once per language instruction `task`, which the others do not read)."""
@@ -378,6 +387,8 @@ def run_cases(cases: list[Case], out_dir: Path, dcae: Path | None, lstm: Path | 
                     bar.update(1)
     finally:
         close_progress_and_pool(bar, pool)
+        if backend != "ray" and pool is None:
+            _close_policies()  # the ones built here: their worlds would otherwise outlive the run
     wanted = {c.name for c in cases}
     return [json.loads(p.read_text()) for p in sorted((out_dir / "cases").glob("*.json")) if p.stem in wanted]
 
