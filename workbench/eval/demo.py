@@ -135,12 +135,11 @@ def _videos(out: Path, lstm: Path, cases: list, rows: list[dict], say,
     from workbench.viz.cell_video import RunVideo
 
     loop = LoopConfig(safety=SafetyConfig())  # as run_cases ran the report's cases
-    by_name = {r["policy"] + "@" + r["position"]: r for r in rows}
     videos = []
     for k, (policy_name, position) in enumerate(VIDEO_CASES):
         policy_name = hybrid if policy_name == "hybrid" else policy_name
         case = next(c for c in cases if (c.policy, c.position) == (policy_name, position))
-        row = by_name[f"{policy_name}@{position}"]
+        row = report_row(rows, case)
         path = out / f"{policy_name}_{position}.mp4"
         log = path.with_suffix(".json")
         what = f"{policy_name} at {position}, {case.bowl}/{case.volume}, seed {case.seed}"
@@ -163,6 +162,12 @@ def _videos(out: Path, lstm: Path, cases: list, rows: list[dict], say,
         outcome = {"success": result.outcome.success, "grains": result.outcome.in_spoon}
         videos.append((path, _describe(what, outcome, row)))
     return videos
+
+
+def report_row(rows: list[dict], case) -> dict:
+    """The report's row of `case` itself: its policy, position and trial (the demo runs the learned policy at s1
+    over several trials, so policy and position alone name several rows)."""
+    return next(r for r in rows if (r["policy"], r["position"], r["trial"]) == (case.policy, case.position, case.trial))
 
 
 def _logged_case(log: Path) -> dict | None:

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import json
 
-from workbench.eval.demo import _describe, _write_index
+from workbench.eval.demo import _describe, _write_index, report_row
+from workbench.eval.evaluation import make_cases
 
 SUMMARY = {"learned": {"all": {"success_rate": 1.0, "grains": 34.0, "learned_share": 1.0, "fallbacks": 0}}}
 
@@ -37,3 +38,12 @@ def test_the_index_gives_each_policys_successes_per_position(tmp_path):
                            "all": {"success_rate": 0.8, "grains": 20.0, "learned_share": 1.0, "fallbacks": 0}}}
     text = _write_index(tmp_path, summary, [], 10.0).read_text()
     assert "| learned | 80 % | s1 4/4, s2 0/1 | 20.0 | 100 % | 0 |" in text
+
+
+def test_a_video_is_judged_against_its_own_trials_row():
+    # The demo runs the learned policy at s1 over four trials; its video films trial 0. Keyed by policy and position
+    # alone, the index compared the video with trial 3's row and called the report's own run "another outcome".
+    cases = make_cases(["learned"], ["s1"], 4)
+    rows = [{"policy": c.policy, "position": c.position, "trial": c.trial, "grains": 40 - 3 * c.trial} for c in cases]
+    assert report_row(rows, cases[0])["grains"] == 40
+    assert report_row(rows, cases[3])["grains"] == 31
