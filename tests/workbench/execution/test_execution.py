@@ -509,6 +509,6 @@ def test_the_policies_of_a_cell_forked_from_one_settle_give_the_rows_of_a_cell_e
     for shared in (True, False):
         out = tmp_path / ("shared" if shared else "per_case")
         rows[shared] = [{k: v for k, v in row.items() if k not in wall_clock}
-                        for row in run_cases(cases, out, None, root / "lstm.pt", share_cells=shared)]
+                        for row in run_cases(cases, out, None, root / "lstm.pt", horizon_s=3.0, share_cells=shared)]
     assert [r["policy"] for r in rows[True]] == ["learned", "planner"]
     assert rows[True] == rows[False]
