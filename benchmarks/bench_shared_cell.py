@@ -18,11 +18,12 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench_ray import WALL_CLOCK  # benchmarks/ is on the path: `python benchmarks/run.py`
+
 ROOT = Path(__file__).resolve().parents[1]
 LSTM = ROOT / "docs/results/grid_lstm/models/lstm_A1-A7r_grid280_phase.safetensors"
 GRID_RECORD = ROOT / "docs/results/compare/grid/provenance.json"
 POLICIES = ["learned", "planner", "hybrid", "retarget"]
-WALL_CLOCK = ("latency_ms", "real_time_factor")
 
 
 def _rows(rows: list[dict]) -> list[dict]:

@@ -22,7 +22,7 @@ def in_child(fn: Callable[[], Any], timeout_s: float) -> tuple[bool, Any]:
     from a single-threaded caller: the child inherits only the calling thread."""
     if not hasattr(os, "fork"):
         return True, fn()
-    pid, read_end = _fork(lambda: fn())
+    pid, read_end = _fork(fn)
     payload, killed, status = _collect(pid, read_end, timeout_s)
     if payload and not killed and os.WIFEXITED(status):
         return True, pickle.loads(payload)

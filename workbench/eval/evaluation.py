@@ -178,7 +178,7 @@ def run_case_in(cell, case: Case, out_dir: str, stamp: dict | None = None) -> di
 # nothing in a case's stamp changes. The policies are built in the parent first, so every child gets them
 # loaded; what a child changes (its cell, its policy's state) ends with it.
 #
-# Linux only (fork); elsewhere, and for a lone case, each case builds its own cell (`run_case`).
+# Linux only (fork); elsewhere each case builds its own cell (`run_case`), as `run_cases` does for a lone case.
 
 
 def can_share_cells() -> bool:
@@ -196,7 +196,7 @@ def cell_groups(cases: list[Case]) -> list[list[Case]]:
 
 def run_case_group(cases: list[Case], out_dir: str, stamps: list[dict | None]) -> list[dict]:
     """`run_case` for every case of one cell (`cell_groups`), that cell settled once; returns their rows."""
-    if len(cases) == 1 or not can_share_cells():  # (run_cases gives a lone case to run_case itself)
+    if not can_share_cells():
         return [run_case(case, out_dir, stamp) for case, stamp in zip(cases, stamps, strict=True)]
     from planners.timing import preload
     from workbench.sim.cell import CellConfig, ScoopCell
